@@ -1,0 +1,81 @@
+#include "core/quality.h"
+
+#include <algorithm>
+#include <cfloat>
+#include <cmath>
+
+namespace hexrefine {
+
+namespace {
+
+inline Point3 sub(const Point3& a, const Point3& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
+inline Point3 add(const Point3& a, const Point3& b) { return {a[0] + b[0], a[1] + b[1], a[2] + b[2]}; }
+inline double dot(const Point3& a, const Point3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+inline double det3(const Point3& a, const Point3& b, const Point3& c) {
+    return a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) +
+           a[2] * (b[0] * c[1] - b[1] * c[0]);
+}
+
+// The three edges leaving each corner, right-handed (Verdict's order).
+constexpr int kCornerEdges[8][3] = {{1, 3, 4}, {2, 0, 5}, {3, 1, 6}, {0, 2, 7},
+                                    {7, 5, 0}, {4, 6, 1}, {5, 7, 2}, {6, 4, 3}};
+
+double normalised(const Point3& a, const Point3& b, const Point3& c) {
+    const double l = std::sqrt(dot(a, a) * dot(b, b) * dot(c, c));
+    if (l <= DBL_MIN) return 0.0;  // a degenerate edge: as bad as flat
+    return det3(a, b, c) / l;
+}
+
+}  // namespace
+
+double scaledJacobian(const HexPoints& p) {
+    // Principal axes at the centre.
+    Point3 xi = add(add(sub(p[1], p[0]), sub(p[2], p[3])), add(sub(p[5], p[4]), sub(p[6], p[7])));
+    Point3 et = add(add(sub(p[3], p[0]), sub(p[2], p[1])), add(sub(p[7], p[4]), sub(p[6], p[5])));
+    Point3 ze = add(add(sub(p[4], p[0]), sub(p[5], p[1])), add(sub(p[6], p[2]), sub(p[7], p[3])));
+    double m = normalised(xi, et, ze);
+    for (int n = 0; n < 8; ++n) {
+        const int* e = kCornerEdges[n];
+        m = std::min(m, normalised(sub(p[e[0]], p[n]), sub(p[e[1]], p[n]), sub(p[e[2]], p[n])));
+    }
+    return m;
+}
+
+double minCornerJacobian(const HexPoints& p) {
+    double m = DBL_MAX;
+    for (int n = 0; n < 8; ++n) {
+        const int* e = kCornerEdges[n];
+        m = std::min(m, det3(sub(p[e[0]], p[n]), sub(p[e[1]], p[n]), sub(p[e[2]], p[n])));
+    }
+    return m;
+}
+
+double hexVolume(const HexPoints& p) {
+    const double g = 0.5 / std::sqrt(3.0);
+    const double t[2] = {0.5 - g, 0.5 + g};
+    double v = 0.0;
+    for (double w : t)
+        for (double s : t)
+            for (double r : t) {
+                // Derivatives of the trilinear map x(r,s,w).
+                Point3 dr{0, 0, 0}, ds{0, 0, 0}, dw{0, 0, 0};
+                const double R[2] = {1 - r, r}, S[2] = {1 - s, s}, W[2] = {1 - w, w};
+                const int cx[8] = {0, 1, 1, 0, 0, 1, 1, 0}, cy[8] = {0, 0, 1, 1, 0, 0, 1, 1},
+                          cz[8] = {0, 0, 0, 0, 1, 1, 1, 1};
+                for (int n = 0; n < 8; ++n) {
+                    const double sr = cx[n] ? 1 : -1, ss = cy[n] ? 1 : -1, sw = cz[n] ? 1 : -1;
+                    const double fr = sr * S[cy[n]] * W[cz[n]];
+                    const double fs = R[cx[n]] * ss * W[cz[n]];
+                    const double fw = R[cx[n]] * S[cy[n]] * sw;
+                    for (int a = 0; a < 3; ++a) {
+                        dr[a] += fr * p[n][a];
+                        ds[a] += fs * p[n][a];
+                        dw[a] += fw * p[n][a];
+                    }
+                }
+                v += det3(dr, ds, dw) / 8.0;
+            }
+    return v;
+}
+
+}  // namespace hexrefine

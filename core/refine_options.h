@@ -1,0 +1,46 @@
+// refine_options.h: the knobs of two-refinement, and what a run reports.
+//
+// The defaults are the algorithm as hexrefine defines it (the paper plus the three
+// rules of the design notes). The switches exist so tests can show what each rule is
+// for: turning one off must make a validator fail somewhere.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace hexrefine {
+
+struct RefineOptions {
+    int threads = 0;                 // 0: all cores
+    int paddingFineLayers = 3;       // layers of level L+1 cells kept uniform around R_{L+1}
+    bool propagation = true;         // paper 3.6
+    bool inheritTags = true;         // notes, rule 2
+    bool oneSidedBoundaryPlane = true;  // notes, rule 3 (last odd plane on the boundary)
+    bool boundaryThreeTemplateRule = true;  // notes, rule 3 (mark U at the boundary)
+};
+
+struct LevelStats {
+    int64_t regionCells = 0;       // cells of this level split 1-to-8 (R_L)
+    int64_t finalCells = 0;        // cells of this level that end here
+    std::array<int64_t, 3> markedNodes{0, 0, 0};  // lattice node marks per pass
+    std::array<int64_t, 3> templatedCells{0, 0, 0};
+    int64_t threeTemplates = 0;
+    int64_t fixupMarks = 0;
+    int64_t propagatedMarks = 0;
+    int64_t retemplateViolations = 0;  // marks that would touch the previous level's hexes
+};
+
+struct RefineReport {
+    std::vector<LevelStats> levels;
+    std::vector<std::pair<std::string, double>> phaseSeconds;
+    int64_t markBytes = 0;  // memory of the sparse mark trees
+    int64_t retemplateViolations() const {
+        int64_t n = 0;
+        for (const auto& l : levels) n += l.retemplateViolations;
+        return n;
+    }
+};
+
+}  // namespace hexrefine

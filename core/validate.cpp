@@ -1,0 +1,310 @@
+#include "core/validate.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+#include <tbb/parallel_sort.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <mutex>
+#include <sstream>
+
+#include "core/hex_topology.h"
+#include "core/quality.h"
+
+namespace hexrefine {
+
+namespace {
+
+// Hex corner positions relative to corner 0, in base-cell units (exact differences).
+HexPoints localPoints(const HexMesh& m, size_t h) {
+    const auto& c = m.hexes[h];
+    const Key& o = m.nodes[c[0]];
+    const double s = 1.0 / double(int64_t(1) << m.unitShift);
+    HexPoints p;
+    for (int i = 0; i < 8; ++i) {
+        const Key d = m.nodes[c[i]] - o;
+        p[i] = {double(d.x) * s, double(d.y) * s, double(d.z) * s};
+    }
+    return p;
+}
+
+struct FaceEntry {
+    uint32_t o[3];     // the face's other three nodes, sorted
+    uint8_t succ, pred;  // positions in o of the loop neighbours of the smallest node
+    uint32_t hex;
+    uint8_t face;
+};
+
+}  // namespace
+
+std::vector<float> scaledJacobians(const HexMesh& m) {
+    std::vector<float> sj(m.hexes.size());
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, m.hexes.size(), 4096), [&](const auto& r) {
+        for (size_t h = r.begin(); h != r.end(); ++h) sj[h] = float(scaledJacobian(localPoints(m, h)));
+    });
+    return sj;
+}
+
+QualityStats qualityStats(const std::vector<float>& sj) {
+    QualityStats q;
+    if (sj.empty()) return q;
+    q.minSJ = 2;
+    q.maxSJ = -2;
+    double sum = 0;
+    for (float v : sj) {
+        q.minSJ = std::min(q.minSJ, double(v));
+        q.maxSJ = std::max(q.maxSJ, double(v));
+        sum += v;
+        int b = int(std::floor(double(v) * 10.0));
+        q.histogram[size_t(std::clamp(b, 0, 9))]++;
+        if (v < 0.2f) ++q.below02;
+        if (v < 0.4f) ++q.below04;
+        if (v <= 0.0f) ++q.nonPositive;
+    }
+    q.meanSJ = sum / double(sj.size());
+    return q;
+}
+
+bool ValidationReport::volumeMatches() const {
+    return std::abs(volume - domainVolume) <= 1e-9 * std::max(1.0, domainVolume);
+}
+
+ValidationReport validateMesh(const HexMesh& m, const std::vector<uint8_t>* targets,
+                              const std::vector<float>* sjIn) {
+    ValidationReport r;
+    r.hexes = int64_t(m.hexes.size());
+    r.nodes = int64_t(m.nodes.size());
+    std::mutex problemMutex;
+    auto problem = [&](const std::string& s) {
+        std::lock_guard<std::mutex> lock(problemMutex);
+        if (r.problems.size() < 20) r.problems.push_back(s);
+    };
+    auto keyStr = [&](const Key& k) {
+        const double s = 1.0 / double(int64_t(1) << m.unitShift);
+        std::ostringstream o;
+        o << "(" << double(k.x) * s << "," << double(k.y) * s << "," << double(k.z) * s << ")";
+        return o.str();
+    };
+    std::array<int64_t, 3> extent;
+    for (int a = 0; a < 3; ++a) extent[a] = m.grid.dims[a] << m.unitShift;
+
+    // Nodes: unique keys, all used.
+    {
+        std::vector<Key> sorted = m.nodes;
+        tbb::parallel_sort(sorted.begin(), sorted.end());
+        for (size_t i = 1; i < sorted.size(); ++i)
+            if (sorted[i] == sorted[i - 1]) {
+                if (r.duplicateNodes++ == 0) problem("duplicate node at " + keyStr(sorted[i]));
+            }
+        std::vector<char> used(m.nodes.size(), 0);
+        for (const auto& h : m.hexes)
+            for (uint32_t n : h) used[n] = 1;
+        for (char u : used) r.unusedNodes += !u;
+    }
+
+    // Faces, bucketed by their smallest node.
+    const size_t nn = m.nodes.size();
+    std::vector<std::atomic<uint32_t>> count(nn + 1);
+    for (auto& c : count) c.store(0, std::memory_order_relaxed);
+    std::atomic<int64_t> degenerate{0};
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, m.hexes.size(), 4096), [&](const auto& rg) {
+        for (size_t h = rg.begin(); h != rg.end(); ++h) {
+            const auto& c = m.hexes[h];
+            bool bad = false;
+            for (int i = 0; i < 8; ++i)
+                for (int j = i + 1; j < 8; ++j) bad = bad || c[i] == c[j];
+            if (bad) {
+                if (degenerate++ == 0) problem("hex " + std::to_string(h) + " repeats a node");
+                continue;
+            }
+            for (int f = 0; f < 6; ++f) {
+                uint32_t mn = c[kFace[f][0]];
+                for (int k = 1; k < 4; ++k) mn = std::min(mn, c[kFace[f][k]]);
+                count[mn].fetch_add(1, std::memory_order_relaxed);
+            }
+        }
+    });
+    r.degenerateHexes = degenerate;
+    std::vector<size_t> start(nn + 1, 0);
+    for (size_t i = 0; i < nn; ++i) start[i + 1] = start[i] + count[i].load();
+    std::vector<FaceEntry> entries(start[nn]);
+    for (size_t i = 0; i < nn; ++i) count[i].store(0);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, m.hexes.size(), 4096), [&](const auto& rg) {
+        for (size_t h = rg.begin(); h != rg.end(); ++h) {
+            const auto& c = m.hexes[h];
+            bool bad = false;
+            for (int i = 0; i < 8; ++i)
+                for (int j = i + 1; j < 8; ++j) bad = bad || c[i] == c[j];
+            if (bad) continue;
+            for (int f = 0; f < 6; ++f) {
+                uint32_t loop[4];
+                int mi = 0;
+                for (int k = 0; k < 4; ++k) {
+                    loop[k] = c[kFace[f][k]];
+                    if (loop[k] < loop[mi]) mi = k;
+                }
+                FaceEntry e;
+                uint32_t rest[3] = {loop[(mi + 1) % 4], loop[(mi + 2) % 4], loop[(mi + 3) % 4]};
+                uint32_t s[3] = {rest[0], rest[1], rest[2]};
+                std::sort(s, s + 3);
+                for (int k = 0; k < 3; ++k) e.o[k] = s[k];
+                for (uint8_t k = 0; k < 3; ++k) {
+                    if (s[k] == rest[0]) e.succ = k;
+                    if (s[k] == rest[2]) e.pred = k;
+                }
+                e.hex = uint32_t(h);
+                e.face = uint8_t(f);
+                const uint32_t mn = loop[mi];
+                entries[start[mn] + count[mn].fetch_add(1)] = e;
+            }
+        }
+    });
+    struct Tally {
+        int64_t unmatched = 0, over = 0, misoriented = 0;
+    };
+    tbb::enumerable_thread_specific<Tally> tallies;
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nn, 1024), [&](const auto& rg) {
+        Tally& t = tallies.local();
+        for (size_t n = rg.begin(); n != rg.end(); ++n) {
+            FaceEntry* b = entries.data() + start[n];
+            FaceEntry* e = entries.data() + start[n + 1];
+            std::sort(b, e, [](const FaceEntry& x, const FaceEntry& y) {
+                if (x.o[0] != y.o[0]) return x.o[0] < y.o[0];
+                if (x.o[1] != y.o[1]) return x.o[1] < y.o[1];
+                if (x.o[2] != y.o[2]) return x.o[2] < y.o[2];
+                return x.hex < y.hex;
+            });
+            for (FaceEntry* g = b; g != e;) {
+                FaceEntry* ge = g + 1;
+                while (ge != e && ge->o[0] == g->o[0] && ge->o[1] == g->o[1] && ge->o[2] == g->o[2])
+                    ++ge;
+                const size_t k = size_t(ge - g);
+                if (k == 1) {
+                    // Must lie on the domain boundary.
+                    const Key* q[4] = {&m.nodes[n], &m.nodes[g->o[0]], &m.nodes[g->o[1]],
+                                       &m.nodes[g->o[2]]};
+                    bool onBoundary = false;
+                    for (int a = 0; a < 3 && !onBoundary; ++a) {
+                        const int64_t v = (*q[0])[a];
+                        if (v != 0 && v != extent[a]) continue;
+                        bool same = true;
+                        for (int i = 1; i < 4; ++i) same = same && (*q[i])[a] == v;
+                        onBoundary = same;
+                    }
+                    if (!onBoundary) {
+                        if (t.unmatched++ < 3)
+                            problem("open face of hex " + std::to_string(g->hex) + " inside the domain at " +
+                                    keyStr(m.nodes[n]));
+                    }
+                } else if (k == 2) {
+                    if (!(g[0].succ == g[1].pred && g[0].pred == g[1].succ)) {
+                        if (t.misoriented++ < 3)
+                            problem("hexes " + std::to_string(g[0].hex) + " and " +
+                                    std::to_string(g[1].hex) + " share a face with the same orientation");
+                    }
+                } else {
+                    if (t.over++ < 3)
+                        problem(std::to_string(k) + " hexes share one face at " + keyStr(m.nodes[n]));
+                }
+                g = ge;
+            }
+        }
+    });
+    for (const Tally& t : tallies) {
+        r.unmatchedInteriorFaces += t.unmatched;
+        r.overSharedFaces += t.over;
+        r.misorientedFaces += t.misoriented;
+    }
+
+    // Jacobians, volume and coverage.
+    std::vector<float> own;
+    const std::vector<float>* sj = sjIn;
+    if (!sj || sj->size() != m.hexes.size()) {
+        own = scaledJacobians(m);
+        sj = &own;
+    }
+    r.quality = qualityStats(*sj);
+    const int64_t base = int64_t(1) << m.unitShift;
+    r.coverageChecked = targets != nullptr && int64_t(targets->size()) == m.grid.cellCount();
+    struct Acc {
+        double volume = 0;
+        int64_t inverted = 0, coverage = 0;
+    };
+    tbb::enumerable_thread_specific<Acc> accs;
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, m.hexes.size(), 4096), [&](const auto& rg) {
+        Acc& acc = accs.local();
+        for (size_t h = rg.begin(); h != rg.end(); ++h) {
+            const HexPoints p = localPoints(m, h);
+            if (minCornerJacobian(p) <= 0) {
+                if (acc.inverted++ < 3)
+                    problem("hex " + std::to_string(h) + " is inverted (corner Jacobian <= 0) at " +
+                            keyStr(m.nodes[m.hexes[h][0]]));
+            }
+            const double v = hexVolume(p);
+            acc.volume += v;
+            if (!r.coverageChecked) continue;
+            Key lo = m.nodes[m.hexes[h][0]], hi = lo, sum{0, 0, 0};
+            for (uint32_t n : m.hexes[h]) {
+                const Key& k = m.nodes[n];
+                for (int a = 0; a < 3; ++a) {
+                    lo[a] = std::min(lo[a], k[a]);
+                    hi[a] = std::max(hi[a], k[a]);
+                }
+                sum = sum + k;
+            }
+            // Base cell of the centroid (the vertex mean; inside for any valid hex).
+            int64_t cell[3];
+            for (int a = 0; a < 3; ++a)
+                cell[a] = std::clamp<int64_t>(sum[a] / 8 / base, 0, m.grid.dims[a] - 1);
+            const int t = (*targets)[size_t(cell[0] + m.grid.dims[0] * (cell[1] + m.grid.dims[1] * cell[2]))];
+            const int64_t size = base >> t;
+            const double cube = std::pow(double(size) / double(base), 3);
+            bool ok = v <= cube * (1 + 1e-9);
+            for (int a = 0; a < 3; ++a) ok = ok && (hi[a] - lo[a]) * 4 <= size * 5;
+            if (!ok) {
+                if (acc.coverage++ < 3)
+                    problem("hex " + std::to_string(h) + " in base cell (" + std::to_string(cell[0]) + "," +
+                            std::to_string(cell[1]) + "," + std::to_string(cell[2]) +
+                            ") is coarser than its target level " + std::to_string(t));
+            }
+        }
+    });
+    for (const Acc& a : accs) {
+        r.volume += a.volume;
+        r.invertedHexes += a.inverted;
+        r.coverageViolations += a.coverage;
+    }
+    const double h3 = std::pow(m.grid.cellSize, 3);
+    r.volume *= h3;
+    r.domainVolume = double(m.grid.dims[0]) * double(m.grid.dims[1]) * double(m.grid.dims[2]) * h3;
+    return r;
+}
+
+std::string formatValidation(const ValidationReport& r) {
+    std::ostringstream o;
+    o << "hexes " << r.hexes << ", nodes " << r.nodes << "\n";
+    o << "conformity: " << (r.conforming() ? "ok" : "FAILED") << " (open interior faces "
+      << r.unmatchedInteriorFaces << ", over-shared " << r.overSharedFaces << ", misoriented "
+      << r.misorientedFaces << ", duplicate nodes " << r.duplicateNodes << ", degenerate hexes "
+      << r.degenerateHexes << ", unused nodes " << r.unusedNodes << ")\n";
+    o << "jacobian: " << (r.invertedHexes == 0 ? "ok" : "FAILED") << " (inverted hexes "
+      << r.invertedHexes << ")\n";
+    o << "scaled jacobian: min " << r.quality.minSJ << ", mean " << r.quality.meanSJ << ", below 0.2: "
+      << r.quality.below02 << ", below 0.4: " << r.quality.below04 << "\n";
+    if (r.coverageChecked)
+        o << "coverage: " << (r.coverageViolations == 0 ? "ok" : "FAILED") << " (violations "
+          << r.coverageViolations << ")\n";
+    else
+        o << "coverage: not checked (no target levels)\n";
+    o.precision(12);
+    o << "volume: " << (r.volumeMatches() ? "ok" : "FAILED") << " (" << r.volume << " of "
+      << r.domainVolume << ")\n";
+    for (const auto& p : r.problems) o << "  " << p << "\n";
+    return o.str();
+}
+
+}  // namespace hexrefine

@@ -1,0 +1,68 @@
+// validate.h: the checks a refined mesh must pass, as a library.
+//
+// - Conformity: every face is shared by exactly two hexes with opposite orientation,
+//   except faces on the domain boundary; no face is shared by three or more. With exact
+//   node keys this also rules out hanging nodes: a split face on one side only leaves
+//   unmatched faces in the interior.
+// - Validity: positive Jacobian determinant at every corner of every hex.
+// - Quality: scaled Jacobian as Verdict defines it (corners and centre).
+// - Coverage: every hex whose centroid lies in a base cell with target level t is no
+//   bigger than a level-t cube (volume), and reaches at most a quarter cell beyond one
+//   (the 3-template's merge moves nodes by a quarter cell).
+// - Volume: the hexes' exact volumes add up to the domain's.
+// Runs in parallel over hexes; memory is about 150 bytes per hex while it runs.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/mesh.h"
+
+namespace hexrefine {
+
+struct QualityStats {
+    double minSJ = 1.0, meanSJ = 1.0, maxSJ = 1.0;
+    // Bins of width 0.1 over [0,1]; bin 0 also holds values <= 0.
+    std::array<int64_t, 10> histogram{};
+    int64_t below02 = 0, below04 = 0, nonPositive = 0;
+};
+
+QualityStats qualityStats(const std::vector<float>& sj);
+
+// Scaled Jacobian of every hex.
+std::vector<float> scaledJacobians(const HexMesh& mesh);
+
+struct ValidationReport {
+    int64_t hexes = 0, nodes = 0;
+    int64_t duplicateNodes = 0, unusedNodes = 0, degenerateHexes = 0;
+    int64_t unmatchedInteriorFaces = 0;  // hanging / open faces inside the domain
+    int64_t overSharedFaces = 0;         // faces shared by more than two hexes
+    int64_t misorientedFaces = 0;        // shared faces with the same orientation twice
+    int64_t invertedHexes = 0;           // a corner Jacobian <= 0
+    QualityStats quality;
+    bool coverageChecked = false;
+    int64_t coverageViolations = 0;
+    double volume = 0, domainVolume = 0;
+    std::vector<std::string> problems;  // the first few, with locations
+
+    bool conforming() const {
+        return duplicateNodes == 0 && degenerateHexes == 0 && unmatchedInteriorFaces == 0 &&
+               overSharedFaces == 0 && misorientedFaces == 0;
+    }
+    bool volumeMatches() const;
+    bool ok() const {
+        return conforming() && invertedHexes == 0 && coverageViolations == 0 && volumeMatches();
+    }
+};
+
+// targets (optional): one level per base cell, index i + nx*(j + ny*k).
+// sj (optional): precomputed scaled Jacobians, else computed here.
+ValidationReport validateMesh(const HexMesh& mesh, const std::vector<uint8_t>* targets = nullptr,
+                              const std::vector<float>* sj = nullptr);
+
+// Multi-line human-readable summary.
+std::string formatValidation(const ValidationReport& r);
+
+}  // namespace hexrefine
