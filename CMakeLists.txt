@@ -25,6 +25,10 @@ add_library(hexrefine_core STATIC
   core/quality.cpp
   core/validate.cpp
   core/reference_refiner.cpp
+  core/patterns.cpp
+  core/regions.cpp
+  core/marking.cpp
+  core/refiner.cpp
 )
 target_include_directories(hexrefine_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(hexrefine_core PUBLIC TBB::tbb OpenVDB::openvdb Threads::Threads)

@@ -28,7 +28,8 @@ struct LevelStats {
     std::array<int64_t, 3> templatedCells{0, 0, 0};
     int64_t threeTemplates = 0;
     int64_t fixupMarks = 0;
-    int64_t propagatedMarks = 0;
+    int64_t propagatedMarks = 0;  // reference refiner: marks added by propagation
+    int64_t gatheredMarks = 0;    // production refiner: propagation marks from a neighbour cell
     int64_t retemplateViolations = 0;  // marks that would touch the previous level's hexes
 };
 

@@ -71,11 +71,37 @@ long centreJacobian(const std::array<Recipe, 8>& v) {
            a[2] * (b[0] * c[1] - b[1] * c[0]);
 }
 
+// Child faces as vertex sets, so provenance survives vertex reordering.
+uint8_t faceCornerSet(int f, const int* order) {
+    uint8_t m = 0;
+    for (int k = 0; k < 4; ++k) m |= uint8_t(1u << order[kFace[f][k]]);
+    return m;
+}
+
+// Make a child positively oriented (reversing both loops if needed), carrying its
+// per-face provenance along with the vertices.
+ChildSpec orient(ChildSpec c) {
+    if (centreJacobian(c.v) >= 0) return c;
+    ChildSpec o = c;
+    for (int i = 0; i < 8; ++i) o.v[i] = c.v[kFlipOrder[i]];
+    // New face g has old vertices kFlipOrder[...]; find the old face with that set.
+    const int identity[8] = {0, 1, 2, 3, 4, 5, 6, 7};
+    for (int g = 0; g < 6; ++g) {
+        const uint8_t set = faceCornerSet(g, kFlipOrder);
+        for (int f = 0; f < 6; ++f)
+            if (faceCornerSet(f, identity) == set) o.parentFace[g] = c.parentFace[f];
+    }
+    return o;
+}
+
 ChildSpec makeChild(std::array<Recipe, 8> v, HexOrigin origin) {
-    if (centreJacobian(v) < 0) {
-        std::array<Recipe, 8> w;
-        for (int i = 0; i < 8; ++i) w[i] = v[kFlipOrder[i]];
-        v = w;
+    {
+        ChildSpec probe;
+        probe.v = v;
+        if (centreJacobian(v) < 0) {
+            for (int i = 0; i < 8; ++i) probe.v[i] = v[kFlipOrder[i]];
+            v = probe.v;
+        }
     }
     ChildSpec c;
     c.v = v;
@@ -181,6 +207,23 @@ std::vector<Canonical> canonicalTemplates() {
                                        HexOrigin::ThreeTop));
         t.merge[0] = {1, recipeOf({2, 1, 0}), recipeOf({2, 1, 1}), m0, m1};  // A across +x
         t.merge[1] = {2, recipeOf({1, 0, 0}), recipeOf({1, 0, 1}), m0, m1};  // B across -y
+        // The side faces through M0/M1 no longer lie in the cell's faces but still
+        // border A or B: they belong to the face whose merged nodes they carry.
+        for (ChildSpec& ch : t.children)
+            for (int f = 0; f < 6; ++f) {
+                if (ch.parentFace[f] >= 0) continue;
+                for (const MergeSpec& m : t.merge) {
+                    bool inside = true;
+                    for (int k = 0; k < 4 && inside; ++k) {
+                        Recipe r = ch.v[kFace[f][k]];
+                        if (r == m.m0) r = m.edgeMid;
+                        else if (r == m.m1) r = m.faceCentre;
+                        for (int i = 0; i < 8; ++i)
+                            if (r[i] && !(faceMask(m.parentFace) >> i & 1)) inside = false;
+                    }
+                    if (inside) ch.parentFace[f] = int8_t(m.parentFace);
+                }
+            }
         out.push_back(std::move(t));
     }
     return out;
@@ -248,9 +291,12 @@ std::array<TemplateCase, 256> buildTable() {
             if (c.kind != CaseKind::Invalid) continue;  // first symmetry wins: deterministic
             c.kind = t.kind;
             for (const ChildSpec& ch : t.children) {
-                std::array<Recipe, 8> v;
-                for (int i = 0; i < 8; ++i) v[i] = mapRecipe(ch.v[i], s);
-                c.children.push_back(makeChild(v, ch.origin));
+                ChildSpec m;
+                for (int i = 0; i < 8; ++i) m.v[i] = mapRecipe(ch.v[i], s);
+                for (int f = 0; f < 6; ++f)
+                    m.parentFace[f] = ch.parentFace[f] < 0 ? int8_t(-1) : int8_t(mapFace(ch.parentFace[f], s));
+                m.origin = ch.origin;
+                c.children.push_back(orient(m));
             }
             if (t.kind == CaseKind::One || t.kind == CaseKind::Two)
                 for (int f = 0; f < 6; ++f)

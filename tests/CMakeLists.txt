@@ -9,3 +9,4 @@ endfunction()
 
 hexrefine_test(test_templates test_templates.cpp)
 hexrefine_test(test_reference test_reference.cpp)
+hexrefine_test(test_refiner test_refiner.cpp)

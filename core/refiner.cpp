@@ -1,0 +1,596 @@
+#include "core/refiner.h"
+
+#include <openvdb/tools/Morphology.h>
+#include <openvdb/tree/LeafManager.h>
+#include <tbb/blocked_range.h>
+#include <tbb/combinable.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <chrono>
+#include <string>
+
+#include "core/errors.h"
+#include "core/hex_topology.h"
+#include "core/patterns.h"
+#include "core/units.h"
+
+namespace hexrefine {
+
+namespace {
+
+constexpr int64_t F = kCellUnits;
+using MAcc = openvdb::tree::ValueAccessor<const MaskTree>;
+using IAcc = openvdb::tree::ValueAccessor<const Int32Tree>;
+
+class PhaseClock {
+public:
+    explicit PhaseClock(RefineReport& r) : r_(r), t_(std::chrono::steady_clock::now()) {}
+    void lap(const std::string& name) {
+        const auto now = std::chrono::steady_clock::now();
+        const double s = std::chrono::duration<double>(now - t_).count();
+        t_ = now;
+        for (auto& p : r_.phaseSeconds)
+            if (p.first == name) {
+                p.second += s;
+                return;
+            }
+        r_.phaseSeconds.push_back({name, s});
+    }
+
+private:
+    RefineReport& r_;
+    std::chrono::steady_clock::time_point t_;
+};
+
+MaskTree::Ptr voxelizedCopy(const MaskTree& t) {
+    auto c = std::make_shared<MaskTree>(t);
+    if (c->hasActiveTiles()) c->voxelizeActiveTiles();
+    return c;
+}
+
+// An index over a cell set: value = position of the cell in tree (leaf, offset) order.
+struct CellIndex {
+    Int32Tree::Ptr tree;
+    std::vector<int64_t> leafStart;  // first position of each leaf
+    int64_t size = 0;
+};
+
+CellIndex buildIndex(const MaskTree& cellsIn) {
+    auto cells = voxelizedCopy(cellsIn);
+    CellIndex ix;
+    ix.tree = std::make_shared<Int32Tree>(*cells, -1, openvdb::TopologyCopy());
+    openvdb::tree::LeafManager<Int32Tree> lm(*ix.tree);
+    ix.leafStart.assign(lm.leafCount() + 1, 0);
+    for (size_t i = 0; i < lm.leafCount(); ++i)
+        ix.leafStart[i + 1] = ix.leafStart[i] + int64_t(lm.leaf(i).onVoxelCount());
+    ix.size = ix.leafStart.back();
+    if (ix.size > int64_t(INT32_MAX)) throw InputError("too many cells in one level for this build");
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, lm.leafCount()), [&](const auto& r) {
+        for (size_t i = r.begin(); i != r.end(); ++i) {
+            int32_t k = int32_t(ix.leafStart[i]);
+            auto& leaf = lm.leaf(i);
+            for (auto it = leaf.beginValueOn(); it; ++it) it.setValue(k++);
+        }
+    });
+    return ix;
+}
+
+int sideOf(const Coord& c, int d) { return (c[d] & 1) ? -1 : 1; }
+int sheetIndex(int d, int side) { return 2 * d + (side > 0 ? 1 : 0); }
+
+bool isEightCubes(const Pattern& p) {
+    if (p.hexes.size() != 8) return false;
+    bool seen[8] = {false};
+    for (const auto& hv : p.hexes) {
+        Key lo = p.nodes[hv[0]];
+        for (uint16_t n : hv)
+            for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], p.nodes[n][a]);
+        if ((lo.x != 0 && lo.x != F / 2) || (lo.y != 0 && lo.y != F / 2) || (lo.z != 0 && lo.z != F / 2))
+            return false;
+        std::array<Key, 8> want, got;
+        for (int i = 0; i < 8; ++i) {
+            want[i] = {lo.x + kCorner[i][0] * F / 2, lo.y + kCorner[i][1] * F / 2, lo.z + kCorner[i][2] * F / 2};
+            got[i] = p.nodes[hv[i]];
+        }
+        std::sort(want.begin(), want.end());
+        std::sort(got.begin(), got.end());
+        if (want != got) return false;
+        const int o = int(lo.x / (F / 2)) + 2 * int(lo.y / (F / 2)) + 4 * int(lo.z / (F / 2));
+        if (seen[o]) return false;
+        seen[o] = true;
+    }
+    return true;
+}
+
+std::string coordStr(int L, const Coord& c) {
+    return "level " + std::to_string(L) + " cell (" + std::to_string(c.x()) + "," + std::to_string(c.y()) +
+           "," + std::to_string(c.z()) + ")";
+}
+
+// --- synthesis ---------------------------------------------------------------------
+
+struct Synthesis {
+    CellIndex index;
+    std::vector<Coord> cells;
+    std::vector<uint32_t> pattern;
+};
+
+Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks, const MaskTree& split,
+                          PatternTable& table, const RefineOptions& opt, LevelStats& stats) {
+    Synthesis syn;
+    // Cells deep inside R_L see only uniform neighbours: they end as 8 cubes without
+    // being looked at. Everything else that was touched is synthesized.
+    auto interior = voxelizedCopy(split);
+    openvdb::tools::erodeActiveValues(*interior, 1, openvdb::tools::NN_FACE_EDGE_VERTEX,
+                                      openvdb::tools::IGNORE_TILES);
+    auto set = voxelizedCopy(*marks.region[3]);
+    set->topologyDifference(*interior);
+    syn.index = buildIndex(*set);
+    syn.cells.resize(size_t(syn.index.size));
+    {
+        openvdb::tree::LeafManager<const Int32Tree> lm(*syn.index.tree);
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, lm.leafCount()), [&](const auto& r) {
+            for (size_t i = r.begin(); i != r.end(); ++i)
+                for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) syn.cells[size_t(*it)] = it.getCoord();
+        });
+    }
+    const uint32_t cube = table.cube(L == 0);
+    syn.pattern.assign(syn.cells.size(), cube);
+
+    tbb::combinable<int64_t> threes([] { return int64_t(0); }), gathered([] { return int64_t(0); });
+    for (int d = 0; d < 3; ++d) {
+        const int b = (d + 1) % 3, c2 = (d + 2) % 3;
+        // Cells whose propagation reaches a neighbour's nodes, and their neighbours.
+        MaskTree::Ptr gather;
+        if (opt.propagation && d > 0) {
+            gather = std::make_shared<MaskTree>(false);
+            openvdb::tree::ValueAccessor<MaskTree> g(*gather);
+            MAcc reg(*marks.region[d]);
+            for (size_t i = 0; i < syn.cells.size(); ++i) {
+                const Coord& c = syn.cells[i];
+                if (!reg.isValueOn(c)) continue;
+                const Pattern& p = table[syn.pattern[i]];
+                if (!p.propagatedOnBoundary[sheetIndex(d, sideOf(c, d))].empty()) g.setValueOn(c);
+            }
+            openvdb::tools::dilateActiveValues(*gather, 1, openvdb::tools::NN_FACE_EDGE_VERTEX,
+                                               openvdb::tools::IGNORE_TILES);
+        }
+        std::vector<uint32_t> next = syn.pattern;
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, syn.cells.size(), 256), [&](const auto& r) {
+            MAcc regNow(*marks.region[d]), regNext(*marks.region[d + 1]), nodes(*marks.nodes[d]);
+            std::unique_ptr<MAcc> parent, gat;
+            if (dom.parentSplit) parent = std::make_unique<MAcc>(*dom.parentSplit);
+            if (gather) gat = std::make_unique<MAcc>(*gather);
+            IAcc idx(*syn.index.tree);
+            auto inDomain = [&](const Coord& c) {
+                for (int a = 0; a < 3; ++a)
+                    if (c[a] < 0 || c[a] >= dom.cells[a]) return false;
+                return !parent || parent->isValueOn(Coord(c.x() >> 1, c.y() >> 1, c.z() >> 1));
+            };
+            int64_t nThree = 0, nGather = 0;
+            for (size_t i = r.begin(); i != r.end(); ++i) {
+                const Coord c = syn.cells[i];
+                if (!regNext.isValueOn(c)) continue;  // not touched yet in this level
+                const int side = sideOf(c, d);
+                const int sheet = sheetIndex(d, side);
+                const Pattern& P = table[syn.pattern[i]];
+                TransitionInput in;
+                in.pattern = syn.pattern[i];
+                in.pass = uint8_t(d);
+                in.side = int8_t(side);
+                in.marks = NodeSet(P.nodes.size());
+                if (regNow.isValueOn(c)) {
+                    // A region cell: its whole sheet face, plus its propagation.
+                    in.marks |= P.sheet[sheet];
+                    if (opt.propagation && d > 0) {
+                        in.marks |= P.propagated[sheet];
+                        if (gat && gat->isValueOn(c)) {
+                            for (int dz = -1; dz <= 1; ++dz)
+                                for (int dy = -1; dy <= 1; ++dy)
+                                    for (int dx = -1; dx <= 1; ++dx) {
+                                        if (!dx && !dy && !dz) continue;
+                                        const Coord n = c + Coord(dx, dy, dz);
+                                        int32_t j;
+                                        if (!idx.probeValue(n, j) || !regNow.isValueOn(n)) continue;
+                                        const Pattern& Q = table[syn.pattern[size_t(j)]];
+                                        for (const Key& k : Q.propagatedOnBoundary[sheetIndex(d, sideOf(n, d))]) {
+                                            const Key kc{k.x + dx * F, k.y + dy * F, k.z + dz * F};
+                                            const int m = P.findNode(kc);
+                                            if (m >= 0 && !in.marks.test(size_t(m))) {
+                                                in.marks.set(size_t(m));
+                                                ++nGather;
+                                            }
+                                        }
+                                    }
+                        }
+                    }
+                } else {
+                    // An untouched cube: the lattice marks of its sheet face, and the
+                    // 3-templates beside it that reshape it.
+                    if (!P.isCube) throw InternalError(coordStr(L, c) + ": not a cube outside the region");
+                    const int face = sheet;
+                    for (int k = 0; k < 4; ++k) {
+                        const int v = kFace[face][k];
+                        if (nodes.isValueOn(c + Coord(kCorner[v][0], kCorner[v][1], kCorner[v][2])))
+                            in.marks.set(size_t(v));
+                    }
+                    const int p = c[d] | 1;
+                    for (int a : {b, c2})
+                        for (int sigma : {-1, 1}) {
+                            Coord n = c;
+                            n[a] += sigma;
+                            if (!inDomain(n) || regNow.isValueOn(n)) continue;
+                            const int fa = 3 - d - a;  // the shared edge's free axis
+                            int count = 0;
+                            Coord U;
+                            for (int u = 0; u < 2; ++u)
+                                for (int w = 0; w < 2; ++w) {
+                                    Coord q = n;
+                                    q[d] = p;
+                                    q[a] = n[a] + u;
+                                    q[fa] = n[fa] + w;
+                                    if (nodes.isValueOn(q)) ++count;
+                                    else U = q;
+                                }
+                            if (count != 3) continue;
+                            const int shared = sigma > 0 ? c[a] + 1 : c[a];
+                            if (U[a] != shared) continue;
+                            MergeDesc md;
+                            md.face = uint8_t(2 * a + (sigma > 0 ? 1 : 0));
+                            md.uHigh = uint8_t(U[fa] == c[fa] + 1);
+                            in.merges[in.nMerges++] = md;
+                        }
+                    int nm = 0;
+                    for (int v = 0; v < 8; ++v) nm += in.marks.test(size_t(v));
+                    if (nm == 3) ++nThree;
+                }
+                if (!in.marks.any()) continue;
+                next[i] = table.apply(in);
+            }
+            threes.local() += nThree;
+            gathered.local() += nGather;
+        });
+        syn.pattern = std::move(next);
+    }
+    stats.threeTemplates = threes.combine([](int64_t x, int64_t y) { return x + y; });
+    stats.gatheredMarks = gathered.combine([](int64_t x, int64_t y) { return x + y; });
+
+    // Every synthesized cell of R_L must have ended as its 8 children.
+    MAcc inSplit(split);
+    for (size_t i = 0; i < syn.cells.size(); ++i)
+        if (inSplit.isValueOn(syn.cells[i]) && !isEightCubes(table[syn.pattern[i]]))
+            throw InternalError(coordStr(L, syn.cells[i]) +
+                                ", marked for 1-to-8 refinement, did not end as 8 cubes");
+    return syn;
+}
+
+// --- assembly ----------------------------------------------------------------------
+
+struct FinalLevel {
+    int L = 0;
+    std::array<int64_t, 3> cells{};
+    CellIndex slots;
+    std::vector<uint32_t> pattern;   // per slot
+    std::vector<uint32_t> nodeBase;  // per slot
+    std::vector<int64_t> leafNodeStart, leafHexStart;
+    const MaskTree* split = nullptr;  // R_L, null at the last level
+};
+
+int flagsOf(const Coord& c, const std::array<int64_t, 3>& cells) {
+    int f = 0;
+    for (int a = 0; a < 3; ++a)
+        if (c[a] == cells[a] - 1) f |= 1 << a;
+    return f;
+}
+
+int64_t floorDiv(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
+
+class Assembler {
+public:
+    Assembler(const GridSpec& grid, int N, std::vector<FinalLevel>& levels, const PatternTable& table)
+        : grid_(grid), N_(N), shift_(unitShift(N)), levels_(levels), table_(table) {}
+
+    struct Accessors {
+        std::vector<IAcc> slots;
+        std::vector<std::unique_ptr<MAcc>> split;
+        explicit Accessors(const std::vector<FinalLevel>& lv) {
+            for (const FinalLevel& l : lv) {
+                slots.emplace_back(*l.slots.tree);
+                split.push_back(l.split ? std::make_unique<MAcc>(*l.split) : nullptr);
+            }
+        }
+    };
+
+    const Pattern& patternOf(const FinalLevel& lv, int32_t slot) const { return table_[lv.pattern[size_t(slot)]]; }
+
+    Key globalKey(int L, const Coord& c, const Key& local) const {
+        const int cs = shift_ - L, ls = N_ - L;
+        return {(int64_t(c.x()) << cs) + (local.x << ls), (int64_t(c.y()) << cs) + (local.y << ls),
+                (int64_t(c.z()) << cs) + (local.z << ls)};
+    }
+
+    // Id of the node at global key g as claimed by its owner; -1 if the owner lacks it.
+    int64_t ownerId(const Key& g, Accessors& acc) const {
+        for (int L = 0; L <= N_; ++L) {
+            const FinalLevel& lv = levels_[size_t(L)];
+            const int cs = shift_ - L;
+            Coord c;
+            for (int a = 0; a < 3; ++a) c[a] = int(std::clamp<int64_t>(g[a] >> cs, 0, lv.cells[a] - 1));
+            if (L < N_ && acc.split[size_t(L)]->isValueOn(c)) continue;
+            int32_t slot;
+            if (!acc.slots[size_t(L)].probeValue(c, slot)) return -1;
+            return claimedAt(lv, slot, c, g);
+        }
+        return -1;
+    }
+
+    int64_t claimedAt(const FinalLevel& lv, int32_t slot, const Coord& c, const Key& g) const {
+        const int cs = shift_ - lv.L, ls = N_ - lv.L;
+        Key local;
+        for (int a = 0; a < 3; ++a) {
+            const int64_t r = g[a] - (int64_t(c[a]) << cs);
+            if (r & ((int64_t(1) << ls) - 1)) return -1;
+            local[a] = r >> ls;
+        }
+        const Pattern& P = patternOf(lv, slot);
+        const int n = P.findNode(local);
+        if (n < 0) return -1;
+        const int32_t ci = P.claimedIndex[flagsOf(c, lv.cells)][size_t(n)];
+        return ci < 0 ? -1 : int64_t(lv.nodeBase[size_t(slot)]) + ci;
+    }
+
+    // Id of node n of the pattern of (level, cell c, slot).
+    int64_t nodeId(const FinalLevel& lv, int32_t slot, const Coord& c, const Pattern& P, int flags, uint16_t n,
+                   Accessors& acc) const {
+        const int32_t ci = P.claimedIndex[flags][n];
+        if (ci >= 0) return int64_t(lv.nodeBase[size_t(slot)]) + ci;
+        const Key& k = P.nodes[n];
+        // Usually a neighbour at the same level owns it.
+        Coord nb = c;
+        bool inGrid = true;
+        for (int a = 0; a < 3; ++a) {
+            nb[a] += int(floorDiv(k[a], F));
+            inGrid = inGrid && nb[a] >= 0 && nb[a] < lv.cells[a];
+        }
+        const Key g = globalKey(lv.L, c, k);
+        int32_t s2;
+        if (inGrid && acc.slots[size_t(lv.L)].probeValue(nb, s2)) {
+            const int64_t id = claimedAt(lv, s2, nb, g);
+            if (id >= 0) return id;
+        } else {
+            const int64_t id = ownerId(g, acc);
+            if (id >= 0) return id;
+        }
+        auto it = std::lower_bound(orphans_.begin(), orphans_.end(), g);
+        if (it == orphans_.end() || *it != g)
+            throw InternalError("assembly: no owner for a node of " + coordStr(lv.L, c));
+        return orphanBase_ + int64_t(it - orphans_.begin());
+    }
+
+    void run(HexMesh& mesh, std::vector<float>& sj, PhaseClock& clock) {
+        // 1. Claimed nodes and hexes per leaf, prefix sums in (level, leaf) order.
+        int64_t nodeTotal = 0, hexTotal = 0;
+        for (FinalLevel& lv : levels_) {
+            openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
+            const size_t nl = lm.leafCount();
+            std::vector<int64_t> nodes(nl), hexes(nl);
+            tbb::parallel_for(tbb::blocked_range<size_t>(0, nl), [&](const auto& r) {
+                for (size_t i = r.begin(); i != r.end(); ++i) {
+                    int64_t cn = 0, ch = 0;
+                    for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) {
+                        const Pattern& P = patternOf(lv, *it);
+                        cn += int64_t(P.claimed[flagsOf(it.getCoord(), lv.cells)].size());
+                        ch += int64_t(P.hexes.size());
+                    }
+                    nodes[i] = cn;
+                    hexes[i] = ch;
+                }
+            });
+            lv.leafNodeStart.resize(nl + 1);
+            lv.leafHexStart.resize(nl + 1);
+            for (size_t i = 0; i < nl; ++i) {
+                lv.leafNodeStart[i] = nodeTotal;
+                lv.leafHexStart[i] = hexTotal;
+                nodeTotal += nodes[i];
+                hexTotal += hexes[i];
+            }
+            lv.leafNodeStart[nl] = nodeTotal;
+            lv.leafHexStart[nl] = hexTotal;
+        }
+        if (nodeTotal >= int64_t(UINT32_MAX) || hexTotal >= int64_t(UINT32_MAX))
+            throw InputError("the mesh would have more than 4 billion nodes or hexes; use a coarser cell size");
+
+        // 2. Node keys of claimed nodes.
+        mesh.nodes.resize(size_t(nodeTotal));
+        for (FinalLevel& lv : levels_) {
+            lv.nodeBase.resize(size_t(lv.slots.size));
+            openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
+            tbb::parallel_for(tbb::blocked_range<size_t>(0, lm.leafCount()), [&](const auto& r) {
+                for (size_t i = r.begin(); i != r.end(); ++i) {
+                    int64_t next = lv.leafNodeStart[i];
+                    for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) {
+                        const Coord c = it.getCoord();
+                        const Pattern& P = patternOf(lv, *it);
+                        lv.nodeBase[size_t(*it)] = uint32_t(next);
+                        for (uint16_t n : P.claimed[flagsOf(c, lv.cells)])
+                            mesh.nodes[size_t(next++)] = globalKey(lv.L, c, P.nodes[n]);
+                    }
+                }
+            });
+        }
+
+        // 3. Orphans: nodes whose box owner does not have them (around 3-template
+        //    merges, where a neighbour's hex reaches into the cell). Found from the
+        //    synthesized cells, numbered after all others in key order.
+        tbb::enumerable_thread_specific<std::vector<Key>> found;
+        for (FinalLevel& lv : levels_) {
+            openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
+            tbb::parallel_for(tbb::blocked_range<size_t>(0, lm.leafCount()), [&](const auto& r) {
+                Accessors acc(levels_);
+                auto& out = found.local();
+                for (size_t i = r.begin(); i != r.end(); ++i)
+                    for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) {
+                        const Pattern& P = patternOf(lv, *it);
+                        if (P.isCube) continue;
+                        const Coord c = it.getCoord();
+                        const int flags = flagsOf(c, lv.cells);
+                        for (size_t n = 0; n < P.nodes.size(); ++n) {
+                            if (P.claimedIndex[flags][n] >= 0) continue;
+                            const Key g = globalKey(lv.L, c, P.nodes[n]);
+                            if (ownerId(g, acc) < 0) out.push_back(g);
+                        }
+                    }
+            });
+        }
+        for (auto& v : found) orphans_.insert(orphans_.end(), v.begin(), v.end());
+        tbb::parallel_sort(orphans_.begin(), orphans_.end());
+        orphans_.erase(std::unique(orphans_.begin(), orphans_.end()), orphans_.end());
+        orphanBase_ = nodeTotal;
+        mesh.nodes.insert(mesh.nodes.end(), orphans_.begin(), orphans_.end());
+        clock.lap("assembly: nodes");
+
+        // 4. Hexes.
+        mesh.hexes.resize(size_t(hexTotal));
+        mesh.level.resize(size_t(hexTotal));
+        mesh.origin.resize(size_t(hexTotal));
+        sj.resize(size_t(hexTotal));
+        for (FinalLevel& lv : levels_) {
+            openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
+            tbb::parallel_for(tbb::blocked_range<size_t>(0, lm.leafCount()), [&](const auto& r) {
+                Accessors acc(levels_);
+                for (size_t i = r.begin(); i != r.end(); ++i) {
+                    int64_t h = lv.leafHexStart[i];
+                    for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) {
+                        const Coord c = it.getCoord();
+                        const int32_t slot = *it;
+                        const Pattern& P = patternOf(lv, slot);
+                        const int flags = flagsOf(c, lv.cells);
+                        for (size_t k = 0; k < P.hexes.size(); ++k, ++h) {
+                            auto& conn = mesh.hexes[size_t(h)];
+                            for (int v = 0; v < 8; ++v)
+                                conn[v] = uint32_t(nodeId(lv, slot, c, P, flags, P.hexes[k][v], acc));
+                            mesh.level[size_t(h)] = uint8_t(lv.L);
+                            mesh.origin[size_t(h)] = P.origin[k];
+                            sj[size_t(h)] = P.sj[k];
+                        }
+                    }
+                }
+            });
+        }
+        clock.lap("assembly: hexes");
+    }
+
+private:
+    const GridSpec& grid_;
+    int N_, shift_;
+    std::vector<FinalLevel>& levels_;
+    const PatternTable& table_;
+    std::vector<Key> orphans_;
+    int64_t orphanBase_ = 0;
+};
+
+RefineOutput refineImpl(const GridSpec& grid, const Int32Tree& targets, const RefineOptions& opt,
+                        RefineArtifacts* artifacts) {
+    RefineOutput out;
+    RefineReport& rep = out.report;
+    PhaseClock clock(rep);
+    LevelRegions regions = computeRegions(grid, targets, opt.paddingFineLayers);
+    const int N = regions.levels;
+    clock.lap("regions");
+
+    PatternTable table(opt);
+    std::vector<FinalLevel> finals(size_t(N + 1));
+    std::vector<LevelMarks> allMarks;
+    MaskTree::Ptr domainCells;  // D_L
+    {
+        domainCells = std::make_shared<MaskTree>(false);
+        domainCells->fill(CoordBBox(Coord(0), Coord(int(grid.dims[0]) - 1, int(grid.dims[1]) - 1,
+                                                     int(grid.dims[2]) - 1)),
+                          true, true);
+    }
+    for (int L = 0; L <= N; ++L) {
+        rep.levels.emplace_back();
+        LevelStats& stats = rep.levels.back();
+        LevelDomain dom;
+        for (int a = 0; a < 3; ++a) dom.cells[a] = grid.dims[a] << L;
+        dom.parentSplit = L > 0 ? regions.split[size_t(L - 1)].get() : nullptr;
+        FinalLevel& fl = finals[size_t(L)];
+        fl.L = L;
+        fl.cells = dom.cells;
+        const uint32_t cube = table.cube(L == 0);
+        auto finalCells = voxelizedCopy(*domainCells);
+        Synthesis syn;
+        if (L < N) {
+            const MaskTree& split = *regions.split[size_t(L)];
+            fl.split = &split;
+            LevelMarks marks = markLevel(dom, split, opt);
+            stats.regionCells = activeCount(split);
+            for (int d = 0; d < 3; ++d) {
+                stats.markedNodes[d] = int64_t(marks.nodes[d]->activeVoxelCount());
+                stats.templatedCells[d] = int64_t(marks.region[d + 1]->activeVoxelCount());
+            }
+            stats.fixupMarks = marks.fixupMarks;
+            stats.retemplateViolations = marks.retemplateViolations;
+            clock.lap("marking");
+            syn = synthesizeLevel(L, dom, marks, split, table, opt, stats);
+            clock.lap("synthesis");
+            finalCells->topologyDifference(split);
+            allMarks.push_back(std::move(marks));
+        }
+        fl.slots = buildIndex(*finalCells);
+        stats.finalCells = fl.slots.size;
+        fl.pattern.assign(size_t(fl.slots.size), cube);
+        if (!syn.cells.empty()) {
+            IAcc slotAcc(*fl.slots.tree);
+            tbb::parallel_for(tbb::blocked_range<size_t>(0, syn.cells.size()), [&](const auto& r) {
+                IAcc sa(*fl.slots.tree);
+                for (size_t i = r.begin(); i != r.end(); ++i) {
+                    int32_t s;
+                    if (sa.probeValue(syn.cells[i], s)) fl.pattern[size_t(s)] = syn.pattern[i];
+                }
+            });
+        }
+        if (L < N) domainCells = upsample(*regions.split[size_t(L)]);
+        clock.lap("assembly: cells");
+    }
+
+    out.mesh.grid = grid;
+    out.mesh.unitShift = unitShift(N);
+    Assembler(grid, N, finals, table).run(out.mesh, out.scaledJacobian, clock);
+    if (artifacts) {
+        artifacts->regions = std::move(regions);
+        artifacts->marks = std::move(allMarks);
+    }
+    return out;
+}
+
+}  // namespace
+
+RefineOutput refine(const GridSpec& grid, const Int32Tree& targets, const RefineOptions& opt,
+                    RefineArtifacts* artifacts) {
+    if (opt.threads > 0) {
+        tbb::task_arena arena(opt.threads);
+        RefineOutput out;
+        arena.execute([&] { out = refineImpl(grid, targets, opt, artifacts); });
+        return out;
+    }
+    return refineImpl(grid, targets, opt, artifacts);
+}
+
+Int32Tree::Ptr targetsFromDense(const GridSpec& grid, const std::vector<uint8_t>& targets) {
+    auto t = std::make_shared<Int32Tree>(0);
+    openvdb::tree::ValueAccessor<Int32Tree> acc(*t);
+    for (int64_t k = 0; k < grid.dims[2]; ++k)
+        for (int64_t j = 0; j < grid.dims[1]; ++j)
+            for (int64_t i = 0; i < grid.dims[0]; ++i) {
+                const uint8_t v = targets[size_t(i + grid.dims[0] * (j + grid.dims[1] * k))];
+                if (v) acc.setValue(Coord(int(i), int(j), int(k)), int32_t(v));
+            }
+    return t;
+}
+
+}  // namespace hexrefine

@@ -1,0 +1,124 @@
+#include "core/regions.h"
+
+#include <openvdb/tools/Morphology.h>
+#include <openvdb/tree/LeafManager.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+
+namespace hexrefine {
+
+namespace {
+
+using MaskLeaf = MaskTree::LeafNodeType;
+
+template <typename TreeT>
+typename TreeT::Ptr voxelized(const TreeT& t) {
+    auto c = std::make_shared<TreeT>(t);
+    if (c->hasActiveTiles()) c->voxelizeActiveTiles();
+    return c;
+}
+
+MaskTree::Ptr mergeLocals(tbb::enumerable_thread_specific<MaskTree>& locals) {
+    auto out = std::make_shared<MaskTree>(false);
+    for (MaskTree& t : locals) out->merge(t, openvdb::MERGE_ACTIVE_STATES);
+    return out;
+}
+
+}  // namespace
+
+int64_t activeCount(const MaskTree& t) { return int64_t(t.activeVoxelCount()); }
+
+MaskTree::Ptr upsample(const MaskTree& cells) {
+    auto in = voxelized(cells);
+    openvdb::tree::LeafManager<const MaskTree> lm(*in);
+    tbb::enumerable_thread_specific<MaskTree> locals(false);
+    tbb::parallel_for(lm.leafRange(), [&](const auto& range) {
+        MaskTree& local = locals.local();
+        for (auto leaf = range.begin(); leaf; ++leaf) {
+            const Coord o = leaf->origin();
+            // The 8 output leaves of this input leaf, one per octant of it.
+            MaskLeaf* out[8] = {nullptr};
+            for (auto it = leaf->cbeginValueOn(); it; ++it) {
+                const Coord v = it.getCoord() - o;
+                const int q = (v.x() >> 2) | ((v.y() >> 2) << 1) | ((v.z() >> 2) << 2);
+                if (!out[q])
+                    out[q] = new MaskLeaf(Coord(2 * o.x() + 8 * (q & 1), 2 * o.y() + 8 * (q >> 1 & 1),
+                                                2 * o.z() + 8 * (q >> 2)),
+                                          false);
+                const Coord c = Coord(2 * (v.x() & 3), 2 * (v.y() & 3), 2 * (v.z() & 3));
+                for (int dz = 0; dz < 2; ++dz)
+                    for (int dy = 0; dy < 2; ++dy)
+                        for (int dx = 0; dx < 2; ++dx)
+                            out[q]->setValueOn(MaskLeaf::coordToOffset(c + Coord(dx, dy, dz)));
+            }
+            for (MaskLeaf* l : out)
+                if (l) local.addLeaf(l);
+        }
+    });
+    return mergeLocals(locals);
+}
+
+MaskTree::Ptr downsample(const MaskTree& cells) {
+    auto in = voxelized(cells);
+    openvdb::tree::LeafManager<const MaskTree> lm(*in);
+    tbb::enumerable_thread_specific<MaskTree> locals(false);
+    tbb::parallel_for(lm.leafRange(), [&](const auto& range) {
+        MaskTree& local = locals.local();
+        openvdb::tree::ValueAccessor<MaskTree> acc(local);
+        for (auto leaf = range.begin(); leaf; ++leaf)
+            for (auto it = leaf->cbeginValueOn(); it; ++it) {
+                const Coord c = it.getCoord();
+                acc.setValueOn(Coord(c.x() >> 1, c.y() >> 1, c.z() >> 1));
+            }
+    });
+    return mergeLocals(locals);
+}
+
+LevelRegions computeRegions(const GridSpec& grid, const Int32Tree& targetsIn, int pad) {
+    LevelRegions out;
+    auto targets = voxelized(targetsIn);
+    int N = 0;
+    for (auto it = targets->cbeginValueOn(); it; ++it) N = std::max(N, int(*it));
+    out.levels = N;
+    if (N == 0) return out;
+    openvdb::tree::LeafManager<const Int32Tree> lm(*targets);
+    out.required.resize(size_t(N));
+    out.split.resize(size_t(N));
+    for (int L = 0; L < N; ++L) {
+        // Base cells whose target is deeper than L, then their level-L descendants.
+        tbb::enumerable_thread_specific<MaskTree> locals(false);
+        tbb::parallel_for(lm.leafRange(), [&](const auto& range) {
+            MaskTree& local = locals.local();
+            for (auto leaf = range.begin(); leaf; ++leaf) {
+                MaskLeaf* m = nullptr;
+                for (auto it = leaf->cbeginValueOn(); it; ++it)
+                    if (*it > L) {
+                        if (!m) m = new MaskLeaf(leaf->origin(), false);
+                        m->setValueOn(it.pos());
+                    }
+                if (m) local.addLeaf(m);
+            }
+        });
+        MaskTree::Ptr t = mergeLocals(locals);
+        for (int k = 0; k < L; ++k) t = upsample(*t);
+        out.required[size_t(L)] = t;
+    }
+    out.split[size_t(N - 1)] = out.required[size_t(N - 1)];
+    for (int L = N - 2; L >= 0; --L) {
+        auto grown = std::make_shared<MaskTree>(*out.split[size_t(L + 1)]);
+        if (pad > 0)
+            openvdb::tools::dilateActiveValues(*grown, pad, openvdb::tools::NN_FACE_EDGE_VERTEX,
+                                               openvdb::tools::IGNORE_TILES);
+        const Coord hi(int(grid.dims[0] << (L + 1)) - 1, int(grid.dims[1] << (L + 1)) - 1,
+                       int(grid.dims[2] << (L + 1)) - 1);
+        grown->clip(CoordBBox(Coord(0), hi));
+        auto r = std::make_shared<MaskTree>(*out.required[size_t(L)]);
+        r->topologyUnion(*downsample(*grown));
+        out.split[size_t(L)] = r;
+    }
+    return out;
+}
+
+}  // namespace hexrefine

@@ -1,0 +1,34 @@
+// regions.h: from target levels to the cells each level splits 1-to-8.
+//
+// T_L: level-L cells inside base cells whose target is deeper than L. Every level's
+// transition takes up to three of its own cells, so before running level L the region
+// is padded around everything level L+1 will split, cascading from the finest level up:
+//   R_{N-1} = T_{N-1},  R_L = T_L + parent(dilate26(R_{L+1}, 3 cells of level L+1)).
+// All of it is sparse tree morphology (dilate, upsample, downsample), parallel over
+// leaf nodes; cost and memory follow the refined region, not the bounding box.
+#pragma once
+
+#include <vector>
+
+#include "core/mesh.h"
+#include "core/vdb.h"
+
+namespace hexrefine {
+
+struct LevelRegions {
+    int levels = 0;                       // N: the deepest target
+    std::vector<MaskTree::Ptr> split;     // R_L, L = 0..N-1, in level-L index space
+    std::vector<MaskTree::Ptr> required;  // T_L, for reporting
+};
+
+// targets: base-cell index space; active voxels hold levels >= 1.
+LevelRegions computeRegions(const GridSpec& grid, const Int32Tree& targets, int paddingFineLayers);
+
+// Each active cell becomes its 8 children in the next level's index space.
+MaskTree::Ptr upsample(const MaskTree& cells);
+// Each active cell becomes its parent in the previous level's index space.
+MaskTree::Ptr downsample(const MaskTree& cells);
+
+int64_t activeCount(const MaskTree& t);
+
+}  // namespace hexrefine

@@ -1,0 +1,55 @@
+// The production refiner against the reference, hex for hex, and against the validators.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+
+#include "core/reference_refiner.h"
+#include "core/refiner.h"
+#include "core/validate.h"
+#include "tests/test_util.h"
+
+using namespace hexrefine;
+using hexrefine::testing::Targets;
+
+namespace {
+
+// A mesh as the sorted list of its hexes, each its 8 vertex keys in order plus level
+// and origin: equal lists mean the same mesh, whatever the numbering.
+std::vector<std::vector<int64_t>> canonical(const HexMesh& m) {
+    std::vector<std::vector<int64_t>> out;
+    for (size_t h = 0; h < m.hexes.size(); ++h) {
+        std::vector<int64_t> v;
+        for (uint32_t n : m.hexes[h]) {
+            v.push_back(m.nodes[n].x);
+            v.push_back(m.nodes[n].y);
+            v.push_back(m.nodes[n].z);
+        }
+        v.push_back(m.level[h]);
+        v.push_back(int64_t(m.origin[h]));
+        out.push_back(v);
+    }
+    std::sort(out.begin(), out.end());
+    return out;
+}
+
+}  // namespace
+
+TEST(Refiner, MatchesReferenceOnNotesFigures) {
+    std::vector<Targets> cases = {
+        Targets(6, 6, 6).cells({{2, 2, 2}}, 1),
+        Targets(6, 6, 6).box({1, 1, 1}, {3, 3, 3}, 1),
+        Targets(9, 9, 7).box({2, 2, 2}, {6, 4, 4}, 1).box({2, 4, 2}, {4, 6, 4}, 1),
+        Targets(12, 12, 12).cells({{5, 5, 5}}, 2),
+        Targets(12, 12, 12).cells({{6, 6, 6}, {5, 6, 6}, {6, 6, 5}}, 3),
+        Targets(5, 5, 5).cells({{0, 0, 0}, {0, 0, 1}, {0, 1, 1}}, 1),
+    };
+    for (auto& t : cases) {
+        HexMesh ref = refineReference(t.grid, t.level, {});
+        RefineOutput fast = refine(t.grid, *targetsFromDense(t.grid, t.level), {});
+        EXPECT_EQ(fast.mesh.hexCount(), ref.hexCount());
+        EXPECT_EQ(fast.mesh.nodes.size(), ref.nodes.size());
+        EXPECT_TRUE(canonical(fast.mesh) == canonical(ref));
+        ValidationReport v = validateMesh(fast.mesh, &t.level);
+        EXPECT_TRUE(v.ok()) << formatValidation(v);
+    }
+}
