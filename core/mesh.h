@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "core/big_vector.h"
 #include "core/key.h"
 #include "core/templates.h"
 
@@ -24,10 +25,10 @@ struct GridSpec {
 struct HexMesh {
     GridSpec grid;
     int unitShift = 0;                         // base cell = 2^unitShift units
-    std::vector<Key> nodes;                    // exact node keys
-    std::vector<std::array<uint32_t, 8>> hexes;  // VTK_HEXAHEDRON order
-    std::vector<uint8_t> level;                // per hex
-    std::vector<HexOrigin> origin;             // per hex: the template that made it
+    BigVector<Key> nodes;                      // exact node keys
+    BigVector<std::array<uint32_t, 8>> hexes;  // VTK_HEXAHEDRON order
+    BigVector<uint8_t> level;                  // per hex
+    BigVector<HexOrigin> origin;               // per hex: the template that made it
 
     size_t hexCount() const { return hexes.size(); }
     std::array<double, 3> position(uint32_t n) const {

@@ -37,20 +37,24 @@ bool sameContent(const Pattern& a, const Pattern& b) {
            a.neighbour == b.neighbour;
 }
 
-uint64_t inputHash(const TransitionInput& in) {
+}  // namespace
+
+uint64_t transitionHash(const TransitionInput& in) {
     uint64_t h = mix(mix(mix(0x84222325CBF29CE4ull, in.pattern), in.pass), uint64_t(in.side + 2));
     for (int i = 0; i < in.nMerges; ++i) h = mix(h, in.merges[i].face * 2u + in.merges[i].uHigh);
     for (uint64_t w : in.marks.words()) h = mix(h, w);
     return h;
 }
 
-bool sameInput(const TransitionInput& a, const TransitionInput& b) {
+bool sameTransition(const TransitionInput& a, const TransitionInput& b) {
     if (a.pattern != b.pattern || a.pass != b.pass || a.side != b.side || a.nMerges != b.nMerges)
         return false;
     for (int i = 0; i < a.nMerges; ++i)
         if (!(a.merges[i] == b.merges[i])) return false;
     return a.marks == b.marks;
 }
+
+namespace {
 
 bool onBoxBoundaryOrOutside(const Key& k) {
     for (int a = 0; a < 3; ++a)
@@ -60,6 +64,8 @@ bool onBoxBoundaryOrOutside(const Key& k) {
 
 void derive(Pattern& p) {
     const size_t nn = p.nodes.size();
+    for (const Key& k : p.nodes)
+        for (int a = 0; a < 3; ++a) p.reachesOut = p.reachesOut || k[a] < 0 || k[a] > F;
     p.sj.resize(p.hexes.size());
     for (size_t h = 0; h < p.hexes.size(); ++h) {
         HexPoints pts;
@@ -177,14 +183,14 @@ uint32_t PatternTable::intern(Pattern&& p) {
 }
 
 uint32_t PatternTable::apply(const TransitionInput& in) {
-    const uint64_t h = inputHash(in);
+    const uint64_t h = transitionHash(in);
     auto& shard = impl_->cache[h % kShards];
     {
         std::lock_guard<std::mutex> lock(shard.m);
         auto it = shard.map.find(h);
         if (it != shard.map.end())
             for (const auto& [k, v] : it->second)
-                if (sameInput(k, in)) {
+                if (sameTransition(k, in)) {
                     ++hits_;
                     return v;
                 }
@@ -194,6 +200,16 @@ uint32_t PatternTable::apply(const TransitionInput& in) {
     const uint32_t id = intern(std::move(next));
     std::lock_guard<std::mutex> lock(shard.m);
     shard.map[h].push_back({in, id});
+    return id;
+}
+
+uint32_t LocalTransitions::apply(const TransitionInput& in) {
+    const uint64_t h = transitionHash(in);
+    auto& bucket = map_[h];
+    for (const auto& [k, v] : bucket)
+        if (sameTransition(k, in)) return v;
+    const uint32_t id = table_.apply(in);
+    bucket.push_back({in, id});
     return id;
 }
 

@@ -72,6 +72,7 @@ struct Pattern {
 
     // Derived once when the pattern is interned.
     bool isCube = false;
+    bool reachesOut = false;  // a node outside the cell's box (a 3-template merge's wedge)
     std::vector<float> sj;                 // scaled Jacobian per hex
     std::array<NodeSet, 6> sheet;          // [2*pass + (side>0)]: nodes of sheet faces
     std::array<NodeSet, 6> propagated;     // nodes this cell's tags propagate to
@@ -104,6 +105,9 @@ struct TransitionInput {
     NodeSet marks;  // marked nodes of the pattern
 };
 
+uint64_t transitionHash(const TransitionInput& in);
+bool sameTransition(const TransitionInput& a, const TransitionInput& b);
+
 class PatternTable {
 public:
     explicit PatternTable(const RefineOptions& options);
@@ -127,6 +131,18 @@ private:
     std::unique_ptr<Impl> impl_;
     uint32_t cubeBase_ = 0, cubeUniform_ = 0;
     std::atomic<int64_t> hits_{0}, misses_{0};
+};
+
+// A thread's own front to the table's transition cache: the same few transitions
+// repeat all over a level, so most lookups take no lock at all.
+class LocalTransitions {
+public:
+    explicit LocalTransitions(PatternTable& table) : table_(table) {}
+    uint32_t apply(const TransitionInput& in);
+
+private:
+    PatternTable& table_;
+    std::unordered_map<uint64_t, std::vector<std::pair<TransitionInput, uint32_t>>> map_;
 };
 
 }  // namespace hexrefine

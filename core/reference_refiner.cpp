@@ -464,7 +464,7 @@ HexMesh refineReference(const GridSpec& grid, const std::vector<uint8_t>& target
     for (const SubHex& h : finals) keys.insert(keys.end(), h.v.begin(), h.v.end());
     std::sort(keys.begin(), keys.end());
     keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
-    mesh.nodes = keys;
+    mesh.nodes.assign(keys.begin(), keys.end());
     mesh.hexes.reserve(finals.size());
     for (size_t h = 0; h < finals.size(); ++h) {
         std::array<uint32_t, 8> conn;

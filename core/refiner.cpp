@@ -142,20 +142,25 @@ Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks
     syn.pattern.assign(syn.cells.size(), cube);
 
     tbb::combinable<int64_t> threes([] { return int64_t(0); }), gathered([] { return int64_t(0); });
+    tbb::enumerable_thread_specific<LocalTransitions> transitions([&] { return LocalTransitions(table); });
     for (int d = 0; d < 3; ++d) {
         const int b = (d + 1) % 3, c2 = (d + 2) % 3;
         // Cells whose propagation reaches a neighbour's nodes, and their neighbours.
         MaskTree::Ptr gather;
         if (opt.propagation && d > 0) {
+            tbb::enumerable_thread_specific<MaskTree> locals(false);
+            tbb::parallel_for(tbb::blocked_range<size_t>(0, syn.cells.size(), 1024), [&](const auto& r) {
+                openvdb::tree::ValueAccessor<MaskTree> g(locals.local());
+                MAcc reg(*marks.region[d]);
+                for (size_t i = r.begin(); i != r.end(); ++i) {
+                    const Coord& c = syn.cells[i];
+                    if (!reg.isValueOn(c)) continue;
+                    const Pattern& p = table[syn.pattern[i]];
+                    if (!p.propagatedOnBoundary[sheetIndex(d, sideOf(c, d))].empty()) g.setValueOn(c);
+                }
+            });
             gather = std::make_shared<MaskTree>(false);
-            openvdb::tree::ValueAccessor<MaskTree> g(*gather);
-            MAcc reg(*marks.region[d]);
-            for (size_t i = 0; i < syn.cells.size(); ++i) {
-                const Coord& c = syn.cells[i];
-                if (!reg.isValueOn(c)) continue;
-                const Pattern& p = table[syn.pattern[i]];
-                if (!p.propagatedOnBoundary[sheetIndex(d, sideOf(c, d))].empty()) g.setValueOn(c);
-            }
+            for (MaskTree& t : locals) gather->topologyUnion(t);
             openvdb::tools::dilateActiveValues(*gather, 1, openvdb::tools::NN_FACE_EDGE_VERTEX,
                                                openvdb::tools::IGNORE_TILES);
         }
@@ -172,6 +177,7 @@ Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks
                 return !parent || parent->isValueOn(Coord(c.x() >> 1, c.y() >> 1, c.z() >> 1));
             };
             int64_t nThree = 0, nGather = 0;
+            LocalTransitions& local = transitions.local();
             for (size_t i = r.begin(); i != r.end(); ++i) {
                 const Coord c = syn.cells[i];
                 if (!regNext.isValueOn(c)) continue;  // not touched yet in this level
@@ -249,7 +255,7 @@ Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks
                     if (nm == 3) ++nThree;
                 }
                 if (!in.marks.any()) continue;
-                next[i] = table.apply(in);
+                next[i] = local.apply(in);
             }
             threes.local() += nThree;
             gathered.local() += nGather;
@@ -292,7 +298,10 @@ int64_t floorDiv(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) 
 class Assembler {
 public:
     Assembler(const GridSpec& grid, int N, std::vector<FinalLevel>& levels, const PatternTable& table)
-        : grid_(grid), N_(N), shift_(unitShift(N)), levels_(levels), table_(table) {}
+        : grid_(grid), N_(N), shift_(unitShift(N)), levels_(levels), table_(table) {
+        // The table is complete once synthesis is done: index it directly.
+        for (size_t i = 0; i < table.size(); ++i) byId_.push_back(&table[uint32_t(i)]);
+    }
 
     struct Accessors {
         std::vector<IAcc> slots;
@@ -305,7 +314,7 @@ public:
         }
     };
 
-    const Pattern& patternOf(const FinalLevel& lv, int32_t slot) const { return table_[lv.pattern[size_t(slot)]]; }
+    const Pattern& patternOf(const FinalLevel& lv, int32_t slot) const { return *byId_[lv.pattern[size_t(slot)]]; }
 
     Key globalKey(int L, const Coord& c, const Key& local) const {
         const int cs = shift_ - L, ls = N_ - L;
@@ -367,11 +376,14 @@ public:
         }
         auto it = std::lower_bound(orphans_.begin(), orphans_.end(), g);
         if (it == orphans_.end() || *it != g)
-            throw InternalError("assembly: no owner for a node of " + coordStr(lv.L, c));
+            throw InternalError("assembly: no owner for node (" + std::to_string(double(k.x) / F) + "," +
+                                std::to_string(double(k.y) / F) + "," + std::to_string(double(k.z) / F) +
+                                ") of " + coordStr(lv.L, c) + (P.isCube ? " (cube)" : "") +
+                                (P.reachesOut ? " (reaches out)" : ""));
         return orphanBase_ + int64_t(it - orphans_.begin());
     }
 
-    void run(HexMesh& mesh, std::vector<float>& sj, PhaseClock& clock) {
+    void run(HexMesh& mesh, BigVector<float>& sj, PhaseClock& clock) {
         // 1. Claimed nodes and hexes per leaf, prefix sums in (level, leaf) order.
         int64_t nodeTotal = 0, hexTotal = 0;
         for (FinalLevel& lv : levels_) {
@@ -404,8 +416,7 @@ public:
         if (nodeTotal >= int64_t(UINT32_MAX) || hexTotal >= int64_t(UINT32_MAX))
             throw InputError("the mesh would have more than 4 billion nodes or hexes; use a coarser cell size");
 
-        // 2. Node keys of claimed nodes.
-        mesh.nodes.resize(size_t(nodeTotal));
+        // 2. Each cell's first node id.
         for (FinalLevel& lv : levels_) {
             lv.nodeBase.resize(size_t(lv.slots.size));
             openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
@@ -413,11 +424,8 @@ public:
                 for (size_t i = r.begin(); i != r.end(); ++i) {
                     int64_t next = lv.leafNodeStart[i];
                     for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) {
-                        const Coord c = it.getCoord();
-                        const Pattern& P = patternOf(lv, *it);
                         lv.nodeBase[size_t(*it)] = uint32_t(next);
-                        for (uint16_t n : P.claimed[flagsOf(c, lv.cells)])
-                            mesh.nodes[size_t(next++)] = globalKey(lv.L, c, P.nodes[n]);
+                        next += int64_t(patternOf(lv, *it).claimed[flagsOf(it.getCoord(), lv.cells)].size());
                     }
                 }
             });
@@ -435,7 +443,10 @@ public:
                 for (size_t i = r.begin(); i != r.end(); ++i)
                     for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) {
                         const Pattern& P = patternOf(lv, *it);
-                        if (P.isCube) continue;
+                        // Only a 3-template merge leaves a node without its box owner
+                        // (the wedge it hands to A and B), and every such node belongs to
+                        // a pattern reaching out of its own box.
+                        if (!P.reachesOut) continue;
                         const Coord c = it.getCoord();
                         const int flags = flagsOf(c, lv.cells);
                         for (size_t n = 0; n < P.nodes.size(); ++n) {
@@ -450,10 +461,27 @@ public:
         tbb::parallel_sort(orphans_.begin(), orphans_.end());
         orphans_.erase(std::unique(orphans_.begin(), orphans_.end()), orphans_.end());
         orphanBase_ = nodeTotal;
-        mesh.nodes.insert(mesh.nodes.end(), orphans_.begin(), orphans_.end());
+
+        // 4. Node keys, written once in parallel.
+        mesh.nodes.resize(size_t(nodeTotal) + orphans_.size());
+        std::copy(orphans_.begin(), orphans_.end(), mesh.nodes.begin() + nodeTotal);
+        for (FinalLevel& lv : levels_) {
+            openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
+            tbb::parallel_for(tbb::blocked_range<size_t>(0, lm.leafCount()), [&](const auto& r) {
+                for (size_t i = r.begin(); i != r.end(); ++i) {
+                    int64_t next = lv.leafNodeStart[i];
+                    for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) {
+                        const Coord c = it.getCoord();
+                        const Pattern& P = patternOf(lv, *it);
+                        for (uint16_t n : P.claimed[flagsOf(c, lv.cells)])
+                            mesh.nodes[size_t(next++)] = globalKey(lv.L, c, P.nodes[n]);
+                    }
+                }
+            });
+        }
         clock.lap("assembly: nodes");
 
-        // 4. Hexes.
+        // 5. Hexes.
         mesh.hexes.resize(size_t(hexTotal));
         mesh.level.resize(size_t(hexTotal));
         mesh.origin.resize(size_t(hexTotal));
@@ -462,17 +490,47 @@ public:
             openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
             tbb::parallel_for(tbb::blocked_range<size_t>(0, lm.leafCount()), [&](const auto& r) {
                 Accessors acc(levels_);
+                std::array<int32_t, 9 * 9 * 9> halo;  // slots of the leaf and its upper neighbours
                 for (size_t i = r.begin(); i != r.end(); ++i) {
+                    const auto& leaf = lm.leaf(i);
+                    const Coord o = leaf.origin();
+                    for (int z = 0; z < 9; ++z)
+                        for (int y = 0; y < 9; ++y)
+                            for (int x = 0; x < 9; ++x) {
+                                int32_t s = -1;
+                                if (x < 8 && y < 8 && z < 8) {
+                                    const auto off = Int32Tree::LeafNodeType::coordToOffset(Coord(x, y, z));
+                                    if (leaf.isValueOn(off)) s = leaf.getValue(off);
+                                } else {
+                                    acc.slots[size_t(lv.L)].probeValue(o + Coord(x, y, z), s);
+                                }
+                                halo[size_t(x + 9 * (y + 9 * z))] = s;
+                            }
                     int64_t h = lv.leafHexStart[i];
-                    for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) {
+                    for (auto it = leaf.cbeginValueOn(); it; ++it) {
                         const Coord c = it.getCoord();
                         const int32_t slot = *it;
                         const Pattern& P = patternOf(lv, slot);
                         const int flags = flagsOf(c, lv.cells);
+                        const Coord lc = c - o;
                         for (size_t k = 0; k < P.hexes.size(); ++k, ++h) {
                             auto& conn = mesh.hexes[size_t(h)];
-                            for (int v = 0; v < 8; ++v)
-                                conn[v] = uint32_t(nodeId(lv, slot, c, P, flags, P.hexes[k][v], acc));
+                            for (int v = 0; v < 8; ++v) {
+                                const uint16_t n = P.hexes[k][v];
+                                if (P.isCube && P.claimedIndex[flags][n] < 0) {
+                                    // A cube's corner is the min corner of the cell beyond it;
+                                    // if that cell is a cube of this level, it owns the node
+                                    // as its first.
+                                    const int32_t sn = halo[size_t(lc.x() + kCorner[n][0] +
+                                                                   9 * (lc.y() + kCorner[n][1] +
+                                                                        9 * (lc.z() + kCorner[n][2])))];
+                                    if (sn >= 0 && patternOf(lv, sn).isCube) {
+                                        conn[v] = lv.nodeBase[size_t(sn)];
+                                        continue;
+                                    }
+                                }
+                                conn[v] = uint32_t(nodeId(lv, slot, c, P, flags, n, acc));
+                            }
                             mesh.level[size_t(h)] = uint8_t(lv.L);
                             mesh.origin[size_t(h)] = P.origin[k];
                             sj[size_t(h)] = P.sj[k];
@@ -489,6 +547,7 @@ private:
     int N_, shift_;
     std::vector<FinalLevel>& levels_;
     const PatternTable& table_;
+    std::vector<const Pattern*> byId_;
     std::vector<Key> orphans_;
     int64_t orphanBase_ = 0;
 };

@@ -30,7 +30,7 @@ struct RefineArtifacts {
 
 struct RefineOutput {
     HexMesh mesh;
-    std::vector<float> scaledJacobian;  // per hex
+    BigVector<float> scaledJacobian;  // per hex
     RefineReport report;
 };
 

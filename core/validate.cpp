@@ -41,15 +41,15 @@ struct FaceEntry {
 
 }  // namespace
 
-std::vector<float> scaledJacobians(const HexMesh& m) {
-    std::vector<float> sj(m.hexes.size());
+BigVector<float> scaledJacobians(const HexMesh& m) {
+    BigVector<float> sj(m.hexes.size());
     tbb::parallel_for(tbb::blocked_range<size_t>(0, m.hexes.size(), 4096), [&](const auto& r) {
         for (size_t h = r.begin(); h != r.end(); ++h) sj[h] = float(scaledJacobian(localPoints(m, h)));
     });
     return sj;
 }
 
-QualityStats qualityStats(const std::vector<float>& sj) {
+QualityStats qualityStats(const BigVector<float>& sj) {
     QualityStats q;
     if (sj.empty()) return q;
     q.minSJ = 2;
@@ -74,7 +74,7 @@ bool ValidationReport::volumeMatches() const {
 }
 
 ValidationReport validateMesh(const HexMesh& m, const std::vector<uint8_t>* targets,
-                              const std::vector<float>* sjIn) {
+                              const BigVector<float>* sjIn) {
     ValidationReport r;
     r.hexes = int64_t(m.hexes.size());
     r.nodes = int64_t(m.nodes.size());
@@ -94,7 +94,7 @@ ValidationReport validateMesh(const HexMesh& m, const std::vector<uint8_t>* targ
 
     // Nodes: unique keys, all used.
     {
-        std::vector<Key> sorted = m.nodes;
+        std::vector<Key> sorted(m.nodes.begin(), m.nodes.end());
         tbb::parallel_sort(sorted.begin(), sorted.end());
         for (size_t i = 1; i < sorted.size(); ++i)
             if (sorted[i] == sorted[i - 1]) {
@@ -221,8 +221,8 @@ ValidationReport validateMesh(const HexMesh& m, const std::vector<uint8_t>* targ
     }
 
     // Jacobians, volume and coverage.
-    std::vector<float> own;
-    const std::vector<float>* sj = sjIn;
+    BigVector<float> own;
+    const BigVector<float>* sj = sjIn;
     if (!sj || sj->size() != m.hexes.size()) {
         own = scaledJacobians(m);
         sj = &own;

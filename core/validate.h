@@ -29,10 +29,10 @@ struct QualityStats {
     int64_t below02 = 0, below04 = 0, nonPositive = 0;
 };
 
-QualityStats qualityStats(const std::vector<float>& sj);
+QualityStats qualityStats(const BigVector<float>& sj);
 
 // Scaled Jacobian of every hex.
-std::vector<float> scaledJacobians(const HexMesh& mesh);
+BigVector<float> scaledJacobians(const HexMesh& mesh);
 
 struct ValidationReport {
     int64_t hexes = 0, nodes = 0;
@@ -60,7 +60,7 @@ struct ValidationReport {
 // targets (optional): one level per base cell, index i + nx*(j + ny*k).
 // sj (optional): precomputed scaled Jacobians, else computed here.
 ValidationReport validateMesh(const HexMesh& mesh, const std::vector<uint8_t>* targets = nullptr,
-                              const std::vector<float>* sj = nullptr);
+                              const BigVector<float>* sj = nullptr);
 
 // Multi-line human-readable summary.
 std::string formatValidation(const ValidationReport& r);
