@@ -29,9 +29,23 @@ add_library(hexrefine_core STATIC
   core/regions.cpp
   core/marking.cpp
   core/refiner.cpp
+  core/limits.cpp
 )
 target_include_directories(hexrefine_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(hexrefine_core PUBLIC TBB::tbb OpenVDB::openvdb Threads::Threads)
+
+# --- io: file formats and run reports ------------------------------------------------
+add_library(hexrefine_io STATIC
+  io/atomic_file.cpp
+  io/vtu.cpp
+  io/vdb_io.cpp
+  io/report.cpp
+)
+target_link_libraries(hexrefine_io PUBLIC hexrefine_core)
+
+# --- tools: the command line -----------------------------------------------------------
+add_executable(hexrefine tools/hexrefine.cpp)
+target_link_libraries(hexrefine PRIVATE hexrefine_io)
 
 if(HEXREFINE_TESTS)
   enable_testing()

@@ -7,6 +7,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -19,6 +20,8 @@ struct RefineOptions {
     bool inheritTags = true;         // notes, rule 2
     bool oneSidedBoundaryPlane = true;  // notes, rule 3 (last odd plane on the boundary)
     bool boundaryThreeTemplateRule = true;  // notes, rule 3 (mark U at the boundary)
+    // Called from the calling thread between stages: (stage, fraction of the run done).
+    std::function<void(const std::string&, double)> progress;
 };
 
 struct LevelStats {

@@ -571,7 +571,11 @@ RefineOutput refineImpl(const GridSpec& grid, const Int32Tree& targets, const Re
                                                      int(grid.dims[2]) - 1)),
                           true, true);
     }
+    auto progress = [&](const std::string& stage, double f) {
+        if (opt.progress) opt.progress(stage, f);
+    };
     for (int L = 0; L <= N; ++L) {
+        progress("level " + std::to_string(L) + " of " + std::to_string(N), 0.8 * double(L) / double(N + 1));
         rep.levels.emplace_back();
         LevelStats& stats = rep.levels.back();
         LevelDomain dom;
@@ -619,7 +623,9 @@ RefineOutput refineImpl(const GridSpec& grid, const Int32Tree& targets, const Re
 
     out.mesh.grid = grid;
     out.mesh.unitShift = unitShift(N);
+    progress("assembly", 0.8);
     Assembler(grid, N, finals, table).run(out.mesh, out.scaledJacobian, clock);
+    progress("assembly", 1.0);
     if (artifacts) {
         artifacts->regions = std::move(regions);
         artifacts->marks = std::move(allMarks);

@@ -74,8 +74,9 @@ bool ValidationReport::volumeMatches() const {
 }
 
 ValidationReport validateMesh(const HexMesh& m, const std::vector<uint8_t>* targets,
-                              const BigVector<float>* sjIn) {
+                              const BigVector<float>* sjIn, bool boxDomain) {
     ValidationReport r;
+    r.boxDomain = boxDomain;
     r.hexes = int64_t(m.hexes.size());
     r.nodes = int64_t(m.nodes.size());
     std::mutex problemMutex;
@@ -164,7 +165,7 @@ ValidationReport validateMesh(const HexMesh& m, const std::vector<uint8_t>* targ
         }
     });
     struct Tally {
-        int64_t unmatched = 0, over = 0, misoriented = 0;
+        int64_t unmatched = 0, over = 0, misoriented = 0, boundary = 0;
     };
     tbb::enumerable_thread_specific<Tally> tallies;
     tbb::parallel_for(tbb::blocked_range<size_t>(0, nn, 1024), [&](const auto& rg) {
@@ -183,8 +184,11 @@ ValidationReport validateMesh(const HexMesh& m, const std::vector<uint8_t>* targ
                 while (ge != e && ge->o[0] == g->o[0] && ge->o[1] == g->o[1] && ge->o[2] == g->o[2])
                     ++ge;
                 const size_t k = size_t(ge - g);
-                if (k == 1) {
+                if (k == 1 && !boxDomain) {
+                    ++t.boundary;
+                } else if (k == 1) {
                     // Must lie on the domain boundary.
+                    ++t.boundary;
                     const Key* q[4] = {&m.nodes[n], &m.nodes[g->o[0]], &m.nodes[g->o[1]],
                                        &m.nodes[g->o[2]]};
                     bool onBoundary = false;
@@ -218,6 +222,7 @@ ValidationReport validateMesh(const HexMesh& m, const std::vector<uint8_t>* targ
         r.unmatchedInteriorFaces += t.unmatched;
         r.overSharedFaces += t.over;
         r.misorientedFaces += t.misoriented;
+        r.boundaryFaces += t.boundary;
     }
 
     // Jacobians, volume and coverage.
@@ -301,8 +306,12 @@ std::string formatValidation(const ValidationReport& r) {
     else
         o << "coverage: not checked (no target levels)\n";
     o.precision(12);
-    o << "volume: " << (r.volumeMatches() ? "ok" : "FAILED") << " (" << r.volume << " of "
-      << r.domainVolume << ")\n";
+    if (r.boxDomain)
+        o << "volume: " << (r.volumeMatches() ? "ok" : "FAILED") << " (" << r.volume << " of "
+          << r.domainVolume << ")\n";
+    else
+        o << "volume: " << r.volume << " (no domain box recorded: not checked); boundary faces "
+          << r.boundaryFaces << "\n";
     for (const auto& p : r.problems) o << "  " << p << "\n";
     return o.str();
 }

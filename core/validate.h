@@ -37,6 +37,8 @@ BigVector<float> scaledJacobians(const HexMesh& mesh);
 struct ValidationReport {
     int64_t hexes = 0, nodes = 0;
     int64_t duplicateNodes = 0, unusedNodes = 0, degenerateHexes = 0;
+    bool boxDomain = true;               // the mesh fills a known box (hexrefine's grid)
+    int64_t boundaryFaces = 0;           // faces with one hex (on the box when boxDomain)
     int64_t unmatchedInteriorFaces = 0;  // hanging / open faces inside the domain
     int64_t overSharedFaces = 0;         // faces shared by more than two hexes
     int64_t misorientedFaces = 0;        // shared faces with the same orientation twice
@@ -53,14 +55,16 @@ struct ValidationReport {
     }
     bool volumeMatches() const;
     bool ok() const {
-        return conforming() && invertedHexes == 0 && coverageViolations == 0 && volumeMatches();
+        return conforming() && invertedHexes == 0 && coverageViolations == 0 && (!boxDomain || volumeMatches());
     }
 };
 
 // targets (optional): one level per base cell, index i + nx*(j + ny*k).
 // sj (optional): precomputed scaled Jacobians, else computed here.
+// boxDomain: the mesh must fill mesh.grid's box exactly (false for a foreign mesh:
+// then faces with one hex are counted, not judged, and the volume is reported only).
 ValidationReport validateMesh(const HexMesh& mesh, const std::vector<uint8_t>* targets = nullptr,
-                              const BigVector<float>* sj = nullptr);
+                              const BigVector<float>* sj = nullptr, bool boxDomain = true);
 
 // Multi-line human-readable summary.
 std::string formatValidation(const ValidationReport& r);

@@ -1,0 +1,155 @@
+#include "io/report.h"
+
+#include <cstdio>
+#include <sstream>
+
+namespace hexrefine::io {
+
+namespace {
+
+std::string thousands(int64_t v) {
+    std::string s = std::to_string(v < 0 ? -v : v);
+    for (int i = int(s.size()) - 3; i > 0; i -= 3) s.insert(size_t(i), ",");
+    return (v < 0 ? "-" : "") + s;
+}
+
+std::string fixed(double v, int digits) {
+    char b[64];
+    std::snprintf(b, sizeof b, "%.*f", digits, v);
+    return b;
+}
+
+std::string jsonString(const std::string& s) {
+    std::string o = "\"";
+    for (char c : s) {
+        if (c == '"' || c == '\\') o += '\\';
+        if (c == '\n') {
+            o += "\\n";
+            continue;
+        }
+        o += c;
+    }
+    return o + "\"";
+}
+
+}  // namespace
+
+RunSummary summarize(const GridSpec& grid, const HexMesh& mesh, const BigVector<float>& sj,
+                     const RefineReport& report) {
+    RunSummary s;
+    s.grid = grid;
+    s.refine = report;
+    s.hexes = int64_t(mesh.hexCount());
+    s.nodes = int64_t(mesh.nodes.size());
+    for (size_t h = 0; h < mesh.level.size(); ++h) {
+        const size_t L = mesh.level[h];
+        if (s.hexesPerLevel.size() <= L) s.hexesPerLevel.resize(L + 1, 0);
+        ++s.hexesPerLevel[L];
+        ++s.hexesPerOrigin[size_t(mesh.origin[h])];
+    }
+    s.quality = qualityStats(sj);
+    return s;
+}
+
+std::string formatSummary(const RunSummary& s) {
+    std::ostringstream o;
+    o << "base grid      " << s.grid.dims[0] << " x " << s.grid.dims[1] << " x " << s.grid.dims[2] << " = "
+      << thousands(s.grid.cellCount()) << " cells of size " << s.grid.cellSize << ", origin (" << s.grid.origin[0]
+      << ", " << s.grid.origin[1] << ", " << s.grid.origin[2] << ")\n";
+    if (!s.targetSource.empty()) o << "targets        " << s.targetSource << "\n";
+    for (size_t L = 1; L < s.targetCellsPerLevel.size(); ++L)
+        if (s.targetCellsPerLevel[L])
+            o << "               " << thousands(s.targetCellsPerLevel[L]) << " base cells at level " << L << "\n";
+    o << "levels         level  split 1-to-8  final cells  marked nodes X/Y/Z       3-templates  hexes\n";
+    for (size_t L = 0; L < s.refine.levels.size(); ++L) {
+        const LevelStats& l = s.refine.levels[L];
+        char b[256];
+        std::snprintf(b, sizeof b, "               %5zu  %12s  %11s  %24s  %11s  %s\n", L, thousands(l.regionCells).c_str(),
+                      thousands(l.finalCells).c_str(),
+                      (thousands(l.markedNodes[0]) + "/" + thousands(l.markedNodes[1]) + "/" +
+                       thousands(l.markedNodes[2]))
+                          .c_str(),
+                      thousands(l.threeTemplates).c_str(),
+                      thousands(L < s.hexesPerLevel.size() ? s.hexesPerLevel[L] : 0).c_str());
+        o << b;
+    }
+    o << "mesh           " << thousands(s.hexes) << " hexes, " << thousands(s.nodes) << " nodes\n";
+    o << "templates     ";
+    for (int k = 0; k < kHexOriginCount; ++k)
+        if (s.hexesPerOrigin[size_t(k)])
+            o << " " << hexOriginName(HexOrigin(k)) << " " << thousands(s.hexesPerOrigin[size_t(k)]) << ";";
+    o << "\n";
+    const QualityStats& q = s.quality;
+    o << "scaled Jacobian min " << fixed(q.minSJ, 4) << ", mean " << fixed(q.meanSJ, 4) << ", below 0.2: "
+      << thousands(q.below02) << ", below 0.4: " << thousands(q.below04) << "\n";
+    int64_t most = 1;
+    for (int64_t c : q.histogram) most = std::max(most, c);
+    for (int b = 0; b < 10; ++b) {
+        if (!q.histogram[size_t(b)]) continue;
+        const int bar = int(40.0 * double(q.histogram[size_t(b)]) / double(most) + 0.5);
+        o << "  " << fixed(b / 10.0, 1) << "-" << fixed((b + 1) / 10.0, 1) << "  " << std::string(size_t(std::max(bar, 1)), '#')
+          << std::string(size_t(40 - std::max(bar, 1)), ' ') << "  " << thousands(q.histogram[size_t(b)]) << "\n";
+    }
+    o << "time          ";
+    double total = 0;
+    for (const auto& p : s.refine.phaseSeconds) {
+        o << " " << p.first << " " << fixed(p.second, 3) << " s;";
+        total += p.second;
+    }
+    for (const auto& p : s.extraPhases) {
+        o << " " << p.first << " " << fixed(p.second, 3) << " s;";
+        total += p.second;
+    }
+    o << " total " << fixed(s.totalSeconds > 0 ? s.totalSeconds : total, 3) << " s\n";
+    for (const auto& out : s.outputs) o << "wrote          " << out << "\n";
+    return o.str();
+}
+
+std::string toJson(const RunSummary& s, const ValidationReport* v) {
+    std::ostringstream o;
+    o.precision(10);
+    o << "{\n  \"grid\": {\"dims\": [" << s.grid.dims[0] << ", " << s.grid.dims[1] << ", " << s.grid.dims[2]
+      << "], \"cell_size\": " << s.grid.cellSize << ", \"origin\": [" << s.grid.origin[0] << ", " << s.grid.origin[1]
+      << ", " << s.grid.origin[2] << "]},\n";
+    o << "  \"targets\": {\"source\": " << jsonString(s.targetSource) << ", \"base_cells_per_level\": [";
+    for (size_t L = 0; L < s.targetCellsPerLevel.size(); ++L) o << (L ? ", " : "") << s.targetCellsPerLevel[L];
+    o << "]},\n  \"levels\": [";
+    for (size_t L = 0; L < s.refine.levels.size(); ++L) {
+        const LevelStats& l = s.refine.levels[L];
+        o << (L ? ",\n    " : "\n    ") << "{\"level\": " << L << ", \"split_cells\": " << l.regionCells
+          << ", \"final_cells\": " << l.finalCells << ", \"marked_nodes\": [" << l.markedNodes[0] << ", "
+          << l.markedNodes[1] << ", " << l.markedNodes[2] << "], \"three_templates\": " << l.threeTemplates
+          << ", \"hexes\": " << (L < s.hexesPerLevel.size() ? s.hexesPerLevel[L] : 0) << "}";
+    }
+    o << "\n  ],\n  \"hexes\": " << s.hexes << ",\n  \"nodes\": " << s.nodes << ",\n  \"hexes_per_template\": {";
+    bool first = true;
+    for (int k = 0; k < kHexOriginCount; ++k) {
+        o << (first ? "" : ", ") << jsonString(hexOriginName(HexOrigin(k))) << ": " << s.hexesPerOrigin[size_t(k)];
+        first = false;
+    }
+    const QualityStats& q = s.quality;
+    o << "},\n  \"scaled_jacobian\": {\"min\": " << q.minSJ << ", \"mean\": " << q.meanSJ << ", \"max\": " << q.maxSJ
+      << ", \"below_0.2\": " << q.below02 << ", \"below_0.4\": " << q.below04 << ", \"histogram\": {\"bin_width\": 0.1, "
+      << "\"counts\": [";
+    for (int b = 0; b < 10; ++b) o << (b ? ", " : "") << q.histogram[size_t(b)];
+    o << "]}},\n  \"seconds\": {";
+    first = true;
+    for (const auto* list : {&s.refine.phaseSeconds, &s.extraPhases})
+        for (const auto& p : *list) {
+            o << (first ? "" : ", ") << jsonString(p.first) << ": " << p.second;
+            first = false;
+        }
+    o << (first ? "" : ", ") << "\"total\": " << s.totalSeconds << "},\n  \"outputs\": [";
+    for (size_t i = 0; i < s.outputs.size(); ++i) o << (i ? ", " : "") << jsonString(s.outputs[i]);
+    o << "]";
+    if (v) {
+        o << ",\n  \"validation\": {\"ok\": " << (v->ok() ? "true" : "false") << ", \"conforming\": "
+          << (v->conforming() ? "true" : "false") << ", \"inverted_hexes\": " << v->invertedHexes
+          << ", \"coverage_violations\": " << v->coverageViolations << ", \"volume\": " << v->volume
+          << ", \"domain_volume\": " << v->domainVolume << "}";
+    }
+    o << "\n}\n";
+    return o.str();
+}
+
+}  // namespace hexrefine::io

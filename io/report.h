@@ -1,0 +1,38 @@
+// report.h: the summary of a run, as text for people and JSON for scripts.
+//
+// What a meshing engineer looks at first: the base grid, cells per level, hexes and
+// nodes, the scaled Jacobian (min, mean, histogram, counts below 0.2 and 0.4), and
+// where the time went.
+#pragma once
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "core/mesh.h"
+#include "core/refine_options.h"
+#include "core/validate.h"
+
+namespace hexrefine::io {
+
+struct RunSummary {
+    GridSpec grid;
+    std::string targetSource;
+    std::vector<int64_t> targetCellsPerLevel;  // base cells with target exactly L
+    RefineReport refine;
+    int64_t hexes = 0, nodes = 0;
+    std::vector<int64_t> hexesPerLevel;
+    std::array<int64_t, kHexOriginCount> hexesPerOrigin{};
+    QualityStats quality;
+    std::vector<std::pair<std::string, double>> extraPhases;  // writing, validation
+    std::vector<std::string> outputs;
+    double totalSeconds = 0;
+};
+
+RunSummary summarize(const GridSpec& grid, const HexMesh& mesh, const BigVector<float>& sj,
+                     const RefineReport& report);
+
+std::string formatSummary(const RunSummary& s);
+std::string toJson(const RunSummary& s, const ValidationReport* validation = nullptr);
+
+}  // namespace hexrefine::io

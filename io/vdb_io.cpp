@@ -1,0 +1,254 @@
+#include "io/vdb_io.h"
+
+#include <openvdb/io/File.h>
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "core/errors.h"
+#include "io/atomic_file.h"
+
+namespace hexrefine::io {
+
+namespace {
+
+std::string cellStr(const Coord& c) {
+    std::ostringstream o;
+    o << "(" << c.x() << "," << c.y() << "," << c.z() << ")";
+    return o.str();
+}
+
+// Copy the active values of a scalar grid into a level tree, checking each value.
+template <typename GridT>
+void collect(const GridT& grid, const std::string& what, const GridSpec& spec, TargetLevels& out) {
+    using V = typename GridT::ValueType;
+    const double bg = double(grid.background());
+    if (bg != 0.0)
+        throw InputError(what + " has background value " + std::to_string(bg) +
+                         ": every cell outside its active voxels would get that level; use background 0");
+    openvdb::tree::ValueAccessor<Int32Tree> acc(*out.tree);
+    const CoordBBox domain(Coord(0), Coord(int(spec.dims[0]) - 1, int(spec.dims[1]) - 1, int(spec.dims[2]) - 1));
+    for (auto it = grid.cbeginValueOn(); it; ++it) {
+        const double v = double(V(*it));
+        CoordBBox box;
+        it.getBoundingBox(box);
+        if (!std::isfinite(v))
+            throw InputError(what + ": value " + std::to_string(v) + " at voxel " + cellStr(box.min()) +
+                             " is not a number; levels must be whole numbers >= 0");
+        if (v < 0 || v != std::floor(v))
+            throw InputError(what + ": value " + std::to_string(v) + " at voxel " + cellStr(box.min()) +
+                             " is not a level; levels must be whole numbers >= 0");
+        if (v > 16)
+            throw InputError(what + ": level " + std::to_string(int64_t(v)) + " at voxel " + cellStr(box.min()) +
+                             " is beyond what any machine can hold (16 levels split a cell into 2^48 hexes)");
+        if (v == 0) continue;
+        if (!domain.isInside(box))
+            throw InputError(what + ": a level at voxel " + cellStr(box.min()) + " lies outside --dims " +
+                             std::to_string(spec.dims[0]) + "," + std::to_string(spec.dims[1]) + "," +
+                             std::to_string(spec.dims[2]) + " (cells 0..dims-1); enlarge --dims or move the marks");
+        const int L = int(v);
+        if (box.volume() == 1) acc.setValue(box.min(), L);
+        else out.tree->fill(box, L, true);
+    }
+}
+
+void summarize(TargetLevels& t) {
+    t.maxLevel = 0;
+    t.markedCells = 0;
+    t.cellsPerLevel.assign(1, 0);
+    for (auto it = t.tree->cbeginValueOn(); it; ++it) {
+        const int L = *it;
+        const int64_t n = int64_t(it.getVoxelCount());
+        if (L <= 0) continue;
+        t.maxLevel = std::max(t.maxLevel, L);
+        if (int(t.cellsPerLevel.size()) <= L) t.cellsPerLevel.resize(size_t(L) + 1, 0);
+        t.cellsPerLevel[size_t(L)] += n;
+        t.markedCells += n;
+    }
+}
+
+openvdb::math::Transform::Ptr cellTransform(const GridSpec& g, int L, bool nodeCentred) {
+    const double h = g.cellSize / double(int64_t(1) << L);
+    auto xf = openvdb::math::Transform::createLinearTransform(h);
+    const double off = nodeCentred ? 0.0 : 0.5 * h;
+    xf->postTranslate(openvdb::Vec3d(g.origin[0] + off, g.origin[1] + off, g.origin[2] + off));
+    return xf;
+}
+
+}  // namespace
+
+TargetLevels readTargetLevels(const std::string& spec, const GridSpec& grid) {
+    openvdb::initialize();
+    std::string path = spec, name;
+    const auto p = spec.rfind(".vdb:");
+    if (p != std::string::npos) {
+        path = spec.substr(0, p + 4);
+        name = spec.substr(p + 5);
+    }
+    struct stat st;
+    if (stat(path.c_str(), &st) != 0) throw InputError("cannot open " + path + ": no such file");
+    openvdb::io::File file(path);
+    try {
+        file.open(false);
+    } catch (const std::exception& e) {
+        throw InputError(path + " is not a readable VDB file (" + e.what() + ")");
+    }
+    std::vector<std::string> names;
+    for (auto it = file.beginName(); it != file.endName(); ++it) names.push_back(it.gridName());
+    auto list = [&] {
+        std::string s;
+        for (const auto& n : names) s += (s.empty() ? "" : ", ") + n;
+        return s;
+    };
+    if (names.empty()) throw InputError(path + " holds no grids");
+    if (name.empty()) {
+        if (names.size() > 1)
+            throw InputError(path + " holds " + std::to_string(names.size()) + " grids (" + list() +
+                             "); choose one with " + path + ":GRID");
+        name = names[0];
+    } else if (std::find(names.begin(), names.end(), name) == names.end()) {
+        throw InputError(path + " has no grid named '" + name + "'; it holds: " + list());
+    }
+    openvdb::GridBase::Ptr g;
+    try {
+        g = file.readGrid(name);
+    } catch (const std::exception& e) {
+        throw InputError("cannot read grid '" + name + "' from " + path + ": the file is cut off or corrupt (" +
+                         e.what() + ")");
+    }
+    TargetLevels out;
+    out.gridName = name;
+    out.tree = std::make_shared<Int32Tree>(0);
+    const std::string what = "grid '" + name + "' of " + path;
+    if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g)) collect(*f, what, grid, out);
+    else if (auto d = openvdb::gridPtrCast<openvdb::DoubleGrid>(g)) collect(*d, what, grid, out);
+    else if (auto i = openvdb::gridPtrCast<openvdb::Int32Grid>(g)) collect(*i, what, grid, out);
+    else if (auto l = openvdb::gridPtrCast<openvdb::Int64Grid>(g)) collect(*l, what, grid, out);
+    else if (auto b = openvdb::gridPtrCast<openvdb::BoolGrid>(g)) {
+        // A bool grid marks cells for level 1 where it is true and active.
+        openvdb::Int32Grid levels(0);
+        openvdb::tree::ValueAccessor<Int32Tree> acc(levels.tree());
+        for (auto it = b->cbeginValueOn(); it; ++it) {
+            if (!*it) continue;
+            CoordBBox box;
+            it.getBoundingBox(box);
+            levels.tree().fill(box, 1, true);
+        }
+        collect(levels, what, grid, out);
+    } else if (auto m = openvdb::gridPtrCast<openvdb::MaskGrid>(g)) {
+        openvdb::Int32Grid levels(0);
+        for (auto it = m->cbeginValueOn(); it; ++it) {
+            CoordBBox box;
+            it.getBoundingBox(box);
+            levels.tree().fill(box, 1, true);
+        }
+        collect(levels, what, grid, out);
+    } else {
+        throw InputError(what + " is of type " + g->valueType() +
+                         "; target levels need a scalar (float, double, int) or bool/mask grid");
+    }
+    file.close();
+    out.tree->prune();
+    summarize(out);
+    return out;
+}
+
+TargetLevels targetLevelsFromBoxes(const std::vector<RefineBox>& boxes, const GridSpec& grid) {
+    TargetLevels out;
+    out.gridName = "refine boxes";
+    out.tree = std::make_shared<Int32Tree>(0);
+    // Deeper levels win where boxes overlap: fill in increasing level order.
+    std::vector<RefineBox> sorted = boxes;
+    std::stable_sort(sorted.begin(), sorted.end(), [](const RefineBox& a, const RefineBox& b) { return a.level < b.level; });
+    for (const RefineBox& b : sorted) {
+        if (b.level <= 0) continue;
+        const CoordBBox box(Coord(int(b.lo[0]), int(b.lo[1]), int(b.lo[2])),
+                            Coord(int(b.hi[0]) - 1, int(b.hi[1]) - 1, int(b.hi[2]) - 1));
+        out.tree->fill(box, b.level, true);
+    }
+    summarize(out);
+    return out;
+}
+
+std::vector<std::array<int32_t, 4>> targetRecords(const Int32Tree& targets) {
+    std::vector<std::array<int32_t, 4>> out;
+    Int32Tree copy(targets);
+    copy.voxelizeActiveTiles();
+    for (auto it = copy.cbeginValueOn(); it; ++it)
+        if (*it > 0) {
+            const Coord c = it.getCoord();
+            out.push_back({c.x(), c.y(), c.z(), *it});
+        }
+    return out;
+}
+
+void writeRefinementVdb(const std::string& path, const GridSpec& grid, const TargetLevels& targets,
+                        const RefineArtifacts& art, const HexMesh& mesh, const BigVector<float>& sj) {
+    openvdb::initialize();
+    openvdb::GridPtrVec grids;
+    {
+        auto g = openvdb::Int32Grid::create(std::make_shared<Int32Tree>(*targets.tree));
+        g->setName("target_level");
+        g->setTransform(cellTransform(grid, 0, false));
+        g->insertMeta("description", openvdb::StringMetadata("target refinement level per base cell"));
+        grids.push_back(g);
+    }
+    const char* passName[3] = {"X", "Y", "Z"};
+    for (size_t L = 0; L < art.regions.split.size(); ++L) {
+        auto boolOf = [](const MaskTree& m) {
+            auto t = std::make_shared<openvdb::BoolTree>(m, false, true, openvdb::TopologyCopy());
+            return t;
+        };
+        auto g = openvdb::BoolGrid::create(boolOf(*art.regions.split[L]));
+        g->setName("split_L" + std::to_string(L));
+        g->setTransform(cellTransform(grid, int(L), false));
+        g->insertMeta("description", openvdb::StringMetadata("level-" + std::to_string(L) +
+                                                             " cells refined 1-to-8"));
+        grids.push_back(g);
+        if (L < art.marks.size())
+            for (int d = 0; d < 3; ++d) {
+                auto n = openvdb::BoolGrid::create(boolOf(*art.marks[L].nodes[size_t(d)]));
+                n->setName("marks_L" + std::to_string(L) + "_" + passName[d]);
+                n->setTransform(cellTransform(grid, int(L), true));
+                n->insertMeta("description", openvdb::StringMetadata(std::string("marked nodes of pass ") +
+                                                                     passName[d] + " at level " + std::to_string(L)));
+                grids.push_back(n);
+            }
+    }
+    {
+        // Minimum scaled Jacobian per base cell (by hex centroid).
+        const int64_t nx = grid.dims[0], ny = grid.dims[1], nz = grid.dims[2];
+        std::vector<float> minSJ(size_t(nx * ny * nz), 1.0f);
+        const int64_t base = int64_t(1) << mesh.unitShift;
+        for (size_t h = 0; h < mesh.hexes.size(); ++h) {
+            Key s{0, 0, 0};
+            for (uint32_t n : mesh.hexes[h]) s = s + mesh.nodes[n];
+            const int64_t i = std::clamp<int64_t>(s.x / 8 / base, 0, nx - 1);
+            const int64_t j = std::clamp<int64_t>(s.y / 8 / base, 0, ny - 1);
+            const int64_t k = std::clamp<int64_t>(s.z / 8 / base, 0, nz - 1);
+            float& m = minSJ[size_t(i + nx * (j + ny * k))];
+            m = std::min(m, sj[h]);
+        }
+        auto g = openvdb::FloatGrid::create(1.0f);
+        openvdb::tree::ValueAccessor<openvdb::FloatTree> acc(g->tree());
+        for (int64_t k = 0; k < nz; ++k)
+            for (int64_t j = 0; j < ny; ++j)
+                for (int64_t i = 0; i < nx; ++i)
+                    acc.setValueOn(Coord(int(i), int(j), int(k)), minSJ[size_t(i + nx * (j + ny * k))]);
+        g->setName("min_scaled_jacobian");
+        g->setTransform(cellTransform(grid, 0, false));
+        g->insertMeta("description", openvdb::StringMetadata("minimum scaled Jacobian of the hexes in each base cell"));
+        grids.push_back(g);
+    }
+    try {
+        openvdb::io::File f(path);
+        f.write(grids);
+        f.close();
+    } catch (const std::exception& e) {
+        throw IoError("cannot write " + path + ": " + e.what());
+    }
+}
+
+}  // namespace hexrefine::io

@@ -1,0 +1,48 @@
+// vdb_io.h: target levels in, refinement grids out, as OpenVDB files.
+//
+// Reading: any scalar grid (float, double, integer) whose active values are whole
+// numbers >= 0, or a bool/mask grid meaning level 1, in base-cell index space (voxel
+// (i,j,k) is base cell (i,j,k)). Tiles count as all the voxels they cover. Every
+// problem (not a VDB, cut off, no such grid, a fractional, negative or NaN level, a
+// value outside the grid) is an InputError that says what to do.
+//
+// Writing: the target levels, each level's split region, each pass's node marks and
+// the minimum scaled Jacobian per base cell, with world transforms, so the refinement
+// can be looked at in any VDB tool.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/mesh.h"
+#include "core/refiner.h"
+#include "core/vdb.h"
+
+namespace hexrefine::io {
+
+struct TargetLevels {
+    Int32Tree::Ptr tree;  // active voxels hold levels >= 1
+    std::string gridName;
+    int maxLevel = 0;
+    int64_t markedCells = 0;
+    std::vector<int64_t> cellsPerLevel;  // [L]: base cells with target exactly L
+};
+
+// spec: FILE.vdb or FILE.vdb:GRID. Without a grid name the file must hold one grid.
+TargetLevels readTargetLevels(const std::string& spec, const GridSpec& grid);
+
+// Target levels from boxes: cells lo <= c < hi get at least level L.
+struct RefineBox {
+    std::array<int64_t, 3> lo, hi;
+    int level;
+};
+TargetLevels targetLevelsFromBoxes(const std::vector<RefineBox>& boxes, const GridSpec& grid);
+
+// Writes exactly `path`; wrap in an AtomicFile (io/atomic_file.h) for all-or-nothing.
+void writeRefinementVdb(const std::string& path, const GridSpec& grid, const TargetLevels& targets,
+                        const RefineArtifacts& artifacts, const HexMesh& mesh, const BigVector<float>& sj);
+
+// Target cells as (i,j,k,level) records, for embedding in other files.
+std::vector<std::array<int32_t, 4>> targetRecords(const Int32Tree& targets);
+
+}  // namespace hexrefine::io

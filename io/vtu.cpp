@@ -1,0 +1,411 @@
+#include "io/vtu.h"
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <sstream>
+
+#include "io/atomic_file.h"
+
+namespace hexrefine::io {
+
+namespace {
+
+constexpr uint8_t kVtkHexahedron = 12;
+
+struct File {
+    FILE* f = nullptr;
+    std::string path;
+    explicit File(const std::string& p) : path(p) {
+        f = std::fopen(p.c_str(), "wb");
+        if (!f) throw IoError("cannot write " + p + ": " + std::strerror(errno));
+        std::setvbuf(f, nullptr, _IOFBF, size_t(1) << 22);
+    }
+    ~File() {
+        if (f) std::fclose(f);
+    }
+    void write(const void* p, size_t n) {
+        if (n && std::fwrite(p, 1, n, f) != n) throw IoError("write failed for " + path + ": " + std::strerror(errno));
+    }
+    void puts(const std::string& s) { write(s.data(), s.size()); }
+    void close() {
+        if (std::fclose(f) != 0) {
+            f = nullptr;
+            throw IoError("write failed for " + path + ": " + std::strerror(errno));
+        }
+        f = nullptr;
+    }
+};
+
+// One array of the appended block: its XML description and a writer for its bytes.
+struct Block {
+    std::string xml;  // attributes except offset
+    uint64_t bytes;
+    std::function<void(File&)> write;
+};
+
+template <typename T, typename Get>
+void writeConverted(File& f, size_t n, Get get) {
+    std::vector<T> buf;
+    const size_t chunk = size_t(1) << 18;
+    buf.reserve(chunk);
+    for (size_t i = 0; i < n; ++i) {
+        buf.push_back(get(i));
+        if (buf.size() == chunk) {
+            f.write(buf.data(), buf.size() * sizeof(T));
+            buf.clear();
+        }
+    }
+    f.write(buf.data(), buf.size() * sizeof(T));
+}
+
+}  // namespace
+
+void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>& sj,
+              const std::vector<TargetCell>& targets, const Progress& progress) {
+    const size_t nn = m.nodes.size(), nh = m.hexes.size();
+    if (sj.size() != nh) throw IoError("internal: scaled Jacobians do not match the hexes");
+    const bool wide = nn >= (size_t(1) << 31) || 8 * nh >= (size_t(1) << 31);
+    const std::string idType = wide ? "Int64" : "Int32";
+    const size_t idSize = wide ? 8 : 4;
+    const double scale = m.grid.cellSize / double(int64_t(1) << m.unitShift);
+
+    std::vector<Block> field, pts, cells, cellData;
+    field.push_back({"type=\"Int64\" Name=\"hexrefine_dims\" NumberOfTuples=\"3\"", 24, [&](File& f) {
+                         f.write(m.grid.dims.data(), 24);
+                     }});
+    field.push_back({"type=\"Float64\" Name=\"hexrefine_origin\" NumberOfTuples=\"3\"", 24, [&](File& f) {
+                         f.write(m.grid.origin.data(), 24);
+                     }});
+    field.push_back({"type=\"Float64\" Name=\"hexrefine_cell_size\" NumberOfTuples=\"1\"", 8, [&](File& f) {
+                         f.write(&m.grid.cellSize, 8);
+                     }});
+    field.push_back({"type=\"Int32\" Name=\"hexrefine_unit_shift\" NumberOfTuples=\"1\"", 4, [&](File& f) {
+                         const int32_t s = m.unitShift;
+                         f.write(&s, 4);
+                     }});
+    field.push_back({"type=\"Int32\" Name=\"hexrefine_targets\" NumberOfComponents=\"4\" NumberOfTuples=\"" +
+                         std::to_string(targets.size()) + "\"",
+                     targets.size() * 16, [&](File& f) { f.write(targets.data(), targets.size() * 16); }});
+    pts.push_back({"type=\"Float64\" Name=\"Points\" NumberOfComponents=\"3\"", nn * 24, [&](File& f) {
+                       writeConverted<double>(f, nn * 3, [&](size_t i) {
+                           return m.grid.origin[i % 3] + double(m.nodes[i / 3][int(i % 3)]) * scale;
+                       });
+                   }});
+    cells.push_back({"type=\"" + idType + "\" Name=\"connectivity\"", nh * 8 * idSize, [&](File& f) {
+                         if (!wide) {
+                             // uint32 ids below 2^31 are valid Int32: write them as they are.
+                             const size_t chunk = size_t(1) << 20;
+                             for (size_t h = 0; h < nh; h += chunk) {
+                                 const size_t n = std::min(chunk, nh - h);
+                                 f.write(m.hexes[h].data(), n * 32);
+                                 if (progress) progress(0.2 + 0.6 * double(h + n) / double(nh));
+                             }
+                         } else {
+                             writeConverted<int64_t>(f, nh * 8, [&](size_t i) { return int64_t(m.hexes[i / 8][i % 8]); });
+                         }
+                     }});
+    cells.push_back({"type=\"" + idType + "\" Name=\"offsets\"", nh * idSize, [&](File& f) {
+                         if (wide) writeConverted<int64_t>(f, nh, [](size_t i) { return int64_t(8 * (i + 1)); });
+                         else writeConverted<int32_t>(f, nh, [](size_t i) { return int32_t(8 * (i + 1)); });
+                     }});
+    cells.push_back({"type=\"UInt8\" Name=\"types\"", nh, [&](File& f) {
+                         writeConverted<uint8_t>(f, nh, [](size_t) { return kVtkHexahedron; });
+                     }});
+    cellData.push_back({"type=\"UInt8\" Name=\"level\"", nh, [&](File& f) { f.write(m.level.data(), nh); }});
+    cellData.push_back({"type=\"UInt8\" Name=\"template\"", nh, [&](File& f) { f.write(m.origin.data(), nh); }});
+    cellData.push_back({"type=\"Float32\" Name=\"scaled_jacobian\"", nh * 4, [&](File& f) { f.write(sj.data(), nh * 4); }});
+
+    uint64_t offset = 0;
+    auto describe = [&](std::vector<Block>& blocks, std::ostringstream& x, const char* indent) {
+        for (Block& b : blocks) {
+            x << indent << "<DataArray " << b.xml << " format=\"appended\" offset=\"" << offset << "\"/>\n";
+            offset += 8 + b.bytes;
+        }
+    };
+    std::ostringstream x;
+    x << "<?xml version=\"1.0\"?>\n"
+      << "<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n"
+      << "  <UnstructuredGrid>\n    <FieldData>\n";
+    describe(field, x, "      ");
+    x << "    </FieldData>\n    <Piece NumberOfPoints=\"" << nn << "\" NumberOfCells=\"" << nh << "\">\n"
+      << "      <Points>\n";
+    describe(pts, x, "        ");
+    x << "      </Points>\n      <Cells>\n";
+    describe(cells, x, "        ");
+    x << "      </Cells>\n      <CellData Scalars=\"scaled_jacobian\">\n";
+    describe(cellData, x, "        ");
+    x << "      </CellData>\n    </Piece>\n  </UnstructuredGrid>\n  <AppendedData encoding=\"raw\">\n   _";
+
+    File f(path);
+    f.puts(x.str());
+    for (auto* group : {&field, &pts, &cells, &cellData})
+        for (Block& b : *group) {
+            f.write(&b.bytes, 8);
+            b.write(f);
+        }
+    f.puts("\n  </AppendedData>\n</VTKFile>\n");
+    f.close();
+    if (progress) progress(1.0);
+}
+
+// --- reading -----------------------------------------------------------------------
+
+namespace {
+
+struct ArrayInfo {
+    std::string section, name, type, format;
+    int components = 1;
+    uint64_t offset = 0;
+    std::string inlineText;
+};
+
+std::string attr(const std::string& tag, const std::string& key) {
+    const std::string k = " " + key + "=\"";
+    const auto p = tag.find(k);
+    if (p == std::string::npos) return "";
+    const auto e = tag.find('"', p + k.size());
+    return tag.substr(p + k.size(), e - p - k.size());
+}
+
+size_t typeSize(const std::string& t) {
+    if (t == "Int8" || t == "UInt8") return 1;
+    if (t == "Int16" || t == "UInt16") return 2;
+    if (t == "Int32" || t == "UInt32" || t == "Float32") return 4;
+    if (t == "Int64" || t == "UInt64" || t == "Float64") return 8;
+    return 0;
+}
+
+double readAs(const std::string& t, const uint8_t* p) {
+    auto get = [&](auto v) {
+        std::memcpy(&v, p, sizeof(v));
+        return double(v);
+    };
+    if (t == "Int8") return get(int8_t());
+    if (t == "UInt8") return get(uint8_t());
+    if (t == "Int16") return get(int16_t());
+    if (t == "UInt16") return get(uint16_t());
+    if (t == "Int32") return get(int32_t());
+    if (t == "UInt32") return get(uint32_t());
+    if (t == "Int64") return get(int64_t());
+    if (t == "UInt64") return get(uint64_t());
+    if (t == "Float32") return get(float());
+    return get(double());
+}
+
+std::vector<uint8_t> base64(const std::string& s) {
+    std::vector<uint8_t> out;
+    uint32_t acc = 0;
+    int bits = 0;
+    for (char ch : s) {
+        int v;
+        if (ch >= 'A' && ch <= 'Z') v = ch - 'A';
+        else if (ch >= 'a' && ch <= 'z') v = ch - 'a' + 26;
+        else if (ch >= '0' && ch <= '9') v = ch - '0' + 52;
+        else if (ch == '+') v = 62;
+        else if (ch == '/') v = 63;
+        else continue;
+        acc = (acc << 6) | uint32_t(v);
+        bits += 6;
+        if (bits >= 8) {
+            bits -= 8;
+            out.push_back(uint8_t(acc >> bits));
+        }
+    }
+    return out;
+}
+
+}  // namespace
+
+VtuContents readVtu(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw IoError("cannot open " + path + ": " + std::strerror(errno));
+    std::string data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (data.find("<VTKFile") == std::string::npos || data.find("UnstructuredGrid") == std::string::npos)
+        throw IoError(path + " is not a VTK XML unstructured grid (.vtu) file");
+    if (data.find("compressor=") != std::string::npos)
+        throw IoError(path + " is compressed; write it uncompressed (hexrefine writes raw binary)");
+    const bool header64 = data.find("header_type=\"UInt64\"") != std::string::npos;
+    const auto appendedTag = data.find("<AppendedData");
+    size_t appendedStart = std::string::npos;
+    if (appendedTag != std::string::npos) {
+        appendedStart = data.find('_', data.find('>', appendedTag));
+        if (appendedStart == std::string::npos) throw IoError(path + ": malformed AppendedData");
+        ++appendedStart;
+    }
+    const size_t xmlEnd = appendedTag == std::string::npos ? data.size() : appendedTag;
+
+    std::vector<ArrayInfo> arrays;
+    std::string section;
+    int64_t numPoints = -1, numCells = -1;
+    for (size_t p = data.find('<'); p < xmlEnd; p = data.find('<', p + 1)) {
+        const size_t e = data.find('>', p);
+        if (e == std::string::npos) throw IoError(path + " is cut off (unterminated XML tag)");
+        const std::string tag = data.substr(p, e - p + 1);
+        if (tag.rfind("<Piece", 0) == 0) {
+            numPoints = std::stoll(attr(tag, "NumberOfPoints").empty() ? "-1" : attr(tag, "NumberOfPoints"));
+            numCells = std::stoll(attr(tag, "NumberOfCells").empty() ? "-1" : attr(tag, "NumberOfCells"));
+        }
+        for (const char* s : {"Points", "Cells", "CellData", "PointData", "FieldData"}) {
+            if (tag == std::string("<") + s + ">" || tag.rfind(std::string("<") + s + " ", 0) == 0) section = s;
+        }
+        if (tag.rfind("<DataArray", 0) == 0) {
+            ArrayInfo a;
+            a.section = section;
+            a.name = attr(tag, "Name");
+            a.type = attr(tag, "type");
+            a.format = attr(tag, "format");
+            const std::string nc = attr(tag, "NumberOfComponents");
+            a.components = nc.empty() ? 1 : std::stoi(nc);
+            if (a.format == "appended") a.offset = std::stoull(attr(tag, "offset"));
+            else if (tag[tag.size() - 2] != '/') {
+                const size_t close = data.find("</DataArray>", e);
+                if (close == std::string::npos) throw IoError(path + " is cut off inside a DataArray");
+                a.inlineText = data.substr(e + 1, close - e - 1);
+            }
+            if (!typeSize(a.type)) throw IoError(path + ": unsupported array type '" + a.type + "'");
+            arrays.push_back(a);
+        }
+    }
+    if (numPoints < 0 || numCells < 0) throw IoError(path + ": no <Piece> with point and cell counts");
+
+    // Values of an array as doubles.
+    auto values = [&](const ArrayInfo& a) {
+        const size_t ts = typeSize(a.type);
+        std::vector<double> out;
+        if (a.format == "ascii") {
+            std::istringstream s(a.inlineText);
+            double v;
+            while (s >> v) out.push_back(v);
+            return out;
+        }
+        std::vector<uint8_t> raw;
+        const uint8_t* bytes = nullptr;
+        uint64_t n = 0;
+        if (a.format == "appended") {
+            if (appendedStart == std::string::npos) throw IoError(path + ": appended array without AppendedData");
+            const size_t at = appendedStart + a.offset;
+            const size_t hs = header64 ? 8 : 4;
+            if (at + hs > data.size()) throw IoError(path + " is cut off (array '" + a.name + "')");
+            if (header64) std::memcpy(&n, data.data() + at, 8);
+            else {
+                uint32_t n32;
+                std::memcpy(&n32, data.data() + at, 4);
+                n = n32;
+            }
+            if (at + hs + n > data.size()) throw IoError(path + " is cut off (array '" + a.name + "')");
+            bytes = reinterpret_cast<const uint8_t*>(data.data() + at + hs);
+        } else {
+            raw = base64(a.inlineText);
+            const size_t hs = header64 ? 8 : 4;
+            if (raw.size() < hs) throw IoError(path + ": bad inline binary array '" + a.name + "'");
+            if (header64) std::memcpy(&n, raw.data(), 8);
+            else {
+                uint32_t n32;
+                std::memcpy(&n32, raw.data(), 4);
+                n = n32;
+            }
+            if (raw.size() < hs + n) throw IoError(path + " is cut off (array '" + a.name + "')");
+            bytes = raw.data() + hs;
+        }
+        out.resize(n / ts);
+        for (size_t i = 0; i < out.size(); ++i) out[i] = readAs(a.type, bytes + i * ts);
+        return out;
+    };
+    auto find = [&](const std::string& sec, const std::string& name) -> const ArrayInfo* {
+        for (const ArrayInfo& a : arrays)
+            if (a.section == sec && (name.empty() || a.name == name)) return &a;
+        return nullptr;
+    };
+
+    VtuContents out;
+    HexMesh& m = out.mesh;
+    const ArrayInfo* pts = find("Points", "");
+    const ArrayInfo* conn = find("Cells", "connectivity");
+    const ArrayInfo* types = find("Cells", "types");
+    if (!pts || !conn || !types) throw IoError(path + ": missing points, connectivity or cell types");
+    const std::vector<double> P = values(*pts);
+    const std::vector<double> C = values(*conn);
+    const std::vector<double> T = values(*types);
+    if (int64_t(P.size()) != 3 * numPoints) throw IoError(path + ": point array has the wrong length");
+    if (int64_t(T.size()) != numCells) throw IoError(path + ": cell type array has the wrong length");
+    for (double t : T)
+        if (int(t) != kVtkHexahedron) throw IoError(path + ": contains non-hexahedral cells; check handles hex meshes");
+    if (int64_t(C.size()) != 8 * numCells) throw IoError(path + ": connectivity has the wrong length for hexahedra");
+
+    // The lattice: hexrefine's own, or a fine one over the bounding box.
+    if (const ArrayInfo* d = find("FieldData", "hexrefine_dims")) {
+        const auto dims = values(*d);
+        const auto org = values(*find("FieldData", "hexrefine_origin"));
+        const auto cs = values(*find("FieldData", "hexrefine_cell_size"));
+        const auto sh = values(*find("FieldData", "hexrefine_unit_shift"));
+        for (int a = 0; a < 3; ++a) {
+            m.grid.dims[size_t(a)] = int64_t(dims[size_t(a)]);
+            m.grid.origin[size_t(a)] = org[size_t(a)];
+        }
+        m.grid.cellSize = cs[0];
+        m.unitShift = int(sh[0]);
+        out.hexrefineGrid = true;
+        if (const ArrayInfo* t = find("FieldData", "hexrefine_targets")) {
+            const auto tv = values(*t);
+            out.targets.assign(size_t(m.grid.cellCount()), 0);
+            for (size_t i = 0; i + 3 < tv.size(); i += 4) {
+                const int64_t ci = int64_t(tv[i]), cj = int64_t(tv[i + 1]), ck = int64_t(tv[i + 2]);
+                if (ci < 0 || cj < 0 || ck < 0 || ci >= m.grid.dims[0] || cj >= m.grid.dims[1] || ck >= m.grid.dims[2])
+                    throw IoError(path + ": recorded target level outside the grid");
+                out.targets[size_t(ci + m.grid.dims[0] * (cj + m.grid.dims[1] * ck))] = uint8_t(tv[i + 3]);
+            }
+            out.hasTargets = true;
+        }
+    } else {
+        double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+        for (size_t i = 0; i < P.size(); ++i) {
+            lo[i % 3] = std::min(lo[i % 3], P[i]);
+            hi[i % 3] = std::max(hi[i % 3], P[i]);
+        }
+        double ext = 0;
+        for (int a = 0; a < 3; ++a) ext = std::max(ext, hi[a] - lo[a]);
+        m.grid.cellSize = ext > 0 ? ext : 1.0;
+        m.grid.dims = {1, 1, 1};
+        for (int a = 0; a < 3; ++a) m.grid.origin[size_t(a)] = lo[a];
+        m.unitShift = 40;
+    }
+    const double inv = double(int64_t(1) << m.unitShift) / m.grid.cellSize;
+    m.nodes.resize(size_t(numPoints));
+    for (int64_t n = 0; n < numPoints; ++n)
+        for (int a = 0; a < 3; ++a) {
+            const double u = (P[size_t(3 * n + a)] - m.grid.origin[size_t(a)]) * inv;
+            const double r = std::nearbyint(u);
+            out.maxSnapError = std::max(out.maxSnapError, std::abs(u - r) / double(int64_t(1) << m.unitShift));
+            m.nodes[size_t(n)][a] = int64_t(r);
+        }
+    m.hexes.resize(size_t(numCells));
+    for (int64_t h = 0; h < numCells; ++h)
+        for (int v = 0; v < 8; ++v) {
+            const double id = C[size_t(8 * h + v)];
+            if (id < 0 || id >= double(numPoints)) throw IoError(path + ": connectivity refers to a missing point");
+            m.hexes[size_t(h)][size_t(v)] = uint32_t(id);
+        }
+    m.level.assign(size_t(numCells), 0);
+    m.origin.assign(size_t(numCells), HexOrigin::Base);
+    if (const ArrayInfo* a = find("CellData", "level")) {
+        const auto v = values(*a);
+        for (size_t i = 0; i < v.size() && i < m.level.size(); ++i) m.level[i] = uint8_t(v[i]);
+    }
+    if (const ArrayInfo* a = find("CellData", "template")) {
+        const auto v = values(*a);
+        for (size_t i = 0; i < v.size() && i < m.origin.size(); ++i) m.origin[i] = HexOrigin(uint8_t(v[i]));
+    }
+    if (const ArrayInfo* a = find("CellData", "scaled_jacobian")) {
+        const auto v = values(*a);
+        if (int64_t(v.size()) == numCells) out.scaledJacobian.assign(v.begin(), v.end());
+    }
+    return out;
+}
+
+}  // namespace hexrefine::io

@@ -1,0 +1,42 @@
+// vtu.h: VTK XML unstructured grids (.vtu), written and read back.
+//
+// Writing streams the mesh in one pass as raw appended binary (UInt64 block headers,
+// so files beyond 4 GiB work): Float64 points, Int32 or Int64 connectivity as the node
+// count requires, VTK_HEXAHEDRON cells, and cell data `level`, `template` and
+// `scaled_jacobian`. Field data records the base grid and the target levels so that
+// `hexrefine check` can verify coverage from the file alone.
+//
+// Reading accepts what VTK writes without compression (appended raw, inline base64 or
+// ascii), hexahedra only; that is what the check command needs.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "core/mesh.h"
+
+namespace hexrefine::io {
+
+using Progress = std::function<void(double fraction)>;
+
+using TargetCell = std::array<int32_t, 4>;  // base cell i, j, k and its target level
+
+// Writes exactly `path`; wrap in an AtomicFile (io/atomic_file.h) for all-or-nothing.
+void writeVtu(const std::string& path, const HexMesh& mesh, const BigVector<float>& scaledJacobian,
+              const std::vector<TargetCell>& targets, const Progress& progress = {});
+
+struct VtuContents {
+    HexMesh mesh;  // nodes as exact keys: from the recorded lattice, or quantised
+    bool hexrefineGrid = false;  // the file carries hexrefine's base grid and lattice
+    std::vector<uint8_t> targets;  // per base cell, when recorded
+    bool hasTargets = false;
+    BigVector<float> scaledJacobian;  // as stored, when present
+    double maxSnapError = 0;  // largest distance of a point from its lattice key, in cells
+};
+
+VtuContents readVtu(const std::string& path);
+
+}  // namespace hexrefine::io
