@@ -47,6 +47,8 @@ target_link_libraries(hexrefine_io PUBLIC hexrefine_core)
 add_executable(hexrefine tools/hexrefine.cpp)
 target_link_libraries(hexrefine PRIVATE hexrefine_io)
 
+add_subdirectory(examples)
+
 if(HEXREFINE_TESTS)
   enable_testing()
   add_subdirectory(tests)
