@@ -42,6 +42,14 @@ std::string humanBytes(double b) {
 }
 
 void checkFeasible(const GridSpec& grid, int levels, const SizeEstimate& e, double limit) {
+    const double avail = limit > 0 ? limit : double(availableMemoryBytes());
+    if (e.bytes > avail) {
+        std::ostringstream o;
+        o << "the mesh would have at least " << e.hexes << " hexes and need about " << humanBytes(e.bytes)
+          << " of memory, but " << humanBytes(avail) << " is available; use a coarser grid, fewer levels or a "
+          << "smaller refined region";
+        throw InputError(o.str());
+    }
     for (int a = 0; a < 3; ++a) {
         const double n = double(grid.dims[size_t(a)]) * std::pow(2.0, levels);
         if (n >= double(int64_t(1) << 30)) {
@@ -51,14 +59,6 @@ void checkFeasible(const GridSpec& grid, int levels, const SizeEstimate& e, doub
               << "use fewer cells or levels";
             throw InputError(o.str());
         }
-    }
-    const double avail = limit > 0 ? limit : double(availableMemoryBytes());
-    if (e.bytes > avail) {
-        std::ostringstream o;
-        o << "the mesh would have at least " << e.hexes << " hexes and need about " << humanBytes(e.bytes)
-          << " of memory, but " << humanBytes(avail) << " is available; use a coarser grid, fewer levels or a "
-          << "smaller refined region";
-        throw InputError(o.str());
     }
 }
 

@@ -1,0 +1,191 @@
+// The real command line on good and bad input: every bad input gets a clear message
+// on stderr, exit status 2, and leaves no output (nor temporary) file behind.
+#include <gtest/gtest.h>
+#include <openvdb/openvdb.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <dirent.h>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#ifndef HEXREFINE_BIN
+#error "HEXREFINE_BIN must point at the hexrefine executable"
+#endif
+
+namespace {
+
+struct Result {
+    int status;
+    std::string out, err;
+};
+
+std::string slurp(const std::string& p) {
+    std::ifstream f(p);
+    std::stringstream s;
+    s << f.rdbuf();
+    return s.str();
+}
+
+class Cli : public ::testing::Test {
+protected:
+    void SetUp() override {
+        char tmpl[] = "/tmp/hexrefine-cli-XXXXXX";
+        dir_ = mkdtemp(tmpl);
+        openvdb::initialize();
+    }
+    void TearDown() override { std::system(("rm -rf " + dir_).c_str()); }
+
+    std::string path(const std::string& name) const { return dir_ + "/" + name; }
+
+    Result run(const std::string& args) {
+        const std::string out = path("stdout.txt"), err = path("stderr.txt");
+        const int rc = std::system((std::string(HEXREFINE_BIN) + " " + args + " >" + out + " 2>" + err).c_str());
+        Result r{WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, slurp(out), slurp(err)};
+        std::remove(out.c_str());
+        std::remove(err.c_str());
+        return r;
+    }
+
+    // Files in the work directory other than the inputs the test made.
+    std::vector<std::string> leftovers(const std::vector<std::string>& inputs) const {
+        std::vector<std::string> found;
+        DIR* d = opendir(dir_.c_str());
+        while (dirent* e = readdir(d)) {
+            const std::string n = e->d_name;
+            if (n == "." || n == "..") continue;
+            if (std::find(inputs.begin(), inputs.end(), n) == inputs.end()) found.push_back(n);
+        }
+        closedir(d);
+        return found;
+    }
+
+    void writeGrid(const std::string& name, openvdb::GridBase::Ptr g) {
+        openvdb::io::File(path(name)).write({g});
+    }
+
+    // A bad invocation: exit 2, the message on stderr, nothing new in the directory.
+    void expectRefused(const std::string& args, const std::string& message) {
+        SCOPED_TRACE(args);
+        const auto before = leftovers({});
+        Result r = run(args);
+        EXPECT_EQ(r.status, 2) << r.err;
+        EXPECT_NE(r.err.find(message), std::string::npos) << "stderr was: " << r.err;
+        EXPECT_EQ(r.out, "");
+        EXPECT_EQ(leftovers(before), std::vector<std::string>{});
+    }
+
+    std::string dir_;
+};
+
+}  // namespace
+
+TEST_F(Cli, RefinesAndChecksABox) {
+    Result r = run("refine --dims 8,8,8 --refine-box 3,3,3:5,5,5=1 -o " + path("m.vtu") + " -o " + path("m.vdb") +
+                   " --validate --report " + path("r.json"));
+    ASSERT_EQ(r.status, 0) << r.err;
+    EXPECT_NE(r.out.find("hexes"), std::string::npos);
+    EXPECT_NE(r.out.find("scaled Jacobian min"), std::string::npos);
+    EXPECT_NE(r.out.find("conformity: ok"), std::string::npos);
+    Result c = run("check " + path("m.vtu"));
+    EXPECT_EQ(c.status, 0) << c.out;
+    EXPECT_NE(c.out.find("coverage: ok"), std::string::npos);
+    EXPECT_NE(slurp(path("r.json")).find("\"scaled_jacobian\""), std::string::npos);
+    // Nothing but the three outputs.
+    auto left = leftovers({});
+    std::sort(left.begin(), left.end());
+    EXPECT_EQ(left, (std::vector<std::string>{"m.vdb", "m.vtu", "r.json"}));
+}
+
+TEST_F(Cli, ReadsTargetLevelsFromEveryScalarGridType) {
+    auto f = openvdb::FloatGrid::create(0.f);
+    f->setName("levels");
+    f->tree().setValue(openvdb::Coord(2, 2, 2), 2.f);
+    auto b = openvdb::BoolGrid::create(false);
+    b->setName("mask");
+    b->tree().setValue(openvdb::Coord(4, 4, 4), true);
+    auto i = openvdb::Int32Grid::create(0);
+    i->setName("ints");
+    i->tree().setValue(openvdb::Coord(1, 1, 1), 1);
+    openvdb::io::File(path("t.vdb")).write({f, b, i});
+    for (const char* g : {"levels", "mask", "ints"}) {
+        Result r = run("refine --dims 6,6,6 --target-levels " + path("t.vdb") + ":" + g + " -o " + path("o.vtu") +
+                       " --validate");
+        EXPECT_EQ(r.status, 0) << g << ": " << r.err;
+        EXPECT_NE(r.out.find("coverage: ok"), std::string::npos) << r.out;
+    }
+}
+
+TEST_F(Cli, BadVdbInputs) {
+    const std::string out = " -o " + path("o.vtu");
+    expectRefused("refine --dims 4,4,4 --target-levels " + path("missing.vdb") + out, "no such file");
+    {
+        std::ofstream(path("text.vdb")) << "this is not a vdb file\n";
+        expectRefused("refine --dims 4,4,4 --target-levels " + path("text.vdb") + out, "not a readable VDB file");
+    }
+    {
+        auto g = openvdb::FloatGrid::create(0.f);
+        g->setName("levels");
+        for (int k = 0; k < 8; ++k) g->tree().setValue(openvdb::Coord(k, k, k), 1.f);
+        writeGrid("full.vdb", g);
+        const std::string whole = slurp(path("full.vdb"));
+        std::ofstream(path("cut.vdb"), std::ios::binary) << whole.substr(0, whole.size() / 2);
+        expectRefused("refine --dims 8,8,8 --target-levels " + path("cut.vdb") + out, "cut off");
+        expectRefused("refine --dims 8,8,8 --target-levels " + path("full.vdb") + ":nosuch" + out,
+                      "no grid named 'nosuch'");
+        expectRefused("refine --dims 4,4,4 --target-levels " + path("full.vdb") + out, "outside --dims");
+    }
+    {
+        auto g = openvdb::FloatGrid::create(0.f);
+        g->setName("neg");
+        g->tree().setValue(openvdb::Coord(1, 1, 1), -1.f);
+        auto h = openvdb::FloatGrid::create(0.f);
+        h->setName("frac");
+        h->tree().setValue(openvdb::Coord(1, 1, 1), 1.5f);
+        openvdb::io::File(path("bad.vdb")).write({g, h});
+        expectRefused("refine --dims 4,4,4 --target-levels " + path("bad.vdb") + out, "choose one with");
+        expectRefused("refine --dims 4,4,4 --target-levels " + path("bad.vdb") + ":neg" + out, "is not a level");
+        expectRefused("refine --dims 4,4,4 --target-levels " + path("bad.vdb") + ":frac" + out, "is not a level");
+    }
+}
+
+TEST_F(Cli, BadDimsAndOptions) {
+    const std::string box = " --refine-box 0,0,0:1,1,1=1 -o " + path("o.vtu");
+    expectRefused("refine --dims 0,4,4" + box, "at least one cell");
+    expectRefused("refine --dims 4,four,4" + box, "not a number");
+    expectRefused("refine --dims 4,4" + box, "three comma-separated values");
+    expectRefused("refine --dims 2e9,2e9,2e9" + box, "memory");
+    expectRefused("refine --dims 4,4,4 --refine-box 0,0,0:9,1,1=1 -o " + path("o.vtu"), "outside --dims");
+    expectRefused("refine --dims 4,4,4 --refine-box 0,0,0:1,1,1=-1 -o " + path("o.vtu"), "level must be >= 0");
+    expectRefused("refine --dims 4,4,4 --refine-box 0,0,0:1,1,1=1.5 -o " + path("o.vtu"), "not a whole number");
+    expectRefused("refine --dims 4,4,4 --refine-box 0,0,0:1,1,1=1 -o " + path("o.stl"), "unknown output extension");
+    expectRefused("refine --dims 4,4,4 --refine-box 0,0,0:1,1,1=1 -o /nonexistent-dir/o.vtu", "cannot write");
+    {
+        std::ofstream(path("plain")) << "x";
+        expectRefused("refine --dims 4,4,4 --refine-box 0,0,0:1,1,1=1 -o " + path("plain") + "/o.vtu",
+                      "cannot write");
+        std::remove(path("plain").c_str());
+    }
+    for (const char* t : {"0", "-2", "abc", "1.5", "100000"})
+        expectRefused("refine --dims 4,4,4 --threads " + std::string(t) + box, "--threads");
+    expectRefused("refine --dims 4,4,4 --frobnicate" + box, "unknown option '--frobnicate'");
+    expectRefused("refine --dims 4,4,4 -o " + path("o.vtu"), "--target-levels");
+    expectRefused("frobnicate", "unknown command");
+}
+
+TEST_F(Cli, CheckRejectsBrokenFiles) {
+    std::ofstream(path("junk.vtu")) << "not a mesh";
+    Result r = run("check " + path("junk.vtu"));
+    EXPECT_EQ(r.status, 2);
+    EXPECT_NE(r.err.find("not a VTK XML"), std::string::npos) << r.err;
+    ASSERT_EQ(run("refine --dims 6,6,6 --refine-box 2,2,2:3,3,3=1 -q -o " + path("m.vtu")).status, 0);
+    const std::string whole = slurp(path("m.vtu"));
+    std::ofstream(path("cut.vtu"), std::ios::binary) << whole.substr(0, whole.size() * 2 / 3);
+    Result c = run("check " + path("cut.vtu"));
+    EXPECT_EQ(c.status, 2);
+    EXPECT_NE(c.err.find("cut off"), std::string::npos) << c.err;
+}
