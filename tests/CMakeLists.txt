@@ -17,3 +17,5 @@ target_link_libraries(test_cli PRIVATE OpenVDB::openvdb GTest::gtest GTest::gtes
 target_compile_definitions(test_cli PRIVATE HEXREFINE_BIN="$<TARGET_FILE:hexrefine>")
 add_dependencies(test_cli hexrefine)
 gtest_discover_tests(test_cli DISCOVERY_TIMEOUT 60)
+hexrefine_test(test_shapes test_shapes.cpp)
+hexrefine_test(test_three_template test_three_template.cpp)

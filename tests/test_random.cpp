@@ -13,22 +13,11 @@
 
 using namespace hexrefine;
 using hexrefine::testing::randomTargets;
+using hexrefine::testing::canonical;
 using hexrefine::testing::Targets;
 
 namespace {
 
-std::vector<std::vector<int64_t>> canonical(const HexMesh& m) {
-    std::vector<std::vector<int64_t>> out;
-    for (size_t h = 0; h < m.hexes.size(); ++h) {
-        std::vector<int64_t> v;
-        for (uint32_t n : m.hexes[h]) v.insert(v.end(), {m.nodes[n].x, m.nodes[n].y, m.nodes[n].z});
-        v.push_back(m.level[h]);
-        v.push_back(int64_t(m.origin[h]));
-        out.push_back(std::move(v));
-    }
-    std::sort(out.begin(), out.end());
-    return out;
-}
 
 void runRandom(int levels, int count, int compareEvery) {
     double worst = 1;

@@ -9,28 +9,11 @@
 #include "tests/test_util.h"
 
 using namespace hexrefine;
+using hexrefine::testing::canonical;
 using hexrefine::testing::Targets;
 
 namespace {
 
-// A mesh as the sorted list of its hexes, each its 8 vertex keys in order plus level
-// and origin: equal lists mean the same mesh, whatever the numbering.
-std::vector<std::vector<int64_t>> canonical(const HexMesh& m) {
-    std::vector<std::vector<int64_t>> out;
-    for (size_t h = 0; h < m.hexes.size(); ++h) {
-        std::vector<int64_t> v;
-        for (uint32_t n : m.hexes[h]) {
-            v.push_back(m.nodes[n].x);
-            v.push_back(m.nodes[n].y);
-            v.push_back(m.nodes[n].z);
-        }
-        v.push_back(m.level[h]);
-        v.push_back(int64_t(m.origin[h]));
-        out.push_back(v);
-    }
-    std::sort(out.begin(), out.end());
-    return out;
-}
 
 }  // namespace
 

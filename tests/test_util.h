@@ -1,6 +1,7 @@
 // Shared helpers for the tests: target-level grids built from boxes and cell lists.
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <initializer_list>
@@ -34,5 +35,22 @@ struct Targets {
         return *this;
     }
 };
+
+// A mesh as the sorted list of its hexes, each its 8 vertex keys in order plus level
+// and origin: equal lists mean the same mesh, whatever the numbering.
+inline std::vector<std::vector<int64_t>> canonical(const HexMesh& m) {
+    std::vector<std::vector<int64_t>> out;
+    out.reserve(m.hexes.size());
+    for (size_t h = 0; h < m.hexes.size(); ++h) {
+        std::vector<int64_t> v;
+        v.reserve(26);
+        for (uint32_t n : m.hexes[h]) v.insert(v.end(), {m.nodes[n].x, m.nodes[n].y, m.nodes[n].z});
+        v.push_back(m.level[h]);
+        v.push_back(int64_t(m.origin[h]));
+        out.push_back(std::move(v));
+    }
+    std::sort(out.begin(), out.end());
+    return out;
+}
 
 }  // namespace hexrefine::testing
