@@ -5,6 +5,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <fstream>
 #include <sstream>
 
 #include "core/errors.h"
@@ -75,6 +77,28 @@ openvdb::math::Transform::Ptr cellTransform(const GridSpec& g, int L, bool nodeC
     const double off = nodeCentred ? 0.0 : 0.5 * h;
     xf->postTranslate(openvdb::Vec3d(g.origin[0] + off, g.origin[1] + off, g.origin[2] + off));
     return xf;
+}
+
+// OpenVDB stamps every file with a random UUID (header bytes 21..56). Replace it by
+// one derived from the file's contents, so the same refinement gives the same bytes.
+void stampContentUuid(const std::string& path) {
+    std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+    std::string data((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+    constexpr size_t kAt = 21, kLen = 36;
+    if (data.size() < kAt + kLen || data.compare(0, 4, " BDV") != 0 || data[kAt + 8] != '-')
+        throw IoError("unexpected VDB header layout in " + path);
+    uint64_t h1 = 0xCBF29CE484222325ull, h2 = 0x84222325CBF29CE4ull;
+    for (size_t i = kAt + kLen; i < data.size(); ++i) {
+        h1 = (h1 ^ uint8_t(data[i])) * 0x100000001B3ull;
+        h2 = (h2 ^ uint8_t(data[i])) * 0x00000100000001B3ull + 0x9E37;
+    }
+    char uuid[kLen + 1];
+    std::snprintf(uuid, sizeof uuid, "%08x-%04x-%04x-%04x-%012llx", unsigned(h1 >> 32), unsigned(h1 >> 16) & 0xFFFF,
+                  unsigned(h1) & 0xFFFF, unsigned(h2 >> 48), (unsigned long long)(h2 & 0xFFFFFFFFFFFFull));
+    f.clear();
+    f.seekp(std::streamoff(kAt));
+    f.write(uuid, kLen);
+    if (!f) throw IoError("cannot write " + path);
 }
 
 }  // namespace
@@ -249,6 +273,7 @@ void writeRefinementVdb(const std::string& path, const GridSpec& grid, const Tar
     } catch (const std::exception& e) {
         throw IoError("cannot write " + path + ": " + e.what());
     }
+    stampContentUuid(path);
 }
 
 }  // namespace hexrefine::io

@@ -14,8 +14,16 @@ hexrefine_test(test_random test_random.cpp)
 
 add_executable(test_cli test_cli.cpp)
 target_link_libraries(test_cli PRIVATE OpenVDB::openvdb GTest::gtest GTest::gtest_main)
-target_compile_definitions(test_cli PRIVATE HEXREFINE_BIN="$<TARGET_FILE:hexrefine>")
+target_compile_definitions(test_cli PRIVATE HEXREFINE_BIN="$<TARGET_FILE:hexrefine>"
+                                           HEXREFINE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(test_cli hexrefine)
 gtest_discover_tests(test_cli DISCOVERY_TIMEOUT 60)
 hexrefine_test(test_shapes test_shapes.cpp)
 hexrefine_test(test_three_template test_three_template.cpp)
+hexrefine_test(test_determinism test_determinism.cpp)
+hexrefine_test(test_marking test_marking.cpp)
+hexrefine_test(test_validate test_validate.cpp)
+
+add_executable(test_io test_io.cpp)
+target_link_libraries(test_io PRIVATE hexrefine_io GTest::gtest GTest::gtest_main)
+gtest_discover_tests(test_io DISCOVERY_TIMEOUT 60)

@@ -189,3 +189,15 @@ TEST_F(Cli, CheckRejectsBrokenFiles) {
     EXPECT_EQ(c.status, 2);
     EXPECT_NE(c.err.find("cut off"), std::string::npos) << c.err;
 }
+
+TEST_F(Cli, OutputFilesAreByteIdenticalForOneAndTwoThreads) {
+    const std::string targets = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/ball_targets.vdb";
+    for (const char* t : {"1", "2"}) {
+        Result r = run("refine --dims 32,32,32 --target-levels " + targets + " --threads " + t + " -q -o " +
+                       path(std::string("m") + t + ".vtu") + " -o " + path(std::string("m") + t + ".vdb"));
+        ASSERT_EQ(r.status, 0) << r.err;
+    }
+    EXPECT_GT(slurp(path("m1.vtu")).size(), 1000000u);
+    EXPECT_TRUE(slurp(path("m1.vtu")) == slurp(path("m2.vtu")));
+    EXPECT_TRUE(slurp(path("m1.vdb")) == slurp(path("m2.vdb")));
+}

@@ -1,0 +1,70 @@
+// File round trips: what we write, we (and VTK-style readers) read back unchanged.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <fstream>
+
+#include "core/refiner.h"
+#include "core/validate.h"
+#include "io/vdb_io.h"
+#include "io/vtu.h"
+#include "tests/test_util.h"
+
+using namespace hexrefine;
+using hexrefine::testing::Targets;
+
+TEST(Vtu, RoundTripKeepsExactKeysFieldsAndTargets) {
+    Targets t = Targets(7, 6, 5).box({2, 2, 1}, {4, 4, 3}, 2);
+    t.grid.cellSize = 0.25;
+    t.grid.origin = {-1.5, 2.0, 10.0};
+    auto tree = targetsFromDense(t.grid, t.level);
+    RefineOutput out = refine(t.grid, *tree, {});
+    std::vector<io::TargetCell> rec;
+    for (const auto& r : io::targetRecords(*tree)) rec.push_back(r);
+    const std::string path = "/tmp/hexrefine_test_roundtrip.vtu";
+    io::writeVtu(path, out.mesh, out.scaledJacobian, rec);
+    io::VtuContents c = io::readVtu(path);
+    std::remove(path.c_str());
+    ASSERT_TRUE(c.hexrefineGrid);
+    EXPECT_EQ(c.maxSnapError, 0.0);
+    EXPECT_TRUE(c.mesh.nodes == out.mesh.nodes);
+    EXPECT_TRUE(c.mesh.hexes == out.mesh.hexes);
+    EXPECT_TRUE(c.mesh.level == out.mesh.level);
+    EXPECT_TRUE(c.mesh.origin == out.mesh.origin);
+    EXPECT_TRUE(c.scaledJacobian == out.scaledJacobian);
+    ASSERT_TRUE(c.hasTargets);
+    EXPECT_EQ(c.targets, t.level);
+    EXPECT_TRUE(validateMesh(c.mesh, &c.targets, nullptr, true).ok());
+}
+
+TEST(Vtu, ReadsAsciiFilesFromOtherTools) {
+    // Two unit cubes side by side, written the way VTK's ascii writer does.
+    const std::string path = "/tmp/hexrefine_test_ascii.vtu";
+    std::ofstream(path) << R"(<?xml version="1.0"?>
+<VTKFile type="UnstructuredGrid" version="0.1" byte_order="LittleEndian">
+  <UnstructuredGrid>
+    <Piece NumberOfPoints="12" NumberOfCells="2">
+      <Points>
+        <DataArray type="Float32" NumberOfComponents="3" format="ascii">
+          0 0 0 1 0 0 1 1 0 0 1 0 0 0 1 1 0 1 1 1 1 0 1 1
+          2 0 0 2 1 0 2 0 1 2 1 1
+        </DataArray>
+      </Points>
+      <Cells>
+        <DataArray type="Int32" Name="connectivity" format="ascii">0 1 2 3 4 5 6 7 1 8 9 2 5 10 11 6</DataArray>
+        <DataArray type="Int32" Name="offsets" format="ascii">8 16</DataArray>
+        <DataArray type="UInt8" Name="types" format="ascii">12 12</DataArray>
+      </Cells>
+    </Piece>
+  </UnstructuredGrid>
+</VTKFile>
+)";
+    io::VtuContents c = io::readVtu(path);
+    std::remove(path.c_str());
+    EXPECT_FALSE(c.hexrefineGrid);
+    ASSERT_EQ(c.mesh.hexCount(), 2u);
+    ValidationReport v = validateMesh(c.mesh, nullptr, nullptr, false);
+    EXPECT_TRUE(v.ok()) << formatValidation(v);
+    EXPECT_EQ(v.boundaryFaces, 10);
+    EXPECT_NEAR(v.volume, 2.0, 1e-12);
+}
