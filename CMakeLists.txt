@@ -48,6 +48,9 @@ add_executable(hexrefine tools/hexrefine.cpp)
 target_link_libraries(hexrefine PRIVATE hexrefine_io)
 
 add_subdirectory(examples)
+if(HEXREFINE_BENCH)
+  add_subdirectory(bench)
+endif()
 
 if(HEXREFINE_TESTS)
   enable_testing()

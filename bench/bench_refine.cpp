@@ -1,0 +1,112 @@
+// bench_refine: throughput and memory of refinement, printed as a table.
+//
+// The benchmark: a 96^3 base grid, a ball at level 1 and a spherical shell at
+// level 2, with 1 and 2 threads. Each configuration runs in its own child process so
+// its peak RSS is its own; times are the median of the repetitions.
+//
+//   bench_refine [--reps N] [--dims N] [--out DIR]
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+#include "core/refiner.h"
+#include "io/vtu.h"
+
+using namespace hexrefine;
+
+namespace {
+
+Int32Tree::Ptr ballAndShell(int n) {
+    auto t = std::make_shared<Int32Tree>(0);
+    openvdb::tree::ValueAccessor<Int32Tree> acc(*t);
+    const double c = n / 2.0, ball = 0.4 * n, shell = 0.25 * n;
+    for (int k = 0; k < n; ++k)
+        for (int j = 0; j < n; ++j)
+            for (int i = 0; i < n; ++i) {
+                const double r = std::sqrt((i + .5 - c) * (i + .5 - c) + (j + .5 - c) * (j + .5 - c) + (k + .5 - c) * (k + .5 - c));
+                if (std::abs(r - shell) < 1.0) acc.setValue(Coord(i, j, k), 2);
+                else if (r < ball) acc.setValue(Coord(i, j, k), 1);
+            }
+    return t;
+}
+
+double median(std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+}
+
+struct Row {
+    double refineSec, totalSec, hexes, peakBytes;
+};
+
+Row measure(int n, int threads, int reps, const std::string& out) {
+    GridSpec grid;
+    grid.dims = {n, n, n};
+    auto targets = ballAndShell(n);
+    RefineOptions opt;
+    opt.threads = threads;
+    std::vector<double> refineT, totalT;
+    double hexes = 0;
+    for (int r = 0; r < reps; ++r) {
+        const auto t0 = std::chrono::steady_clock::now();
+        RefineOutput o = refine(grid, *targets, opt);
+        const auto t1 = std::chrono::steady_clock::now();
+        io::writeVtu(out, o.mesh, o.scaledJacobian, {});
+        const auto t2 = std::chrono::steady_clock::now();
+        refineT.push_back(std::chrono::duration<double>(t1 - t0).count());
+        totalT.push_back(std::chrono::duration<double>(t2 - t0).count());
+        hexes = double(o.mesh.hexCount());
+    }
+    std::remove(out.c_str());
+    struct rusage ru;
+    getrusage(RUSAGE_SELF, &ru);
+    return {median(refineT), median(totalT), hexes, double(ru.ru_maxrss) * 1024.0};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    int reps = 5, n = 96;
+    std::string dir = "/tmp";
+    for (int i = 1; i + 1 < argc; i += 2) {
+        const std::string a = argv[i];
+        if (a == "--reps") reps = std::max(1, std::atoi(argv[i + 1]));
+        else if (a == "--dims") n = std::max(4, std::atoi(argv[i + 1]));
+        else if (a == "--out") dir = argv[i + 1];
+    }
+    std::printf("%d^3 base grid, ball at level 1, shell at level 2; median of %d runs\n\n", n, reps);
+    std::printf("| threads | hexes | refine + assembly | hexes/s | with .vtu write | hexes/s | peak bytes/hex |\n");
+    std::printf("|---:|---:|---:|---:|---:|---:|---:|\n");
+    for (int threads : {1, 2}) {
+        int fd[2];
+        if (pipe(fd) != 0) return 1;
+        const pid_t pid = fork();
+        if (pid == 0) {
+            close(fd[0]);
+            const Row r = measure(n, threads, reps, dir + "/bench_refine_" + std::to_string(getpid()) + ".vtu");
+            if (write(fd[1], &r, sizeof r) != sizeof r) _exit(1);
+            _exit(0);
+        }
+        close(fd[1]);
+        Row r{};
+        const bool ok = read(fd[0], &r, sizeof r) == sizeof r;
+        close(fd[0]);
+        int status = 0;
+        waitpid(pid, &status, 0);
+        if (!ok || status != 0) {
+            std::fprintf(stderr, "benchmark child failed\n");
+            return 1;
+        }
+        std::printf("| %d | %.0f | %.3f s | %.2f M | %.3f s | %.2f M | %.0f |\n", threads, r.hexes, r.refineSec,
+                    r.hexes / r.refineSec / 1e6, r.totalSec, r.hexes / r.totalSec / 1e6, r.peakBytes / r.hexes);
+    }
+    return 0;
+}
