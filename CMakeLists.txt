@@ -15,6 +15,8 @@ list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
 find_package(TBB CONFIG REQUIRED)
 find_package(OpenVDB REQUIRED)
 find_package(MPI REQUIRED COMPONENTS CXX)
+find_package(OpenEXR CONFIG REQUIRED)
+find_package(Imath CONFIG REQUIRED)
 find_package(Threads REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 
+#include "core/errors.h"
 #include "core/reference_refiner.h"
 #include "core/refiner.h"
 #include "core/validate.h"
@@ -35,4 +36,23 @@ TEST(Refiner, MatchesReferenceOnNotesFigures) {
         ValidationReport v = validateMesh(fast.mesh, &t.level);
         EXPECT_TRUE(v.ok()) << formatValidation(v);
     }
+}
+
+TEST(Refiner, ThinPaddingIsCaughtAsRetemplating) {
+    // With one fine layer of padding, level 2's transitions reach level 1's: the
+    // refiner must say so (a count of marks on the previous level's hexes, or a cell
+    // that could not be split), never return a mesh that hides it.
+    Targets t = Targets(12, 12, 12).cells({{5, 5, 5}}, 2);
+    RefineOptions thin;
+    thin.paddingFineLayers = 1;
+    bool caught = false;
+    try {
+        RefineOutput out = refine(t.grid, *targetsFromDense(t.grid, t.level), thin);
+        caught = out.report.retemplateViolations() > 0;
+    } catch (const InternalError&) {
+        caught = true;
+    }
+    EXPECT_TRUE(caught);
+    RefineOutput ok = refine(t.grid, *targetsFromDense(t.grid, t.level), {});
+    EXPECT_EQ(ok.report.retemplateViolations(), 0);
 }
