@@ -32,6 +32,7 @@ add_library(hexrefine_core STATIC
   core/marking.cpp
   core/refiner.cpp
   core/limits.cpp
+  core/targets.cpp
 )
 target_include_directories(hexrefine_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(hexrefine_core PUBLIC TBB::tbb OpenVDB::openvdb Threads::Threads)

@@ -552,7 +552,7 @@ private:
     int64_t orphanBase_ = 0;
 };
 
-RefineOutput refineImpl(const GridSpec& grid, const Int32Tree& targets, const RefineOptions& opt,
+RefineOutput refineImpl(const GridSpec& grid, const RefinementTargets& targets, const RefineOptions& opt,
                         RefineArtifacts* artifacts) {
     RefineOutput out;
     RefineReport& rep = out.report;
@@ -635,15 +635,27 @@ RefineOutput refineImpl(const GridSpec& grid, const Int32Tree& targets, const Re
 
 }  // namespace
 
-RefineOutput refine(const GridSpec& grid, const Int32Tree& targets, const RefineOptions& opt,
+namespace {
+
+template <typename Fn>
+RefineOutput inArena(int threads, Fn&& fn) {
+    if (threads <= 0) return fn();
+    tbb::task_arena arena(threads);
+    RefineOutput out;
+    arena.execute([&] { out = fn(); });
+    return out;
+}
+
+}  // namespace
+
+RefineOutput refine(const GridSpec& grid, const Int32Tree& baseLevels, const RefineOptions& opt,
                     RefineArtifacts* artifacts) {
-    if (opt.threads > 0) {
-        tbb::task_arena arena(opt.threads);
-        RefineOutput out;
-        arena.execute([&] { out = refineImpl(grid, targets, opt, artifacts); });
-        return out;
-    }
-    return refineImpl(grid, targets, opt, artifacts);
+    return inArena(opt.threads, [&] { return refineImpl(grid, targetsFromBaseLevels(baseLevels), opt, artifacts); });
+}
+
+RefineOutput refine(const GridSpec& grid, const RefinementTargets& targets, const RefineOptions& opt,
+                    RefineArtifacts* artifacts) {
+    return inArena(opt.threads, [&] { return refineImpl(grid, targets, opt, artifacts); });
 }
 
 Int32Tree::Ptr targetsFromDense(const GridSpec& grid, const std::vector<uint8_t>& targets) {

@@ -18,6 +18,7 @@
 #include "core/mesh.h"
 #include "core/refine_options.h"
 #include "core/regions.h"
+#include "core/targets.h"
 #include "core/vdb.h"
 
 namespace hexrefine {
@@ -34,8 +35,11 @@ struct RefineOutput {
     RefineReport report;
 };
 
-// targets: base-cell index space, active voxels hold levels >= 1 (validated by caller).
-RefineOutput refine(const GridSpec& grid, const Int32Tree& targets, const RefineOptions& options,
+RefineOutput refine(const GridSpec& grid, const RefinementTargets& targets, const RefineOptions& options,
+                    RefineArtifacts* artifacts = nullptr);
+
+// baseLevels: base-cell index space, active voxels hold levels >= 1.
+RefineOutput refine(const GridSpec& grid, const Int32Tree& baseLevels, const RefineOptions& options,
                     RefineArtifacts* artifacts = nullptr);
 
 // Dense per-cell targets (i + nx*(j + ny*k)) to the sparse form.

@@ -26,6 +26,16 @@ MaskTree::Ptr mergeLocals(tbb::enumerable_thread_specific<MaskTree>& locals) {
     return out;
 }
 
+// Keep only the cells inside `box`. (Tree::clip on a MaskTree leaves leaves that the
+// mask dilation then misreads, so intersect with a box of active tiles instead.)
+void clipToBox(MaskTree& t, const CoordBBox& box) {
+    CoordBBox have;
+    if (!t.evalActiveVoxelBoundingBox(have) || box.isInside(have)) return;
+    MaskTree keep(false);
+    keep.fill(box, true, true);
+    t.topologyIntersection(keep);
+}
+
 }  // namespace
 
 int64_t activeCount(const MaskTree& t) { return int64_t(t.activeVoxelCount()); }
@@ -76,33 +86,19 @@ MaskTree::Ptr downsample(const MaskTree& cells) {
     return mergeLocals(locals);
 }
 
-LevelRegions computeRegions(const GridSpec& grid, const Int32Tree& targetsIn, int pad) {
+LevelRegions computeRegions(const GridSpec& grid, const RefinementTargets& targets, int pad) {
     LevelRegions out;
-    auto targets = voxelized(targetsIn);
-    int N = 0;
-    for (auto it = targets->cbeginValueOn(); it; ++it) N = std::max(N, int(*it));
+    const int N = targets.levels();
     out.levels = N;
     if (N == 0) return out;
-    openvdb::tree::LeafManager<const Int32Tree> lm(*targets);
     out.required.resize(size_t(N));
     out.split.resize(size_t(N));
     for (int L = 0; L < N; ++L) {
-        // Base cells whose target is deeper than L, then their level-L descendants.
-        tbb::enumerable_thread_specific<MaskTree> locals(false);
-        tbb::parallel_for(lm.leafRange(), [&](const auto& range) {
-            MaskTree& local = locals.local();
-            for (auto leaf = range.begin(); leaf; ++leaf) {
-                MaskLeaf* m = nullptr;
-                for (auto it = leaf->cbeginValueOn(); it; ++it)
-                    if (*it > L) {
-                        if (!m) m = new MaskLeaf(leaf->origin(), false);
-                        m->setValueOn(it.pos());
-                    }
-                if (m) local.addLeaf(m);
-            }
-        });
-        MaskTree::Ptr t = mergeLocals(locals);
-        for (int k = 0; k < L; ++k) t = upsample(*t);
+        // Only cells inside the grid count.
+        auto t = std::make_shared<MaskTree>(*targets.split[size_t(L)]);
+        const CoordBBox grid_(Coord(0), Coord(int(grid.dims[0] << L) - 1, int(grid.dims[1] << L) - 1,
+                                              int(grid.dims[2] << L) - 1));
+        clipToBox(*t, grid_);
         out.required[size_t(L)] = t;
     }
     out.split[size_t(N - 1)] = out.required[size_t(N - 1)];
@@ -113,7 +109,7 @@ LevelRegions computeRegions(const GridSpec& grid, const Int32Tree& targetsIn, in
                                                openvdb::tools::IGNORE_TILES);
         const Coord hi(int(grid.dims[0] << (L + 1)) - 1, int(grid.dims[1] << (L + 1)) - 1,
                        int(grid.dims[2] << (L + 1)) - 1);
-        grown->clip(CoordBBox(Coord(0), hi));
+        clipToBox(*grown, CoordBBox(Coord(0), hi));
         auto r = std::make_shared<MaskTree>(*out.required[size_t(L)]);
         r->topologyUnion(*downsample(*grown));
         out.split[size_t(L)] = r;

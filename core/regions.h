@@ -1,6 +1,6 @@
 // regions.h: from target levels to the cells each level splits 1-to-8.
 //
-// T_L: level-L cells inside base cells whose target is deeper than L. Every level's
+// T_L: the level-L cells the targets ask to split (core/targets.h). Every level's
 // transition takes up to three of its own cells, so before running level L the region
 // is padded around everything level L+1 will split, cascading from the finest level up:
 //   R_{N-1} = T_{N-1},  R_L = T_L + parent(dilate26(R_{L+1}, 3 cells of level L+1)).
@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "core/mesh.h"
+#include "core/targets.h"
 #include "core/vdb.h"
 
 namespace hexrefine {
@@ -21,8 +22,7 @@ struct LevelRegions {
     std::vector<MaskTree::Ptr> required;  // T_L, for reporting
 };
 
-// targets: base-cell index space; active voxels hold levels >= 1.
-LevelRegions computeRegions(const GridSpec& grid, const Int32Tree& targets, int paddingFineLayers);
+LevelRegions computeRegions(const GridSpec& grid, const RefinementTargets& targets, int paddingFineLayers);
 
 // Each active cell becomes its 8 children in the next level's index space.
 MaskTree::Ptr upsample(const MaskTree& cells);

@@ -11,6 +11,7 @@
 #include <cmath>
 #include <mutex>
 #include <sstream>
+#include <unordered_set>
 
 #include "core/hex_topology.h"
 #include "core/quality.h"
@@ -73,9 +74,42 @@ bool ValidationReport::volumeMatches() const {
     return std::abs(volume - domainVolume) <= 1e-9 * std::max(1.0, domainVolume);
 }
 
-ValidationReport validateMesh(const HexMesh& m, const std::vector<uint8_t>* targets,
-                              const BigVector<float>* sjIn, bool boxDomain) {
+CoverageFn coverageFromBaseLevels(const GridSpec& grid, int unitShift, const std::vector<uint8_t>& levels) {
+    if (int64_t(levels.size()) != grid.cellCount()) return {};
+    return [grid, unitShift, &levels](const Key& p) {
+        int64_t c[3];
+        for (int a = 0; a < 3; ++a) c[a] = std::clamp<int64_t>(p[a] >> unitShift, 0, grid.dims[size_t(a)] - 1);
+        return int(levels[size_t(c[0] + grid.dims[0] * (c[1] + grid.dims[1] * c[2]))]);
+    };
+}
+
+CoverageFn coverageFromSplitCells(int unitShift, const std::vector<std::array<int32_t, 4>>& cells) {
+    auto sets = std::make_shared<std::vector<std::unordered_set<Key, KeyHash>>>();
+    for (const auto& r : cells) {
+        if (r[0] < 0) continue;
+        if (int(sets->size()) <= r[0]) sets->resize(size_t(r[0]) + 1);
+        (*sets)[size_t(r[0])].insert({r[1], r[2], r[3]});
+    }
+    return [sets, unitShift](const Key& p) {
+        for (int L = int(sets->size()) - 1; L >= 0; --L) {
+            const int s = unitShift - L;
+            if ((*sets)[size_t(L)].count({p.x >> s, p.y >> s, p.z >> s})) return L + 1;
+        }
+        return 0;
+    };
+}
+
+ValidationReport validateMesh(const HexMesh& m, const std::vector<uint8_t>* baseLevels, const BigVector<float>* sj) {
+    ValidateOptions o;
+    if (baseLevels) o.coverage = coverageFromBaseLevels(m.grid, m.unitShift, *baseLevels);
+    o.sj = sj;
+    return validate(m, o);
+}
+
+ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
     ValidationReport r;
+    const bool boxDomain = options.boxDomain;
+    const BigVector<float>* sjIn = options.sj;
     r.boxDomain = boxDomain;
     r.hexes = int64_t(m.hexes.size());
     r.nodes = int64_t(m.nodes.size());
@@ -234,7 +268,7 @@ ValidationReport validateMesh(const HexMesh& m, const std::vector<uint8_t>* targ
     }
     r.quality = qualityStats(*sj);
     const int64_t base = int64_t(1) << m.unitShift;
-    r.coverageChecked = targets != nullptr && int64_t(targets->size()) == m.grid.cellCount();
+    r.coverageChecked = bool(options.coverage);
     struct Acc {
         double volume = 0;
         int64_t inverted = 0, coverage = 0;
@@ -261,20 +295,17 @@ ValidationReport validateMesh(const HexMesh& m, const std::vector<uint8_t>* targ
                 }
                 sum = sum + k;
             }
-            // Base cell of the centroid (the vertex mean; inside for any valid hex).
-            int64_t cell[3];
-            for (int a = 0; a < 3; ++a)
-                cell[a] = std::clamp<int64_t>(sum[a] / 8 / base, 0, m.grid.dims[a] - 1);
-            const int t = (*targets)[size_t(cell[0] + m.grid.dims[0] * (cell[1] + m.grid.dims[1] * cell[2]))];
+            // The requirement at the centroid (the vertex mean; inside for any valid hex).
+            const Key centroid{sum.x / 8, sum.y / 8, sum.z / 8};
+            const int t = options.coverage(centroid);
             const int64_t size = base >> t;
             const double cube = std::pow(double(size) / double(base), 3);
             bool ok = v <= cube * (1 + 1e-9);
             for (int a = 0; a < 3; ++a) ok = ok && (hi[a] - lo[a]) * 4 <= size * 5;
             if (!ok) {
                 if (acc.coverage++ < 3)
-                    problem("hex " + std::to_string(h) + " in base cell (" + std::to_string(cell[0]) + "," +
-                            std::to_string(cell[1]) + "," + std::to_string(cell[2]) +
-                            ") is coarser than its target level " + std::to_string(t));
+                    problem("hex " + std::to_string(h) + " at " + keyStr(centroid) +
+                            " is coarser than its target level " + std::to_string(t));
             }
         }
     });

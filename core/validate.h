@@ -15,6 +15,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -59,12 +60,27 @@ struct ValidationReport {
     }
 };
 
-// targets (optional): one level per base cell, index i + nx*(j + ny*k).
-// sj (optional): precomputed scaled Jacobians, else computed here.
-// boxDomain: the mesh must fill mesh.grid's box exactly (false for a foreign mesh:
-// then faces with one hex are counted, not judged, and the volume is reported only).
-ValidationReport validateMesh(const HexMesh& mesh, const std::vector<uint8_t>* targets = nullptr,
-                              const BigVector<float>* sj = nullptr, bool boxDomain = true);
+// Coverage requirement: the level the point (in mesh units) must be refined to.
+using CoverageFn = std::function<int(const Key& point)>;
+
+// From one level per base cell (index i + nx*(j + ny*k)).
+CoverageFn coverageFromBaseLevels(const GridSpec& grid, int unitShift, const std::vector<uint8_t>& levels);
+// From the cells each level must split: records (L, i, j, k) = level-L cell (i,j,k).
+CoverageFn coverageFromSplitCells(int unitShift, const std::vector<std::array<int32_t, 4>>& cells);
+
+struct ValidateOptions {
+    CoverageFn coverage;                 // empty: coverage not checked
+    const BigVector<float>* sj = nullptr;  // precomputed scaled Jacobians, else computed
+    // The mesh must fill mesh.grid's box exactly (false for a foreign mesh: faces with
+    // one hex are then counted, not judged, and the volume is reported only).
+    bool boxDomain = true;
+};
+
+ValidationReport validate(const HexMesh& mesh, const ValidateOptions& options);
+
+// Shorthand with per-base-cell targets.
+ValidationReport validateMesh(const HexMesh& mesh, const std::vector<uint8_t>* baseLevels = nullptr,
+                              const BigVector<float>* sj = nullptr);
 
 // Multi-line human-readable summary.
 std::string formatValidation(const ValidationReport& r);

@@ -196,27 +196,15 @@ TargetLevels targetLevelsFromBoxes(const std::vector<RefineBox>& boxes, const Gr
     return out;
 }
 
-std::vector<std::array<int32_t, 4>> targetRecords(const Int32Tree& targets) {
-    std::vector<std::array<int32_t, 4>> out;
-    Int32Tree copy(targets);
-    copy.voxelizeActiveTiles();
-    for (auto it = copy.cbeginValueOn(); it; ++it)
-        if (*it > 0) {
-            const Coord c = it.getCoord();
-            out.push_back({c.x(), c.y(), c.z(), *it});
-        }
-    return out;
-}
-
-void writeRefinementVdb(const std::string& path, const GridSpec& grid, const TargetLevels& targets,
+void writeRefinementVdb(const std::string& path, const GridSpec& grid, const RefinementTargets& targets,
                         const RefineArtifacts& art, const HexMesh& mesh, const BigVector<float>& sj) {
     openvdb::initialize();
     openvdb::GridPtrVec grids;
     {
-        auto g = openvdb::Int32Grid::create(std::make_shared<Int32Tree>(*targets.tree));
+        auto g = openvdb::Int32Grid::create(maxLevelPerBaseCell(targets));
         g->setName("target_level");
         g->setTransform(cellTransform(grid, 0, false));
-        g->insertMeta("description", openvdb::StringMetadata("target refinement level per base cell"));
+        g->insertMeta("description", openvdb::StringMetadata("deepest requested refinement level per base cell"));
         grids.push_back(g);
     }
     const char* passName[3] = {"X", "Y", "Z"};
@@ -225,6 +213,12 @@ void writeRefinementVdb(const std::string& path, const GridSpec& grid, const Tar
             auto t = std::make_shared<openvdb::BoolTree>(m, false, true, openvdb::TopologyCopy());
             return t;
         };
+        auto t = openvdb::BoolGrid::create(boolOf(*art.regions.required[L]));
+        t->setName("target_L" + std::to_string(L));
+        t->setTransform(cellTransform(grid, int(L), false));
+        t->insertMeta("description", openvdb::StringMetadata("level-" + std::to_string(L) +
+                                                             " cells the targets ask to split"));
+        grids.push_back(t);
         auto g = openvdb::BoolGrid::create(boolOf(*art.regions.split[L]));
         g->setName("split_L" + std::to_string(L));
         g->setTransform(cellTransform(grid, int(L), false));

@@ -6,9 +6,10 @@
 // problem (not a VDB, cut off, no such grid, a fractional, negative or NaN level, a
 // value outside the grid) is an InputError that says what to do.
 //
-// Writing: the target levels, each level's split region, each pass's node marks and
-// the minimum scaled Jacobian per base cell, with world transforms, so the refinement
-// can be looked at in any VDB tool.
+// Writing: the deepest target level per base cell, each level's requested cells
+// (T_L) and split region (R_L), each pass's node marks and the minimum scaled Jacobian
+// per base cell, with world transforms, so the refinement can be looked at in any VDB
+// tool.
 #pragma once
 
 #include <string>
@@ -39,10 +40,7 @@ struct RefineBox {
 TargetLevels targetLevelsFromBoxes(const std::vector<RefineBox>& boxes, const GridSpec& grid);
 
 // Writes exactly `path`; wrap in an AtomicFile (io/atomic_file.h) for all-or-nothing.
-void writeRefinementVdb(const std::string& path, const GridSpec& grid, const TargetLevels& targets,
+void writeRefinementVdb(const std::string& path, const GridSpec& grid, const RefinementTargets& targets,
                         const RefineArtifacts& artifacts, const HexMesh& mesh, const BigVector<float>& sj);
-
-// Target cells as (i,j,k,level) records, for embedding in other files.
-std::vector<std::array<int32_t, 4>> targetRecords(const Int32Tree& targets);
 
 }  // namespace hexrefine::io

@@ -67,7 +67,7 @@ void writeConverted(File& f, size_t n, Get get) {
 }  // namespace
 
 void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>& sj,
-              const std::vector<TargetCell>& targets, const Progress& progress) {
+              const std::vector<SplitCell>& targets, const Progress& progress) {
     const size_t nn = m.nodes.size(), nh = m.hexes.size();
     if (sj.size() != nh) throw IoError("internal: scaled Jacobians do not match the hexes");
     const bool wide = nn >= (size_t(1) << 31) || 8 * nh >= (size_t(1) << 31);
@@ -89,7 +89,7 @@ void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>&
                          const int32_t s = m.unitShift;
                          f.write(&s, 4);
                      }});
-    field.push_back({"type=\"Int32\" Name=\"hexrefine_targets\" NumberOfComponents=\"4\" NumberOfTuples=\"" +
+    field.push_back({"type=\"Int32\" Name=\"hexrefine_split_cells\" NumberOfComponents=\"4\" NumberOfTuples=\"" +
                          std::to_string(targets.size()) + "\"",
                      targets.size() * 16, [&](File& f) { f.write(targets.data(), targets.size() * 16); }});
     pts.push_back({"type=\"Float64\" Name=\"Points\" NumberOfComponents=\"3\"", nn * 24, [&](File& f) {
@@ -351,14 +351,15 @@ VtuContents readVtu(const std::string& path) {
         m.grid.cellSize = cs[0];
         m.unitShift = int(sh[0]);
         out.hexrefineGrid = true;
-        if (const ArrayInfo* t = find("FieldData", "hexrefine_targets")) {
+        if (const ArrayInfo* t = find("FieldData", "hexrefine_split_cells")) {
             const auto tv = values(*t);
-            out.targets.assign(size_t(m.grid.cellCount()), 0);
             for (size_t i = 0; i + 3 < tv.size(); i += 4) {
-                const int64_t ci = int64_t(tv[i]), cj = int64_t(tv[i + 1]), ck = int64_t(tv[i + 2]);
-                if (ci < 0 || cj < 0 || ck < 0 || ci >= m.grid.dims[0] || cj >= m.grid.dims[1] || ck >= m.grid.dims[2])
-                    throw IoError(path + ": recorded target level outside the grid");
-                out.targets[size_t(ci + m.grid.dims[0] * (cj + m.grid.dims[1] * ck))] = uint8_t(tv[i + 3]);
+                const SplitCell c = {int32_t(tv[i]), int32_t(tv[i + 1]), int32_t(tv[i + 2]), int32_t(tv[i + 3])};
+                if (c[0] < 0 || c[0] > 30) throw IoError(path + ": recorded split cell has a bad level");
+                for (int a = 0; a < 3; ++a)
+                    if (c[size_t(a) + 1] < 0 || c[size_t(a) + 1] >= (m.grid.dims[size_t(a)] << c[0]))
+                        throw IoError(path + ": recorded split cell outside the grid");
+                out.targets.push_back(c);
             }
             out.hasTargets = true;
         }

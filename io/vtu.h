@@ -3,7 +3,8 @@
 // Writing streams the mesh in one pass as raw appended binary (UInt64 block headers,
 // so files beyond 4 GiB work): Float64 points, Int32 or Int64 connectivity as the node
 // count requires, VTK_HEXAHEDRON cells, and cell data `level`, `template` and
-// `scaled_jacobian`. Field data records the base grid and the target levels so that
+// `scaled_jacobian`. Field data records the base grid and the cells each level had to
+// split so that
 // `hexrefine check` can verify coverage from the file alone.
 //
 // Reading accepts what VTK writes without compression (appended raw, inline base64 or
@@ -22,16 +23,16 @@ namespace hexrefine::io {
 
 using Progress = std::function<void(double fraction)>;
 
-using TargetCell = std::array<int32_t, 4>;  // base cell i, j, k and its target level
+using SplitCell = std::array<int32_t, 4>;  // (L, i, j, k): level-L cell (i,j,k) must be split
 
 // Writes exactly `path`; wrap in an AtomicFile (io/atomic_file.h) for all-or-nothing.
 void writeVtu(const std::string& path, const HexMesh& mesh, const BigVector<float>& scaledJacobian,
-              const std::vector<TargetCell>& targets, const Progress& progress = {});
+              const std::vector<SplitCell>& targets, const Progress& progress = {});
 
 struct VtuContents {
     HexMesh mesh;  // nodes as exact keys: from the recorded lattice, or quantised
     bool hexrefineGrid = false;  // the file carries hexrefine's base grid and lattice
-    std::vector<uint8_t> targets;  // per base cell, when recorded
+    std::vector<SplitCell> targets;  // the refinement request, when recorded
     bool hasTargets = false;
     BigVector<float> scaledJacobian;  // as stored, when present
     double maxSnapError = 0;  // largest distance of a point from its lattice key, in cells

@@ -19,8 +19,7 @@ TEST(Vtu, RoundTripKeepsExactKeysFieldsAndTargets) {
     t.grid.origin = {-1.5, 2.0, 10.0};
     auto tree = targetsFromDense(t.grid, t.level);
     RefineOutput out = refine(t.grid, *tree, {});
-    std::vector<io::TargetCell> rec;
-    for (const auto& r : io::targetRecords(*tree)) rec.push_back(r);
+    const std::vector<io::SplitCell> rec = splitRecords(targetsFromBaseLevels(*tree));
     const std::string path = "/tmp/hexrefine_test_roundtrip.vtu";
     io::writeVtu(path, out.mesh, out.scaledJacobian, rec);
     io::VtuContents c = io::readVtu(path);
@@ -33,8 +32,10 @@ TEST(Vtu, RoundTripKeepsExactKeysFieldsAndTargets) {
     EXPECT_TRUE(c.mesh.origin == out.mesh.origin);
     EXPECT_TRUE(c.scaledJacobian == out.scaledJacobian);
     ASSERT_TRUE(c.hasTargets);
-    EXPECT_EQ(c.targets, t.level);
-    EXPECT_TRUE(validateMesh(c.mesh, &c.targets, nullptr, true).ok());
+    EXPECT_EQ(c.targets, rec);
+    ValidateOptions vo;
+    vo.coverage = coverageFromSplitCells(c.mesh.unitShift, c.targets);
+    EXPECT_TRUE(validate(c.mesh, vo).ok());
 }
 
 TEST(Vtu, ReadsAsciiFilesFromOtherTools) {
@@ -63,7 +64,9 @@ TEST(Vtu, ReadsAsciiFilesFromOtherTools) {
     std::remove(path.c_str());
     EXPECT_FALSE(c.hexrefineGrid);
     ASSERT_EQ(c.mesh.hexCount(), 2u);
-    ValidationReport v = validateMesh(c.mesh, nullptr, nullptr, false);
+    ValidateOptions vo;
+    vo.boxDomain = false;
+    ValidationReport v = validate(c.mesh, vo);
     EXPECT_TRUE(v.ok()) << formatValidation(v);
     EXPECT_EQ(v.boundaryFaces, 10);
     EXPECT_NEAR(v.volume, 2.0, 1e-12);

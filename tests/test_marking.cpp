@@ -36,7 +36,7 @@ struct MarkMemory {
 
 MarkMemory markAll(const GridSpec& grid, const Int32Tree& targets) {
     MarkMemory m;
-    LevelRegions regions = computeRegions(grid, targets, 3);
+    LevelRegions regions = computeRegions(grid, targetsFromBaseLevels(targets), 3);
     for (int L = 0; L < regions.levels; ++L) {
         LevelDomain dom;
         for (int a = 0; a < 3; ++a) dom.cells[size_t(a)] = grid.dims[size_t(a)] << L;
@@ -60,7 +60,7 @@ TEST(Regions, SparseTreePaddingEqualsTheNaiveRule) {
         for (int s = 0; s < 120; ++s) {
             Targets t = randomTargets(uint64_t(s) + 7000, 1 + s % 3);
             const auto naive = referenceRegions(t.grid, t.level, pad);
-            const LevelRegions fast = computeRegions(t.grid, *targetsFromDense(t.grid, t.level), pad);
+            const LevelRegions fast = computeRegions(t.grid, targetsFromBaseLevels(*targetsFromDense(t.grid, t.level)), pad);
             ASSERT_EQ(int(naive.size()), fast.levels);
             for (int L = 0; L < fast.levels; ++L)
                 ASSERT_EQ(cellsOf(*fast.split[size_t(L)]), naive[size_t(L)]) << "seed " << s << " level " << L;

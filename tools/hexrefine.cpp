@@ -134,7 +134,7 @@ double seconds(std::chrono::steady_clock::time_point a) {
 int cmdRefine(const std::vector<std::string>& args) {
     const auto start = std::chrono::steady_clock::now();
     GridSpec grid;
-    bool haveDims = false, validate = false, quiet = false;
+    bool haveDims = false, wantValidation = false, quiet = false;
     std::string targetFile, reportPath;
     std::vector<io::RefineBox> boxes;
     std::vector<std::string> outputs;
@@ -192,7 +192,7 @@ int cmdRefine(const std::vector<std::string>& args) {
         } else if (a == "-o" || a == "--output") {
             outputs.push_back(value());
         } else if (a == "--validate") {
-            validate = true;
+            wantValidation = true;
         } else if (a == "--report") {
             reportPath = value();
         } else if (a == "--max-memory") {
@@ -240,7 +240,9 @@ int cmdRefine(const std::vector<std::string>& args) {
     ProgressBar bar(!quiet);
     opt.progress = [&](const std::string& s, double f) { bar(s, f * 0.8); };
     RefineArtifacts artifacts;
-    RefineOutput out = refine(grid, *targets.tree, opt, &artifacts);
+    const RefinementTargets request = targetsFromBaseLevels(*targets.tree);
+    const std::vector<io::SplitCell> records = splitRecords(request);
+    RefineOutput out = refine(grid, request, opt, &artifacts);
 
     io::RunSummary summary = io::summarize(grid, out.mesh, out.scaledJacobian, out.report);
     summary.targetSource = targetFile.empty() ? std::to_string(boxes.size()) + " refine box(es)"
@@ -255,23 +257,18 @@ int cmdRefine(const std::vector<std::string>& args) {
         files.push_back(std::make_unique<io::AtomicFile>(o));
         const std::string& tmp = files.back()->tempPath();
         auto sub = [&](double f) { bar("writing " + o, 0.8 + 0.2 * (double(k) + f) / double(outputs.size())); };
-        if (extensionOf(o) == ".vtu") {
-            std::vector<io::TargetCell> rec;
-            for (const auto& r : io::targetRecords(*targets.tree)) rec.push_back(r);
-            io::writeVtu(tmp, out.mesh, out.scaledJacobian, rec, sub);
-        } else {
-            io::writeRefinementVdb(tmp, grid, targets, artifacts, out.mesh, out.scaledJacobian);
-        }
+        if (extensionOf(o) == ".vtu") io::writeVtu(tmp, out.mesh, out.scaledJacobian, records, sub);
+        else io::writeRefinementVdb(tmp, grid, request, artifacts, out.mesh, out.scaledJacobian);
         summary.extraPhases.push_back({"write " + o, seconds(t0)});
     }
     ValidationReport v;
-    if (validate) {
+    if (wantValidation) {
         const auto t0 = std::chrono::steady_clock::now();
         bar("validating", 0.99);
-        std::vector<uint8_t> dense(size_t(grid.cellCount()), 0);
-        for (const auto& r : io::targetRecords(*targets.tree))
-            dense[size_t(r[0] + grid.dims[0] * (r[1] + grid.dims[1] * r[2]))] = uint8_t(r[3]);
-        v = validateMesh(out.mesh, &dense, &out.scaledJacobian);
+        ValidateOptions vo;
+        vo.coverage = coverageFromSplitCells(out.mesh.unitShift, records);
+        vo.sj = &out.scaledJacobian;
+        v = validate(out.mesh, vo);
         summary.extraPhases.push_back({"validation", seconds(t0)});
     }
     for (auto& f : files) {
@@ -284,13 +281,13 @@ int cmdRefine(const std::vector<std::string>& args) {
         io::AtomicFile rf(reportPath);
         {
             std::ofstream r(rf.tempPath());
-            r << io::toJson(summary, validate ? &v : nullptr);
+            r << io::toJson(summary, wantValidation ? &v : nullptr);
             if (!r) throw io::IoError("cannot write " + reportPath);
         }
         rf.commit();
     }
     if (!quiet) std::cout << io::formatSummary(summary);
-    if (validate) {
+    if (wantValidation) {
         std::cout << formatValidation(v);
         if (!v.ok()) return 1;
     }
@@ -320,7 +317,10 @@ int cmdCheck(const std::vector<std::string>& args) {
     } catch (const io::IoError& e) {
         throw InputError(e.what());
     }
-    ValidationReport v = validateMesh(c.mesh, c.hasTargets ? &c.targets : nullptr, nullptr, c.hexrefineGrid);
+    ValidateOptions vo;
+    if (c.hasTargets) vo.coverage = coverageFromSplitCells(c.mesh.unitShift, c.targets);
+    vo.boxDomain = c.hexrefineGrid;
+    ValidationReport v = validate(c.mesh, vo);
     std::cout << path << ": " << (c.hexrefineGrid ? "hexrefine mesh" : "hex mesh without hexrefine grid data") << "\n"
               << formatValidation(v);
     bool ok = v.ok();
