@@ -33,6 +33,8 @@ add_library(hexrefine_core STATIC
   core/refiner.cpp
   core/limits.cpp
   core/targets.cpp
+  core/face_table.cpp
+  core/fe_model.cpp
 )
 target_include_directories(hexrefine_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(hexrefine_core PUBLIC TBB::tbb OpenVDB::openvdb Threads::Threads)

@@ -13,6 +13,7 @@
 #include <sstream>
 #include <unordered_set>
 
+#include "core/face_table.h"
 #include "core/hex_topology.h"
 #include "core/quality.h"
 
@@ -33,12 +34,6 @@ HexPoints localPoints(const HexMesh& m, size_t h) {
     return p;
 }
 
-struct FaceEntry {
-    uint32_t o[3];     // the face's other three nodes, sorted
-    uint8_t succ, pred;  // positions in o of the loop neighbours of the smallest node
-    uint32_t hex;
-    uint8_t face;
-};
 
 }  // namespace
 
@@ -141,115 +136,38 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
         for (char u : used) r.unusedNodes += !u;
     }
 
-    // Faces, bucketed by their smallest node.
-    const size_t nn = m.nodes.size();
-    std::vector<std::atomic<uint32_t>> count(nn + 1);
-    for (auto& c : count) c.store(0, std::memory_order_relaxed);
-    std::atomic<int64_t> degenerate{0};
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, m.hexes.size(), 4096), [&](const auto& rg) {
-        for (size_t h = rg.begin(); h != rg.end(); ++h) {
-            const auto& c = m.hexes[h];
-            bool bad = false;
-            for (int i = 0; i < 8; ++i)
-                for (int j = i + 1; j < 8; ++j) bad = bad || c[i] == c[j];
-            if (bad) {
-                if (degenerate++ == 0) problem("hex " + std::to_string(h) + " repeats a node");
-                continue;
-            }
-            for (int f = 0; f < 6; ++f) {
-                uint32_t mn = c[kFace[f][0]];
-                for (int k = 1; k < 4; ++k) mn = std::min(mn, c[kFace[f][k]]);
-                count[mn].fetch_add(1, std::memory_order_relaxed);
-            }
-        }
-    });
-    r.degenerateHexes = degenerate;
-    std::vector<size_t> start(nn + 1, 0);
-    for (size_t i = 0; i < nn; ++i) start[i + 1] = start[i] + count[i].load();
-    std::vector<FaceEntry> entries(start[nn]);
-    for (size_t i = 0; i < nn; ++i) count[i].store(0);
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, m.hexes.size(), 4096), [&](const auto& rg) {
-        for (size_t h = rg.begin(); h != rg.end(); ++h) {
-            const auto& c = m.hexes[h];
-            bool bad = false;
-            for (int i = 0; i < 8; ++i)
-                for (int j = i + 1; j < 8; ++j) bad = bad || c[i] == c[j];
-            if (bad) continue;
-            for (int f = 0; f < 6; ++f) {
-                uint32_t loop[4];
-                int mi = 0;
-                for (int k = 0; k < 4; ++k) {
-                    loop[k] = c[kFace[f][k]];
-                    if (loop[k] < loop[mi]) mi = k;
-                }
-                FaceEntry e;
-                uint32_t rest[3] = {loop[(mi + 1) % 4], loop[(mi + 2) % 4], loop[(mi + 3) % 4]};
-                uint32_t s[3] = {rest[0], rest[1], rest[2]};
-                std::sort(s, s + 3);
-                for (int k = 0; k < 3; ++k) e.o[k] = s[k];
-                for (uint8_t k = 0; k < 3; ++k) {
-                    if (s[k] == rest[0]) e.succ = k;
-                    if (s[k] == rest[2]) e.pred = k;
-                }
-                e.hex = uint32_t(h);
-                e.face = uint8_t(f);
-                const uint32_t mn = loop[mi];
-                entries[start[mn] + count[mn].fetch_add(1)] = e;
-            }
-        }
-    });
+    // Faces: coinciding ones grouped.
+    FaceTable faces(m);
+    r.degenerateHexes = faces.degenerateHexes();
+    if (r.degenerateHexes) problem(std::to_string(r.degenerateHexes) + " hexes repeat a node");
     struct Tally {
         int64_t unmatched = 0, over = 0, misoriented = 0, boundary = 0;
     };
     tbb::enumerable_thread_specific<Tally> tallies;
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, nn, 1024), [&](const auto& rg) {
+    faces.forEachGroup([&](uint32_t n, const FaceEntry* g, size_t k) {
         Tally& t = tallies.local();
-        for (size_t n = rg.begin(); n != rg.end(); ++n) {
-            FaceEntry* b = entries.data() + start[n];
-            FaceEntry* e = entries.data() + start[n + 1];
-            std::sort(b, e, [](const FaceEntry& x, const FaceEntry& y) {
-                if (x.o[0] != y.o[0]) return x.o[0] < y.o[0];
-                if (x.o[1] != y.o[1]) return x.o[1] < y.o[1];
-                if (x.o[2] != y.o[2]) return x.o[2] < y.o[2];
-                return x.hex < y.hex;
-            });
-            for (FaceEntry* g = b; g != e;) {
-                FaceEntry* ge = g + 1;
-                while (ge != e && ge->o[0] == g->o[0] && ge->o[1] == g->o[1] && ge->o[2] == g->o[2])
-                    ++ge;
-                const size_t k = size_t(ge - g);
-                if (k == 1 && !boxDomain) {
-                    ++t.boundary;
-                } else if (k == 1) {
-                    // Must lie on the domain boundary.
-                    ++t.boundary;
-                    const Key* q[4] = {&m.nodes[n], &m.nodes[g->o[0]], &m.nodes[g->o[1]],
-                                       &m.nodes[g->o[2]]};
-                    bool onBoundary = false;
-                    for (int a = 0; a < 3 && !onBoundary; ++a) {
-                        const int64_t v = (*q[0])[a];
-                        if (v != 0 && v != extent[a]) continue;
-                        bool same = true;
-                        for (int i = 1; i < 4; ++i) same = same && (*q[i])[a] == v;
-                        onBoundary = same;
-                    }
-                    if (!onBoundary) {
-                        if (t.unmatched++ < 3)
-                            problem("open face of hex " + std::to_string(g->hex) + " inside the domain at " +
-                                    keyStr(m.nodes[n]));
-                    }
-                } else if (k == 2) {
-                    if (!(g[0].succ == g[1].pred && g[0].pred == g[1].succ)) {
-                        if (t.misoriented++ < 3)
-                            problem("hexes " + std::to_string(g[0].hex) + " and " +
-                                    std::to_string(g[1].hex) + " share a face with the same orientation");
-                    }
-                } else {
-                    if (t.over++ < 3)
-                        problem(std::to_string(k) + " hexes share one face at " + keyStr(m.nodes[n]));
-                }
-                g = ge;
+        if (k == 1 && !boxDomain) {
+            ++t.boundary;
+        } else if (k == 1) {
+            // Must lie on the domain boundary.
+            ++t.boundary;
+            const Key* q[4] = {&m.nodes[n], &m.nodes[g->o[0]], &m.nodes[g->o[1]], &m.nodes[g->o[2]]};
+            bool onBoundary = false;
+            for (int a = 0; a < 3 && !onBoundary; ++a) {
+                const int64_t v = (*q[0])[a];
+                if (v != 0 && v != extent[a]) continue;
+                bool same = true;
+                for (int i = 1; i < 4; ++i) same = same && (*q[i])[a] == v;
+                onBoundary = same;
             }
+            if (!onBoundary && t.unmatched++ < 3)
+                problem("open face of hex " + std::to_string(g->hex) + " inside the domain at " + keyStr(m.nodes[n]));
+        } else if (k == 2) {
+            if (!(g[0].succ == g[1].pred && g[0].pred == g[1].succ) && t.misoriented++ < 3)
+                problem("hexes " + std::to_string(g[0].hex) + " and " + std::to_string(g[1].hex) +
+                        " share a face with the same orientation");
+        } else if (t.over++ < 3) {
+            problem(std::to_string(k) + " hexes share one face at " + keyStr(m.nodes[n]));
         }
     });
     for (const Tally& t : tallies) {

@@ -1,0 +1,43 @@
+// face_table.h: every hex face of a mesh, grouped by the faces they match.
+//
+// Faces are bucketed by their smallest node id, so building the table is two parallel
+// passes over the hexes and one sort per (small) bucket, ~24 bytes per hex face; no
+// global hash. The validator uses it for conformity, the FE model for boundary faces.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+#include "core/mesh.h"
+
+namespace hexrefine {
+
+struct FaceEntry {
+    uint32_t o[3];       // the face's other three nodes, sorted
+    uint8_t succ, pred;  // positions in o of the loop neighbours of the smallest node
+    uint8_t face;        // local face (0:-x 1:+x 2:-y 3:+y 4:-z 5:+z)
+    uint32_t hex;
+};
+
+class FaceTable {
+public:
+    // Hexes that repeat a node are skipped (and counted).
+    explicit FaceTable(const HexMesh& mesh);
+
+    int64_t degenerateHexes() const { return degenerate_; }
+
+    // Calls fn(smallestNode, group, size) for each set of coinciding faces, in parallel
+    // over buckets; a group of size 1 is a face with a single hex.
+    void forEachGroup(const std::function<void(uint32_t, const FaceEntry*, size_t)>& fn) const;
+
+private:
+    std::vector<size_t> start_;
+    std::vector<FaceEntry> entries_;
+    int64_t degenerate_ = 0;
+};
+
+// Faces used by exactly one hex, as (hex, local face), sorted.
+std::vector<std::pair<uint32_t, uint8_t>> boundaryFaces(const HexMesh& mesh);
+
+}  // namespace hexrefine

@@ -1,0 +1,55 @@
+// fe_model.h: the mesh as a simulation code wants it.
+//
+// The kept hexes (all, or those inside or outside a level set, decided at each hex's
+// centroid: the stair-stepped solid overlay-grid meshers start from), ordered by element
+// block (one per level, or inside/outside), nodes renumbered in their original order,
+// and node sets and side sets for the six domain faces, for the kept region's cut
+// surface and for its whole boundary.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "core/mesh.h"
+
+namespace hexrefine {
+
+enum class Keep { All, Inside, Outside };
+enum class BlockMode { Level, Region };
+
+struct ElementBlock {
+    int id = 0;
+    std::string name;
+    uint64_t begin = 0, count = 0;  // hexes [begin, begin + count)
+};
+
+struct SideSet {
+    int id = 0;
+    std::string name;
+    std::vector<std::pair<uint32_t, uint8_t>> sides;  // (hex, local face 0:-x 1:+x 2:-y 3:+y 4:-z 5:+z)
+};
+
+struct NodeSet {
+    int id = 0;
+    std::string name;
+    std::vector<uint32_t> nodes;
+};
+
+struct FeModel {
+    HexMesh mesh;
+    BigVector<float> scaledJacobian;
+    std::vector<ElementBlock> blocks;
+    std::vector<SideSet> sideSets;
+    std::vector<NodeSet> nodeSets;
+};
+
+// inside: per hex, 1 inside the level set, 0 outside; empty when there is none (then
+// only Keep::All and BlockMode::Level make sense).
+FeModel buildFeModel(const HexMesh& mesh, const BigVector<float>& sj, const std::vector<uint8_t>& inside,
+                     Keep keep, BlockMode blocks);
+
+const char* keepName(Keep k);
+
+}  // namespace hexrefine
