@@ -35,6 +35,10 @@ add_library(hexrefine_core STATIC
   core/targets.cpp
   core/face_table.cpp
   core/fe_model.cpp
+  core/surface_check.cpp
+  core/level_set.cpp
+  core/criteria.cpp
+  core/slice.cpp
 )
 target_include_directories(hexrefine_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(hexrefine_core PUBLIC TBB::tbb OpenVDB::openvdb Threads::Threads)
@@ -45,8 +49,21 @@ add_library(hexrefine_io STATIC
   io/vtu.cpp
   io/vdb_io.cpp
   io/report.cpp
+  io/surface_mesh.cpp
+  io/exodus_writer.cpp
+  io/gmsh_writer.cpp
+  io/abaqus_writer.cpp
+  io/slice_image.cpp
+  io/pipeline.cpp
 )
 target_link_libraries(hexrefine_io PUBLIC hexrefine_core)
+# Exodus 6.02 (Debian libexodusii-dev) has no CMake config: found by hand.
+find_path(EXODUS_INCLUDE_DIR exodusII.h REQUIRED)
+find_library(EXODUS_LIBRARY exoIIv2c REQUIRED)
+find_package(netCDF CONFIG REQUIRED)
+find_package(ZLIB REQUIRED)
+target_include_directories(hexrefine_io PRIVATE ${EXODUS_INCLUDE_DIR})
+target_link_libraries(hexrefine_io PRIVATE ${EXODUS_LIBRARY} netCDF::netcdf OpenEXR::OpenEXR ZLIB::ZLIB)
 
 # --- tools: the command line -----------------------------------------------------------
 add_executable(hexrefine tools/hexrefine.cpp)

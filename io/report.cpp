@@ -56,6 +56,11 @@ std::string formatSummary(const RunSummary& s) {
     o << "base grid      " << s.grid.dims[0] << " x " << s.grid.dims[1] << " x " << s.grid.dims[2] << " = "
       << thousands(s.grid.cellCount()) << " cells of size " << s.grid.cellSize << ", origin (" << s.grid.origin[0]
       << ", " << s.grid.origin[1] << ", " << s.grid.origin[2] << ")\n";
+    for (const auto& [k, v] : s.notes) {
+        std::string key = k;
+        key.resize(std::max<size_t>(k.size() + 1, 15), ' ');
+        o << key << v << "\n";
+    }
     if (!s.targetSource.empty()) o << "targets        " << s.targetSource << "\n";
     for (size_t L = 1; L < s.targetCellsPerLevel.size(); ++L)
         if (s.targetCellsPerLevel[L])
@@ -73,7 +78,20 @@ std::string formatSummary(const RunSummary& s) {
                       thousands(L < s.hexesPerLevel.size() ? s.hexesPerLevel[L] : 0).c_str());
         o << b;
     }
-    o << "mesh           " << thousands(s.hexes) << " hexes, " << thousands(s.nodes) << " nodes\n";
+    o << "mesh           " << thousands(s.hexes) << " hexes, " << thousands(s.nodes) << " nodes";
+    if (s.keptHexes >= 0)
+        o << "; kept (" << s.keep << ") " << thousands(s.keptHexes) << " hexes, " << thousands(s.keptNodes) << " nodes";
+    o << "\n";
+    if (!s.blocks.empty()) {
+        o << "blocks        ";
+        for (const auto& [n, c] : s.blocks) o << " " << n << " " << thousands(c) << ";";
+        o << "\n";
+    }
+    if (!s.sideSets.empty()) {
+        o << "side sets     ";
+        for (const auto& [n, c] : s.sideSets) o << " " << n << " " << thousands(c) << ";";
+        o << "\n";
+    }
     o << "templates     ";
     for (int k = 0; k < kHexOriginCount; ++k)
         if (s.hexesPerOrigin[size_t(k)])
@@ -102,6 +120,7 @@ std::string formatSummary(const RunSummary& s) {
     }
     o << " total " << fixed(s.totalSeconds > 0 ? s.totalSeconds : total, 3) << " s\n";
     for (const auto& out : s.outputs) o << "wrote          " << out << "\n";
+    for (const auto& w : s.warnings) o << "warning        " << w << "\n";
     return o.str();
 }
 
@@ -121,7 +140,24 @@ std::string toJson(const RunSummary& s, const ValidationReport* v) {
           << l.markedNodes[1] << ", " << l.markedNodes[2] << "], \"three_templates\": " << l.threeTemplates
           << ", \"hexes\": " << (L < s.hexesPerLevel.size() ? s.hexesPerLevel[L] : 0) << "}";
     }
-    o << "\n  ],\n  \"hexes\": " << s.hexes << ",\n  \"nodes\": " << s.nodes << ",\n  \"hexes_per_template\": {";
+    o << "\n  ],\n  \"hexes\": " << s.hexes << ",\n  \"nodes\": " << s.nodes << ",\n";
+    if (s.keptHexes >= 0)
+        o << "  \"keep\": " << jsonString(s.keep) << ",\n  \"kept_hexes\": " << s.keptHexes << ",\n  \"kept_nodes\": "
+          << s.keptNodes << ",\n";
+    auto namedCounts = [&](const char* key, const std::vector<std::pair<std::string, int64_t>>& v) {
+        o << "  " << jsonString(key) << ": {";
+        for (size_t i = 0; i < v.size(); ++i) o << (i ? ", " : "") << jsonString(v[i].first) << ": " << v[i].second;
+        o << "},\n";
+    };
+    namedCounts("blocks", s.blocks);
+    namedCounts("side_sets", s.sideSets);
+    namedCounts("node_sets", s.nodeSets);
+    o << "  \"notes\": {";
+    for (size_t i = 0; i < s.notes.size(); ++i)
+        o << (i ? ", " : "") << jsonString(s.notes[i].first) << ": " << jsonString(s.notes[i].second);
+    o << "},\n  \"warnings\": [";
+    for (size_t i = 0; i < s.warnings.size(); ++i) o << (i ? ", " : "") << jsonString(s.warnings[i]);
+    o << "],\n  \"hexes_per_template\": {";
     bool first = true;
     for (int k = 0; k < kHexOriginCount; ++k) {
         o << (first ? "" : ", ") << jsonString(hexOriginName(HexOrigin(k))) << ": " << s.hexesPerOrigin[size_t(k)];

@@ -24,9 +24,15 @@ struct RunSummary {
     std::vector<int64_t> hexesPerLevel;
     std::array<int64_t, kHexOriginCount> hexesPerOrigin{};
     QualityStats quality;
-    std::vector<std::pair<std::string, double>> extraPhases;  // writing, validation
+    std::vector<std::pair<std::string, double>> extraPhases;  // input, criteria, writing, validation
     std::vector<std::string> outputs;
     double totalSeconds = 0;
+    // The FE model, when one was built (counts of the kept mesh).
+    std::string keep;
+    int64_t keptHexes = -1, keptNodes = -1;
+    std::vector<std::pair<std::string, int64_t>> blocks, sideSets, nodeSets;
+    std::vector<std::pair<std::string, std::string>> notes;  // "level set", "criteria", ...
+    std::vector<std::string> warnings;
 };
 
 RunSummary summarize(const GridSpec& grid, const HexMesh& mesh, const BigVector<float>& sj,

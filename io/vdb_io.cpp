@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "core/errors.h"
+#include "core/level_set.h"
 #include "io/atomic_file.h"
 
 namespace hexrefine::io {
@@ -101,7 +102,135 @@ void stampContentUuid(const std::string& path) {
     if (!f) throw IoError("cannot write " + path);
 }
 
+// Opens a VDB file and lists its grids, with the messages every reader shares.
+std::vector<std::string> gridNames(openvdb::io::File& file, const std::string& path) {
+    struct stat st;
+    if (stat(path.c_str(), &st) != 0) throw InputError("cannot open " + path + ": no such file");
+    try {
+        file.open(false);
+    } catch (const std::exception& e) {
+        throw InputError(path + " is not a readable VDB file (" + e.what() + ")");
+    }
+    std::vector<std::string> names;
+    for (auto it = file.beginName(); it != file.endName(); ++it) names.push_back(it.gridName());
+    if (names.empty()) throw InputError(path + " holds no grids");
+    return names;
+}
+
+std::string listOf(const std::vector<std::string>& names) {
+    std::string s;
+    for (const auto& n : names) s += (s.empty() ? "" : ", ") + n;
+    return s;
+}
+
+openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& path, const std::string& name,
+                                 const std::vector<std::string>& names) {
+    if (std::find(names.begin(), names.end(), name) == names.end())
+        throw InputError(path + " has no grid named '" + name + "'; it holds: " + listOf(names));
+    try {
+        return file.readGrid(name);
+    } catch (const std::exception& e) {
+        throw InputError("cannot read grid '" + name + "' from " + path + ": the file is cut off or corrupt (" +
+                         e.what() + ")");
+    }
+}
+
 }  // namespace
+
+openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string& nameIn, bool required) {
+    openvdb::initialize();
+    openvdb::io::File file(path);
+    const auto names = gridNames(file, path);
+    std::string name = nameIn;
+    if (name.empty()) {
+        std::vector<std::string> levelSets;
+        for (auto it = file.beginName(); it != file.endName(); ++it) {
+            openvdb::GridBase::ConstPtr meta = file.readGridMetadata(it.gridName());
+            if (meta->getGridClass() == openvdb::GRID_LEVEL_SET) levelSets.push_back(it.gridName());
+        }
+        if (levelSets.empty() && !required) return nullptr;
+        if (levelSets.empty())
+            throw InputError(path + " holds no level set (grids: " + listOf(names) +
+                             "); pick a grid with --grid NAME, or refine by a feature grid with --feature-grid");
+        if (levelSets.size() > 1)
+            throw InputError(path + " holds " + std::to_string(levelSets.size()) + " level sets (" + listOf(levelSets) +
+                             "); choose one with --grid NAME");
+        name = levelSets[0];
+    }
+    openvdb::GridBase::Ptr g = readNamed(file, path, name, names);
+    const std::string what = "grid '" + name + "' of " + path;
+    openvdb::FloatGrid::Ptr out;
+    if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g)) out = f;
+    else if (auto d = openvdb::gridPtrCast<openvdb::DoubleGrid>(g)) {
+        out = openvdb::FloatGrid::create(float(d->background()));
+        out->setTransform(d->transform().copy());
+        out->setGridClass(d->getGridClass());
+        out->setTree(std::make_shared<openvdb::FloatTree>(d->tree(), float(d->background()), openvdb::TopologyCopy()));
+        auto acc = out->getAccessor();
+        for (auto it = d->cbeginValueOn(); it; ++it) {
+            if (it.isTileValue()) {
+                CoordBBox b;
+                it.getBoundingBox(b);
+                out->tree().fill(b, float(*it), true);
+            } else {
+                acc.setValueOn(it.getCoord(), float(*it));
+            }
+        }
+        out->setName(d->getName());
+    } else {
+        throw InputError(what + " is of type " + g->valueType() + "; a level set is a float or double grid");
+    }
+    if (out->getGridClass() != openvdb::GRID_LEVEL_SET && !nameIn.empty())
+        throw InputError(what + " is not of class level set (it is '" +
+                         openvdb::GridBase::gridClassToString(out->getGridClass()) +
+                         "'); for a fog or density grid use --feature-grid");
+    checkLevelSet(*out, what);
+    file.close();
+    return out;
+}
+
+openvdb::FloatGrid::Ptr readFeatureGrid(const std::string& spec, const std::string& defaultFile) {
+    openvdb::initialize();
+    std::string path = defaultFile, name = spec;
+    const auto p = spec.rfind(".vdb:");
+    if (p != std::string::npos) {
+        path = spec.substr(0, p + 4);
+        name = spec.substr(p + 5);
+    }
+    if (path.empty()) throw InputError("--feature-grid " + spec + ": give it as FILE.vdb:NAME");
+    openvdb::io::File file(path);
+    const auto names = gridNames(file, path);
+    openvdb::GridBase::Ptr g = readNamed(file, path, name, names);
+    const std::string what = "feature grid '" + name + "' of " + path;
+    checkUniformTransform(*g, what);
+    auto out = openvdb::FloatGrid::create(0.f);
+    out->setTransform(g->transform().copy());
+    out->setName(name);
+    auto acc = out->getAccessor();
+    auto copy = [&](const auto& grid, auto toFloat) {
+        for (auto it = grid.cbeginValueOn(); it; ++it) {
+            const float v = toFloat(*it);
+            if (!std::isfinite(v))
+                throw InputError(what + " holds a NaN or infinite value at voxel " + cellStr(it.getCoord()));
+            if (it.isTileValue()) {
+                CoordBBox b;
+                it.getBoundingBox(b);
+                out->tree().fill(b, v, true);
+            } else {
+                acc.setValueOn(it.getCoord(), v);
+            }
+        }
+    };
+    if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g)) copy(*f, [](float v) { return v; });
+    else if (auto d = openvdb::gridPtrCast<openvdb::DoubleGrid>(g)) copy(*d, [](double v) { return float(v); });
+    else if (auto i = openvdb::gridPtrCast<openvdb::Int32Grid>(g)) copy(*i, [](int32_t v) { return float(v); });
+    else if (auto b = openvdb::gridPtrCast<openvdb::BoolGrid>(g)) copy(*b, [](bool v) { return v ? 1.f : 0.f; });
+    else if (auto m = openvdb::gridPtrCast<openvdb::MaskGrid>(g)) copy(*m, [](bool) { return 1.f; });
+    else throw InputError(what + " is of type " + g->valueType() + "; a feature grid is a float, double, int, bool or mask grid");
+    if (out->activeVoxelCount() == 0) throw InputError(what + " is empty (no active voxels)");
+    file.close();
+    return out;
+}
 
 TargetLevels readTargetLevels(const std::string& spec, const GridSpec& grid) {
     openvdb::initialize();

@@ -43,4 +43,13 @@ TargetLevels targetLevelsFromBoxes(const std::vector<RefineBox>& boxes, const Gr
 void writeRefinementVdb(const std::string& path, const GridSpec& grid, const RefinementTargets& targets,
                         const RefineArtifacts& artifacts, const HexMesh& mesh, const BigVector<float>& sj);
 
+// The level set of a .vdb file: the grid called `name`, or with an empty name the only
+// grid of class level set (with required=false: none is fine, returns null). Double grids
+// are converted to float. Checked (core/level_set).
+openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string& name, bool required = true);
+
+// A feature grid, from FILE.vdb:NAME or NAME (in defaultFile): float or double values
+// as they are, bool and mask grids as 1 where active. Uniform transform required.
+openvdb::FloatGrid::Ptr readFeatureGrid(const std::string& spec, const std::string& defaultFile);
+
 }  // namespace hexrefine::io

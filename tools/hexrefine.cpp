@@ -1,14 +1,14 @@
-// hexrefine: the command line over the library.
+// hexrefine: the command line over the library (io/pipeline.h does the work).
 //
-//   hexrefine refine --dims NX,NY,NZ [--cell-size H] [--origin X,Y,Z]
-//                    (--target-levels FILE.vdb[:GRID] | --refine-box I0,J0,K0:I1,J1,K1=L ...)
-//                    [--threads N] -o OUT.vtu [-o OUT.vdb] [--validate] [--report R.json]
+//   hexrefine refine INPUT [options] -o OUT [-o OUT2 ...]
+//   hexrefine refine --dims NX,NY,NZ (--target-levels F.vdb[:GRID] | --refine-box ...) -o OUT
 //   hexrefine check MESH.vtu [--min-sj X]
 //
 // Exit status: 0 success, 1 a check failed, 2 bad input or usage, 3 internal error.
 #include <unistd.h>
 
 #include <chrono>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -25,6 +25,7 @@
 #include "core/refiner.h"
 #include "core/validate.h"
 #include "io/atomic_file.h"
+#include "io/pipeline.h"
 #include "io/report.h"
 #include "io/vdb_io.h"
 #include "io/vtu.h"
@@ -35,19 +36,30 @@ namespace {
 
 const char* kUsage =
     "usage:\n"
-    "  hexrefine refine --dims NX,NY,NZ [--cell-size H] [--origin X,Y,Z]\n"
-    "                   (--target-levels FILE.vdb[:GRID] | --refine-box I0,J0,K0:I1,J1,K1=L ...)\n"
-    "                   [--threads N] -o OUT.vtu [-o OUT.vdb] [--validate] [--report FILE.json]\n"
-    "                   [--max-memory BYTES] [--quiet]\n"
+    "  hexrefine refine INPUT [options] -o OUT [-o OUT2 ...]\n"
+    "  hexrefine refine --dims NX,NY,NZ (--target-levels FILE.vdb[:GRID] | --refine-box I0,J0,K0:I1,J1,K1=L ...)\n"
+    "                   [--cell-size H] [--origin X,Y,Z] -o OUT ...\n"
     "  hexrefine check MESH.vtu [--min-sj X]\n"
     "  hexrefine --help | --version\n"
     "\n"
-    "refine   two-refinement of a Cartesian grid: every base cell with target level L ends\n"
-    "         as cubes of size H/2^L or finer, with transitions of scaled Jacobian >= 0.408.\n"
-    "         --refine-box marks cells I0<=i<I1, J0<=j<J1, K0<=k<K1 (repeatable; deeper wins).\n"
-    "         Outputs by extension: .vtu (mesh), .vdb (levels, regions, marks, quality).\n"
-    "check    validates a .vtu mesh: conformity, Jacobians, scaled Jacobian, coverage of the\n"
-    "         recorded target levels, volume.\n";
+    "INPUT     a .vdb level set (--grid NAME; default: its only level set) and/or feature grid,\n"
+    "          or a surface mesh (.stl ascii/binary, .obj, .off, .ply) made into a level set\n"
+    "base grid --cell-size H | --cells N (along the longest axis, default 32), --bbox-expand E\n"
+    "          (cells of margin, default 2), --origin X,Y,Z and --dims NX,NY,NZ override\n"
+    "criteria  --criterion surface,curvature,thickness (combinable; default surface)\n"
+    "          --levels N (default 2), --curvature-cells K (default 4: cells per curvature radius),\n"
+    "          --thickness-cells M (default 3: cells across thin parts),\n"
+    "          --feature-grid NAME|FILE.vdb:NAME --feature-levels T1,T2,... (value >= T_L asks level L)\n"
+    "          --voxels-per-cell V (mesh input: level-set voxels per finest cell, default 2)\n"
+    "          --allow-open (accept an open surface mesh)\n"
+    "keep      --keep all|inside|outside (by the level set's sign at hex centroids), --blocks level|region\n"
+    "outputs   by extension, several -o allowed: .exo/.e (Exodus II), .vtu (VTK), .msh (Gmsh 4.1),\n"
+    "          .inp (Abaqus), .vdb (levels, regions, marks, quality), .exr/.png (slice image,\n"
+    "          --slice x|y|z=VALUE, default the middle z plane)\n"
+    "run       --threads N, --report FILE.json, --validate, --max-memory BYTES, --quiet\n"
+    "\n"
+    "check     validates a .vtu mesh: conformity, Jacobians, scaled Jacobian, coverage of the\n"
+    "          recorded targets, volume\n";
 
 struct UsageError : std::runtime_error {
     using std::runtime_error::runtime_error;
@@ -132,14 +144,8 @@ double seconds(std::chrono::steady_clock::time_point a) {
 }
 
 int cmdRefine(const std::vector<std::string>& args) {
-    const auto start = std::chrono::steady_clock::now();
-    GridSpec grid;
-    bool haveDims = false, wantValidation = false, quiet = false;
-    std::string targetFile, reportPath;
-    std::vector<io::RefineBox> boxes;
-    std::vector<std::string> outputs;
-    RefineOptions opt;
-    double maxMemory = 0;
+    io::JobSpec job;
+    bool quiet = false;
     for (size_t i = 0; i < args.size(); ++i) {
         const std::string& a = args[i];
         auto value = [&]() -> std::string {
@@ -151,16 +157,23 @@ int cmdRefine(const std::vector<std::string>& args) {
             for (int k = 0; k < 3; ++k)
                 if (d[size_t(k)] <= 0)
                     throw UsageError("--dims: every axis needs at least one cell, got " + std::to_string(d[size_t(k)]));
-            grid.dims = d;
-            haveDims = true;
+            job.dims = d;
         } else if (a == "--cell-size") {
-            grid.cellSize = parseNumber(value(), "--cell-size");
-            if (!(grid.cellSize > 0)) throw UsageError("--cell-size must be positive");
+            const double h = parseNumber(value(), "--cell-size");
+            if (!(h > 0)) throw UsageError("--cell-size must be positive");
+            job.cellSize = h;
+        } else if (a == "--cells") {
+            const int64_t n = parseWhole(value(), "--cells");
+            if (n < 1) throw UsageError("--cells must be at least 1");
+            job.cells = n;
+        } else if (a == "--bbox-expand") {
+            job.bboxExpand = parseWhole(value(), "--bbox-expand");
+            if (job.bboxExpand < 0) throw UsageError("--bbox-expand must be >= 0");
         } else if (a == "--origin") {
-            grid.origin = parseTripleReal(value(), "--origin");
+            job.origin = parseTripleReal(value(), "--origin");
         } else if (a == "--target-levels") {
-            if (!targetFile.empty()) throw UsageError("--target-levels given twice");
-            targetFile = value();
+            if (!job.targetLevels.empty()) throw UsageError("--target-levels given twice");
+            job.targetLevels = value();
         } else if (a == "--refine-box") {
             const std::string v = value();
             const auto eq = v.find('=');
@@ -177,7 +190,59 @@ int cmdRefine(const std::vector<std::string>& args) {
             for (int k = 0; k < 3; ++k)
                 if (b.lo[size_t(k)] >= b.hi[size_t(k)])
                     throw UsageError("--refine-box " + v + ": the box is empty (need I0<I1, J0<J1, K0<K1)");
-            boxes.push_back(b);
+            job.boxes.push_back(b);
+        } else if (a == "--grid") {
+            job.gridName = value();
+        } else if (a == "--feature-grid") {
+            job.featureGrid = value();
+        } else if (a == "--feature-levels") {
+            for (const std::string& t : split(value(), ',')) job.featureLevels.push_back(parseNumber(t, "--feature-levels"));
+        } else if (a == "--criterion") {
+            for (const std::string& c : split(value(), ',')) {
+                if (c == "surface") job.surface = true;
+                else if (c == "curvature") job.curvature = true;
+                else if (c == "thickness") job.thickness = true;
+                else if (c == "feature") {
+                    if (job.featureGrid.empty() && std::find(args.begin(), args.end(), "--feature-grid") == args.end())
+                        throw UsageError("--criterion feature needs --feature-grid NAME and --feature-levels");
+                } else
+                    throw UsageError("--criterion: unknown criterion '" + c + "' (surface, curvature, thickness, feature)");
+            }
+        } else if (a == "--levels") {
+            const int64_t n = parseWhole(value(), "--levels");
+            if (n < 0 || n > 12) throw UsageError("--levels must be between 0 and 12");
+            job.levels = int(n);
+        } else if (a == "--curvature-cells") {
+            job.curvatureCells = parseNumber(value(), "--curvature-cells");
+            if (!(job.curvatureCells > 0)) throw UsageError("--curvature-cells must be positive");
+        } else if (a == "--thickness-cells") {
+            job.thicknessCells = parseNumber(value(), "--thickness-cells");
+            if (!(job.thicknessCells > 0)) throw UsageError("--thickness-cells must be positive");
+        } else if (a == "--voxels-per-cell") {
+            job.voxelsPerCell = parseNumber(value(), "--voxels-per-cell");
+            if (!(job.voxelsPerCell >= 0.5 && job.voxelsPerCell <= 16))
+                throw UsageError("--voxels-per-cell must be between 0.5 and 16");
+        } else if (a == "--allow-open") {
+            job.allowOpen = true;
+        } else if (a == "--keep") {
+            const std::string k = value();
+            if (k == "all") job.keep = Keep::All;
+            else if (k == "inside") job.keep = Keep::Inside;
+            else if (k == "outside") job.keep = Keep::Outside;
+            else throw UsageError("--keep: expected all, inside or outside, got '" + k + "'");
+        } else if (a == "--blocks") {
+            const std::string k = value();
+            if (k == "level") job.blocks = BlockMode::Level;
+            else if (k == "region") job.blocks = BlockMode::Region;
+            else throw UsageError("--blocks: expected level or region, got '" + k + "'");
+        } else if (a == "--slice") {
+            const std::string v = value();
+            if (v.size() < 3 || v[1] != '=' || (v[0] != 'x' && v[0] != 'y' && v[0] != 'z'))
+                throw UsageError("--slice: expected x=VALUE, y=VALUE or z=VALUE, got '" + v + "'");
+            SliceSpec sl;
+            sl.axis = v[0] - 'x';
+            sl.value = parseNumber(v.substr(2), "--slice");
+            job.slice = sl;
         } else if (a == "--threads") {
             const std::string v = value();
             int64_t n;
@@ -188,108 +253,45 @@ int cmdRefine(const std::vector<std::string>& args) {
             }
             if (n < 1 || n > 1024)
                 throw UsageError("--threads: " + v + " is not a thread count (a whole number from 1 to 1024)");
-            opt.threads = int(n);
+            job.refine.threads = int(n);
         } else if (a == "-o" || a == "--output") {
-            outputs.push_back(value());
+            job.outputs.push_back(value());
         } else if (a == "--validate") {
-            wantValidation = true;
+            job.validate = true;
         } else if (a == "--report") {
-            reportPath = value();
+            job.report = value();
         } else if (a == "--max-memory") {
-            maxMemory = parseNumber(value(), "--max-memory");
+            job.maxMemory = parseNumber(value(), "--max-memory");
         } else if (a == "--quiet" || a == "-q") {
             quiet = true;
-        } else {
+        } else if (!a.empty() && a[0] == '-') {
             throw UsageError("unknown option '" + a + "'");
+        } else if (job.input.empty()) {
+            job.input = a;
+        } else {
+            throw UsageError("more than one INPUT: '" + job.input + "' and '" + a + "'");
         }
     }
-    if (!haveDims) throw UsageError("refine needs --dims NX,NY,NZ");
-    if (targetFile.empty() == boxes.empty())
-        throw UsageError("refine needs either --target-levels FILE.vdb[:GRID] or --refine-box ... (not both)");
-    if (outputs.empty()) throw UsageError("refine needs at least one output: -o OUT.vtu");
-    std::set<std::string> seen;
-    for (const std::string& o : outputs) {
-        const std::string e = extensionOf(o);
-        if (e != ".vtu" && e != ".vdb")
-            throw UsageError("unknown output extension '" + (e.empty() ? o : e) + "' for " + o +
-                             "; hexrefine writes .vtu (mesh) and .vdb (refinement grids)");
-        if (!seen.insert(o).second) throw UsageError("output " + o + " given twice");
-    }
-    if (!reportPath.empty() && extensionOf(reportPath) != ".json")
-        throw UsageError("--report writes JSON: give a .json path, got " + reportPath);
-
-    // Refuse what cannot fit before building anything.
-    for (const io::RefineBox& b : boxes)
-        for (int k = 0; k < 3; ++k)
-            if (b.lo[size_t(k)] < 0 || b.hi[size_t(k)] > grid.dims[size_t(k)])
-                throw InputError("--refine-box reaches outside --dims: cells must lie in 0.." +
-                                 std::to_string(grid.dims[size_t(k)]) + " along " + "xyz"[k]);
-    std::vector<int64_t> perLevel(1, 0);
-    for (const io::RefineBox& b : boxes) {
-        if (int(perLevel.size()) <= b.level) perLevel.resize(size_t(b.level) + 1, 0);
-        perLevel[size_t(b.level)] += (b.hi[0] - b.lo[0]) * (b.hi[1] - b.lo[1]) * (b.hi[2] - b.lo[2]);
-    }
-    checkFeasible(grid, int(perLevel.size()) - 1, estimateSize(grid, perLevel), maxMemory);
-    for (const std::string& o : outputs) io::checkWritable(o);
-    if (!reportPath.empty()) io::checkWritable(reportPath);
-
-    io::TargetLevels targets = targetFile.empty() ? io::targetLevelsFromBoxes(boxes, grid)
-                                                  : io::readTargetLevels(targetFile, grid);
-    checkFeasible(grid, targets.maxLevel, estimateSize(grid, targets.cellsPerLevel), maxMemory);
+    if (!job.targetLevels.empty() && !job.boxes.empty())
+        throw UsageError("give either --target-levels or --refine-box, not both");
+    if (job.input.empty() && job.targetLevels.empty() && job.boxes.empty())
+        throw UsageError(job.dims ? "refine needs either --target-levels FILE.vdb[:GRID] or --refine-box ..."
+                                  : "refine needs an INPUT (.vdb, .stl, .obj, .off, .ply), or --dims with "
+                                    "--target-levels or --refine-box");
+    if (job.outputs.empty()) throw UsageError("refine needs at least one output: -o OUT.exo (or .vtu, .msh, .inp, .vdb, .exr)");
 
     ProgressBar bar(!quiet);
-    opt.progress = [&](const std::string& s, double f) { bar(s, f * 0.8); };
-    RefineArtifacts artifacts;
-    const RefinementTargets request = targetsFromBaseLevels(*targets.tree);
-    const std::vector<io::SplitCell> records = splitRecords(request);
-    RefineOutput out = refine(grid, request, opt, &artifacts);
-
-    io::RunSummary summary = io::summarize(grid, out.mesh, out.scaledJacobian, out.report);
-    summary.targetSource = targetFile.empty() ? std::to_string(boxes.size()) + " refine box(es)"
-                                              : targetFile + " (grid '" + targets.gridName + "')";
-    summary.targetCellsPerLevel = targets.cellsPerLevel;
-
-    // All outputs are written to temporary files and moved into place together.
-    std::vector<std::unique_ptr<io::AtomicFile>> files;
-    for (size_t k = 0; k < outputs.size(); ++k) {
-        const std::string& o = outputs[k];
-        const auto t0 = std::chrono::steady_clock::now();
-        files.push_back(std::make_unique<io::AtomicFile>(o));
-        const std::string& tmp = files.back()->tempPath();
-        auto sub = [&](double f) { bar("writing " + o, 0.8 + 0.2 * (double(k) + f) / double(outputs.size())); };
-        if (extensionOf(o) == ".vtu") io::writeVtu(tmp, out.mesh, out.scaledJacobian, records, sub);
-        else io::writeRefinementVdb(tmp, grid, request, artifacts, out.mesh, out.scaledJacobian);
-        summary.extraPhases.push_back({"write " + o, seconds(t0)});
-    }
-    ValidationReport v;
-    if (wantValidation) {
-        const auto t0 = std::chrono::steady_clock::now();
-        bar("validating", 0.99);
-        ValidateOptions vo;
-        vo.coverage = coverageFromSplitCells(out.mesh.unitShift, records);
-        vo.sj = &out.scaledJacobian;
-        v = validate(out.mesh, vo);
-        summary.extraPhases.push_back({"validation", seconds(t0)});
-    }
-    for (auto& f : files) {
-        f->commit();
-        summary.outputs.push_back(f->destination());
-    }
-    summary.totalSeconds = seconds(start);
+    std::vector<std::string> warnings;
+    io::JobResult r = io::runJob(job, [&](const std::string& st, double f) { bar(st, f); },
+                                 [&](const std::string& w) {
+                                     bar.clear();
+                                     std::cerr << "hexrefine: warning: " << w << "\n";
+                                 });
     bar.clear();
-    if (!reportPath.empty()) {
-        io::AtomicFile rf(reportPath);
-        {
-            std::ofstream r(rf.tempPath());
-            r << io::toJson(summary, wantValidation ? &v : nullptr);
-            if (!r) throw io::IoError("cannot write " + reportPath);
-        }
-        rf.commit();
-    }
-    if (!quiet) std::cout << io::formatSummary(summary);
-    if (wantValidation) {
-        std::cout << formatValidation(v);
-        if (!v.ok()) return 1;
+    if (!quiet) std::cout << io::formatSummary(r.summary);
+    if (r.validated) {
+        std::cout << formatValidation(r.validation);
+        if (!r.validation.ok()) return 1;
     }
     return 0;
 }

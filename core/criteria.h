@@ -1,0 +1,53 @@
+// criteria.h: which cells of each level must be split, from a volume.
+//
+// Criteria are evaluated at every level on that level's own cells, so refinement hugs
+// the surface all the way down, as an octree mesher's does: a level-L cell is split
+// when a sample inside it asks for a cell size below level L's.
+//
+// Surface samples are where the zero level set crosses the level set's voxel lattice
+// (linear interpolation along each voxel edge with a sign change); a sample marks the
+// cells within half a voxel of it. At each sample:
+//  - surface:   every level down to --levels N;
+//  - curvature: the cell size must not exceed R/K, R the smallest principal curvature
+//               radius there (OpenVDB's curvature stencil), K = --curvature-cells;
+//  - thickness: the cell size must not exceed t/M, t the local thickness measured along
+//               the inward normal as twice the largest depth reached before the depth
+//               falls again (the inscribed-sphere diameter for plates and rods),
+//               M = --thickness-cells.
+// A feature grid (fog, density, mask) asks for level L wherever its value >= T_L, over
+// each active voxel's box. All of it runs in parallel over leaf nodes.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <openvdb/openvdb.h>
+
+#include "core/mesh.h"
+#include "core/targets.h"
+
+namespace hexrefine {
+
+struct CriteriaOptions {
+    int levels = 2;              // the deepest level the level-set criteria ask for
+    bool surface = true;
+    bool curvature = false;
+    bool thickness = false;
+    double curvatureCells = 4.0;
+    double thicknessCells = 3.0;
+    const openvdb::FloatGrid* feature = nullptr;  // values compared with the thresholds
+    std::vector<double> featureThresholds;        // T_1 <= T_2 <= ...: value >= T_L asks level L
+};
+
+struct CriteriaReport {
+    int64_t surfaceSamples = 0;
+    int64_t featureVoxels = 0;
+    double minCurvatureRadius = 0;  // over samples (0: not evaluated)
+    double minThickness = 0;
+    std::vector<int64_t> samplesPerLevel;  // samples by the level they ask for
+};
+
+RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGrid* levelSet,
+                                   const CriteriaOptions& options, CriteriaReport* report = nullptr);
+
+}  // namespace hexrefine

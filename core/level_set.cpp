@@ -1,0 +1,155 @@
+#include "core/level_set.h"
+
+#include <openvdb/tools/Interpolation.h>
+#include <openvdb/tools/MeshToVolume.h>
+#include <openvdb/tree/LeafManager.h>
+#include <tbb/blocked_range.h>
+#include <tbb/combinable.h>
+#include <tbb/parallel_for.h>
+
+#include <cmath>
+#include <sstream>
+
+#include "core/errors.h"
+
+namespace hexrefine {
+
+namespace {
+
+std::string vec(const openvdb::Vec3d& v) {
+    std::ostringstream o;
+    o << "(" << v.x() << ", " << v.y() << ", " << v.z() << ")";
+    return o.str();
+}
+
+}  // namespace
+
+openvdb::FloatGrid::Ptr levelSetFromTriangles(const std::vector<std::array<float, 3>>& points,
+                                              const std::vector<std::array<uint32_t, 3>>& triangles,
+                                              double voxelSize, double exteriorVoxels, double interiorVoxels) {
+    openvdb::initialize();
+    auto xform = openvdb::math::Transform::createLinearTransform(voxelSize);
+    std::vector<openvdb::Vec3s> pts(points.size());
+    for (size_t i = 0; i < points.size(); ++i) {
+        const openvdb::Vec3d w(points[i][0], points[i][1], points[i][2]);
+        pts[i] = openvdb::Vec3s(xform->worldToIndex(w));
+    }
+    std::vector<openvdb::Vec3I> tris(triangles.size());
+    for (size_t i = 0; i < triangles.size(); ++i) tris[i] = openvdb::Vec3I(triangles[i][0], triangles[i][1], triangles[i][2]);
+    std::vector<openvdb::Vec4I> quads;
+    openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec3I> mesh(pts, tris);
+    auto grid = openvdb::tools::meshToVolume<openvdb::FloatGrid>(mesh, *xform, float(exteriorVoxels),
+                                                                 float(interiorVoxels));
+    grid->setGridClass(openvdb::GRID_LEVEL_SET);
+    return grid;
+}
+
+void checkUniformTransform(const openvdb::GridBase& g, const std::string& what) {
+    const auto& xf = g.transform();
+    if (!xf.isLinear())
+        throw InputError(what + " has a non-linear (frustum) transform; resample it to a uniform axis-aligned grid");
+    const openvdb::Mat4d m = xf.baseMap()->getAffineMap()->getMat4();
+    const double s = m(0, 0);
+    bool ok = s > 0;
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) {
+            const double want = r == c ? s : 0.0;
+            ok = ok && std::abs(m(r, c) - want) <= 1e-9 * std::abs(s);
+        }
+    if (!ok)
+        throw InputError(what + " has a non-uniform or rotated transform (voxel size " + vec(xf.voxelSize()) +
+                         "); hexrefine needs cubic, axis-aligned voxels: resample it first "
+                         "(for example with OpenVDB's resampleToMatch)");
+}
+
+void checkLevelSet(const openvdb::FloatGrid& g, const std::string& what) {
+    checkUniformTransform(g, what);
+    if (g.activeVoxelCount() == 0) throw InputError(what + " is empty (no active voxels)");
+    if (!std::isfinite(g.background()) || g.background() <= 0)
+        throw InputError(what + " has background " + std::to_string(g.background()) +
+                         "; a level set's background is its positive narrow-band width");
+    tbb::combinable<int64_t> bad([] { return int64_t(0); });
+    tbb::combinable<openvdb::Coord> where([] { return openvdb::Coord(); });
+    openvdb::tree::LeafManager<const openvdb::FloatTree> lm(g.tree());
+    tbb::parallel_for(lm.leafRange(), [&](const auto& r) {
+        for (auto leaf = r.begin(); leaf; ++leaf)
+            for (auto it = leaf->cbeginValueOn(); it; ++it)
+                if (!std::isfinite(*it)) {
+                    if (bad.local()++ == 0) where.local() = it.getCoord();
+                }
+    });
+    for (auto it = g.tree().cbeginValueOn(); it; ++it)
+        if (it.isTileValue() && !std::isfinite(*it)) ++bad.local();
+    const int64_t n = bad.combine([](int64_t a, int64_t b) { return a + b; });
+    if (n) {
+        openvdb::Coord c;
+        where.combine_each([&](const openvdb::Coord& w) { c = w; });
+        throw InputError(what + " holds " + std::to_string(n) + " NaN or infinite values (e.g. at voxel " +
+                         vec(openvdb::Vec3d(c.asVec3d())) + "); repair or rebuild the level set");
+    }
+    if (zeroCrossingBounds(g).empty())
+        throw InputError(what + " has no zero crossing: there is no surface inside its narrow band");
+}
+
+WorldBox zeroCrossingBounds(const openvdb::FloatGrid& g) {
+    openvdb::tree::LeafManager<const openvdb::FloatTree> lm(g.tree());
+    tbb::combinable<WorldBox> boxes;
+    const auto& xf = g.transform();
+    tbb::parallel_for(lm.leafRange(), [&](const auto& r) {
+        auto acc = g.getConstAccessor();
+        WorldBox& b = boxes.local();
+        for (auto leaf = r.begin(); leaf; ++leaf)
+            for (auto it = leaf->cbeginValueOn(); it; ++it) {
+                const float v0 = *it;
+                const openvdb::Coord c = it.getCoord();
+                for (int a = 0; a < 3; ++a) {
+                    openvdb::Coord n = c;
+                    n[a] += 1;
+                    const float v1 = acc.getValue(n);
+                    if ((v0 < 0) == (v1 < 0)) continue;
+                    const double t = double(v0) / double(v0 - v1);
+                    openvdb::Vec3d p = c.asVec3d();
+                    p[a] += t;
+                    const openvdb::Vec3d w = xf.indexToWorld(p);
+                    b.addPoint({w.x(), w.y(), w.z()});
+                }
+            }
+    });
+    WorldBox out;
+    boxes.combine_each([&](const WorldBox& b) { out.add(b); });
+    return out;
+}
+
+WorldBox activeBounds(const openvdb::GridBase& g) {
+    WorldBox out;
+    const openvdb::CoordBBox b = g.evalActiveVoxelBoundingBox();
+    if (b.empty()) return out;
+    for (int corner = 0; corner < 8; ++corner) {
+        openvdb::Vec3d p(corner & 1 ? b.max().x() + 0.5 : b.min().x() - 0.5,
+                         corner & 2 ? b.max().y() + 0.5 : b.min().y() - 0.5,
+                         corner & 4 ? b.max().z() + 0.5 : b.min().z() - 0.5);
+        const openvdb::Vec3d w = g.transform().indexToWorld(p);
+        out.addPoint({w.x(), w.y(), w.z()});
+    }
+    return out;
+}
+
+std::vector<uint8_t> insideAtCentroids(const HexMesh& m, const openvdb::FloatGrid& g) {
+    std::vector<uint8_t> inside(m.hexes.size());
+    const double s = m.grid.cellSize / double(int64_t(1) << m.unitShift);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, m.hexes.size(), 4096), [&](const auto& r) {
+        auto acc = g.getConstAccessor();
+        openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> sampler(
+            acc, g.transform());
+        for (size_t h = r.begin(); h != r.end(); ++h) {
+            Key sum{0, 0, 0};
+            for (uint32_t n : m.hexes[h]) sum = sum + m.nodes[n];
+            const openvdb::Vec3d w(m.grid.origin[0] + double(sum.x) / 8.0 * s, m.grid.origin[1] + double(sum.y) / 8.0 * s,
+                                   m.grid.origin[2] + double(sum.z) / 8.0 * s);
+            inside[h] = sampler.wsSample(w) < 0.f;
+        }
+    });
+    return inside;
+}
+
+}  // namespace hexrefine

@@ -1,0 +1,55 @@
+// level_set.h: level sets as hexrefine uses them.
+//
+// The input is a narrow-band signed distance field (OpenVDB level set, float, uniform
+// axis-aligned voxels, negative inside). hexrefine makes one from a closed triangle
+// surface with OpenVDB's mesh-to-volume, checks a given one (no NaN or infinity, a
+// uniform unrotated transform, a surface inside its band), finds where its zero level
+// set is, and tells which hexes lie inside.
+#pragma once
+
+#include <algorithm>
+#include <array>
+#include <string>
+#include <vector>
+
+#include <openvdb/openvdb.h>
+
+#include "core/mesh.h"
+
+namespace hexrefine {
+
+struct WorldBox {
+    std::array<double, 3> lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+    bool empty() const { return lo[0] > hi[0]; }
+    void addPoint(const std::array<double, 3>& p) {
+        for (int a = 0; a < 3; ++a) {
+            lo[size_t(a)] = std::min(lo[size_t(a)], p[size_t(a)]);
+            hi[size_t(a)] = std::max(hi[size_t(a)], p[size_t(a)]);
+        }
+    }
+    void add(const WorldBox& b) {
+        if (!b.empty()) addPoint(b.lo), addPoint(b.hi);
+    }
+};
+
+// Signed distance field of a closed surface; bands in voxels on either side.
+openvdb::FloatGrid::Ptr levelSetFromTriangles(const std::vector<std::array<float, 3>>& points,
+                                              const std::vector<std::array<uint32_t, 3>>& triangles,
+                                              double voxelSize, double exteriorVoxels, double interiorVoxels);
+
+// Throws InputError unless the grid's transform is uniform and axis-aligned.
+void checkUniformTransform(const openvdb::GridBase& grid, const std::string& what);
+
+// Throws InputError unless the grid is a usable level set (see the file comment).
+void checkLevelSet(const openvdb::FloatGrid& grid, const std::string& what);
+
+// Where the zero level set crosses the voxel lattice, in world space.
+WorldBox zeroCrossingBounds(const openvdb::FloatGrid& levelSet);
+
+// World bounds of a grid's active values (voxels and tiles).
+WorldBox activeBounds(const openvdb::GridBase& grid);
+
+// Per hex: 1 if the level set is negative at its centroid.
+std::vector<uint8_t> insideAtCentroids(const HexMesh& mesh, const openvdb::FloatGrid& levelSet);
+
+}  // namespace hexrefine

@@ -1,0 +1,164 @@
+#include <exodusII.h>
+
+#include <cstdlib>
+#include <cstring>
+#include <ctime>
+
+#include "core/hex_topology.h"
+#include "io/atomic_file.h"
+#include "io/fe_writers.h"
+
+namespace hexrefine::io {
+
+namespace {
+
+void check(int rc, const std::string& what, const std::string& path) {
+    if (rc < 0) throw IoError("Exodus: cannot write " + what + " to " + path + " (error " + std::to_string(rc) + ")");
+}
+
+struct ExoFile {
+    int id = -1;
+    ~ExoFile() {
+        if (id >= 0) ex_close(id);
+    }
+};
+
+std::vector<char*> cstrings(std::vector<std::string>& s) {
+    std::vector<char*> out;
+    for (auto& x : s) out.push_back(x.data());
+    return out;
+}
+
+}  // namespace
+
+int exodusSide(int face) {
+    static const int map[6] = {4, 2, 1, 3, 5, 6};
+    return map[face];
+}
+
+void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& info) {
+    const HexMesh& mesh = m.mesh;
+    if (mesh.nodes.size() >= (size_t(1) << 31) || mesh.hexes.size() >= (size_t(1) << 31))
+        throw IoError("Exodus: more than 2^31 nodes or hexes; write .vtu instead");
+    int cpuWs = 8, ioWs = 8;
+    ExoFile f;
+    f.id = ex_create(path.c_str(), EX_CLOBBER | EX_LARGE_MODEL, &cpuWs, &ioWs);
+    if (f.id < 0) throw IoError("Exodus: cannot create " + path);
+    const std::string title = info.title.substr(0, MAX_LINE_LENGTH);
+    check(ex_put_init(f.id, title.c_str(), 3, int64_t(mesh.nodes.size()), int64_t(mesh.hexes.size()),
+                      int64_t(m.blocks.size()), int64_t(m.nodeSets.size()), int64_t(m.sideSets.size())),
+          "the header", path);
+
+    // Coordinates, one component at a time.
+    {
+        const double s = mesh.grid.cellSize / double(int64_t(1) << mesh.unitShift);
+        std::vector<double> c(mesh.nodes.size());
+        for (int a = 0; a < 3; ++a) {
+            for (size_t n = 0; n < c.size(); ++n) c[n] = mesh.grid.origin[size_t(a)] + double(mesh.nodes[n][a]) * s;
+            check(ex_put_coord(f.id, a == 0 ? c.data() : nullptr, a == 1 ? c.data() : nullptr,
+                               a == 2 ? c.data() : nullptr),
+                  "coordinates", path);
+        }
+        std::vector<std::string> names = {"x", "y", "z"};
+        auto p = cstrings(names);
+        check(ex_put_coord_names(f.id, p.data()), "coordinate names", path);
+    }
+
+    // Blocks.
+    std::vector<std::string> blockNames;
+    for (const ElementBlock& b : m.blocks) {
+        check(ex_put_elem_block(f.id, b.id, "HEX8", int64_t(b.count), 8, 0), "block " + b.name, path);
+        std::vector<int> conn(size_t(b.count) * 8);
+        for (uint64_t h = 0; h < b.count; ++h)
+            for (int v = 0; v < 8; ++v) conn[size_t(h * 8 + uint64_t(v))] = int(mesh.hexes[size_t(b.begin + h)][size_t(v)]) + 1;
+        check(ex_put_elem_conn(f.id, b.id, conn.data()), "connectivity of " + b.name, path);
+        blockNames.push_back(b.name);
+    }
+    {
+        auto p = cstrings(blockNames);
+        check(ex_put_names(f.id, EX_ELEM_BLOCK, p.data()), "block names", path);
+    }
+
+    // Node sets and side sets.
+    std::vector<std::string> nsNames, ssNames;
+    for (const NodeSet& s : m.nodeSets) {
+        check(ex_put_node_set_param(f.id, s.id, int64_t(s.nodes.size()), 0), "node set " + s.name, path);
+        std::vector<int> ids(s.nodes.size());
+        for (size_t i = 0; i < ids.size(); ++i) ids[i] = int(s.nodes[i]) + 1;
+        if (!ids.empty()) check(ex_put_node_set(f.id, s.id, ids.data()), "node set " + s.name, path);
+        nsNames.push_back(s.name);
+    }
+    for (const SideSet& s : m.sideSets) {
+        check(ex_put_side_set_param(f.id, s.id, int64_t(s.sides.size()), 0), "side set " + s.name, path);
+        std::vector<int> elems(s.sides.size()), sides(s.sides.size());
+        for (size_t i = 0; i < s.sides.size(); ++i) {
+            elems[i] = int(s.sides[i].first) + 1;
+            sides[i] = exodusSide(s.sides[i].second);
+        }
+        if (!elems.empty()) check(ex_put_side_set(f.id, s.id, elems.data(), sides.data()), "side set " + s.name, path);
+        ssNames.push_back(s.name);
+    }
+    if (!nsNames.empty()) {
+        auto p = cstrings(nsNames);
+        check(ex_put_names(f.id, EX_NODE_SET, p.data()), "node set names", path);
+    }
+    if (!ssNames.empty()) {
+        auto p = cstrings(ssNames);
+        check(ex_put_names(f.id, EX_SIDE_SET, p.data()), "side set names", path);
+    }
+
+    // Element variables at one time step.
+    {
+        std::vector<std::string> names = {"level", "template", "scaled_jacobian"};
+        auto p = cstrings(names);
+        check(ex_put_var_param(f.id, "e", 3), "element variables", path);
+        check(ex_put_var_names(f.id, "e", 3, p.data()), "element variable names", path);
+        std::vector<int> truth(m.blocks.size() * 3, 1);
+        check(ex_put_elem_var_tab(f.id, int(m.blocks.size()), 3, truth.data()), "truth table", path);
+        const double time = 0.0;
+        check(ex_put_time(f.id, 1, &time), "time", path);
+        for (const ElementBlock& b : m.blocks) {
+            std::vector<double> v(size_t(b.count));
+            for (int var = 0; var < 3; ++var) {
+                for (uint64_t h = 0; h < b.count; ++h) {
+                    const size_t e = size_t(b.begin + h);
+                    v[size_t(h)] = var == 0 ? double(mesh.level[e])
+                                            : (var == 1 ? double(int(mesh.origin[e])) : double(m.scaledJacobian[e]));
+                }
+                check(ex_put_elem_var(f.id, 1, var + 1, b.id, int64_t(b.count), v.data()), "element variable", path);
+            }
+        }
+    }
+
+    // QA and info records.
+    {
+        // The same input must give the same bytes: the QA date is SOURCE_DATE_EPOCH
+        // when set (the reproducible-builds convention), else left as a placeholder.
+        char qa[1][4][MAX_STR_LENGTH + 1];
+        std::snprintf(qa[0][0], MAX_STR_LENGTH + 1, "hexrefine");
+        std::snprintf(qa[0][1], MAX_STR_LENGTH + 1, "0.1.0");
+        std::snprintf(qa[0][2], MAX_STR_LENGTH + 1, "--");
+        std::snprintf(qa[0][3], MAX_STR_LENGTH + 1, "--");
+        if (const char* epoch = std::getenv("SOURCE_DATE_EPOCH")) {
+            const std::time_t t = std::time_t(std::strtoll(epoch, nullptr, 10));
+            std::tm tm{};
+            gmtime_r(&t, &tm);
+            std::strftime(qa[0][2], MAX_STR_LENGTH + 1, "%Y-%m-%d", &tm);
+            std::strftime(qa[0][3], MAX_STR_LENGTH + 1, "%H:%M:%S", &tm);
+        }
+        char* rec[1][4] = {{qa[0][0], qa[0][1], qa[0][2], qa[0][3]}};
+        check(ex_put_qa(f.id, 1, rec), "QA records", path);
+        if (!info.info.empty()) {
+            std::vector<std::string> lines;
+            for (const auto& l : info.info)
+                for (size_t p = 0; p < l.size() || p == 0; p += MAX_LINE_LENGTH) lines.push_back(l.substr(p, MAX_LINE_LENGTH));
+            auto p = cstrings(lines);
+            check(ex_put_info(f.id, int(lines.size()), p.data()), "info records", path);
+        }
+    }
+    const int id = f.id;
+    f.id = -1;
+    check(ex_close(id), "the file", path);
+}
+
+}  // namespace hexrefine::io

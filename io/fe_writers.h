@@ -1,0 +1,34 @@
+// fe_writers.h: the FE model in the formats simulation codes read.
+//
+// - Exodus II (.exo, .e) through the Exodus library: coordinates, one HEX8 block per
+//   element block, node sets and side sets with their names, element variables `level`,
+//   `template` and `scaled_jacobian`, QA and info records.
+// - Gmsh .msh 4.1 (binary): one volume entity per block and one surface entity per side
+//   set, each its own physical group; hexes (type 5) and boundary quads (type 3).
+// - Abaqus .inp: C3D8 elements with one element set per block, node sets, and element
+//   surfaces for the side sets.
+// Each writes exactly `path` (wrap it in an AtomicFile for all-or-nothing), streaming from
+// the model with working memory of one coordinate or one block at a time.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/fe_model.h"
+
+namespace hexrefine::io {
+
+struct FeWriteInfo {
+    std::string title = "hexrefine mesh";
+    std::vector<std::string> info;  // free text (command line, inputs)
+};
+
+void writeExodus(const std::string& path, const FeModel& model, const FeWriteInfo& info);
+void writeGmsh(const std::string& path, const FeModel& model, const FeWriteInfo& info);
+void writeAbaqus(const std::string& path, const FeModel& model, const FeWriteInfo& info);
+
+// Local face (0:-x 1:+x 2:-y 3:+y 4:-z 5:+z) to each format's face number.
+int exodusSide(int face);
+int abaqusFace(int face);
+
+}  // namespace hexrefine::io

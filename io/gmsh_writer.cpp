@@ -1,0 +1,181 @@
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+
+#include "core/hex_topology.h"
+#include "io/atomic_file.h"
+#include "io/fe_writers.h"
+
+namespace hexrefine::io {
+
+namespace {
+
+class Out {
+public:
+    explicit Out(const std::string& p) : path_(p) {
+        f_ = std::fopen(p.c_str(), "wb");
+        if (!f_) throw IoError("cannot write " + p + ": " + std::strerror(errno));
+        std::setvbuf(f_, nullptr, _IOFBF, size_t(1) << 22);
+    }
+    ~Out() {
+        if (f_) std::fclose(f_);
+    }
+    void raw(const void* p, size_t n) {
+        if (n && std::fwrite(p, 1, n, f_) != n) throw IoError("write failed for " + path_ + ": " + std::strerror(errno));
+    }
+    void text(const std::string& s) { raw(s.data(), s.size()); }
+    template <typename T>
+    void bin(T v) {
+        raw(&v, sizeof v);
+    }
+    void close() {
+        const int rc = std::fclose(f_);
+        f_ = nullptr;
+        if (rc != 0) throw IoError("write failed for " + path_);
+    }
+
+private:
+    std::string path_;
+    FILE* f_ = nullptr;
+};
+
+constexpr int kHex = 5, kQuad = 3;
+
+}  // namespace
+
+void writeGmsh(const std::string& path, const FeModel& m, const FeWriteInfo&) {
+    const HexMesh& mesh = m.mesh;
+    const double s = mesh.grid.cellSize / double(int64_t(1) << mesh.unitShift);
+    auto pos = [&](uint32_t n, int a) { return mesh.grid.origin[size_t(a)] + double(mesh.nodes[n][a]) * s; };
+    std::vector<const SideSet*> surfaces;
+    for (const SideSet& ss : m.sideSets)
+        if (!ss.sides.empty()) surfaces.push_back(&ss);
+
+    Out o(path);
+    o.text("$MeshFormat\n4.1 1 8\n");
+    o.bin(int(1));
+    o.text("\n$EndMeshFormat\n");
+
+    // Physical groups: dimension 3 per block, dimension 2 per side set.
+    o.text("$PhysicalNames\n" + std::to_string(m.blocks.size() + surfaces.size()) + "\n");
+    for (const ElementBlock& b : m.blocks) o.text("3 " + std::to_string(b.id) + " \"" + b.name + "\"\n");
+    for (const SideSet* ss : surfaces) o.text("2 " + std::to_string(ss->id) + " \"" + ss->name + "\"\n");
+    o.text("$EndPhysicalNames\n");
+
+    // Entities with their bounding boxes.
+    auto boxOf = [&](auto forEachNode) {
+        std::array<double, 6> b = {1e300, 1e300, 1e300, -1e300, -1e300, -1e300};
+        forEachNode([&](uint32_t n) {
+            for (int a = 0; a < 3; ++a) {
+                b[size_t(a)] = std::min(b[size_t(a)], pos(n, a));
+                b[size_t(a) + 3] = std::max(b[size_t(a) + 3], pos(n, a));
+            }
+        });
+        return b;
+    };
+    o.text("$Entities\n");
+    o.bin(size_t(0));
+    o.bin(size_t(0));
+    o.bin(size_t(surfaces.size()));
+    o.bin(size_t(m.blocks.size()));
+    for (const SideSet* ss : surfaces) {
+        o.bin(int(ss->id));
+        const auto b = boxOf([&](auto f) {
+            for (const auto& [h, face] : ss->sides)
+                for (int k = 0; k < 4; ++k) f(mesh.hexes[h][size_t(kFace[face][k])]);
+        });
+        for (double v : b) o.bin(v);
+        o.bin(size_t(1));
+        o.bin(int(ss->id));
+        o.bin(size_t(0));  // no bounding curves
+    }
+    for (const ElementBlock& bl : m.blocks) {
+        o.bin(int(bl.id));
+        const auto b = boxOf([&](auto f) {
+            for (uint64_t h = bl.begin; h < bl.begin + bl.count; ++h)
+                for (uint32_t n : mesh.hexes[size_t(h)]) f(n);
+        });
+        for (double v : b) o.bin(v);
+        o.bin(size_t(1));
+        o.bin(int(bl.id));
+        o.bin(size_t(0));  // no bounding surfaces
+    }
+    o.text("\n$EndEntities\n");
+
+    // Nodes, all in the first volume entity.
+    const size_t nn = mesh.nodes.size();
+    o.text("$Nodes\n");
+    o.bin(size_t(1));
+    o.bin(size_t(nn));
+    o.bin(size_t(1));
+    o.bin(size_t(nn));
+    o.bin(int(3));
+    o.bin(int(m.blocks.empty() ? 1 : m.blocks[0].id));
+    o.bin(int(0));
+    o.bin(size_t(nn));
+    {
+        std::vector<size_t> tags(std::min<size_t>(nn, 1 << 20));
+        for (size_t b = 0; b < nn; b += tags.size()) {
+            const size_t n = std::min(tags.size(), nn - b);
+            for (size_t i = 0; i < n; ++i) tags[i] = b + i + 1;
+            o.raw(tags.data(), n * sizeof(size_t));
+        }
+        std::vector<double> xyz;
+        xyz.reserve(3 << 18);
+        for (uint32_t n = 0; n < nn; ++n) {
+            for (int a = 0; a < 3; ++a) xyz.push_back(pos(n, a));
+            if (xyz.size() >= (3 << 18)) {
+                o.raw(xyz.data(), xyz.size() * 8);
+                xyz.clear();
+            }
+        }
+        o.raw(xyz.data(), xyz.size() * 8);
+    }
+    o.text("\n$EndNodes\n");
+
+    // Elements: hexes per block, then each side set's faces as quads.
+    size_t total = mesh.hexes.size();
+    for (const SideSet* ss : surfaces) total += ss->sides.size();
+    o.text("$Elements\n");
+    o.bin(size_t(m.blocks.size() + surfaces.size()));
+    o.bin(size_t(total));
+    o.bin(size_t(1));
+    o.bin(size_t(total));
+    size_t tag = 1;
+    std::vector<size_t> buf;
+    buf.reserve(9 << 16);
+    auto flush = [&](bool force) {
+        if (buf.size() >= (9 << 16) || (force && !buf.empty())) {
+            o.raw(buf.data(), buf.size() * sizeof(size_t));
+            buf.clear();
+        }
+    };
+    for (const ElementBlock& b : m.blocks) {
+        o.bin(int(3));
+        o.bin(int(b.id));
+        o.bin(int(kHex));
+        o.bin(size_t(b.count));
+        for (uint64_t h = b.begin; h < b.begin + b.count; ++h) {
+            buf.push_back(tag++);
+            for (uint32_t n : mesh.hexes[size_t(h)]) buf.push_back(size_t(n) + 1);
+            flush(false);
+        }
+        flush(true);
+    }
+    for (const SideSet* ss : surfaces) {
+        o.bin(int(2));
+        o.bin(int(ss->id));
+        o.bin(int(kQuad));
+        o.bin(size_t(ss->sides.size()));
+        for (const auto& [h, face] : ss->sides) {
+            buf.push_back(tag++);
+            for (int k = 0; k < 4; ++k) buf.push_back(size_t(mesh.hexes[h][size_t(kFace[face][k])]) + 1);
+            flush(false);
+        }
+        flush(true);
+    }
+    o.text("\n$EndElements\n");
+    o.close();
+}
+
+}  // namespace hexrefine::io

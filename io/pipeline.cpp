@@ -1,0 +1,384 @@
+#include "io/pipeline.h"
+
+#include <openvdb/io/File.h>
+
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <memory>
+#include <sstream>
+
+#include "core/errors.h"
+#include "core/level_set.h"
+#include "core/limits.h"
+#include "core/refiner.h"
+#include "core/surface_check.h"
+#include "core/targets.h"
+#include "io/atomic_file.h"
+#include "io/fe_writers.h"
+#include "io/slice_image.h"
+#include "io/surface_mesh.h"
+#include "io/vtu.h"
+
+namespace hexrefine::io {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+std::string extensionOf(const std::string& p) {
+    const auto slash = p.find_last_of('/');
+    const auto dot = p.find_last_of('.');
+    if (dot == std::string::npos || (slash != std::string::npos && dot < slash)) return "";
+    std::string e = p.substr(dot);
+    for (char& c : e) c = char(std::tolower(c));
+    return e;
+}
+
+std::string fmt(double v) {
+    std::ostringstream o;
+    o.precision(6);
+    o << v;
+    return o.str();
+}
+
+std::string fmt3(const std::array<double, 3>& v) { return "(" + fmt(v[0]) + ", " + fmt(v[1]) + ", " + fmt(v[2]) + ")"; }
+
+// Base grid around a world box: --cell-size or --cells along the longest axis, a margin
+// of --bbox-expand cells, centred, unless --origin / --dims say otherwise.
+GridSpec baseGridFor(const WorldBox& box, const JobSpec& s) {
+    GridSpec g;
+    std::array<double, 3> ext;
+    double longest = 0;
+    for (int a = 0; a < 3; ++a) {
+        ext[size_t(a)] = box.hi[size_t(a)] - box.lo[size_t(a)];
+        longest = std::max(longest, ext[size_t(a)]);
+    }
+    if (s.cellSize) g.cellSize = *s.cellSize;
+    else {
+        const int64_t n = s.cells.value_or(32);
+        g.cellSize = longest > 0 ? longest / double(n) : 1.0;
+    }
+    for (int a = 0; a < 3; ++a) {
+        const double cells = std::ceil(ext[size_t(a)] / g.cellSize - 1e-9);
+        if (cells > 1e12)
+            throw InputError("--cell-size " + fmt(g.cellSize) + " makes about " + fmt(cells) + " cells along " +
+                             std::string(1, "xyz"[a]) + "; use a larger cell size");
+        g.dims[size_t(a)] = s.dims ? (*s.dims)[size_t(a)] : std::max<int64_t>(1, int64_t(cells) + 2 * s.bboxExpand);
+        const double centre = 0.5 * (box.lo[size_t(a)] + box.hi[size_t(a)]);
+        g.origin[size_t(a)] = s.origin ? (*s.origin)[size_t(a)] : centre - 0.5 * double(g.dims[size_t(a)]) * g.cellSize;
+    }
+    return g;
+}
+
+// Rough size of a run from the targets: every split adds 7 hexes; transitions about
+// as many again.
+SizeEstimate estimateFromTargets(const GridSpec& g, const RefinementTargets& t) {
+    SizeEstimate e;
+    e.hexes = double(g.cellCount());
+    for (const auto& s : t.split) e.hexes += 14.0 * double(s->activeVoxelCount());
+    e.bytes = e.hexes * kPeakBytesPerHex;
+    return e;
+}
+
+}  // namespace
+
+void checkOutputPath(const std::string& path) {
+    const std::string e = extensionOf(path);
+    static const char* known[] = {".vtu", ".vdb", ".exo", ".e", ".msh", ".inp", ".exr", ".png"};
+    for (const char* k : known)
+        if (e == k) return;
+    throw InputError("unknown output extension '" + (e.empty() ? path : e) + "' for " + path +
+                     "; hexrefine writes .exo/.e (Exodus II), .vtu (VTK), .msh (Gmsh 4.1), .inp (Abaqus), "
+                     ".vdb (refinement grids), .exr/.png (slice images)");
+}
+
+JobResult runJob(const JobSpec& s, const ProgressFn& progressIn, const std::function<void(const std::string&)>& warnIn) {
+    const auto start = Clock::now();
+    JobResult result;
+    RunSummary& sum = result.summary;
+    auto progress = [&](const std::string& st, double f) {
+        if (progressIn) progressIn(st, f);
+    };
+    auto warn = [&](const std::string& w) {
+        result.warnings.push_back(w);
+        if (warnIn) warnIn(w);
+    };
+    auto phase = [&](const std::string& name, Clock::time_point t0) { sum.extraPhases.push_back({name, since(t0)}); };
+
+    // --- refuse early -------------------------------------------------------------------
+    if (s.outputs.empty()) throw InputError("no output given: add -o OUT.exo (or .vtu, .msh, .inp, .vdb, .exr)");
+    for (size_t i = 0; i < s.outputs.size(); ++i) {
+        checkOutputPath(s.outputs[i]);
+        for (size_t j = 0; j < i; ++j)
+            if (s.outputs[j] == s.outputs[i]) throw InputError("output " + s.outputs[i] + " given twice");
+    }
+    for (const auto& o : s.outputs) checkWritable(o);
+    if (!s.report.empty()) {
+        if (extensionOf(s.report) != ".json") throw InputError("--report writes JSON: give a .json path");
+        checkWritable(s.report);
+    }
+    if (s.levels < 0 || s.levels > 12) throw InputError("--levels must be between 0 and 12");
+    const bool explicitTargets = !s.targetLevels.empty() || !s.boxes.empty();
+    if (explicitTargets && !s.input.empty())
+        throw InputError("give either an INPUT volume or mesh, or --target-levels/--refine-box with --dims, not both");
+    if (!explicitTargets && s.input.empty())
+        throw InputError("nothing to refine: give an INPUT (.vdb, .stl, .obj, .off, .ply) or --dims with "
+                         "--target-levels or --refine-box");
+    if (!s.featureGrid.empty() && s.featureLevels.empty())
+        throw InputError("--feature-grid needs --feature-levels T1,T2,... (value >= T_L asks for level L)");
+    for (size_t i = 1; i < s.featureLevels.size(); ++i)
+        if (s.featureLevels[i] < s.featureLevels[i - 1])
+            throw InputError("--feature-levels must not decrease (T1 <= T2 <= ...)");
+
+    // --- input and base grid ------------------------------------------------------------
+    GridSpec grid;
+    RefinementTargets targets;
+    openvdb::FloatGrid::Ptr levelSet, feature;
+    std::string levelSetSource;
+    CriteriaReport crep;
+    auto t0 = Clock::now();
+    progress("reading input", 0.0);
+    if (explicitTargets) {
+        if (!s.dims) throw InputError("--target-levels and --refine-box need --dims NX,NY,NZ");
+        grid.dims = *s.dims;
+        if (s.cellSize) grid.cellSize = *s.cellSize;
+        if (s.origin) grid.origin = *s.origin;
+        for (const RefineBox& b : s.boxes)
+            for (int k = 0; k < 3; ++k)
+                if (b.lo[size_t(k)] < 0 || b.hi[size_t(k)] > grid.dims[size_t(k)])
+                    throw InputError("--refine-box reaches outside --dims: cells must lie in 0.." +
+                                     std::to_string(grid.dims[size_t(k)]) + " along " + "xyz"[k]);
+        std::vector<int64_t> perLevel(1, 0);
+        for (const RefineBox& b : s.boxes) {
+            if (int(perLevel.size()) <= b.level) perLevel.resize(size_t(b.level) + 1, 0);
+            perLevel[size_t(b.level)] += (b.hi[0] - b.lo[0]) * (b.hi[1] - b.lo[1]) * (b.hi[2] - b.lo[2]);
+        }
+        checkFeasible(grid, int(perLevel.size()) - 1, estimateSize(grid, perLevel), s.maxMemory);
+        TargetLevels tl = s.targetLevels.empty() ? targetLevelsFromBoxes(s.boxes, grid) : readTargetLevels(s.targetLevels, grid);
+        checkFeasible(grid, tl.maxLevel, estimateSize(grid, tl.cellsPerLevel), s.maxMemory);
+        targets = targetsFromBaseLevels(*tl.tree);
+        sum.targetSource = s.targetLevels.empty() ? std::to_string(s.boxes.size()) + " refine box(es)"
+                                                  : s.targetLevels + " (grid '" + tl.gridName + "')";
+        sum.targetCellsPerLevel = tl.cellsPerLevel;
+        phase("read input", t0);
+    } else {
+        const std::string ext = extensionOf(s.input);
+        WorldBox box;
+        TriangleMesh surface;
+        const bool fromMesh = isSurfaceMeshPath(s.input);
+        if (fromMesh) {
+            try {
+                surface = readSurfaceMesh(s.input);
+            } catch (const IoError& e) {
+                throw InputError(e.what());
+            }
+            const SurfaceReport sr = checkSurface(surface.points, surface.triangles);
+            box.addPoint(sr.lo);
+            box.addPoint(sr.hi);
+            sum.notes.push_back({"surface", s.input + ": " + std::to_string(surface.points.size()) + " vertices, " +
+                                                std::to_string(sr.triangles) + " triangles"});
+            if (sr.degenerate) warn(std::to_string(sr.degenerate) + " degenerate triangles in " + s.input + " (ignored)");
+            if (sr.nonManifoldEdges)
+                warn(s.input + " has " + std::to_string(sr.nonManifoldEdges) +
+                     " non-manifold edges (three or more triangles on one edge)");
+            if (sr.selfIntersections)
+                warn(s.input + " intersects itself (" + std::to_string(sr.selfIntersections) +
+                     " crossing triangle pairs, e.g. near " + fmt3(sr.intersection) +
+                     "); the level set follows the union of the enclosed volumes");
+            grid = baseGridFor(box, s);
+            const int N = std::max(s.levels, int(s.featureLevels.size()));
+            const double voxel = grid.cellSize / double(int64_t(1) << N) / s.voxelsPerCell;
+            if (sr.openEdges) {
+                std::ostringstream o;
+                o << s.input << " is open: " << sr.openEdges << " edges border one triangle only, the largest hole spans "
+                  << fmt(sr.largestHole) << " (" << fmt(sr.largestHole / voxel) << " voxels) near " << fmt3(sr.hole);
+                if (!s.allowOpen && sr.largestHole > 2 * voxel)
+                    throw InputError(o.str() + "; the inside of an open surface is undefined: close the holes, "
+                                               "or pass --allow-open to let the level set decide");
+                warn(o.str() + (sr.largestHole <= 2 * voxel ? "; holes this small close in the level set" : ""));
+            }
+            // Voxels and memory of the level set, before making it.
+            double area = 0;
+            for (const auto& t : surface.triangles) {
+                const auto& a = surface.points[t[0]];
+                const auto& b = surface.points[t[1]];
+                const auto& c = surface.points[t[2]];
+                const double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, v[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+                const double x = u[1] * v[2] - u[2] * v[1], y = u[2] * v[0] - u[0] * v[2], z = u[0] * v[1] - u[1] * v[0];
+                area += 0.5 * std::sqrt(x * x + y * y + z * z);
+            }
+            const double interior = s.thickness ? std::max(3.0, s.thicknessCells * grid.cellSize / 2.0 / voxel + 2.0) : 3.0;
+            const double lsVoxels = area / (voxel * voxel) * (3.0 + interior);
+            SizeEstimate lsSize;
+            lsSize.hexes = double(grid.cellCount()) + lsVoxels / 4;
+            lsSize.bytes = lsVoxels * 8.0 + double(grid.cellCount()) * kPeakBytesPerHex;
+            checkFeasible(grid, N, lsSize, s.maxMemory);
+            phase("read input", t0);
+            t0 = Clock::now();
+            progress("level set from the surface", 0.02);
+            levelSet = levelSetFromTriangles(surface.points, surface.triangles, voxel, 3.0, interior);
+            levelSetSource = "from " + s.input + ", voxel " + fmt(voxel);
+            if (levelSet->activeVoxelCount() == 0 || zeroCrossingBounds(*levelSet).empty())
+                throw InputError("the level set of " + s.input + " is empty: the surface encloses no volume at voxel size " +
+                                 fmt(voxel) + " (is it flat or open?)");
+            phase("level set", t0);
+        } else if (ext == ".vdb") {
+            // With a feature grid the level set is optional: used if the file has one.
+            levelSet = readLevelSet(s.input, s.gridName, !s.gridName.empty() || s.featureGrid.empty());
+            if (levelSet) {
+                box.add(zeroCrossingBounds(*levelSet));
+                levelSetSource = s.input + " (grid '" + levelSet->getName() + "', voxel " + fmt(levelSet->voxelSize()[0]) + ")";
+            }
+            if (!s.featureGrid.empty()) {
+                feature = readFeatureGrid(s.featureGrid, s.input);
+                if (!levelSet) box.add(activeBounds(*feature));
+                sum.notes.push_back({"feature grid", feature->getName() + ", " + std::to_string(feature->activeVoxelCount()) +
+                                                         " active voxels"});
+            }
+            grid = baseGridFor(box, s);
+            phase("read input", t0);
+        } else {
+            throw InputError("unknown input type '" + s.input + "': give a .vdb level set or feature grid, or a surface "
+                             "mesh (.stl, .obj, .off, .ply)");
+        }
+        if (!s.featureGrid.empty() && !feature) {
+            feature = readFeatureGrid(s.featureGrid, "");
+        }
+        if (levelSet) sum.notes.push_back({"level set", levelSetSource});
+        checkFeasible(grid, 0, estimateSize(grid, {}), s.maxMemory);
+
+        // --- criteria -------------------------------------------------------------------
+        t0 = Clock::now();
+        progress("criteria", 0.05);
+        CriteriaOptions co;
+        co.levels = s.levels;
+        co.surface = s.surface || (!s.curvature && !s.thickness);
+        co.curvature = s.curvature;
+        co.thickness = s.thickness;
+        co.curvatureCells = s.curvatureCells;
+        co.thicknessCells = s.thicknessCells;
+        co.feature = feature.get();
+        co.featureThresholds = s.featureLevels;
+        if (levelSet) {
+            const double finest = grid.cellSize / double(int64_t(1) << co.levels);
+            if (levelSet->voxelSize()[0] > finest * 0.75)
+                warn("the level set's voxel size " + fmt(levelSet->voxelSize()[0]) + " is coarser than the finest cell " +
+                     fmt(finest) + ": the surface is sampled more coarsely than it is refined; use fewer levels or a finer "
+                     "level set");
+        }
+        targets = evaluateCriteria(grid, levelSet.get(), co, &crep);
+        std::string crit;
+        if (levelSet) {
+            if (co.surface) crit += "surface to level " + std::to_string(co.levels) + "; ";
+            if (co.curvature) crit += "curvature (" + fmt(co.curvatureCells) + " cells per radius, smallest radius " +
+                                      fmt(crep.minCurvatureRadius) + "); ";
+            if (co.thickness) crit += "thickness (" + fmt(co.thicknessCells) + " cells across, thinnest " +
+                                      fmt(crep.minThickness) + "); ";
+            crit += std::to_string(crep.surfaceSamples) + " surface samples";
+        }
+        if (feature) crit += std::string(crit.empty() ? "" : "; ") + "feature grid (" + std::to_string(crep.featureVoxels) +
+                             " voxels at or above the thresholds)";
+        sum.notes.push_back({"criteria", crit});
+        sum.targetCellsPerLevel = baseCellsPerLevel(targets);
+        phase("criteria", t0);
+        checkFeasible(grid, targets.levels(), estimateFromTargets(grid, targets), s.maxMemory);
+        if (targets.levels() == 0) warn("no criterion marked any cell: the mesh is the base grid");
+    }
+    sum.grid = grid;
+
+    // --- refinement ---------------------------------------------------------------------
+    RefineOptions ro = s.refine;
+    ro.progress = [&](const std::string& st, double f) { progress(st, 0.1 + 0.6 * f); };
+    RefineArtifacts artifacts;
+    RefineOutput out = refine(grid, targets, ro, &artifacts);
+    {
+        RunSummary r = summarize(grid, out.mesh, out.scaledJacobian, out.report);
+        sum.refine = r.refine;
+        sum.hexes = r.hexes;
+        sum.nodes = r.nodes;
+        sum.hexesPerLevel = r.hexesPerLevel;
+        sum.hexesPerOrigin = r.hexesPerOrigin;
+        sum.quality = r.quality;
+    }
+
+    // --- what to keep: blocks and sets ----------------------------------------------------
+    t0 = Clock::now();
+    progress("blocks and sets", 0.72);
+    std::vector<uint8_t> inside;
+    if (levelSet) inside = insideAtCentroids(out.mesh, *levelSet);
+    if ((s.keep != Keep::All || s.blocks == BlockMode::Region) && !levelSet)
+        throw InputError(std::string("--keep ") + keepName(s.keep) + " and --blocks region need a level set");
+    FeModel model = buildFeModel(out.mesh, out.scaledJacobian, inside, s.keep, s.blocks);
+    sum.keep = keepName(s.keep);
+    sum.keptHexes = int64_t(model.mesh.hexCount());
+    sum.keptNodes = int64_t(model.mesh.nodes.size());
+    for (const auto& b : model.blocks) sum.blocks.push_back({b.name, int64_t(b.count)});
+    for (const auto& ss : model.sideSets) sum.sideSets.push_back({ss.name, int64_t(ss.sides.size())});
+    for (const auto& ns : model.nodeSets) sum.nodeSets.push_back({ns.name, int64_t(ns.nodes.size())});
+    sum.quality = qualityStats(model.scaledJacobian);  // of what the user gets
+    phase("blocks and sets", t0);
+
+    // --- outputs -------------------------------------------------------------------------
+    FeWriteInfo info;
+    info.title = "hexrefine mesh of " + (s.input.empty() ? sum.targetSource : s.input);
+    for (const auto& [k, v] : sum.notes) info.info.push_back(k + ": " + v);
+    info.info.push_back("base grid " + std::to_string(grid.dims[0]) + "x" + std::to_string(grid.dims[1]) + "x" +
+                        std::to_string(grid.dims[2]) + ", cell " + fmt(grid.cellSize) + ", origin " + fmt3(grid.origin) +
+                        ", keep " + keepName(s.keep));
+    const std::vector<SplitCell> records = splitRecords(targets);
+    std::vector<std::unique_ptr<AtomicFile>> files;
+    for (size_t k = 0; k < s.outputs.size(); ++k) {
+        const std::string& o = s.outputs[k];
+        const std::string e = extensionOf(o);
+        t0 = Clock::now();
+        progress("writing " + o, 0.75 + 0.2 * double(k) / double(s.outputs.size()));
+        files.push_back(std::make_unique<AtomicFile>(o));
+        const std::string& tmp = files.back()->tempPath();
+        if (e == ".vtu") writeVtu(tmp, model.mesh, model.scaledJacobian, records);
+        else if (e == ".exo" || e == ".e") writeExodus(tmp, model, info);
+        else if (e == ".msh") writeGmsh(tmp, model, info);
+        else if (e == ".inp") writeAbaqus(tmp, model, info);
+        else if (e == ".vdb") writeRefinementVdb(tmp, grid, targets, artifacts, out.mesh, out.scaledJacobian);
+        else {
+            SliceSpec sl;
+            if (s.slice) sl = *s.slice;
+            else sl.value = grid.origin[2] + 0.5 * double(grid.dims[2]) * grid.cellSize;
+            const SliceImage img = sliceMesh(model.mesh, sl);
+            if (e == ".exr") writeSliceExr(tmp, img, model.mesh, model.scaledJacobian);
+            else writeSlicePng(tmp, img, model.mesh, model.scaledJacobian);
+        }
+        phase("write " + o, t0);
+    }
+    if (s.validate) {
+        t0 = Clock::now();
+        progress("validating", 0.97);
+        ValidateOptions vo;
+        vo.coverage = coverageFromSplitCells(out.mesh.unitShift, records);
+        vo.sj = &out.scaledJacobian;
+        result.validation = validate(out.mesh, vo);
+        result.validated = true;
+        phase("validation", t0);
+    }
+    for (auto& f : files) {
+        f->commit();
+        sum.outputs.push_back(f->destination());
+    }
+    sum.warnings = result.warnings;
+    sum.totalSeconds = since(start);
+    if (!s.report.empty()) {
+        AtomicFile rf(s.report);
+        {
+            std::ofstream r(rf.tempPath());
+            r << toJson(sum, result.validated ? &result.validation : nullptr);
+            if (!r) throw IoError("cannot write " + s.report);
+        }
+        rf.commit();
+    }
+    progress("done", 1.0);
+    return result;
+}
+
+}  // namespace hexrefine::io

@@ -1,0 +1,18 @@
+// slice_image.h: slice images a person can look at without a mesh viewer.
+//
+// .exr (OpenEXR, float channels): `level`, `template`, `quality` (scaled Jacobian), NaN
+// outside the mesh, plus R, G, B: colour by level, cell borders dark. .png: the RGB
+// picture alone (for documents). Rows run from the plane's low v to high v.
+#pragma once
+
+#include <string>
+
+#include "core/mesh.h"
+#include "core/slice.h"
+
+namespace hexrefine::io {
+
+void writeSliceExr(const std::string& path, const SliceImage& image, const HexMesh& mesh, const BigVector<float>& sj);
+void writeSlicePng(const std::string& path, const SliceImage& image, const HexMesh& mesh, const BigVector<float>& sj);
+
+}  // namespace hexrefine::io
