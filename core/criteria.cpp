@@ -89,7 +89,8 @@ RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGri
     if (ls && lsLevels > 0) {
         const double v = ls->voxelSize()[0];
         const auto& xf = ls->transform();
-        const double maxDepth = opt.thickness ? opt.thicknessCells * grid.cellSize / 2.0 + v : 0.0;
+        // Thicker than M base cells never needs refining: walk no further.
+        const double maxDepth = opt.thickness ? opt.thicknessCells * grid.cellSize + v : 0.0;
         openvdb::tree::LeafManager<const openvdb::FloatTree> lm(ls->tree());
         tbb::parallel_for(lm.leafRange(), [&](const auto& range) {
             LevelMarksLocal& m = locals.local();
@@ -134,20 +135,19 @@ RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGri
                             }
                             if (gr.length() > 0) {
                                 gr.normalize();
-                                double deepest = 0;
-                                bool closed = false;
+                                // Walk inward until the level set turns positive again:
+                                // the distance to the opposite surface along the normal.
+                                double prevS = 0, prevV = -1e-30;
                                 for (double s = 0.5 * v; s <= maxDepth; s += 0.5 * v) {
-                                    const double depth = -double(sampler.wsSample(x - s * gr));
-                                    if (depth < -0.25 * v || depth < deepest - v) {  // out the other side, or past the middle
-                                        closed = true;
+                                    const double val = double(sampler.wsSample(x - s * gr));
+                                    if (val > 0) {
+                                        const double thickness = prevS + (s - prevS) * (-prevV) / (val - prevV);
+                                        m.minThickness = std::min(m.minThickness, thickness);
+                                        r = std::max(r, levelFor(opt.thicknessCells, grid.cellSize, thickness, lsLevels));
                                         break;
                                     }
-                                    deepest = std::max(deepest, depth);
-                                }
-                                if (closed) {
-                                    const double thickness = 2 * deepest;
-                                    m.minThickness = std::min(m.minThickness, thickness);
-                                    r = std::max(r, levelFor(opt.thicknessCells, grid.cellSize, thickness, lsLevels));
+                                    prevS = s;
+                                    prevV = val;
                                 }
                             }
                         }

@@ -10,10 +10,10 @@
 //  - surface:   every level down to --levels N;
 //  - curvature: the cell size must not exceed R/K, R the smallest principal curvature
 //               radius there (OpenVDB's curvature stencil), K = --curvature-cells;
-//  - thickness: the cell size must not exceed t/M, t the local thickness measured along
-//               the inward normal as twice the largest depth reached before the depth
-//               falls again (the inscribed-sphere diameter for plates and rods),
-//               M = --thickness-cells.
+//  - thickness: the cell size must not exceed t/M, t the local thickness: the distance
+//               from the sample along the inward normal to where the level set turns
+//               positive again (the opposite surface), M = --thickness-cells. Unlike a
+//               medial-axis measure it does not call the edges of a thick block thin.
 // A feature grid (fog, density, mask) asks for level L wherever its value >= T_L, over
 // each active voxel's box. All of it runs in parallel over leaf nodes.
 #pragma once

@@ -210,7 +210,7 @@ JobResult runJob(const JobSpec& s, const ProgressFn& progressIn, const std::func
                 const double x = u[1] * v[2] - u[2] * v[1], y = u[2] * v[0] - u[0] * v[2], z = u[0] * v[1] - u[1] * v[0];
                 area += 0.5 * std::sqrt(x * x + y * y + z * z);
             }
-            const double interior = s.thickness ? std::max(3.0, s.thicknessCells * grid.cellSize / 2.0 / voxel + 2.0) : 3.0;
+            const double interior = 3.0;  // the interior's sign is flood-filled: rays need no wider band
             const double lsVoxels = area / (voxel * voxel) * (3.0 + interior);
             SizeEstimate lsSize;
             lsSize.hexes = double(grid.cellCount()) + lsVoxels / 4;
