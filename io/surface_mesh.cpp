@@ -164,7 +164,8 @@ TriangleMesh readObj(const std::string& path) {
                 i = i < 0 ? int64_t(m.points.size()) + i : i - 1;
                 idx.push_back(i);
             }
-            if (idx.size() < 3) throw IoError(path + ":" + std::to_string(lineNo) + ": a face needs 3 or more vertices");
+            if (idx.size() < 3)
+                throw IoError(path + ":" + std::to_string(lineNo) + ": a face needs 3 or more vertices (is the file cut off?)");
             addPolygon(m, idx, path);
         }
     }

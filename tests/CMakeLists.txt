@@ -27,3 +27,13 @@ hexrefine_test(test_validate test_validate.cpp)
 add_executable(test_io test_io.cpp)
 target_link_libraries(test_io PRIVATE hexrefine_io GTest::gtest GTest::gtest_main)
 gtest_discover_tests(test_io DISCOVERY_TIMEOUT 60)
+hexrefine_test(test_criteria test_criteria.cpp)
+
+add_executable(test_surface test_surface.cpp)
+target_link_libraries(test_surface PRIVATE hexrefine_io GTest::gtest GTest::gtest_main)
+gtest_discover_tests(test_surface DISCOVERY_TIMEOUT 60)
+
+# Every output format read back by a tool that is not ours.
+add_test(NAME IndependentReaders
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/readers/check_outputs.py
+                 $<TARGET_FILE:hexrefine> ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/readers)

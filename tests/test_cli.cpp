@@ -2,6 +2,7 @@
 // on stderr, exit status 2, and leaves no output (nor temporary) file behind.
 #include <gtest/gtest.h>
 #include <openvdb/openvdb.h>
+#include <openvdb/tools/LevelSetSphere.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -10,6 +11,7 @@
 #include <cstdlib>
 #include <dirent.h>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <string>
 
@@ -200,4 +202,74 @@ TEST_F(Cli, OutputFilesAreByteIdenticalForOneAndTwoThreads) {
     EXPECT_GT(slurp(path("m1.vtu")).size(), 1000000u);
     EXPECT_TRUE(slurp(path("m1.vtu")) == slurp(path("m2.vtu")));
     EXPECT_TRUE(slurp(path("m1.vdb")) == slurp(path("m2.vdb")));
+}
+
+TEST_F(Cli, BadVolumeAndMeshInputs) {
+    const std::string out = " -o " + path("o.exo");
+    {
+        auto fog = openvdb::FloatGrid::create(0.f);
+        fog->setName("density");
+        fog->tree().setValue(openvdb::Coord(1, 1, 1), 0.5f);
+        writeGrid("fog.vdb", fog);
+        expectRefused("refine " + path("fog.vdb") + out, "holds no level set");
+        expectRefused("refine " + path("fog.vdb") + " --grid density" + out, "not of class level set");
+        expectRefused("refine " + path("fog.vdb") + " --feature-grid density" + out, "--feature-levels");
+    }
+    {
+        auto empty = openvdb::FloatGrid::create(0.3f);
+        empty->setName("ls");
+        empty->setGridClass(openvdb::GRID_LEVEL_SET);
+        writeGrid("empty.vdb", empty);
+        expectRefused("refine " + path("empty.vdb") + out, "is empty");
+    }
+    {
+        auto ls = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(1.0f, openvdb::Vec3f(0), 0.1f);
+        ls->setName("ls");
+        auto skew = ls->deepCopy();
+        openvdb::math::Mat4d m = openvdb::math::Mat4d::identity();
+        m.setToRotation(openvdb::math::Vec3d(0, 0, 1), 0.3);
+        m.preScale(openvdb::Vec3d(0.1));
+        skew->setTransform(openvdb::math::Transform::createLinearTransform(m));
+        writeGrid("rotated.vdb", skew);
+        expectRefused("refine " + path("rotated.vdb") + out, "non-uniform or rotated transform");
+        auto squashed = ls->deepCopy();
+        squashed->setTransform(openvdb::math::Transform::createLinearTransform(
+            openvdb::math::Mat4d(0.1, 0., 0., 0., 0., 0.1, 0., 0., 0., 0., 0.2, 0., 0., 0., 0., 1.)));
+        writeGrid("squashed.vdb", squashed);
+        expectRefused("refine " + path("squashed.vdb") + out, "non-uniform or rotated transform");
+        auto nan = ls->deepCopy();
+        nan->tree().setValueOn(openvdb::Coord(10, 0, 0), std::numeric_limits<float>::quiet_NaN());
+        writeGrid("nan.vdb", nan);
+        expectRefused("refine " + path("nan.vdb") + out, "NaN or infinite");
+        writeGrid("sphere.vdb", ls);
+        // 1e5 cells per axis from a 2-unit sphere: refused with the estimate, at once.
+        expectRefused("refine " + path("sphere.vdb") + " --cell-size 0.00002" + out, "memory");
+    }
+    {
+        std::ofstream(path("flat.obj")) << "v 0 0 0\nv 1 0 0\nv 0 1 0\n";
+        expectRefused("refine " + path("flat.obj") + out, "no triangles");
+        std::ofstream(path("cut.stl")) << "solid x\n facet normal 0 0 1\n  outer loop\n   vertex 0 0 0\n   vertex 1 0";
+        expectRefused("refine " + path("cut.stl") + out, "cut off");
+        // An open surface: a cube with a face missing.
+        std::ofstream(path("open.obj")) << "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n"
+                                           "f 1 4 3 2\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
+        expectRefused("refine " + path("open.obj") + out, "is open");
+    }
+    expectRefused("refine " + path("nothing.vdb") + out, "no such file");
+    expectRefused("refine " + path("x.xyz") + out, "unknown input type");
+}
+
+TEST_F(Cli, VolumeOutputsAreByteIdenticalForOneAndTwoThreads) {
+    const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
+    const char* exts[] = {"exo", "vtu", "msh", "inp", "vdb", "exr", "png"};
+    for (const char* t : {"1", "2"}) {
+        const std::string dir = path(std::string("t") + t);
+        mkdir(dir.c_str(), 0755);
+        std::string outs;
+        for (const char* e : exts) outs += " -o " + dir + "/m." + e;
+        Result r = run("refine " + bunny + " --levels 2 --cells 12 --keep inside --threads " + t + " -q" + outs);
+        ASSERT_EQ(r.status, 0) << r.err;
+    }
+    for (const char* e : exts)
+        EXPECT_TRUE(slurp(path(std::string("t1/m.") + e)) == slurp(path(std::string("t2/m.") + e))) << e;
 }

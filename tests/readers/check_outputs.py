@@ -1,0 +1,161 @@
+#!/usr/bin/python3
+"""Reads hexrefine's outputs with tools that are not hexrefine's and compares what they
+find with what hexrefine says it wrote (its --report JSON):
+
+  .vtu and .exo  VTK's readers (python3-vtk9)
+  .msh           gmsh (python3-gmsh)
+  .inp           meshio (python3-meshio)
+  .vdb           vdb_print (libopenvdb-tools)
+  .exr           exrheader (openexr)
+
+usage: check_outputs.py HEXREFINE SOURCE_DIR WORK_DIR
+"""
+import json
+import os
+import subprocess
+import sys
+
+failures = []
+
+
+def check(cond, what):
+    print(("ok    " if cond else "FAIL  ") + what)
+    if not cond:
+        failures.append(what)
+
+
+def main():
+    hexrefine, src, work = sys.argv[1], sys.argv[2], sys.argv[3]
+    os.makedirs(work, exist_ok=True)
+    # The stair-stepped solid (cut surface, level blocks), then the whole box (six
+    # domain faces, inside/outside blocks).
+    for keep, blocks in (("inside", "level"), ("all", "region")):
+        print("--- --keep %s --blocks %s" % (keep, blocks))
+        run(hexrefine, src, os.path.join(work, keep), keep, blocks)
+    if failures:
+        print("%d checks failed" % len(failures))
+        sys.exit(1)
+    print("all checks passed")
+
+
+def run(hexrefine, src, work, keep, blockMode):
+    os.makedirs(work, exist_ok=True)
+    out = {e: os.path.join(work, "bunny." + e) for e in ("exo", "vtu", "msh", "inp", "vdb", "exr")}
+    report = os.path.join(work, "bunny.json")
+    cmd = [hexrefine, "refine", os.path.join(src, "examples/data/bunny.obj"), "--levels", "2", "--cells", "16",
+           "--keep", keep, "--blocks", blockMode, "--report", report, "-q"]
+    for p in out.values():
+        cmd += ["-o", p]
+    subprocess.run(cmd, check=True)
+    rep = json.load(open(report))
+    hexes, nodes = rep["kept_hexes"], rep["kept_nodes"]
+    blocks, sides, nsets = rep["blocks"], rep["side_sets"], rep["node_sets"]
+    print("report: %d hexes, %d nodes, blocks %s" % (hexes, nodes, blocks))
+
+    import vtk
+
+    # --- .vtu -------------------------------------------------------------------------
+    r = vtk.vtkXMLUnstructuredGridReader()
+    r.SetFileName(out["vtu"])
+    r.Update()
+    g = r.GetOutput()
+    check(g.GetNumberOfCells() == hexes, "vtu: %d cells" % g.GetNumberOfCells())
+    check(g.GetNumberOfPoints() == nodes, "vtu: %d points" % g.GetNumberOfPoints())
+    types = set(g.GetCellType(i) for i in range(g.GetNumberOfCells()))
+    check(types == {vtk.VTK_HEXAHEDRON}, "vtu: all cells are VTK_HEXAHEDRON")
+    for name in ("level", "template", "scaled_jacobian"):
+        check(g.GetCellData().GetArray(name) is not None, "vtu: cell data '%s'" % name)
+    sj = g.GetCellData().GetArray("scaled_jacobian").GetRange()
+    check(abs(sj[0] - rep["scaled_jacobian"]["min"]) < 1e-6, "vtu: min scaled Jacobian %.4f" % sj[0])
+    # VTK's own quality filter agrees on the minimum (Verdict inside VTK).
+    q = vtk.vtkMeshQuality()
+    q.SetInputData(g)
+    q.SetHexQualityMeasureToScaledJacobian()
+    q.Update()
+    vq = q.GetOutput().GetCellData().GetArray("Quality").GetRange()
+    check(abs(vq[0] - rep["scaled_jacobian"]["min"]) < 1e-5, "vtk.vtkMeshQuality: min scaled Jacobian %.4f" % vq[0])
+
+    # --- .exo -------------------------------------------------------------------------
+    e = vtk.vtkExodusIIReader()
+    e.SetFileName(out["exo"])
+    e.UpdateInformation()
+    for t in (e.ELEM_BLOCK, e.NODE_SET, e.SIDE_SET):
+        for i in range(e.GetNumberOfObjects(t)):
+            e.SetObjectStatus(t, i, 1)
+    for i in range(e.GetNumberOfElementResultArrays()):
+        e.SetElementResultArrayStatus(e.GetElementResultArrayName(i), 1)
+    e.Update()
+    names = lambda t: [e.GetObjectName(t, i).split(" ")[0] for i in range(e.GetNumberOfObjects(t))]
+    check(names(e.ELEM_BLOCK) == list(blocks.keys()), "exo: blocks %s" % names(e.ELEM_BLOCK))
+    check(names(e.NODE_SET) == list(nsets.keys()), "exo: node sets %s" % names(e.NODE_SET))
+    check(names(e.SIDE_SET) == list(sides.keys()), "exo: side sets %s" % names(e.SIDE_SET))
+    evars = [e.GetElementResultArrayName(i) for i in range(e.GetNumberOfElementResultArrays())]
+    check(set(evars) >= {"level", "scaled_jacobian"}, "exo: element variables %s" % evars)
+    mb = e.GetOutput()
+    counts = {}
+    it = mb.NewIterator()
+    it.InitTraversal()
+    while not it.IsDoneWithTraversal():
+        name = it.GetCurrentMetaData().Get(vtk.vtkCompositeDataSet.NAME()).split(" ")[0]
+        d = it.GetCurrentDataObject()
+        counts.setdefault(name, []).append((d.GetNumberOfCells(), d.GetNumberOfPoints()))
+        it.GoToNextItem()
+    for b, n in blocks.items():
+        check(counts.get(b, [(None,)])[0][0] == n, "exo: block %s has %s elements" % (b, counts.get(b)))
+    for s, n in sides.items():
+        if n:
+            got = [c for c in counts.get(s, []) if c[0] == n]
+            check(len(got) > 0, "exo: side set %s has %d sides (%s)" % (s, n, counts.get(s)))
+    total = sum(n for n in blocks.values())
+    check(total == hexes, "exo: %d elements in all" % total)
+
+    # --- .msh -------------------------------------------------------------------------
+    import gmsh
+
+    gmsh.initialize()
+    gmsh.option.setNumber("General.Terminal", 0)
+    gmsh.open(out["msh"])
+    groups = {(d, gmsh.model.getPhysicalName(d, t)): t for d, t in gmsh.model.getPhysicalGroups()}
+    check(set(n for d, n in groups if d == 3) == set(blocks), "msh: volume physical groups %s" % sorted(n for d, n in groups if d == 3))
+    check(set(n for d, n in groups if d == 2) == set(k for k, v in sides.items() if v),
+          "msh: surface physical groups %s" % sorted(n for d, n in groups if d == 2))
+    for (d, name), tag in groups.items():
+        ents = gmsh.model.getEntitiesForPhysicalGroup(d, tag)
+        n = sum(len(t) for ent in ents for t in gmsh.model.mesh.getElements(d, ent)[1])
+        want = blocks[name] if d == 3 else sides[name]
+        check(n == want, "msh: group %s has %d elements" % (name, n))
+    ntags, _, _ = gmsh.model.mesh.getNodes()
+    check(len(ntags) == nodes, "msh: %d nodes" % len(ntags))
+    types, _, _ = gmsh.model.mesh.getElements(3)
+    check(list(types) == [5], "msh: volume elements are 8-node hexahedra (type 5)")
+    gmsh.finalize()
+
+    # --- .inp -------------------------------------------------------------------------
+    import meshio
+
+    m = meshio.read(out["inp"])
+    nhex = sum(len(c.data) for c in m.cells if c.type == "hexahedron")
+    check(nhex == hexes, "inp: %d hexahedra" % nhex)
+    check(len(m.points) == nodes, "inp: %d nodes" % len(m.points))
+    for b, n in blocks.items():
+        got = sum(len(x) for x in m.cell_sets.get(b, []) if x is not None)
+        check(got == n, "inp: element set %s has %d elements" % (b, got))
+    for s, n in nsets.items():
+        if n:
+            got = len(m.point_sets.get(s, []))
+            check(got == n, "inp: node set %s has %d nodes" % (s, got))
+
+    # --- .vdb and .exr ----------------------------------------------------------------
+    v = subprocess.run(["vdb_print", out["vdb"]], capture_output=True, text=True, check=True).stdout
+    for grid in ("target_level", "target_L0", "split_L0", "split_L1", "marks_L0_X", "marks_L1_Z", "min_scaled_jacobian"):
+        check(grid in v, "vdb_print lists %s" % grid)
+    x = subprocess.run(["exrheader", out["exr"]], capture_output=True, text=True, check=True).stdout
+    for ch in ("level", "template", "quality", "R", "G", "B"):
+        check(("    " + ch + ",") in x, "exrheader lists channel %s" % ch)
+    if keep == "all":
+        for face in ("xmin", "xmax", "ymin", "ymax", "zmin", "zmax"):
+            check(sides[face] > 0, "the %s domain face has a side set (%d sides)" % (face, sides[face]))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,232 @@
+// Criteria on analytic level sets, and the FE model built from them: refinement hugs
+// the surface at every level, curvature and thickness ask for what their definitions
+// say, feature thresholds map to levels, and the kept solid has the object's volume.
+#include <gtest/gtest.h>
+#include <openvdb/tools/Composite.h>
+#include <openvdb/tools/LevelSetSphere.h>
+#include <openvdb/tools/MeshToVolume.h>
+
+#include <cmath>
+
+#include "core/criteria.h"
+#include "core/fe_model.h"
+#include "core/hex_topology.h"
+#include "core/level_set.h"
+#include "core/refiner.h"
+#include "core/validate.h"
+
+using namespace hexrefine;
+using openvdb::FloatGrid;
+using openvdb::Vec3d;
+
+namespace {
+
+GridSpec gridAround(double lo, double hi, double h) {
+    GridSpec g;
+    const int64_t n = int64_t(std::ceil((hi - lo) / h));
+    g.dims = {n, n, n};
+    g.cellSize = h;
+    g.origin = {lo, lo, lo};
+    return g;
+}
+
+FloatGrid::Ptr sphere(double r, Vec3d c, double voxel) {
+    return openvdb::tools::createLevelSetSphere<FloatGrid>(float(r), openvdb::Vec3f(c), float(voxel));
+}
+
+FloatGrid::Ptr box(Vec3d lo, Vec3d hi, double voxel) {
+    std::vector<openvdb::Vec3s> p;
+    for (int c = 0; c < 8; ++c) p.emplace_back(c & 1 ? hi.x() : lo.x(), c & 2 ? hi.y() : lo.y(), c & 4 ? hi.z() : lo.z());
+    const std::vector<openvdb::Vec4I> q = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+    auto xf = openvdb::math::Transform::createLinearTransform(voxel);
+    return openvdb::tools::meshToLevelSet<FloatGrid>(*xf, p, std::vector<openvdb::Vec3I>{}, q, 3.0f);
+}
+
+// Distance range from c over the box of level-L cell (i,j,k).
+std::pair<double, double> distRange(const GridSpec& g, int L, const openvdb::Coord& cell, Vec3d c) {
+    const double h = g.cellSize / double(1 << L);
+    double near = 0, far = 0;
+    for (int a = 0; a < 3; ++a) {
+        const double lo = g.origin[size_t(a)] + cell[a] * h, hi = lo + h;
+        const double d = std::max({lo - c[a], 0.0, c[a] - hi});
+        near += d * d;
+        const double f = std::max(std::abs(lo - c[a]), std::abs(hi - c[a]));
+        far += f * f;
+    }
+    return {std::sqrt(near), std::sqrt(far)};
+}
+
+}  // namespace
+
+TEST(Criteria, SurfaceHugsTheSphereAtEveryLevel) {
+    const double R = 1.0, v = 0.02;
+    auto ls = sphere(R, Vec3d(0.03, -0.01, 0.02), v);
+    const GridSpec g = gridAround(-1.5, 1.5, 0.25);
+    CriteriaOptions o;
+    o.levels = 3;
+    RefinementTargets t = evaluateCriteria(g, ls.get(), o);
+    ASSERT_EQ(t.levels(), 3);
+    for (int L = 0; L < 3; ++L) {
+        const double h = g.cellSize / double(1 << L);
+        int64_t n = 0;
+        // Every split cell is (within half a voxel) crossed by the sphere...
+        for (auto it = t.split[size_t(L)]->cbeginValueOn(); it; ++it, ++n) {
+            const auto [near, far] = distRange(g, L, it.getCoord(), Vec3d(0.03, -0.01, 0.02));
+            EXPECT_LE(near, R + v);
+            EXPECT_GE(far, R - v);
+        }
+        // ...every cell the sphere clearly crosses is split...
+        const int64_t cells = g.dims[0] << L;
+        for (int k = 0; k < cells; ++k)
+            for (int j = 0; j < cells; ++j)
+                for (int i = 0; i < cells; ++i) {
+                    const auto [near, far] = distRange(g, L, openvdb::Coord(i, j, k), Vec3d(0.03, -0.01, 0.02));
+                    if (near < R - v && far > R + v)
+                        EXPECT_TRUE(t.split[size_t(L)]->isValueOn(openvdb::Coord(i, j, k))) << "level " << L;
+                }
+        // ...and the split cells are a shell, not a ball: about area / h^2 of them.
+        const double shell = 4 * M_PI * R * R / (h * h);
+        EXPECT_LT(double(n), 3.0 * shell) << "level " << L;
+        EXPECT_GT(double(n), 0.8 * shell) << "level " << L;
+    }
+}
+
+TEST(Criteria, CurvatureRefinesSmallRadiiOnly) {
+    // A big sphere (R=1.2) and a small one (r=0.15) joined: with K cells per radius the
+    // small one needs h <= 0.15/K, the big one h <= 1.2/K.
+    auto ls = sphere(1.2, Vec3d(-0.3, 0, 0), 0.01);
+    auto small = sphere(0.15, Vec3d(1.25, 0, 0), 0.01);
+    openvdb::tools::csgUnion(*ls, *small);
+    const GridSpec g = gridAround(-1.8, 1.8, 0.2);
+    CriteriaOptions o;
+    o.levels = 4;
+    o.surface = false;
+    o.curvature = true;
+    o.curvatureCells = 2;  // small: h <= 0.075 -> level 2 (0.05); big: h <= 0.6 -> level 0
+    CriteriaReport rep;
+    RefinementTargets t = evaluateCriteria(g, ls.get(), o, &rep);
+    ASSERT_EQ(t.levels(), 2);
+    EXPECT_NEAR(rep.minCurvatureRadius, 0.15, 0.03);
+    // The split cells all lie around the small sphere.
+    for (int L = 0; L < t.levels(); ++L)
+        for (auto it = t.split[size_t(L)]->cbeginValueOn(); it; ++it) {
+            const auto [near, far] = distRange(g, L, it.getCoord(), Vec3d(1.25, 0, 0));
+            EXPECT_LT(near, 0.15 + 0.05) << "level " << L;
+        }
+}
+
+TEST(Criteria, ThicknessRefinesThinPartsOnly) {
+    // A thin plate (0.1 thick) and a thick block (1.0), apart.
+    auto ls = box(Vec3d(-1.4, -0.8, -0.05), Vec3d(-0.2, 0.8, 0.05), 0.01);
+    auto block = box(Vec3d(0.3, -0.5, -0.5), Vec3d(1.3, 0.5, 0.5), 0.01);
+    openvdb::tools::csgUnion(*ls, *block);
+    const GridSpec g = gridAround(-1.6, 1.6, 0.2);
+    CriteriaOptions o;
+    o.levels = 4;
+    o.surface = false;
+    o.thickness = true;
+    o.thicknessCells = 2;  // plate: h <= 0.05 -> level 2; block: h <= 0.5 -> level 0
+    CriteriaReport rep;
+    RefinementTargets t = evaluateCriteria(g, ls.get(), o, &rep);
+    ASSERT_EQ(t.levels(), 2);
+    EXPECT_NEAR(rep.minThickness, 0.1, 0.02);
+    for (int L = 0; L < t.levels(); ++L)
+        for (auto it = t.split[size_t(L)]->cbeginValueOn(); it; ++it) {
+            const double h = g.cellSize / double(1 << L);
+            const double x = g.origin[0] + (it.getCoord().x() + 0.5) * h;
+            EXPECT_LT(x, -0.1) << "a cell of the thick block was split at level " << L;
+        }
+}
+
+TEST(Criteria, FeatureThresholdsMapToLevels) {
+    auto fog = FloatGrid::create(0.f);
+    fog->setTransform(openvdb::math::Transform::createLinearTransform(0.1));
+    auto acc = fog->getAccessor();
+    acc.setValue(openvdb::Coord(3, 3, 3), 0.5f);   // level 1 (>= 0.4)
+    acc.setValue(openvdb::Coord(12, 3, 3), 0.9f);  // level 2 (>= 0.8)
+    acc.setValue(openvdb::Coord(3, 12, 3), 0.2f);  // nothing
+    const GridSpec g = gridAround(0.0, 2.0, 0.5);
+    CriteriaOptions o;
+    o.feature = fog.get();
+    o.featureThresholds = {0.4, 0.8};
+    RefinementTargets t = evaluateCriteria(g, nullptr, o);
+    ASSERT_EQ(t.levels(), 2);
+    // Voxel (3,3,3) spans [0.25, 0.35]: base cell 0; voxel (12,3,3) spans x [1.15, 1.25]: base cell 2.
+    EXPECT_EQ(t.split[0]->activeVoxelCount(), 2u);
+    EXPECT_TRUE(t.split[0]->isValueOn(openvdb::Coord(0, 0, 0)));
+    EXPECT_TRUE(t.split[0]->isValueOn(openvdb::Coord(2, 0, 0)));
+    EXPECT_EQ(t.split[1]->activeVoxelCount(), 1u);  // only the 0.9 voxel goes to level 2
+    EXPECT_TRUE(t.split[1]->isValueOn(openvdb::Coord(4, 1, 1)));
+}
+
+TEST(FeModel, KeptSphereHasTheSpheresVolumeAndASurfaceSideSet) {
+    const double R = 1.0;
+    auto ls = sphere(R, Vec3d(0), 0.01);
+    const GridSpec g = gridAround(-1.3, 1.3, 0.2);
+    CriteriaOptions o;
+    o.levels = 3;
+    RefinementTargets t = evaluateCriteria(g, ls.get(), o);
+    RefineOutput out = refine(g, t, {});
+    const std::vector<uint8_t> inside = insideAtCentroids(out.mesh, *ls);
+    FeModel m = buildFeModel(out.mesh, out.scaledJacobian, inside, Keep::Inside, BlockMode::Level);
+    ValidateOptions vo;
+    vo.boxDomain = false;
+    ValidationReport v = validate(m.mesh, vo);
+    EXPECT_EQ(v.invertedHexes, 0);
+    EXPECT_TRUE(v.conforming()) << formatValidation(v);
+    // Stair-stepped at the finest cell (0.025): the volume is the sphere's to within the
+    // shell of half-cells across the surface.
+    const double exact = 4.0 / 3.0 * M_PI * R * R * R, shell = 4 * M_PI * R * R * 0.025;
+    EXPECT_NEAR(v.volume, exact, 0.5 * shell);
+    // Blocks partition the kept hexes; the cut surface lies within a cell of the sphere.
+    uint64_t total = 0;
+    for (const auto& b : m.blocks) total += b.count;
+    EXPECT_EQ(total, m.mesh.hexCount());
+    const SideSet* surface = nullptr;
+    for (const auto& s : m.sideSets)
+        if (s.name == "surface") surface = &s;
+    ASSERT_NE(surface, nullptr);
+    EXPECT_FALSE(surface->sides.empty());
+    const double unit = g.cellSize / double(int64_t(1) << m.mesh.unitShift);
+    for (const auto& [h, f] : surface->sides) {
+        Vec3d c(0);
+        for (int k = 0; k < 4; ++k) {
+            const Key& n = m.mesh.nodes[m.mesh.hexes[h][size_t(kFace[f][k])]];
+            c += Vec3d(g.origin[0] + n.x * unit, g.origin[1] + n.y * unit, g.origin[2] + n.z * unit) / 4.0;
+        }
+        EXPECT_NEAR(c.length(), R, 0.05);
+    }
+    for (const auto& s : m.sideSets)
+        if (s.name != "surface" && s.name != "boundary") EXPECT_TRUE(s.sides.empty()) << s.name;
+}
+
+TEST(FeModel, DomainFaceSideSetsCoverTheFaces) {
+    GridSpec g;
+    g.dims = {4, 3, 5};
+    g.cellSize = 0.5;
+    auto targets = std::make_shared<Int32Tree>(0);
+    targets->setValue(Coord(0, 0, 0), 2);  // touches three faces
+    targets->setValue(Coord(3, 2, 4), 1);  // and the other three
+    RefineOutput out = refine(g, *targets, {});
+    FeModel m = buildFeModel(out.mesh, out.scaledJacobian, {}, Keep::All, BlockMode::Level);
+    const double unit = g.cellSize / double(int64_t(1) << m.mesh.unitShift);
+    const double faceArea[6] = {3 * 5 * .25, 3 * 5 * .25, 4 * 5 * .25, 4 * 5 * .25, 4 * 3 * .25, 4 * 3 * .25};
+    size_t all = 0;
+    for (int i = 0; i < 6; ++i) {
+        const SideSet& s = m.sideSets[size_t(i)];
+        double area = 0;
+        for (const auto& [h, f] : s.sides) {
+            Vec3d p[4];
+            for (int k = 0; k < 4; ++k) {
+                const Key& n = m.mesh.nodes[m.mesh.hexes[h][size_t(kFace[f][k])]];
+                p[k] = Vec3d(n.x, n.y, n.z) * unit;
+            }
+            area += 0.5 * ((p[2] - p[0]).cross(p[3] - p[1])).length();
+        }
+        EXPECT_NEAR(area, faceArea[i], 1e-9) << s.name;
+        all += s.sides.size();
+    }
+    EXPECT_TRUE(m.sideSets[6].sides.empty());  // nothing cut
+    EXPECT_EQ(m.sideSets[7].sides.size(), all);
+    EXPECT_EQ(m.blocks.size(), 3u);
+}

@@ -1,0 +1,183 @@
+// Surface meshes in: every format reads the same surface, broken files are refused
+// with a reason, and the surface checks find holes and self-intersections.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <map>
+
+#include "core/surface_check.h"
+#include "io/atomic_file.h"
+#include "io/surface_mesh.h"
+
+using namespace hexrefine;
+using io::TriangleMesh;
+
+namespace {
+
+// An icosphere: a closed, manifold, non-intersecting surface.
+TriangleMesh icosphere(int subdivisions, double r = 1.0, double cx = 0.0) {
+    const double t = (1 + std::sqrt(5.0)) / 2;
+    std::vector<std::array<double, 3>> p = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
+                                            {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
+    std::vector<std::array<uint32_t, 3>> f = {{0, 11, 5}, {0, 5, 1}, {0, 1, 7}, {0, 7, 10}, {0, 10, 11}, {1, 5, 9},
+                                              {5, 11, 4}, {11, 10, 2}, {10, 7, 6}, {7, 1, 8}, {3, 9, 4}, {3, 4, 2},
+                                              {3, 2, 6}, {3, 6, 8}, {3, 8, 9}, {4, 9, 5}, {2, 4, 11}, {6, 2, 10},
+                                              {8, 6, 7}, {9, 8, 1}};
+    for (int s = 0; s < subdivisions; ++s) {
+        std::map<std::pair<uint32_t, uint32_t>, uint32_t> mid;
+        auto m = [&](uint32_t a, uint32_t b) {
+            auto k = std::minmax(a, b);
+            auto it = mid.find(k);
+            if (it != mid.end()) return it->second;
+            p.push_back({(p[a][0] + p[b][0]) / 2, (p[a][1] + p[b][1]) / 2, (p[a][2] + p[b][2]) / 2});
+            return mid[k] = uint32_t(p.size() - 1);
+        };
+        std::vector<std::array<uint32_t, 3>> g;
+        for (auto& tr : f) {
+            const uint32_t a = m(tr[0], tr[1]), b = m(tr[1], tr[2]), c = m(tr[2], tr[0]);
+            g.insert(g.end(), {{tr[0], a, c}, {tr[1], b, a}, {tr[2], c, b}, {a, b, c}});
+        }
+        f = g;
+    }
+    TriangleMesh out;
+    for (auto& q : p) {
+        const double l = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2]);
+        out.points.push_back({float(cx + r * q[0] / l), float(r * q[1] / l), float(r * q[2] / l)});
+    }
+    out.triangles = f;
+    return out;
+}
+
+std::string tmp(const std::string& name) { return "/tmp/hexrefine_test_" + name; }
+
+void writeAll(const TriangleMesh& m) {
+    {
+        std::ofstream o(tmp("s.obj"));
+        o << "# icosphere\n";
+        for (auto& p : m.points) o << "v " << p[0] << " " << p[1] << " " << p[2] << "\n";
+        for (auto& t : m.triangles) o << "f " << t[0] + 1 << "/1 " << t[1] + 1 << " " << t[2] + 1 << "\n";
+    }
+    {
+        std::ofstream o(tmp("s.off"));
+        o << "OFF\n" << m.points.size() << " " << m.triangles.size() << " 0\n";
+        for (auto& p : m.points) o << p[0] << " " << p[1] << " " << p[2] << "\n";
+        for (auto& t : m.triangles) o << "3 " << t[0] << " " << t[1] << " " << t[2] << "\n";
+    }
+    {
+        std::ofstream o(tmp("s_ascii.stl"));
+        o << "solid s\n";
+        for (auto& t : m.triangles) {
+            o << " facet normal 0 0 0\n  outer loop\n";
+            for (uint32_t v : t) o << "   vertex " << m.points[v][0] << " " << m.points[v][1] << " " << m.points[v][2] << "\n";
+            o << "  endloop\n endfacet\n";
+        }
+        o << "endsolid s\n";
+    }
+    {
+        std::ofstream o(tmp("s_bin.stl"), std::ios::binary);
+        char header[80] = {0};
+        o.write(header, 80);
+        const uint32_t n = uint32_t(m.triangles.size());
+        o.write(reinterpret_cast<const char*>(&n), 4);
+        for (auto& t : m.triangles) {
+            float normal[3] = {0, 0, 0};
+            o.write(reinterpret_cast<const char*>(normal), 12);
+            for (uint32_t v : t) o.write(reinterpret_cast<const char*>(m.points[v].data()), 12);
+            const uint16_t attr = 0;
+            o.write(reinterpret_cast<const char*>(&attr), 2);
+        }
+    }
+    for (bool binary : {false, true}) {
+        std::ofstream o(tmp(binary ? "s_bin.ply" : "s_ascii.ply"), std::ios::binary);
+        o << "ply\nformat " << (binary ? "binary_little_endian" : "ascii") << " 1.0\nelement vertex " << m.points.size()
+          << "\nproperty float x\nproperty float y\nproperty float z\nelement face " << m.triangles.size()
+          << "\nproperty list uchar int vertex_indices\nend_header\n";
+        for (auto& p : m.points) {
+            if (binary) o.write(reinterpret_cast<const char*>(p.data()), 12);
+            else o << p[0] << " " << p[1] << " " << p[2] << "\n";
+        }
+        for (auto& t : m.triangles) {
+            if (binary) {
+                const uint8_t three = 3;
+                o.write(reinterpret_cast<const char*>(&three), 1);
+                const int32_t idx[3] = {int32_t(t[0]), int32_t(t[1]), int32_t(t[2])};
+                o.write(reinterpret_cast<const char*>(idx), 12);
+            } else {
+                o << "3 " << t[0] << " " << t[1] << " " << t[2] << "\n";
+            }
+        }
+    }
+}
+
+std::string slurp(const std::string& p) {
+    std::ifstream f(p, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+}
+
+}  // namespace
+
+TEST(SurfaceMesh, EveryFormatReadsTheSameClosedSurface) {
+    const TriangleMesh ico = icosphere(2);
+    writeAll(ico);
+    for (const char* f : {"s.obj", "s.off", "s_ascii.stl", "s_bin.stl", "s_ascii.ply", "s_bin.ply"}) {
+        SCOPED_TRACE(f);
+        const TriangleMesh m = io::readSurfaceMesh(tmp(f));
+        EXPECT_EQ(m.triangles.size(), ico.triangles.size());
+        EXPECT_EQ(m.points.size(), ico.points.size());  // STL corners welded back
+        const SurfaceReport r = checkSurface(m.points, m.triangles);
+        EXPECT_EQ(r.openEdges, 0);
+        EXPECT_EQ(r.nonManifoldEdges, 0);
+        EXPECT_EQ(r.selfIntersections, 0);
+        EXPECT_NEAR(r.hi[0] - r.lo[0], 2.0, 0.05);
+    }
+}
+
+TEST(SurfaceMesh, BrokenFilesAreRefusedWithAReason) {
+    writeAll(icosphere(1));
+    auto refused = [](const std::string& path, const std::string& why) {
+        try {
+            io::readSurfaceMesh(path);
+            ADD_FAILURE() << path << " was accepted";
+        } catch (const io::IoError& e) {
+            EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << path << ": " << e.what();
+        }
+    };
+    for (const char* f : {"s.off", "s_ascii.stl", "s_bin.stl", "s_bin.ply", "s_ascii.ply", "s.obj"}) {
+        const std::string whole = slurp(tmp(f));
+        std::ofstream(tmp(std::string("cut_") + f), std::ios::binary) << whole.substr(0, whole.size() * 2 / 3);
+    }
+    refused(tmp("cut_s.off"), "cut off");
+    refused(tmp("cut_s_ascii.stl"), "cut off");
+    refused(tmp("cut_s_bin.stl"), "cut off");
+    refused(tmp("cut_s_bin.ply"), "cut off");
+    refused(tmp("cut_s_ascii.ply"), "cut off");
+    refused(tmp("cut_s.obj"), "cut off");
+    std::ofstream(tmp("empty.obj")) << "# no faces\nv 0 0 0\nv 1 0 0\nv 0 1 0\n";
+    refused(tmp("empty.obj"), "no triangles");
+    std::ofstream(tmp("junk.ply")) << "not a ply\n";
+    refused(tmp("junk.ply"), "not a PLY");
+    refused(tmp("missing.stl"), "cannot open");
+}
+
+TEST(SurfaceMesh, ChecksFindHolesAndSelfIntersections) {
+    TriangleMesh open = icosphere(2);
+    open.triangles.erase(open.triangles.begin(), open.triangles.begin() + 3);
+    const SurfaceReport r = checkSurface(open.points, open.triangles);
+    EXPECT_GT(r.openEdges, 0);
+    EXPECT_GT(r.largestHole, 0.1);
+    EXPECT_LT(r.largestHole, 1.0);
+
+    // Two overlapping spheres: their surfaces cross along a circle. (Not mirror images
+    // of each other: then every crossing would be an exact edge-edge touch.)
+    TriangleMesh a = icosphere(2, 1.0, 0.0), b = icosphere(3, 0.9, 1.1);
+    const uint32_t base = uint32_t(a.points.size());
+    a.points.insert(a.points.end(), b.points.begin(), b.points.end());
+    for (auto t : b.triangles) a.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
+    const SurfaceReport x = checkSurface(a.points, a.triangles);
+    EXPECT_GT(x.selfIntersections, 10);
+    EXPECT_NEAR(x.intersection[0], 0.6, 0.4);
+    EXPECT_EQ(x.openEdges, 0);
+}
