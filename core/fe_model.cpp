@@ -1,11 +1,16 @@
 #include "core/fe_model.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
+
+#include <atomic>
+#include <unordered_map>
 
 #include <algorithm>
 
 #include "core/errors.h"
-#include "core/face_table.h"
 #include "core/hex_topology.h"
 
 namespace hexrefine {
@@ -19,33 +24,64 @@ const char* keepName(Keep k) {
     return "?";
 }
 
+namespace {
+
+constexpr size_t kChunk = size_t(1) << 15;
+
+// Indices i in [0, n) with pick(i) >= 0, grouped by pick(i) (stable within a group),
+// computed in parallel chunks. Returns the group starts (size groups + 1).
+template <typename Pick>
+std::vector<uint64_t> stableGroups(size_t n, int groups, Pick pick, std::vector<uint32_t>& out) {
+    const size_t chunks = (n + kChunk - 1) / kChunk;
+    std::vector<uint64_t> count(chunks * size_t(groups), 0);
+    tbb::parallel_for(size_t(0), chunks, [&](size_t c) {
+        for (size_t i = c * kChunk; i < std::min(n, (c + 1) * kChunk); ++i) {
+            const int g = pick(i);
+            if (g >= 0) ++count[c * size_t(groups) + size_t(g)];
+        }
+    });
+    std::vector<uint64_t> start(size_t(groups) + 1, 0), at(chunks * size_t(groups));
+    uint64_t running = 0;
+    for (int g = 0; g < groups; ++g) {
+        start[size_t(g)] = running;
+        for (size_t c = 0; c < chunks; ++c) {
+            at[c * size_t(groups) + size_t(g)] = running;
+            running += count[c * size_t(groups) + size_t(g)];
+        }
+    }
+    start[size_t(groups)] = running;
+    out.resize(running);
+    tbb::parallel_for(size_t(0), chunks, [&](size_t c) {
+        for (size_t i = c * kChunk; i < std::min(n, (c + 1) * kChunk); ++i) {
+            const int g = pick(i);
+            if (g >= 0) out[at[c * size_t(groups) + size_t(g)]++] = uint32_t(i);
+        }
+    });
+    return start;
+}
+
+}  // namespace
+
 FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::vector<uint8_t>& inside, Keep keep,
                      BlockMode mode) {
-    const size_t nh = in.hexes.size();
+    const size_t nh = in.hexes.size(), nn = in.nodes.size();
     if (keep != Keep::All && inside.size() != nh)
         throw InputError(std::string("--keep ") + keepName(keep) + " needs a level set to tell inside from outside");
     if (mode == BlockMode::Region && inside.size() != nh)
         throw InputError("--blocks region needs a level set to tell inside from outside");
 
-    // Block of each kept hex; -1 drops it.
-    std::vector<int> block(nh);
-    int nBlocks = 0;
-    for (size_t h = 0; h < nh; ++h) {
+    // Block of each hex; -1 drops it.
+    int maxLevel = 0;
+    for (uint8_t L : in.level) maxLevel = std::max(maxLevel, int(L));
+    const int nBlocks = mode == BlockMode::Level ? maxLevel + 1 : 2;
+    auto blockOf = [&](size_t h) -> int {
         const bool in_ = !inside.empty() && inside[h];
-        const bool kept = keep == Keep::All || (keep == Keep::Inside) == in_;
-        if (!kept) {
-            block[h] = -1;
-            continue;
-        }
-        block[h] = mode == BlockMode::Level ? int(in.level[h]) : (in_ ? 0 : 1);
-        nBlocks = std::max(nBlocks, block[h] + 1);
-    }
-    if (mode == BlockMode::Region) nBlocks = 2;
-    std::vector<uint64_t> count(size_t(nBlocks), 0), start(size_t(nBlocks) + 1, 0);
-    for (int b : block)
-        if (b >= 0) ++count[size_t(b)];
-    for (int b = 0; b < nBlocks; ++b) start[size_t(b) + 1] = start[size_t(b)] + count[size_t(b)];
-    const uint64_t kept = start.back();
+        if (keep != Keep::All && (keep == Keep::Inside) != in_) return -1;
+        return mode == BlockMode::Level ? int(in.level[h]) : (in_ ? 0 : 1);
+    };
+    std::vector<uint32_t> order;  // kept hexes by block: new hex i is old hex order[i]
+    const std::vector<uint64_t> start = stableGroups(nh, nBlocks, blockOf, order);
+    const uint64_t kept = order.size();
     if (kept == 0)
         throw InputError(std::string("--keep ") + keepName(keep) + " keeps no hex: the object is not in the grid "
                          "(check --origin/--dims, or the level set's sign)");
@@ -53,20 +89,20 @@ FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::v
     FeModel m;
     m.mesh.grid = in.grid;
     m.mesh.unitShift = in.unitShift;
-    // Hexes by block, stable; nodes renumbered in their original order.
-    std::vector<uint64_t> at(start.begin(), start.end() - 1);
-    std::vector<uint32_t> order(kept);
-    for (size_t h = 0; h < nh; ++h)
-        if (block[h] >= 0) order[at[size_t(block[h])]++] = uint32_t(h);
-    std::vector<uint32_t> renumber(in.nodes.size(), UINT32_MAX);
-    for (uint32_t h : order)
-        for (uint32_t n : in.hexes[h]) renumber[n] = 0;
-    uint32_t next = 0;
-    for (auto& r : renumber)
-        if (r == 0) r = next++;
-    m.mesh.nodes.resize(next);
-    for (size_t n = 0; n < in.nodes.size(); ++n)
-        if (renumber[n] != UINT32_MAX) m.mesh.nodes[renumber[n]] = in.nodes[n];
+    // Nodes renumbered in their original order.
+    std::vector<std::atomic<uint8_t>> used(nn);
+    tbb::parallel_for(size_t(0), nn, [&](size_t n) { used[n].store(0, std::memory_order_relaxed); });
+    tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
+        for (uint32_t n : in.hexes[order[i]]) used[n].store(1, std::memory_order_relaxed);
+    });
+    std::vector<uint32_t> keptNodes;
+    stableGroups(nn, 1, [&](size_t n) { return used[n].load(std::memory_order_relaxed) ? 0 : -1; }, keptNodes);
+    std::vector<uint32_t> renumber(nn, UINT32_MAX);
+    m.mesh.nodes.resize(keptNodes.size());
+    tbb::parallel_for(size_t(0), keptNodes.size(), [&](size_t i) {
+        renumber[keptNodes[i]] = uint32_t(i);
+        m.mesh.nodes[i] = in.nodes[keptNodes[i]];
+    });
     m.mesh.hexes.resize(kept);
     m.mesh.level.resize(kept);
     m.mesh.origin.resize(kept);
@@ -83,11 +119,13 @@ FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::v
         eb.id = b + 1;
         eb.name = mode == BlockMode::Level ? "level_" + std::to_string(b) : (b == 0 ? "inside" : "outside");
         eb.begin = start[size_t(b)];
-        eb.count = count[size_t(b)];
+        eb.count = start[size_t(b) + 1] - start[size_t(b)];
         if (eb.count) m.blocks.push_back(eb);
     }
 
-    // Side and node sets from the kept mesh's boundary faces.
+    // Side and node sets. The refined mesh is conformal, so a face of a kept hex bounds
+    // the kept region iff it lies on the domain box or its partner hex was dropped. Only
+    // the thin frontier between kept and dropped hexes needs looking at.
     const char* faceNames[6] = {"xmin", "xmax", "ymin", "ymax", "zmin", "zmax"};
     std::vector<SideSet> sides(8);
     for (int i = 0; i < 6; ++i) sides[size_t(i)].name = faceNames[i];
@@ -95,27 +133,100 @@ FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::v
     sides[7].name = "boundary";
     std::array<int64_t, 3> extent;
     for (int a = 0; a < 3; ++a) extent[size_t(a)] = in.grid.dims[size_t(a)] << in.unitShift;
-    for (const auto& [h, f] : boundaryFaces(m.mesh)) {
-        int onPlane = -1;
-        for (int a = 0; a < 3 && onPlane < 0; ++a)
-            for (int s = 0; s < 2 && onPlane < 0; ++s) {
-                const int64_t v = s ? extent[size_t(a)] : 0;
-                bool all = true;
-                for (int k = 0; k < 4; ++k) all = all && m.mesh.nodes[m.mesh.hexes[h][size_t(kFace[f][k])]][a] == v;
-                if (all) onPlane = 2 * a + s;
+    enum : uint8_t { kDropped = 1, kKept = 2, kBox = 4 };
+    std::vector<std::atomic<uint8_t>> flag(nn);
+    tbb::parallel_for(size_t(0), nn, [&](size_t n) {
+        uint8_t f = used[n].load(std::memory_order_relaxed) ? kKept : 0;
+        for (int a = 0; a < 3; ++a) f |= (in.nodes[n][a] == 0 || in.nodes[n][a] == extent[size_t(a)]) ? kBox : 0;
+        flag[n].store(f, std::memory_order_relaxed);
+    });
+    std::vector<uint32_t> droppedHexes;
+    stableGroups(nh, 1, [&](size_t h) { return blockOf(h) < 0 ? 0 : -1; }, droppedHexes);
+    tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
+        for (uint32_t n : in.hexes[droppedHexes[i]]) flag[n].fetch_or(kDropped, std::memory_order_relaxed);
+    });
+    // node -> dropped hexes, for nodes where kept and dropped hexes meet (CSR).
+    auto frontierNode = [&](uint32_t n) { return (flag[n].load(std::memory_order_relaxed) & (kKept | kDropped)) == (kKept | kDropped); };
+    std::vector<std::atomic<uint32_t>> degree(nn + 1);
+    tbb::parallel_for(size_t(0), nn + 1, [&](size_t n) { degree[n].store(0, std::memory_order_relaxed); });
+    tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
+        for (uint32_t n : in.hexes[droppedHexes[i]])
+            if (frontierNode(n)) degree[n].fetch_add(1, std::memory_order_relaxed);
+    });
+    std::vector<uint64_t> first(nn + 1, 0);
+    for (size_t n = 0; n < nn; ++n) first[n + 1] = first[n] + degree[n].load(std::memory_order_relaxed);
+    std::vector<uint32_t> around(first[nn]);
+    tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
+        const uint32_t h = droppedHexes[i];
+        for (uint32_t n : in.hexes[h])
+            if (frontierNode(n)) around[first[n] + degree[n].fetch_sub(1, std::memory_order_relaxed) - 1] = h;
+    });
+    // In new hex numbering.
+    tbb::enumerable_thread_specific<std::array<std::vector<std::pair<uint32_t, uint8_t>>, 7>> found;
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, size_t(kept), 4096), [&](const auto& rg) {
+        auto& out = found.local();
+        for (size_t i = rg.begin(); i != rg.end(); ++i) {
+            const auto& c = in.hexes[order[i]];
+            for (int f = 0; f < 6; ++f) {
+                uint32_t q[4];
+                uint8_t all = 0xFF;
+                for (int k = 0; k < 4; ++k) {
+                    q[k] = c[size_t(kFace[f][k])];
+                    all &= flag[q[k]].load(std::memory_order_relaxed);
+                }
+                if (all & kBox) {
+                    int plane = -1;
+                    for (int a = 0; a < 3 && plane < 0; ++a)
+                        for (int s = 0; s < 2 && plane < 0; ++s) {
+                            const int64_t v = s ? extent[size_t(a)] : 0;
+                            bool on = true;
+                            for (int k = 0; k < 4; ++k) on = on && in.nodes[q[k]][a] == v;
+                            if (on) plane = 2 * a + s;
+                        }
+                    if (plane >= 0) {
+                        out[size_t(plane)].push_back({uint32_t(i), uint8_t(f)});
+                        continue;
+                    }
+                }
+                if (!(all & kDropped)) continue;
+                const uint32_t mn = *std::min_element(q, q + 4);
+                bool cut = false;
+                for (uint64_t j = first[mn]; j < first[mn + 1] && !cut; ++j) {
+                    int hits = 0;
+                    for (int k = 0; k < 4; ++k)
+                        for (uint32_t n : in.hexes[around[j]]) hits += n == q[k];
+                    cut = hits == 4;
+                }
+                if (cut) out[6].push_back({uint32_t(i), uint8_t(f)});
             }
-        sides[size_t(onPlane >= 0 ? onPlane : 6)].sides.push_back({h, f});
-        sides[7].sides.push_back({h, f});
+        }
+    });
+    for (auto& arr : found)
+        for (int k = 0; k < 7; ++k)
+            sides[size_t(k)].sides.insert(sides[size_t(k)].sides.end(), arr[size_t(k)].begin(), arr[size_t(k)].end());
+    for (int k = 0; k < 7; ++k) {
+        tbb::parallel_sort(sides[size_t(k)].sides.begin(), sides[size_t(k)].sides.end());
+        sides[7].sides.insert(sides[7].sides.end(), sides[size_t(k)].sides.begin(), sides[size_t(k)].sides.end());
     }
+    tbb::parallel_sort(sides[7].sides.begin(), sides[7].sides.end());
+
+    // Node sets: each kept node carries one bit per set it belongs to.
+    std::vector<std::atomic<uint8_t>> member(m.mesh.nodes.size());
+    tbb::parallel_for(size_t(0), member.size(), [&](size_t n) { member[n].store(0, std::memory_order_relaxed); });
+    for (size_t k = 0; k < 7; ++k)
+        tbb::parallel_for(size_t(0), sides[k].sides.size(), [&](size_t i) {
+            const auto& [h, f] = sides[k].sides[i];
+            for (int v = 0; v < 4; ++v)
+                member[m.mesh.hexes[h][size_t(kFace[f][v])]].fetch_or(uint8_t(1u << k), std::memory_order_relaxed);
+        });
     for (size_t i = 0; i < sides.size(); ++i) {
         sides[i].id = int(i) + 1;
         NodeSet ns;
         ns.id = sides[i].id;
         ns.name = sides[i].name;
-        for (const auto& [h, f] : sides[i].sides)
-            for (int k = 0; k < 4; ++k) ns.nodes.push_back(m.mesh.hexes[h][size_t(kFace[f][k])]);
-        std::sort(ns.nodes.begin(), ns.nodes.end());
-        ns.nodes.erase(std::unique(ns.nodes.begin(), ns.nodes.end()), ns.nodes.end());
+        const uint8_t bits = i == 7 ? uint8_t(0x7F) : uint8_t(1u << i);
+        stableGroups(member.size(), 1, [&](size_t n) { return (member[n].load(std::memory_order_relaxed) & bits) ? 0 : -1; },
+                     ns.nodes);
         m.nodeSets.push_back(std::move(ns));
     }
     m.sideSets = std::move(sides);

@@ -78,8 +78,10 @@ void checkLevelSet(const openvdb::FloatGrid& g, const std::string& what) {
                     if (bad.local()++ == 0) where.local() = it.getCoord();
                 }
     });
-    for (auto it = g.tree().cbeginValueOn(); it; ++it)
-        if (it.isTileValue() && !std::isfinite(*it)) ++bad.local();
+    auto tiles = g.tree().cbeginValueOn();
+    tiles.setMaxDepth(openvdb::FloatTree::ValueOnCIter::LEAF_DEPTH - 1);  // tiles only, not every voxel
+    for (; tiles; ++tiles)
+        if (!std::isfinite(*tiles)) ++bad.local();
     const int64_t n = bad.combine([](int64_t a, int64_t b) { return a + b; });
     if (n) {
         openvdb::Coord c;
@@ -87,8 +89,12 @@ void checkLevelSet(const openvdb::FloatGrid& g, const std::string& what) {
         throw InputError(what + " holds " + std::to_string(n) + " NaN or infinite values (e.g. at voxel " +
                          vec(openvdb::Vec3d(c.asVec3d())) + "); repair or rebuild the level set");
     }
-    if (zeroCrossingBounds(g).empty())
-        throw InputError(what + " has no zero crossing: there is no surface inside its narrow band");
+}
+
+WorldBox checkedSurfaceBounds(const openvdb::FloatGrid& g, const std::string& what) {
+    const WorldBox b = zeroCrossingBounds(g);
+    if (b.empty()) throw InputError(what + " has no zero crossing: there is no surface inside its narrow band");
+    return b;
 }
 
 WorldBox zeroCrossingBounds(const openvdb::FloatGrid& g) {

@@ -43,6 +43,9 @@ void checkUniformTransform(const openvdb::GridBase& grid, const std::string& wha
 // Throws InputError unless the grid is a usable level set (see the file comment).
 void checkLevelSet(const openvdb::FloatGrid& grid, const std::string& what);
 
+// The zero crossing's bounds; throws InputError when there is none.
+WorldBox checkedSurfaceBounds(const openvdb::FloatGrid& levelSet, const std::string& what);
+
 // Where the zero level set crosses the voxel lattice, in world space.
 WorldBox zeroCrossingBounds(const openvdb::FloatGrid& levelSet);
 

@@ -36,9 +36,18 @@ struct LevelStats {
     int64_t retemplateViolations = 0;  // marks that would touch the previous level's hexes
 };
 
+// Wall-clock and CPU time of a stage: cpu / wall ~ how many cores it kept busy.
+struct Phase {
+    std::string name;
+    double seconds = 0, cpuSeconds = 0;
+};
+
+// CPU time of the whole process so far (all threads).
+double processCpuSeconds();
+
 struct RefineReport {
     std::vector<LevelStats> levels;
-    std::vector<std::pair<std::string, double>> phaseSeconds;
+    std::vector<Phase> phases;
     int64_t markBytes = 0;  // memory of the sparse mark trees
     int64_t retemplateViolations() const {
         int64_t n = 0;

@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <ctime>
 #include <string>
 
 #include "core/errors.h"
@@ -28,22 +29,27 @@ using IAcc = openvdb::tree::ValueAccessor<const Int32Tree>;
 
 class PhaseClock {
 public:
-    explicit PhaseClock(RefineReport& r) : r_(r), t_(std::chrono::steady_clock::now()) {}
+    explicit PhaseClock(RefineReport& r)
+        : r_(r), t_(std::chrono::steady_clock::now()), cpu_(processCpuSeconds()) {}
     void lap(const std::string& name) {
         const auto now = std::chrono::steady_clock::now();
-        const double s = std::chrono::duration<double>(now - t_).count();
+        const double cpu = processCpuSeconds();
+        const double s = std::chrono::duration<double>(now - t_).count(), c = cpu - cpu_;
         t_ = now;
-        for (auto& p : r_.phaseSeconds)
-            if (p.first == name) {
-                p.second += s;
+        cpu_ = cpu;
+        for (auto& p : r_.phases)
+            if (p.name == name) {
+                p.seconds += s;
+                p.cpuSeconds += c;
                 return;
             }
-        r_.phaseSeconds.push_back({name, s});
+        r_.phases.push_back({name, s, c});
     }
 
 private:
     RefineReport& r_;
     std::chrono::steady_clock::time_point t_;
+    double cpu_;
 };
 
 MaskTree::Ptr voxelizedCopy(const MaskTree& t) {
@@ -656,6 +662,12 @@ RefineOutput refine(const GridSpec& grid, const Int32Tree& baseLevels, const Ref
 RefineOutput refine(const GridSpec& grid, const RefinementTargets& targets, const RefineOptions& opt,
                     RefineArtifacts* artifacts) {
     return inArena(opt.threads, [&] { return refineImpl(grid, targets, opt, artifacts); });
+}
+
+double processCpuSeconds() {
+    timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
 }
 
 Int32Tree::Ptr targetsFromDense(const GridSpec& grid, const std::vector<uint8_t>& targets) {

@@ -1,4 +1,5 @@
 #include <exodusII.h>
+#include <tbb/parallel_for.h>
 
 #include <cstdlib>
 #include <cstring>
@@ -42,7 +43,10 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
         throw IoError("Exodus: more than 2^31 nodes or hexes; write .vtu instead");
     int cpuWs = 8, ioWs = 8;
     ExoFile f;
-    f.id = ex_create(path.c_str(), EX_CLOBBER | EX_LARGE_MODEL, &cpuWs, &ioWs);
+    // netCDF-4 (HDF5) storage: the classic format's posix layer writes in file-system
+    // blocks (a million 1 KB writes and seeks for a million hexes); HDF5 writes each array
+    // in a few large pieces. Every current Exodus reader (SEACAS, VTK/ParaView) reads it.
+    f.id = ex_create(path.c_str(), EX_CLOBBER | EX_NETCDF4 | EX_NOCLASSIC, &cpuWs, &ioWs);
     if (f.id < 0) throw IoError("Exodus: cannot create " + path);
     const std::string title = info.title.substr(0, MAX_LINE_LENGTH);
     check(ex_put_init(f.id, title.c_str(), 3, int64_t(mesh.nodes.size()), int64_t(mesh.hexes.size()),
@@ -54,7 +58,7 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
         const double s = mesh.grid.cellSize / double(int64_t(1) << mesh.unitShift);
         std::vector<double> c(mesh.nodes.size());
         for (int a = 0; a < 3; ++a) {
-            for (size_t n = 0; n < c.size(); ++n) c[n] = mesh.grid.origin[size_t(a)] + double(mesh.nodes[n][a]) * s;
+            tbb::parallel_for(size_t(0), c.size(), [&](size_t n) { c[n] = mesh.grid.origin[size_t(a)] + double(mesh.nodes[n][a]) * s; });
             check(ex_put_coord(f.id, a == 0 ? c.data() : nullptr, a == 1 ? c.data() : nullptr,
                                a == 2 ? c.data() : nullptr),
                   "coordinates", path);
@@ -69,8 +73,9 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
     for (const ElementBlock& b : m.blocks) {
         check(ex_put_elem_block(f.id, b.id, "HEX8", int64_t(b.count), 8, 0), "block " + b.name, path);
         std::vector<int> conn(size_t(b.count) * 8);
-        for (uint64_t h = 0; h < b.count; ++h)
+        tbb::parallel_for(uint64_t(0), b.count, [&](uint64_t h) {
             for (int v = 0; v < 8; ++v) conn[size_t(h * 8 + uint64_t(v))] = int(mesh.hexes[size_t(b.begin + h)][size_t(v)]) + 1;
+        });
         check(ex_put_elem_conn(f.id, b.id, conn.data()), "connectivity of " + b.name, path);
         blockNames.push_back(b.name);
     }
@@ -120,11 +125,11 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
         for (const ElementBlock& b : m.blocks) {
             std::vector<double> v(size_t(b.count));
             for (int var = 0; var < 3; ++var) {
-                for (uint64_t h = 0; h < b.count; ++h) {
+                tbb::parallel_for(uint64_t(0), b.count, [&](uint64_t h) {
                     const size_t e = size_t(b.begin + h);
                     v[size_t(h)] = var == 0 ? double(mesh.level[e])
                                             : (var == 1 ? double(int(mesh.origin[e])) : double(m.scaledJacobian[e]));
-                }
+                });
                 check(ex_put_elem_var(f.id, 1, var + 1, b.id, int64_t(b.count), v.data()), "element variable", path);
             }
         }

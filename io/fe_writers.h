@@ -1,6 +1,6 @@
 // fe_writers.h: the FE model in the formats simulation codes read.
 //
-// - Exodus II (.exo, .e) through the Exodus library: coordinates, one HEX8 block per
+// - Exodus II (.exo, .e) through the Exodus library, netCDF-4 storage: coordinates, one HEX8 block per
 //   element block, node sets and side sets with their names, element variables `level`,
 //   `template` and `scaled_jacobian`, QA and info records.
 // - Gmsh .msh 4.1 (binary): one volume entity per block and one surface entity per side

@@ -1,6 +1,7 @@
 #include "io/pipeline.h"
 
 #include <openvdb/io/File.h>
+#include <tbb/task_arena.h>
 
 #include <chrono>
 #include <cmath>
@@ -95,7 +96,22 @@ void checkOutputPath(const std::string& path) {
                      ".vdb (refinement grids), .exr/.png (slice images)");
 }
 
-JobResult runJob(const JobSpec& s, const ProgressFn& progressIn, const std::function<void(const std::string&)>& warnIn) {
+namespace {
+JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::function<void(const std::string&)>& warnIn);
+}
+
+JobResult runJob(const JobSpec& s, const ProgressFn& progress, const std::function<void(const std::string&)>& warn) {
+    // --threads bounds every stage, not only the refinement.
+    if (s.refine.threads <= 0) return runJobHere(s, progress, warn);
+    tbb::task_arena arena(s.refine.threads);
+    JobResult r;
+    arena.execute([&] { r = runJobHere(s, progress, warn); });
+    return r;
+}
+
+namespace {
+
+JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::function<void(const std::string&)>& warnIn) {
     const auto start = Clock::now();
     JobResult result;
     RunSummary& sum = result.summary;
@@ -106,7 +122,12 @@ JobResult runJob(const JobSpec& s, const ProgressFn& progressIn, const std::func
         result.warnings.push_back(w);
         if (warnIn) warnIn(w);
     };
-    auto phase = [&](const std::string& name, Clock::time_point t0) { sum.extraPhases.push_back({name, since(t0)}); };
+    double cpuMark = processCpuSeconds();
+    auto phase = [&](const std::string& name, Clock::time_point t0) {
+        const double cpu = processCpuSeconds();
+        sum.extraPhases.push_back({name, since(t0), cpu - cpuMark});
+        cpuMark = cpu;
+    };
 
     // --- refuse early -------------------------------------------------------------------
     if (s.outputs.empty()) throw InputError("no output given: add -o OUT.exo (or .vtu, .msh, .inp, .vdb, .exr)");
@@ -140,6 +161,7 @@ JobResult runJob(const JobSpec& s, const ProgressFn& progressIn, const std::func
     std::string levelSetSource;
     CriteriaReport crep;
     auto t0 = Clock::now();
+    cpuMark = processCpuSeconds();
     progress("reading input", 0.0);
     if (explicitTargets) {
         if (!s.dims) throw InputError("--target-levels and --refine-box need --dims NX,NY,NZ");
@@ -218,10 +240,11 @@ JobResult runJob(const JobSpec& s, const ProgressFn& progressIn, const std::func
             checkFeasible(grid, N, lsSize, s.maxMemory);
             phase("read input", t0);
             t0 = Clock::now();
+            cpuMark = processCpuSeconds();
             progress("level set from the surface", 0.02);
             levelSet = levelSetFromTriangles(surface.points, surface.triangles, voxel, 3.0, interior);
             levelSetSource = "from " + s.input + ", voxel " + fmt(voxel);
-            if (levelSet->activeVoxelCount() == 0 || zeroCrossingBounds(*levelSet).empty())
+            if (levelSet->activeVoxelCount() == 0 || zeroCrossingBounds(*levelSet).empty())  // made here: no NaN to fear
                 throw InputError("the level set of " + s.input + " is empty: the surface encloses no volume at voxel size " +
                                  fmt(voxel) + " (is it flat or open?)");
             phase("level set", t0);
@@ -229,7 +252,7 @@ JobResult runJob(const JobSpec& s, const ProgressFn& progressIn, const std::func
             // With a feature grid the level set is optional: used if the file has one.
             levelSet = readLevelSet(s.input, s.gridName, !s.gridName.empty() || s.featureGrid.empty());
             if (levelSet) {
-                box.add(zeroCrossingBounds(*levelSet));
+                box.add(checkedSurfaceBounds(*levelSet, "grid '" + levelSet->getName() + "' of " + s.input));
                 levelSetSource = s.input + " (grid '" + levelSet->getName() + "', voxel " + fmt(levelSet->voxelSize()[0]) + ")";
             }
             if (!s.featureGrid.empty()) {
@@ -252,6 +275,7 @@ JobResult runJob(const JobSpec& s, const ProgressFn& progressIn, const std::func
 
         // --- criteria -------------------------------------------------------------------
         t0 = Clock::now();
+        cpuMark = processCpuSeconds();
         progress("criteria", 0.05);
         CriteriaOptions co;
         co.levels = s.levels;
@@ -306,9 +330,14 @@ JobResult runJob(const JobSpec& s, const ProgressFn& progressIn, const std::func
 
     // --- what to keep: blocks and sets ----------------------------------------------------
     t0 = Clock::now();
+    cpuMark = processCpuSeconds();
     progress("blocks and sets", 0.72);
     std::vector<uint8_t> inside;
-    if (levelSet) inside = insideAtCentroids(out.mesh, *levelSet);
+    if (levelSet && (s.keep != Keep::All || s.blocks == BlockMode::Region)) {
+        inside = insideAtCentroids(out.mesh, *levelSet);
+        phase("inside test", t0);
+        t0 = Clock::now();
+    }
     if ((s.keep != Keep::All || s.blocks == BlockMode::Region) && !levelSet)
         throw InputError(std::string("--keep ") + keepName(s.keep) + " and --blocks region need a level set");
     FeModel model = buildFeModel(out.mesh, out.scaledJacobian, inside, s.keep, s.blocks);
@@ -334,6 +363,7 @@ JobResult runJob(const JobSpec& s, const ProgressFn& progressIn, const std::func
         const std::string& o = s.outputs[k];
         const std::string e = extensionOf(o);
         t0 = Clock::now();
+        cpuMark = processCpuSeconds();
         progress("writing " + o, 0.75 + 0.2 * double(k) / double(s.outputs.size()));
         files.push_back(std::make_unique<AtomicFile>(o));
         const std::string& tmp = files.back()->tempPath();
@@ -354,6 +384,7 @@ JobResult runJob(const JobSpec& s, const ProgressFn& progressIn, const std::func
     }
     if (s.validate) {
         t0 = Clock::now();
+        cpuMark = processCpuSeconds();
         progress("validating", 0.97);
         ValidateOptions vo;
         vo.coverage = coverageFromSplitCells(out.mesh.unitShift, records);
@@ -380,5 +411,7 @@ JobResult runJob(const JobSpec& s, const ProgressFn& progressIn, const std::func
     progress("done", 1.0);
     return result;
 }
+
+}  // namespace
 
 }  // namespace hexrefine::io

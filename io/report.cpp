@@ -108,17 +108,17 @@ std::string formatSummary(const RunSummary& s) {
         o << "  " << fixed(b / 10.0, 1) << "-" << fixed((b + 1) / 10.0, 1) << "  " << std::string(size_t(std::max(bar, 1)), '#')
           << std::string(size_t(40 - std::max(bar, 1)), ' ') << "  " << thousands(q.histogram[size_t(b)]) << "\n";
     }
-    o << "time          ";
+    o << "time           stage                        wall s    cpu s   cores\n";
     double total = 0;
-    for (const auto& p : s.refine.phaseSeconds) {
-        o << " " << p.first << " " << fixed(p.second, 3) << " s;";
-        total += p.second;
-    }
-    for (const auto& p : s.extraPhases) {
-        o << " " << p.first << " " << fixed(p.second, 3) << " s;";
-        total += p.second;
-    }
-    o << " total " << fixed(s.totalSeconds > 0 ? s.totalSeconds : total, 3) << " s\n";
+    for (const auto* list : {&s.refine.phases, &s.extraPhases})
+        for (const Phase& p : *list) {
+            char b[160];
+            std::snprintf(b, sizeof b, "               %-26s %8.3f %8.3f %7.2f\n", p.name.substr(0, 26).c_str(), p.seconds,
+                          p.cpuSeconds, p.seconds > 0 ? p.cpuSeconds / p.seconds : 0.0);
+            o << b;
+            total += p.seconds;
+        }
+    o << "               total                      " << fixed(s.totalSeconds > 0 ? s.totalSeconds : total, 3) << "\n";
     for (const auto& out : s.outputs) o << "wrote          " << out << "\n";
     for (const auto& w : s.warnings) o << "warning        " << w << "\n";
     return o.str();
@@ -170,9 +170,9 @@ std::string toJson(const RunSummary& s, const ValidationReport* v) {
     for (int b = 0; b < 10; ++b) o << (b ? ", " : "") << q.histogram[size_t(b)];
     o << "]}},\n  \"seconds\": {";
     first = true;
-    for (const auto* list : {&s.refine.phaseSeconds, &s.extraPhases})
-        for (const auto& p : *list) {
-            o << (first ? "" : ", ") << jsonString(p.first) << ": " << p.second;
+    for (const auto* list : {&s.refine.phases, &s.extraPhases})
+        for (const Phase& p : *list) {
+            o << (first ? "" : ", ") << jsonString(p.name) << ": {\"wall\": " << p.seconds << ", \"cpu\": " << p.cpuSeconds << "}";
             first = false;
         }
     o << (first ? "" : ", ") << "\"total\": " << s.totalSeconds << "},\n  \"outputs\": [";

@@ -24,7 +24,7 @@ struct RunSummary {
     std::vector<int64_t> hexesPerLevel;
     std::array<int64_t, kHexOriginCount> hexesPerOrigin{};
     QualityStats quality;
-    std::vector<std::pair<std::string, double>> extraPhases;  // input, criteria, writing, validation
+    std::vector<Phase> extraPhases;  // input, criteria, writing, validation
     std::vector<std::string> outputs;
     double totalSeconds = 0;
     // The FE model, when one was built (counts of the kept mesh).

@@ -184,7 +184,7 @@ openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string&
         throw InputError(what + " is not of class level set (it is '" +
                          openvdb::GridBase::gridClassToString(out->getGridClass()) +
                          "'); for a fog or density grid use --feature-grid");
-    checkLevelSet(*out, what);
+    checkLevelSet(*out, what);  // the surface itself is checked when its bounds are taken
     file.close();
     return out;
 }
