@@ -2,6 +2,7 @@
 
 #include <openvdb/math/Stencils.h>
 #include <openvdb/tools/Interpolation.h>
+#include <openvdb/tools/Filter.h>
 #include <openvdb/tree/LeafManager.h>
 #include <tbb/combinable.h>
 #include <tbb/enumerable_thread_specific.h>
@@ -86,6 +87,16 @@ RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGri
     const CellMarker marker(grid, N);
     tbb::enumerable_thread_specific<LevelMarksLocal> locals([N] { return LevelMarksLocal(N); });
 
+    // Curvature is measured on a copy smoothed at the scale of a voxel (half the finest
+    // cell): a level set made from a faceted surface has a crease at every facet edge,
+    // whose curvature is noise at any cell size. The 3^3 kernel plus the stencil stay
+    // within 3 voxels of the surface, inside any level set's band.
+    openvdb::FloatGrid::Ptr smooth;
+    if (ls && lsLevels > 0 && opt.curvature) {
+        smooth = ls->deepCopy();
+        openvdb::tools::Filter<openvdb::FloatGrid> filter(*smooth);  // values only: no renormalisation
+        filter.gaussian(1, 1);
+    }
     if (ls && lsLevels > 0) {
         const double v = ls->voxelSize()[0];
         const auto& xf = ls->transform();
@@ -95,7 +106,7 @@ RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGri
         tbb::parallel_for(lm.leafRange(), [&](const auto& range) {
             LevelMarksLocal& m = locals.local();
             auto acc = ls->getConstAccessor();
-            openvdb::math::CurvatureStencil<openvdb::FloatGrid> curv(*ls);
+            openvdb::math::CurvatureStencil<openvdb::FloatGrid> curv(smooth ? *smooth : *ls);
             openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> sampler(acc, xf);
             for (auto leaf = range.begin(); leaf; ++leaf)
                 for (auto it = leaf->cbeginValueOn(); it; ++it) {

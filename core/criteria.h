@@ -9,7 +9,10 @@
 // cells within half a voxel of it. At each sample:
 //  - surface:   every level down to --levels N;
 //  - curvature: the cell size must not exceed R/K, R the smallest principal curvature
-//               radius there (OpenVDB's curvature stencil), K = --curvature-cells;
+//               radius there (OpenVDB's curvature stencil on a copy smoothed by a
+//               one-voxel Gaussian: the finest cell is two voxels, and a surface made of
+//               facets should not have its creases taken for features),
+//               K = --curvature-cells;
 //  - thickness: the cell size must not exceed t/M, t the local thickness: the distance
 //               from the sample along the inward normal to where the level set turns
 //               positive again (the opposite surface), M = --thickness-cells. Unlike a

@@ -140,6 +140,31 @@ WorldBox activeBounds(const openvdb::GridBase& g) {
     return out;
 }
 
+void overlaySurface(SliceImage& img, const openvdb::FloatGrid& g) {
+    const int a = img.axis, ua = a == 0 ? 1 : 0, va = a == 2 ? 1 : 2;
+    const size_t w = size_t(img.width), h = size_t(img.height);
+    img.sdf.assign(w * h, 0.f);
+    img.surface.assign(w * h, 0);
+    tbb::parallel_for(size_t(0), h, [&](size_t y) {
+        auto acc = g.getConstAccessor();
+        openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> sampler(acc, g.transform());
+        for (size_t x = 0; x < w; ++x) {
+            openvdb::Vec3d p;
+            p[a] = img.value;
+            p[ua] = img.u0 + (double(x) + 0.5) * img.pixel;
+            p[va] = img.v0 + (double(y) + 0.5) * img.pixel;
+            img.sdf[y * w + x] = sampler.wsSample(p);
+        }
+    });
+    for (size_t y = 0; y < h; ++y)
+        for (size_t x = 0; x < w; ++x) {
+            const float v = img.sdf[y * w + x];
+            const bool right = x + 1 < w && (v < 0) != (img.sdf[y * w + x + 1] < 0);
+            const bool up = y + 1 < h && (v < 0) != (img.sdf[(y + 1) * w + x] < 0);
+            if (right || up) img.surface[y * w + x] = 1;
+        }
+}
+
 std::vector<uint8_t> insideAtCentroids(const HexMesh& m, const openvdb::FloatGrid& g) {
     std::vector<uint8_t> inside(m.hexes.size());
     const double s = m.grid.cellSize / double(int64_t(1) << m.unitShift);

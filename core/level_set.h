@@ -15,6 +15,7 @@
 #include <openvdb/openvdb.h>
 
 #include "core/mesh.h"
+#include "core/slice.h"
 
 namespace hexrefine {
 
@@ -51,6 +52,10 @@ WorldBox zeroCrossingBounds(const openvdb::FloatGrid& levelSet);
 
 // World bounds of a grid's active values (voxels and tiles).
 WorldBox activeBounds(const openvdb::GridBase& grid);
+
+// Samples the level set at a slice image's pixel centres and marks where its zero
+// crosses, so pictures show the surface over the cells.
+void overlaySurface(SliceImage& image, const openvdb::FloatGrid& levelSet);
 
 // Per hex: 1 if the level set is negative at its centroid.
 std::vector<uint8_t> insideAtCentroids(const HexMesh& mesh, const openvdb::FloatGrid& levelSet);

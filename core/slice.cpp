@@ -13,7 +13,8 @@ namespace hexrefine {
 
 SliceImage sliceMesh(const HexMesh& m, const SliceSpec& spec) {
     SliceImage img;
-    const int a = spec.axis, ua = (a + 1) % 3, va = (a + 2) % 3;
+    // Image axes: the other two in increasing order (x right, then y or z up).
+    const int a = spec.axis, ua = a == 0 ? 1 : 0, va = a == 2 ? 1 : 2;
     img.axis = a;
     img.value = spec.value;
     const double unit = m.grid.cellSize / double(int64_t(1) << m.unitShift);

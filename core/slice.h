@@ -1,5 +1,6 @@
 // slice.h: a planar cut through the mesh, as an image.
 //
+// Image axes: for a plane normal to x, (y, z); to y, (x, z); to z, (x, y).
 // Each hex crossing the plane x_a = value is cut along its 12 edges; the cut is a convex
 // polygon, filled into the pixels whose centres it holds (the lowest hex index wins on a
 // shared border, so the image is the same for any thread count). Pixels also record
@@ -25,6 +26,8 @@ struct SliceImage {
     double u0 = 0, v0 = 0, pixel = 1;  // world position of pixel (0,0)'s corner, pixel size
     std::vector<int32_t> hex;          // row-major from (u0, v0); -1 where no hex
     std::vector<uint8_t> border;       // 1 where a hex border crosses the pixel
+    std::vector<float> sdf;            // optional: the level set at each pixel centre
+    std::vector<uint8_t> surface;      // optional: 1 where the zero level set crosses the pixel
 };
 
 SliceImage sliceMesh(const HexMesh& mesh, const SliceSpec& spec);

@@ -376,7 +376,8 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
             SliceSpec sl;
             if (s.slice) sl = *s.slice;
             else sl.value = grid.origin[2] + 0.5 * double(grid.dims[2]) * grid.cellSize;
-            const SliceImage img = sliceMesh(model.mesh, sl);
+            SliceImage img = sliceMesh(model.mesh, sl);
+            if (levelSet) overlaySurface(img, *levelSet);
             if (e == ".exr") writeSliceExr(tmp, img, model.mesh, model.scaledJacobian);
             else writeSlicePng(tmp, img, model.mesh, model.scaledJacobian);
         }

@@ -28,6 +28,10 @@ void levelColour(int L, float rgb[3]) {
 }
 
 void pixelColour(const SliceImage& img, const HexMesh& m, size_t i, float rgb[3]) {
+    if (!img.surface.empty() && img.surface[i]) {  // the object's surface, over everything
+        rgb[0] = 0.85f, rgb[1] = 0.05f, rgb[2] = 0.05f;
+        return;
+    }
     const int32_t h = img.hex[i];
     if (h < 0) {
         rgb[0] = rgb[1] = rgb[2] = 1.0f;
@@ -45,7 +49,7 @@ size_t sliceRow(const SliceImage& img, int r) { return size_t(img.height - 1 - r
 
 void writeSliceExr(const std::string& path, const SliceImage& img, const HexMesh& m, const BigVector<float>& sj) {
     const size_t w = size_t(img.width), h = size_t(img.height);
-    std::vector<float> level(w * h), tmpl(w * h), quality(w * h), R(w * h), G(w * h), B(w * h);
+    std::vector<float> level(w * h), tmpl(w * h), quality(w * h), R(w * h), G(w * h), B(w * h), sdf(w * h);
     const float nan = std::numeric_limits<float>::quiet_NaN();
     for (int r = 0; r < img.height; ++r)
         for (size_t x = 0; x < w; ++x) {
@@ -54,6 +58,7 @@ void writeSliceExr(const std::string& path, const SliceImage& img, const HexMesh
             level[dst] = hx < 0 ? nan : float(m.level[size_t(hx)]);
             tmpl[dst] = hx < 0 ? nan : float(int(m.origin[size_t(hx)]));
             quality[dst] = hx < 0 ? nan : sj[size_t(hx)];
+            sdf[dst] = img.sdf.empty() ? nan : img.sdf[src];
             float rgb[3];
             pixelColour(img, m, src, rgb);
             R[dst] = rgb[0], G[dst] = rgb[1], B[dst] = rgb[2];
@@ -62,14 +67,15 @@ void writeSliceExr(const std::string& path, const SliceImage& img, const HexMesh
         Imf::Header header(img.width, img.height);
         for (const char* c : {"level", "template", "quality", "R", "G", "B"})
             header.channels().insert(c, Imf::Channel(Imf::FLOAT));
+        if (!img.sdf.empty()) header.channels().insert("sdf", Imf::Channel(Imf::FLOAT));
         char desc[160];
         std::snprintf(desc, sizeof desc, "hexrefine slice %c=%g, pixel %g", "xyz"[img.axis], img.value, img.pixel);
         header.insert("comments", Imf::StringAttribute(desc));
         Imf::OutputFile out(path.c_str(), header);
         Imf::FrameBuffer fb;
-        const std::vector<float>* chans[6] = {&level, &tmpl, &quality, &R, &G, &B};
-        const char* names[6] = {"level", "template", "quality", "R", "G", "B"};
-        for (int c = 0; c < 6; ++c)
+        const std::vector<float>* chans[7] = {&level, &tmpl, &quality, &R, &G, &B, &sdf};
+        const char* names[7] = {"level", "template", "quality", "R", "G", "B", "sdf"};
+        for (int c = 0; c < (img.sdf.empty() ? 6 : 7); ++c)
             fb.insert(names[c], Imf::Slice(Imf::FLOAT, (char*)chans[c]->data(), sizeof(float), sizeof(float) * w));
         out.setFrameBuffer(fb);
         out.writePixels(img.height);

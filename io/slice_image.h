@@ -1,8 +1,9 @@
 // slice_image.h: slice images a person can look at without a mesh viewer.
 //
 // .exr (OpenEXR, float channels): `level`, `template`, `quality` (scaled Jacobian), NaN
-// outside the mesh, plus R, G, B: colour by level, cell borders dark. .png: the RGB
-// picture alone (for documents). Rows run from the plane's low v to high v.
+// outside the mesh, `sdf` (the level set, when there is one), plus R, G, B: colour by
+// level, cell borders dark, the surface red. .png: the RGB picture alone (for
+// documents). The image's up direction is the plane's second axis.
 #pragma once
 
 #include <string>

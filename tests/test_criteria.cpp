@@ -105,8 +105,8 @@ TEST(Criteria, CurvatureRefinesSmallRadiiOnly) {
     o.curvatureCells = 2;  // small: h <= 0.075 -> level 2 (0.05); big: h <= 0.6 -> level 0
     CriteriaReport rep;
     RefinementTargets t = evaluateCriteria(g, ls.get(), o, &rep);
-    ASSERT_EQ(t.levels(), 2);
     EXPECT_NEAR(rep.minCurvatureRadius, 0.15, 0.03);
+    ASSERT_EQ(t.levels(), 2);
     // The split cells all lie around the small sphere.
     for (int L = 0; L < t.levels(); ++L)
         for (auto it = t.split[size_t(L)]->cbeginValueOn(); it; ++it) {

@@ -7,6 +7,7 @@
 #include <cstring>
 #include <fstream>
 #include <map>
+#include <unistd.h>
 
 #include "core/surface_check.h"
 #include "io/atomic_file.h"
@@ -51,7 +52,11 @@ TriangleMesh icosphere(int subdivisions, double r = 1.0, double cx = 0.0) {
     return out;
 }
 
-std::string tmp(const std::string& name) { return "/tmp/hexrefine_test_" + name; }
+// Per test (ctest runs them in parallel), per process.
+std::string tmp(const std::string& name) {
+    return "/tmp/hexrefine_test_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_" +
+           std::to_string(getpid()) + "_" + name;
+}
 
 void writeAll(const TriangleMesh& m) {
     {
