@@ -65,7 +65,7 @@ int main(int argc, char** argv) {
     }
     const std::string dir = argv[1];
     openvdb::initialize();
-    const double v = 0.02;
+    const double v = 0.01;
 
     write(dir + "/sphere.vdb", openvdb::tools::createLevelSetSphere<FloatGrid>(1.0f, openvdb::Vec3f(0), float(v)), "sphere");
 

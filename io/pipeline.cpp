@@ -288,7 +288,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         co.featureThresholds = s.featureLevels;
         if (levelSet) {
             const double finest = grid.cellSize / double(int64_t(1) << co.levels);
-            if (levelSet->voxelSize()[0] > finest * 0.75)
+            if (levelSet->voxelSize()[0] > finest * 1.01)
                 warn("the level set's voxel size " + fmt(levelSet->voxelSize()[0]) + " is coarser than the finest cell " +
                      fmt(finest) + ": the surface is sampled more coarsely than it is refined; use fewer levels or a finer "
                      "level set");
