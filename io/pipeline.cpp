@@ -286,14 +286,14 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         co.thicknessCells = s.thicknessCells;
         co.feature = feature.get();
         co.featureThresholds = s.featureLevels;
-        if (levelSet) {
-            const double finest = grid.cellSize / double(int64_t(1) << co.levels);
+        targets = evaluateCriteria(grid, levelSet.get(), co, &crep);
+        if (levelSet && targets.levels() > 0) {
+            const double finest = grid.cellSize / double(int64_t(1) << targets.levels());
             if (levelSet->voxelSize()[0] > finest * 1.01)
                 warn("the level set's voxel size " + fmt(levelSet->voxelSize()[0]) + " is coarser than the finest cell " +
                      fmt(finest) + ": the surface is sampled more coarsely than it is refined; use fewer levels or a finer "
                      "level set");
         }
-        targets = evaluateCriteria(grid, levelSet.get(), co, &crep);
         std::string crit;
         if (levelSet) {
             if (co.surface) crit += "surface to level " + std::to_string(co.levels) + "; ";
