@@ -20,6 +20,7 @@
 
 #include <openvdb/io/File.h>
 
+#include "bench/child.h"
 #include "core/level_set.h"
 #include "io/pipeline.h"
 #include "io/surface_mesh.h"
@@ -107,34 +108,13 @@ int main(int argc, char** argv) {
         // Everything that uses threads runs in a child: a forked child of a process whose
         // TBB pool already runs would get one thread only.
         const std::string vdb = out + "/bunny_" + std::to_string(c) + ".vdb";
-        if (const pid_t pid = fork(); pid == 0) {
+        inChild<int>([&] {
             makeLevelSet(data + "/bunny.obj", out, c);
-            _exit(0);
-        } else {
-            int status = 0;
-            waitpid(pid, &status, 0);
-            if (status != 0) return 1;
-        }
+            return 0;
+        });
         for (int threads : {1, 2}) {
-            int fd[2];
-            if (pipe(fd) != 0) return 1;
-            const pid_t pid = fork();
-            if (pid == 0) {
-                close(fd[0]);
-                const Result r = run(vdb, c, threads, out + "/bench_bunny_" + std::to_string(getpid()) + ".exo");
-                if (write(fd[1], &r, sizeof r) != sizeof r) _exit(1);
-                _exit(0);
-            }
-            close(fd[1]);
-            Result r;
-            const bool ok = read(fd[0], &r, sizeof r) == sizeof r;
-            close(fd[0]);
-            int status = 0;
-            waitpid(pid, &status, 0);
-            if (!ok || status != 0) {
-                std::fprintf(stderr, "run failed\n");
-                return 1;
-            }
+            const Result r = inChild<Result>(
+                [&] { return run(vdb, c, threads, out + "/bench_bunny_" + std::to_string(getpid()) + ".exo"); });
             // phases: name=wall/cpu; -> "wall s (cores)"
             std::string cellsOut;
             std::stringstream s(r.phases);

@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/child.h"
 #include "core/refiner.h"
 #include "io/vtu.h"
 
@@ -86,25 +87,8 @@ int main(int argc, char** argv) {
     std::printf("| threads | hexes | refine + assembly | hexes/s | with .vtu write | hexes/s | peak bytes/hex |\n");
     std::printf("|---:|---:|---:|---:|---:|---:|---:|\n");
     for (int threads : {1, 2}) {
-        int fd[2];
-        if (pipe(fd) != 0) return 1;
-        const pid_t pid = fork();
-        if (pid == 0) {
-            close(fd[0]);
-            const Row r = measure(n, threads, reps, dir + "/bench_refine_" + std::to_string(getpid()) + ".vtu");
-            if (write(fd[1], &r, sizeof r) != sizeof r) _exit(1);
-            _exit(0);
-        }
-        close(fd[1]);
-        Row r{};
-        const bool ok = read(fd[0], &r, sizeof r) == sizeof r;
-        close(fd[0]);
-        int status = 0;
-        waitpid(pid, &status, 0);
-        if (!ok || status != 0) {
-            std::fprintf(stderr, "benchmark child failed\n");
-            return 1;
-        }
+        const Row r = inChild<Row>(
+            [&] { return measure(n, threads, reps, dir + "/bench_refine_" + std::to_string(getpid()) + ".vtu"); });
         std::printf("| %d | %.0f | %.3f s | %.2f M | %.3f s | %.2f M | %.0f |\n", threads, r.hexes, r.refineSec,
                     r.hexes / r.refineSec / 1e6, r.totalSec, r.hexes / r.totalSec / 1e6, r.peakBytes / r.hexes);
     }

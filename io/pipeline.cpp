@@ -1,3 +1,4 @@
+#include "io/paths.h"
 #include "io/pipeline.h"
 
 #include <openvdb/io/File.h>
@@ -29,14 +30,6 @@ using Clock = std::chrono::steady_clock;
 
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-std::string extensionOf(const std::string& p) {
-    const auto slash = p.find_last_of('/');
-    const auto dot = p.find_last_of('.');
-    if (dot == std::string::npos || (slash != std::string::npos && dot < slash)) return "";
-    std::string e = p.substr(dot);
-    for (char& c : e) c = char(std::tolower(c));
-    return e;
-}
 
 std::string fmt(double v) {
     std::ostringstream o;

@@ -1,3 +1,4 @@
+#include "io/paths.h"
 #include "io/surface_mesh.h"
 
 #include <algorithm>
@@ -15,17 +16,7 @@ namespace hexrefine::io {
 
 namespace {
 
-std::string lower(std::string s) {
-    for (char& c : s) c = char(std::tolower(c));
-    return s;
-}
 
-std::string extensionOf(const std::string& p) {
-    const auto dot = p.find_last_of('.');
-    const auto slash = p.find_last_of('/');
-    if (dot == std::string::npos || (slash != std::string::npos && dot < slash)) return "";
-    return lower(p.substr(dot));
-}
 
 std::string readAll(const std::string& path) {
     std::ifstream f(path, std::ios::binary);

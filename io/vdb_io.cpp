@@ -240,37 +240,15 @@ TargetLevels readTargetLevels(const std::string& spec, const GridSpec& grid) {
         path = spec.substr(0, p + 4);
         name = spec.substr(p + 5);
     }
-    struct stat st;
-    if (stat(path.c_str(), &st) != 0) throw InputError("cannot open " + path + ": no such file");
     openvdb::io::File file(path);
-    try {
-        file.open(false);
-    } catch (const std::exception& e) {
-        throw InputError(path + " is not a readable VDB file (" + e.what() + ")");
-    }
-    std::vector<std::string> names;
-    for (auto it = file.beginName(); it != file.endName(); ++it) names.push_back(it.gridName());
-    auto list = [&] {
-        std::string s;
-        for (const auto& n : names) s += (s.empty() ? "" : ", ") + n;
-        return s;
-    };
-    if (names.empty()) throw InputError(path + " holds no grids");
+    const auto names = gridNames(file, path);
     if (name.empty()) {
         if (names.size() > 1)
-            throw InputError(path + " holds " + std::to_string(names.size()) + " grids (" + list() +
+            throw InputError(path + " holds " + std::to_string(names.size()) + " grids (" + listOf(names) +
                              "); choose one with " + path + ":GRID");
         name = names[0];
-    } else if (std::find(names.begin(), names.end(), name) == names.end()) {
-        throw InputError(path + " has no grid named '" + name + "'; it holds: " + list());
     }
-    openvdb::GridBase::Ptr g;
-    try {
-        g = file.readGrid(name);
-    } catch (const std::exception& e) {
-        throw InputError("cannot read grid '" + name + "' from " + path + ": the file is cut off or corrupt (" +
-                         e.what() + ")");
-    }
+    openvdb::GridBase::Ptr g = readNamed(file, path, name, names);
     TargetLevels out;
     out.gridName = name;
     out.tree = std::make_shared<Int32Tree>(0);

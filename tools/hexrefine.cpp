@@ -24,6 +24,7 @@
 #include "core/limits.h"
 #include "core/refiner.h"
 #include "core/validate.h"
+#include "io/paths.h"
 #include "io/atomic_file.h"
 #include "io/pipeline.h"
 #include "io/report.h"
@@ -108,14 +109,6 @@ std::array<double, 3> parseTripleReal(const std::string& s, const std::string& w
     return {parseNumber(parts[0], what), parseNumber(parts[1], what), parseNumber(parts[2], what)};
 }
 
-std::string extensionOf(const std::string& p) {
-    const auto slash = p.find_last_of('/');
-    const auto dot = p.find_last_of('.');
-    if (dot == std::string::npos || (slash != std::string::npos && dot < slash)) return "";
-    std::string e = p.substr(dot);
-    for (char& c : e) c = char(std::tolower(c));
-    return e;
-}
 
 // A progress bar on stderr, only when it is a terminal.
 class ProgressBar {
@@ -312,7 +305,7 @@ int cmdCheck(const std::vector<std::string>& args) {
         }
     }
     if (path.empty()) throw UsageError("check needs a mesh file: hexrefine check MESH.vtu");
-    if (extensionOf(path) != ".vtu") throw UsageError("check reads .vtu meshes; got " + path);
+    if (io::extensionOf(path) != ".vtu") throw UsageError("check reads .vtu meshes; got " + path);
     io::VtuContents c;
     try {
         c = io::readVtu(path);
