@@ -4,40 +4,12 @@
 
 #include "core/hex_topology.h"
 #include "io/atomic_file.h"
+#include "io/output_file.h"
 #include "io/fe_writers.h"
 
 namespace hexrefine::io {
 
 namespace {
-
-class Out {
-public:
-    explicit Out(const std::string& p) : path_(p) {
-        f_ = std::fopen(p.c_str(), "wb");
-        if (!f_) throw IoError("cannot write " + p + ": " + std::strerror(errno));
-        std::setvbuf(f_, nullptr, _IOFBF, size_t(1) << 22);
-    }
-    ~Out() {
-        if (f_) std::fclose(f_);
-    }
-    void raw(const void* p, size_t n) {
-        if (n && std::fwrite(p, 1, n, f_) != n) throw IoError("write failed for " + path_ + ": " + std::strerror(errno));
-    }
-    void text(const std::string& s) { raw(s.data(), s.size()); }
-    template <typename T>
-    void bin(T v) {
-        raw(&v, sizeof v);
-    }
-    void close() {
-        const int rc = std::fclose(f_);
-        f_ = nullptr;
-        if (rc != 0) throw IoError("write failed for " + path_);
-    }
-
-private:
-    std::string path_;
-    FILE* f_ = nullptr;
-};
 
 constexpr int kHex = 5, kQuad = 3;
 
@@ -51,9 +23,9 @@ void writeGmsh(const std::string& path, const FeModel& m, const FeWriteInfo&) {
     for (const SideSet& ss : m.sideSets)
         if (!ss.sides.empty()) surfaces.push_back(&ss);
 
-    Out o(path);
+    OutputFile o(path);
     o.text("$MeshFormat\n4.1 1 8\n");
-    o.bin(int(1));
+    o.value(int(1));
     o.text("\n$EndMeshFormat\n");
 
     // Physical groups: dimension 3 per block, dimension 2 per side set.
@@ -74,62 +46,62 @@ void writeGmsh(const std::string& path, const FeModel& m, const FeWriteInfo&) {
         return b;
     };
     o.text("$Entities\n");
-    o.bin(size_t(0));
-    o.bin(size_t(0));
-    o.bin(size_t(surfaces.size()));
-    o.bin(size_t(m.blocks.size()));
+    o.value(size_t(0));
+    o.value(size_t(0));
+    o.value(size_t(surfaces.size()));
+    o.value(size_t(m.blocks.size()));
     for (const SideSet* ss : surfaces) {
-        o.bin(int(ss->id));
+        o.value(int(ss->id));
         const auto b = boxOf([&](auto f) {
             for (const auto& [h, face] : ss->sides)
                 for (int k = 0; k < 4; ++k) f(mesh.hexes[h][size_t(kFace[face][k])]);
         });
-        for (double v : b) o.bin(v);
-        o.bin(size_t(1));
-        o.bin(int(ss->id));
-        o.bin(size_t(0));  // no bounding curves
+        for (double v : b) o.value(v);
+        o.value(size_t(1));
+        o.value(int(ss->id));
+        o.value(size_t(0));  // no bounding curves
     }
     for (const ElementBlock& bl : m.blocks) {
-        o.bin(int(bl.id));
+        o.value(int(bl.id));
         const auto b = boxOf([&](auto f) {
             for (uint64_t h = bl.begin; h < bl.begin + bl.count; ++h)
                 for (uint32_t n : mesh.hexes[size_t(h)]) f(n);
         });
-        for (double v : b) o.bin(v);
-        o.bin(size_t(1));
-        o.bin(int(bl.id));
-        o.bin(size_t(0));  // no bounding surfaces
+        for (double v : b) o.value(v);
+        o.value(size_t(1));
+        o.value(int(bl.id));
+        o.value(size_t(0));  // no bounding surfaces
     }
     o.text("\n$EndEntities\n");
 
     // Nodes, all in the first volume entity.
     const size_t nn = mesh.nodes.size();
     o.text("$Nodes\n");
-    o.bin(size_t(1));
-    o.bin(size_t(nn));
-    o.bin(size_t(1));
-    o.bin(size_t(nn));
-    o.bin(int(3));
-    o.bin(int(m.blocks.empty() ? 1 : m.blocks[0].id));
-    o.bin(int(0));
-    o.bin(size_t(nn));
+    o.value(size_t(1));
+    o.value(size_t(nn));
+    o.value(size_t(1));
+    o.value(size_t(nn));
+    o.value(int(3));
+    o.value(int(m.blocks.empty() ? 1 : m.blocks[0].id));
+    o.value(int(0));
+    o.value(size_t(nn));
     {
         std::vector<size_t> tags(std::min<size_t>(nn, 1 << 20));
         for (size_t b = 0; b < nn; b += tags.size()) {
             const size_t n = std::min(tags.size(), nn - b);
             for (size_t i = 0; i < n; ++i) tags[i] = b + i + 1;
-            o.raw(tags.data(), n * sizeof(size_t));
+            o.write(tags.data(), n * sizeof(size_t));
         }
         std::vector<double> xyz;
         xyz.reserve(3 << 18);
         for (uint32_t n = 0; n < nn; ++n) {
             for (int a = 0; a < 3; ++a) xyz.push_back(pos(n, a));
             if (xyz.size() >= (3 << 18)) {
-                o.raw(xyz.data(), xyz.size() * 8);
+                o.write(xyz.data(), xyz.size() * 8);
                 xyz.clear();
             }
         }
-        o.raw(xyz.data(), xyz.size() * 8);
+        o.write(xyz.data(), xyz.size() * 8);
     }
     o.text("\n$EndNodes\n");
 
@@ -137,24 +109,24 @@ void writeGmsh(const std::string& path, const FeModel& m, const FeWriteInfo&) {
     size_t total = mesh.hexes.size();
     for (const SideSet* ss : surfaces) total += ss->sides.size();
     o.text("$Elements\n");
-    o.bin(size_t(m.blocks.size() + surfaces.size()));
-    o.bin(size_t(total));
-    o.bin(size_t(1));
-    o.bin(size_t(total));
+    o.value(size_t(m.blocks.size() + surfaces.size()));
+    o.value(size_t(total));
+    o.value(size_t(1));
+    o.value(size_t(total));
     size_t tag = 1;
     std::vector<size_t> buf;
     buf.reserve(9 << 16);
     auto flush = [&](bool force) {
         if (buf.size() >= (9 << 16) || (force && !buf.empty())) {
-            o.raw(buf.data(), buf.size() * sizeof(size_t));
+            o.write(buf.data(), buf.size() * sizeof(size_t));
             buf.clear();
         }
     };
     for (const ElementBlock& b : m.blocks) {
-        o.bin(int(3));
-        o.bin(int(b.id));
-        o.bin(int(kHex));
-        o.bin(size_t(b.count));
+        o.value(int(3));
+        o.value(int(b.id));
+        o.value(int(kHex));
+        o.value(size_t(b.count));
         for (uint64_t h = b.begin; h < b.begin + b.count; ++h) {
             buf.push_back(tag++);
             for (uint32_t n : mesh.hexes[size_t(h)]) buf.push_back(size_t(n) + 1);
@@ -163,10 +135,10 @@ void writeGmsh(const std::string& path, const FeModel& m, const FeWriteInfo&) {
         flush(true);
     }
     for (const SideSet* ss : surfaces) {
-        o.bin(int(2));
-        o.bin(int(ss->id));
-        o.bin(int(kQuad));
-        o.bin(size_t(ss->sides.size()));
+        o.value(int(2));
+        o.value(int(ss->id));
+        o.value(int(kQuad));
+        o.value(size_t(ss->sides.size()));
         for (const auto& [h, face] : ss->sides) {
             buf.push_back(tag++);
             for (int k = 0; k < 4; ++k) buf.push_back(size_t(mesh.hexes[h][size_t(kFace[face][k])]) + 1);

@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "io/atomic_file.h"
+#include "io/output_file.h"
 
 namespace hexrefine::io {
 
@@ -18,39 +19,15 @@ namespace {
 
 constexpr uint8_t kVtkHexahedron = 12;
 
-struct File {
-    FILE* f = nullptr;
-    std::string path;
-    explicit File(const std::string& p) : path(p) {
-        f = std::fopen(p.c_str(), "wb");
-        if (!f) throw IoError("cannot write " + p + ": " + std::strerror(errno));
-        std::setvbuf(f, nullptr, _IOFBF, size_t(1) << 22);
-    }
-    ~File() {
-        if (f) std::fclose(f);
-    }
-    void write(const void* p, size_t n) {
-        if (n && std::fwrite(p, 1, n, f) != n) throw IoError("write failed for " + path + ": " + std::strerror(errno));
-    }
-    void puts(const std::string& s) { write(s.data(), s.size()); }
-    void close() {
-        if (std::fclose(f) != 0) {
-            f = nullptr;
-            throw IoError("write failed for " + path + ": " + std::strerror(errno));
-        }
-        f = nullptr;
-    }
-};
-
 // One array of the appended block: its XML description and a writer for its bytes.
 struct Block {
     std::string xml;  // attributes except offset
     uint64_t bytes;
-    std::function<void(File&)> write;
+    std::function<void(OutputFile&)> write;
 };
 
 template <typename T, typename Get>
-void writeConverted(File& f, size_t n, Get get) {
+void writeConverted(OutputFile& f, size_t n, Get get) {
     std::vector<T> buf;
     const size_t chunk = size_t(1) << 18;
     buf.reserve(chunk);
@@ -76,28 +53,28 @@ void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>&
     const double scale = m.grid.cellSize / double(int64_t(1) << m.unitShift);
 
     std::vector<Block> field, pts, cells, cellData;
-    field.push_back({"type=\"Int64\" Name=\"hexrefine_dims\" NumberOfTuples=\"3\"", 24, [&](File& f) {
+    field.push_back({"type=\"Int64\" Name=\"hexrefine_dims\" NumberOfTuples=\"3\"", 24, [&](OutputFile& f) {
                          f.write(m.grid.dims.data(), 24);
                      }});
-    field.push_back({"type=\"Float64\" Name=\"hexrefine_origin\" NumberOfTuples=\"3\"", 24, [&](File& f) {
+    field.push_back({"type=\"Float64\" Name=\"hexrefine_origin\" NumberOfTuples=\"3\"", 24, [&](OutputFile& f) {
                          f.write(m.grid.origin.data(), 24);
                      }});
-    field.push_back({"type=\"Float64\" Name=\"hexrefine_cell_size\" NumberOfTuples=\"1\"", 8, [&](File& f) {
+    field.push_back({"type=\"Float64\" Name=\"hexrefine_cell_size\" NumberOfTuples=\"1\"", 8, [&](OutputFile& f) {
                          f.write(&m.grid.cellSize, 8);
                      }});
-    field.push_back({"type=\"Int32\" Name=\"hexrefine_unit_shift\" NumberOfTuples=\"1\"", 4, [&](File& f) {
+    field.push_back({"type=\"Int32\" Name=\"hexrefine_unit_shift\" NumberOfTuples=\"1\"", 4, [&](OutputFile& f) {
                          const int32_t s = m.unitShift;
                          f.write(&s, 4);
                      }});
     field.push_back({"type=\"Int32\" Name=\"hexrefine_split_cells\" NumberOfComponents=\"4\" NumberOfTuples=\"" +
                          std::to_string(targets.size()) + "\"",
-                     targets.size() * 16, [&](File& f) { f.write(targets.data(), targets.size() * 16); }});
-    pts.push_back({"type=\"Float64\" Name=\"Points\" NumberOfComponents=\"3\"", nn * 24, [&](File& f) {
+                     targets.size() * 16, [&](OutputFile& f) { f.write(targets.data(), targets.size() * 16); }});
+    pts.push_back({"type=\"Float64\" Name=\"Points\" NumberOfComponents=\"3\"", nn * 24, [&](OutputFile& f) {
                        writeConverted<double>(f, nn * 3, [&](size_t i) {
                            return m.grid.origin[i % 3] + double(m.nodes[i / 3][int(i % 3)]) * scale;
                        });
                    }});
-    cells.push_back({"type=\"" + idType + "\" Name=\"connectivity\"", nh * 8 * idSize, [&](File& f) {
+    cells.push_back({"type=\"" + idType + "\" Name=\"connectivity\"", nh * 8 * idSize, [&](OutputFile& f) {
                          if (!wide) {
                              // uint32 ids below 2^31 are valid Int32: write them as they are.
                              const size_t chunk = size_t(1) << 20;
@@ -110,16 +87,16 @@ void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>&
                              writeConverted<int64_t>(f, nh * 8, [&](size_t i) { return int64_t(m.hexes[i / 8][i % 8]); });
                          }
                      }});
-    cells.push_back({"type=\"" + idType + "\" Name=\"offsets\"", nh * idSize, [&](File& f) {
+    cells.push_back({"type=\"" + idType + "\" Name=\"offsets\"", nh * idSize, [&](OutputFile& f) {
                          if (wide) writeConverted<int64_t>(f, nh, [](size_t i) { return int64_t(8 * (i + 1)); });
                          else writeConverted<int32_t>(f, nh, [](size_t i) { return int32_t(8 * (i + 1)); });
                      }});
-    cells.push_back({"type=\"UInt8\" Name=\"types\"", nh, [&](File& f) {
+    cells.push_back({"type=\"UInt8\" Name=\"types\"", nh, [&](OutputFile& f) {
                          writeConverted<uint8_t>(f, nh, [](size_t) { return kVtkHexahedron; });
                      }});
-    cellData.push_back({"type=\"UInt8\" Name=\"level\"", nh, [&](File& f) { f.write(m.level.data(), nh); }});
-    cellData.push_back({"type=\"UInt8\" Name=\"template\"", nh, [&](File& f) { f.write(m.origin.data(), nh); }});
-    cellData.push_back({"type=\"Float32\" Name=\"scaled_jacobian\"", nh * 4, [&](File& f) { f.write(sj.data(), nh * 4); }});
+    cellData.push_back({"type=\"UInt8\" Name=\"level\"", nh, [&](OutputFile& f) { f.write(m.level.data(), nh); }});
+    cellData.push_back({"type=\"UInt8\" Name=\"template\"", nh, [&](OutputFile& f) { f.write(m.origin.data(), nh); }});
+    cellData.push_back({"type=\"Float32\" Name=\"scaled_jacobian\"", nh * 4, [&](OutputFile& f) { f.write(sj.data(), nh * 4); }});
 
     uint64_t offset = 0;
     auto describe = [&](std::vector<Block>& blocks, std::ostringstream& x, const char* indent) {
@@ -142,14 +119,14 @@ void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>&
     describe(cellData, x, "        ");
     x << "      </CellData>\n    </Piece>\n  </UnstructuredGrid>\n  <AppendedData encoding=\"raw\">\n   _";
 
-    File f(path);
-    f.puts(x.str());
+    OutputFile f(path);
+    f.text(x.str());
     for (auto* group : {&field, &pts, &cells, &cellData})
         for (Block& b : *group) {
             f.write(&b.bytes, 8);
             b.write(f);
         }
-    f.puts("\n  </AppendedData>\n</VTKFile>\n");
+    f.text("\n  </AppendedData>\n</VTKFile>\n");
     f.close();
     if (progress) progress(1.0);
 }
