@@ -1,5 +1,9 @@
 #include <exodusII.h>
+#include <netcdf.h>
 #include <tbb/parallel_for.h>
+#include <tbb/task_group.h>
+
+#include <functional>
 
 #include <cstdlib>
 #include <cstring>
@@ -32,110 +36,12 @@ std::vector<char*> cstrings(std::vector<std::string>& s) {
 
 }  // namespace
 
-int exodusSide(int face) {
-    static const int map[6] = {4, 2, 1, 3, 5, 6};
-    return map[face];
-}
+int exodusSide(int face);
 
-void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& info) {
-    const HexMesh& mesh = m.mesh;
-    if (mesh.nodes.size() >= (size_t(1) << 31) || mesh.hexes.size() >= (size_t(1) << 31))
-        throw IoError("Exodus: more than 2^31 nodes or hexes; write .vtu instead");
-    int cpuWs = 8, ioWs = 8;
-    ExoFile f;
-    // netCDF-4 (HDF5) storage: the classic format's posix layer writes in file-system
-    // blocks (a million 1 KB writes and seeks for a million hexes); HDF5 writes each array
-    // in a few large pieces. Every current Exodus reader (SEACAS, VTK/ParaView) reads it.
-    f.id = ex_create(path.c_str(), EX_CLOBBER | EX_NETCDF4 | EX_NOCLASSIC, &cpuWs, &ioWs);
-    if (f.id < 0) throw IoError("Exodus: cannot create " + path);
-    const std::string title = info.title.substr(0, MAX_LINE_LENGTH);
-    check(ex_put_init(f.id, title.c_str(), 3, int64_t(mesh.nodes.size()), int64_t(mesh.hexes.size()),
-                      int64_t(m.blocks.size()), int64_t(m.nodeSets.size()), int64_t(m.sideSets.size())),
-          "the header", path);
+namespace {
 
-    // Coordinates, one component at a time.
-    {
-        const double s = mesh.grid.cellSize / double(int64_t(1) << mesh.unitShift);
-        std::vector<double> c(mesh.nodes.size());
-        for (int a = 0; a < 3; ++a) {
-            tbb::parallel_for(size_t(0), c.size(), [&](size_t n) { c[n] = mesh.grid.origin[size_t(a)] + double(mesh.nodes[n][a]) * s; });
-            check(ex_put_coord(f.id, a == 0 ? c.data() : nullptr, a == 1 ? c.data() : nullptr,
-                               a == 2 ? c.data() : nullptr),
-                  "coordinates", path);
-        }
-        std::vector<std::string> names = {"x", "y", "z"};
-        auto p = cstrings(names);
-        check(ex_put_coord_names(f.id, p.data()), "coordinate names", path);
-    }
-
-    // Blocks.
-    std::vector<std::string> blockNames;
-    for (const ElementBlock& b : m.blocks) {
-        check(ex_put_elem_block(f.id, b.id, "HEX8", int64_t(b.count), 8, 0), "block " + b.name, path);
-        std::vector<int> conn(size_t(b.count) * 8);
-        tbb::parallel_for(uint64_t(0), b.count, [&](uint64_t h) {
-            for (int v = 0; v < 8; ++v) conn[size_t(h * 8 + uint64_t(v))] = int(mesh.hexes[size_t(b.begin + h)][size_t(v)]) + 1;
-        });
-        check(ex_put_elem_conn(f.id, b.id, conn.data()), "connectivity of " + b.name, path);
-        blockNames.push_back(b.name);
-    }
-    {
-        auto p = cstrings(blockNames);
-        check(ex_put_names(f.id, EX_ELEM_BLOCK, p.data()), "block names", path);
-    }
-
-    // Node sets and side sets.
-    std::vector<std::string> nsNames, ssNames;
-    for (const NodeSet& s : m.nodeSets) {
-        check(ex_put_node_set_param(f.id, s.id, int64_t(s.nodes.size()), 0), "node set " + s.name, path);
-        std::vector<int> ids(s.nodes.size());
-        for (size_t i = 0; i < ids.size(); ++i) ids[i] = int(s.nodes[i]) + 1;
-        if (!ids.empty()) check(ex_put_node_set(f.id, s.id, ids.data()), "node set " + s.name, path);
-        nsNames.push_back(s.name);
-    }
-    for (const SideSet& s : m.sideSets) {
-        check(ex_put_side_set_param(f.id, s.id, int64_t(s.sides.size()), 0), "side set " + s.name, path);
-        std::vector<int> elems(s.sides.size()), sides(s.sides.size());
-        for (size_t i = 0; i < s.sides.size(); ++i) {
-            elems[i] = int(s.sides[i].first) + 1;
-            sides[i] = exodusSide(s.sides[i].second);
-        }
-        if (!elems.empty()) check(ex_put_side_set(f.id, s.id, elems.data(), sides.data()), "side set " + s.name, path);
-        ssNames.push_back(s.name);
-    }
-    if (!nsNames.empty()) {
-        auto p = cstrings(nsNames);
-        check(ex_put_names(f.id, EX_NODE_SET, p.data()), "node set names", path);
-    }
-    if (!ssNames.empty()) {
-        auto p = cstrings(ssNames);
-        check(ex_put_names(f.id, EX_SIDE_SET, p.data()), "side set names", path);
-    }
-
-    // Element variables at one time step.
-    {
-        std::vector<std::string> names = {"level", "template", "scaled_jacobian"};
-        auto p = cstrings(names);
-        check(ex_put_var_param(f.id, "e", 3), "element variables", path);
-        check(ex_put_var_names(f.id, "e", 3, p.data()), "element variable names", path);
-        std::vector<int> truth(m.blocks.size() * 3, 1);
-        check(ex_put_elem_var_tab(f.id, int(m.blocks.size()), 3, truth.data()), "truth table", path);
-        const double time = 0.0;
-        check(ex_put_time(f.id, 1, &time), "time", path);
-        for (const ElementBlock& b : m.blocks) {
-            std::vector<double> v(size_t(b.count));
-            for (int var = 0; var < 3; ++var) {
-                tbb::parallel_for(uint64_t(0), b.count, [&](uint64_t h) {
-                    const size_t e = size_t(b.begin + h);
-                    v[size_t(h)] = var == 0 ? double(mesh.level[e])
-                                            : (var == 1 ? double(int(mesh.origin[e])) : double(m.scaledJacobian[e]));
-                });
-                check(ex_put_elem_var(f.id, 1, var + 1, b.id, int64_t(b.count), v.data()), "element variable", path);
-            }
-        }
-    }
-
-    // QA and info records.
+// QA and info records.
+void writeRecords(int id, const FeWriteInfo& info, const std::string& path) {
     {
         // The same input must give the same bytes: the QA date is SOURCE_DATE_EPOCH
         // when set (the reproducible-builds convention), else left as a placeholder.
@@ -152,15 +58,162 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
             std::strftime(qa[0][3], MAX_STR_LENGTH + 1, "%H:%M:%S", &tm);
         }
         char* rec[1][4] = {{qa[0][0], qa[0][1], qa[0][2], qa[0][3]}};
-        check(ex_put_qa(f.id, 1, rec), "QA records", path);
+        check(ex_put_qa(id, 1, rec), "QA records", path);
         if (!info.info.empty()) {
             std::vector<std::string> lines;
             for (const auto& l : info.info)
                 for (size_t p = 0; p < l.size() || p == 0; p += MAX_LINE_LENGTH) lines.push_back(l.substr(p, MAX_LINE_LENGTH));
             auto p = cstrings(lines);
-            check(ex_put_info(f.id, int(lines.size()), p.data()), "info records", path);
+            check(ex_put_info(id, int(lines.size()), p.data()), "info records", path);
         }
     }
+}
+
+}  // namespace
+
+int exodusSide(int face) {
+    static const int map[6] = {4, 2, 1, 3, 5, 6};
+    return map[face];
+}
+
+void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& info) {
+    const HexMesh& mesh = m.mesh;
+    if (mesh.nodes.size() >= (size_t(1) << 31) || mesh.hexes.size() >= (size_t(1) << 31))
+        throw IoError("Exodus: more than 2^31 nodes or hexes; write .vtu instead");
+    int cpuWs = 8, ioWs = 8;
+    ExoFile f;
+    // netCDF-4 (HDF5) storage: the classic format's posix layer writes in file-system
+    // blocks (a million 1 KB writes and seeks for a million hexes); HDF5 writes each array
+    // in a few large pieces. Every current Exodus reader (SEACAS, VTK/ParaView) reads it.
+    f.id = ex_create(path.c_str(), EX_CLOBBER | EX_NETCDF4 | EX_NOCLASSIC, &cpuWs, &ioWs);
+    if (f.id < 0) throw IoError("Exodus: cannot create " + path);
+    int oldFill;
+    nc_set_fill(f.id, NC_NOFILL, &oldFill);  // every array is written in full: no fill pass
+    const std::string title = info.title.substr(0, MAX_LINE_LENGTH);
+    check(ex_put_init(f.id, title.c_str(), 3, int64_t(mesh.nodes.size()), int64_t(mesh.hexes.size()),
+                      int64_t(m.blocks.size()), int64_t(m.nodeSets.size()), int64_t(m.sideSets.size())),
+          "the header", path);
+
+    // Everything is defined first, then the arrays are written: netCDF leaves define
+    // mode once, and the data goes out as a pipeline: while the HDF5 layer writes one
+    // array (on this thread), the next is converted in parallel on the others.
+    std::vector<std::string> blockNames, nsNames, ssNames;
+    for (const ElementBlock& b : m.blocks) {
+        check(ex_put_elem_block(f.id, b.id, "HEX8", int64_t(b.count), 8, 0), "block " + b.name, path);
+        blockNames.push_back(b.name);
+    }
+    for (const NodeSet& s : m.nodeSets) {
+        check(ex_put_node_set_param(f.id, s.id, int64_t(s.nodes.size()), 0), "node set " + s.name, path);
+        nsNames.push_back(s.name);
+    }
+    for (const SideSet& s : m.sideSets) {
+        check(ex_put_side_set_param(f.id, s.id, int64_t(s.sides.size()), 0), "side set " + s.name, path);
+        ssNames.push_back(s.name);
+    }
+    {
+        std::vector<std::string> coord = {"x", "y", "z"}, vars = {"level", "template", "scaled_jacobian"};
+        auto c = cstrings(coord), v = cstrings(vars), bn = cstrings(blockNames);
+        check(ex_put_coord_names(f.id, c.data()), "coordinate names", path);
+        check(ex_put_names(f.id, EX_ELEM_BLOCK, bn.data()), "block names", path);
+        if (!nsNames.empty()) {
+            auto p = cstrings(nsNames);
+            check(ex_put_names(f.id, EX_NODE_SET, p.data()), "node set names", path);
+        }
+        if (!ssNames.empty()) {
+            auto p = cstrings(ssNames);
+            check(ex_put_names(f.id, EX_SIDE_SET, p.data()), "side set names", path);
+        }
+        check(ex_put_var_param(f.id, "e", 3), "element variables", path);
+        check(ex_put_var_names(f.id, "e", 3, v.data()), "element variable names", path);
+        std::vector<int> truth(m.blocks.size() * 3, 1);
+        check(ex_put_elem_var_tab(f.id, int(m.blocks.size()), 3, truth.data()), "truth table", path);
+    }
+    writeRecords(f.id, info, path);
+
+    // The arrays, as (prepare, put) steps.
+    struct Buffer {
+        std::vector<double> real;
+        std::vector<int> a, b;
+    };
+    struct Step {
+        std::function<void(Buffer&)> prepare, put;
+    };
+    std::vector<Step> steps;
+    const double sc = mesh.grid.cellSize / double(int64_t(1) << mesh.unitShift);
+    for (int a = 0; a < 3; ++a)
+        steps.push_back({[&, a](Buffer& x) {
+                             x.real.resize(mesh.nodes.size());
+                             tbb::parallel_for(size_t(0), x.real.size(), [&](size_t n) {
+                                 x.real[n] = mesh.grid.origin[size_t(a)] + double(mesh.nodes[n][a]) * sc;
+                             });
+                         },
+                         [&, a](Buffer& x) {
+                             check(ex_put_coord(f.id, a == 0 ? x.real.data() : nullptr, a == 1 ? x.real.data() : nullptr,
+                                                a == 2 ? x.real.data() : nullptr),
+                                   "coordinates", path);
+                         }});
+    for (const ElementBlock& b : m.blocks)
+        steps.push_back({[&](Buffer& x) {
+                             x.a.resize(size_t(b.count) * 8);
+                             tbb::parallel_for(uint64_t(0), b.count, [&](uint64_t h) {
+                                 for (int v = 0; v < 8; ++v)
+                                     x.a[size_t(h * 8 + uint64_t(v))] = int(mesh.hexes[size_t(b.begin + h)][size_t(v)]) + 1;
+                             });
+                         },
+                         [&](Buffer& x) { check(ex_put_elem_conn(f.id, b.id, x.a.data()), "connectivity of " + b.name, path); }});
+    for (const NodeSet& s : m.nodeSets)
+        if (!s.nodes.empty())
+            steps.push_back({[&](Buffer& x) {
+                                 x.a.resize(s.nodes.size());
+                                 tbb::parallel_for(size_t(0), s.nodes.size(), [&](size_t i) { x.a[i] = int(s.nodes[i]) + 1; });
+                             },
+                             [&](Buffer& x) { check(ex_put_node_set(f.id, s.id, x.a.data()), "node set " + s.name, path); }});
+    for (const SideSet& s : m.sideSets)
+        if (!s.sides.empty())
+            steps.push_back({[&](Buffer& x) {
+                                 x.a.resize(s.sides.size());
+                                 x.b.resize(s.sides.size());
+                                 tbb::parallel_for(size_t(0), s.sides.size(), [&](size_t i) {
+                                     x.a[i] = int(s.sides[i].first) + 1;
+                                     x.b[i] = exodusSide(s.sides[i].second);
+                                 });
+                             },
+                             [&](Buffer& x) {
+                                 check(ex_put_side_set(f.id, s.id, x.a.data(), x.b.data()), "side set " + s.name, path);
+                             }});
+    steps.push_back({[](Buffer&) {}, [&](Buffer&) {
+                         const double time = 0.0;
+                         check(ex_put_time(f.id, 1, &time), "time", path);
+                     }});
+    for (const ElementBlock& b : m.blocks)
+        for (int var = 0; var < 3; ++var)
+            steps.push_back({[&, var](Buffer& x) {
+                                 x.real.resize(size_t(b.count));
+                                 tbb::parallel_for(uint64_t(0), b.count, [&](uint64_t h) {
+                                     const size_t e = size_t(b.begin + h);
+                                     x.real[size_t(h)] = var == 0 ? double(mesh.level[e])
+                                                                  : (var == 1 ? double(int(mesh.origin[e]))
+                                                                              : double(m.scaledJacobian[e]));
+                                 });
+                             },
+                             [&, var](Buffer& x) {
+                                 check(ex_put_elem_var(f.id, 1, var + 1, b.id, int64_t(b.count), x.real.data()),
+                                       "element variable", path);
+                             }});
+    Buffer buf[2];
+    steps[0].prepare(buf[0]);
+    for (size_t k = 0; k < steps.size(); ++k) {
+        tbb::task_group next;
+        if (k + 1 < steps.size()) next.run([&] { steps[k + 1].prepare(buf[(k + 1) & 1]); });
+        try {
+            steps[k].put(buf[k & 1]);
+        } catch (...) {
+            next.wait();
+            throw;
+        }
+        next.wait();
+    }
+
     const int id = f.id;
     f.id = -1;
     check(ex_close(id), "the file", path);
