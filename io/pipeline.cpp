@@ -360,7 +360,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         progress("writing " + o, 0.75 + 0.2 * double(k) / double(s.outputs.size()));
         files.push_back(std::make_unique<AtomicFile>(o));
         const std::string& tmp = files.back()->tempPath();
-        if (e == ".vtu") writeVtu(tmp, model.mesh, model.scaledJacobian, records);
+        if (e == ".vtu") writeVtu(tmp, model.mesh, model.scaledJacobian, records, {}, s.keep == Keep::All);
         else if (e == ".exo" || e == ".e") writeExodus(tmp, model, info);
         else if (e == ".msh") writeGmsh(tmp, model, info);
         else if (e == ".inp") writeAbaqus(tmp, model, info);

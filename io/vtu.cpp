@@ -44,7 +44,7 @@ void writeConverted(OutputFile& f, size_t n, Get get) {
 }  // namespace
 
 void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>& sj,
-              const std::vector<SplitCell>& targets, const Progress& progress) {
+              const std::vector<SplitCell>& targets, const Progress& progress, bool wholeDomain) {
     const size_t nn = m.nodes.size(), nh = m.hexes.size();
     if (sj.size() != nh) throw IoError("internal: scaled Jacobians do not match the hexes");
     const bool wide = nn >= (size_t(1) << 31) || 8 * nh >= (size_t(1) << 31);
@@ -65,6 +65,10 @@ void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>&
     field.push_back({"type=\"Int32\" Name=\"hexrefine_unit_shift\" NumberOfTuples=\"1\"", 4, [&](OutputFile& f) {
                          const int32_t s = m.unitShift;
                          f.write(&s, 4);
+                     }});
+    field.push_back({"type=\"Int32\" Name=\"hexrefine_whole_domain\" NumberOfTuples=\"1\"", 4, [&](OutputFile& f) {
+                         const int32_t w = wholeDomain ? 1 : 0;
+                         f.write(&w, 4);
                      }});
     field.push_back({"type=\"Int32\" Name=\"hexrefine_split_cells\" NumberOfComponents=\"4\" NumberOfTuples=\"" +
                          std::to_string(targets.size()) + "\"",
@@ -328,6 +332,8 @@ VtuContents readVtu(const std::string& path) {
         m.grid.cellSize = cs[0];
         m.unitShift = int(sh[0]);
         out.hexrefineGrid = true;
+        const ArrayInfo* whole = find("FieldData", "hexrefine_whole_domain");
+        out.wholeDomain = !whole || values(*whole).at(0) != 0;
         if (const ArrayInfo* t = find("FieldData", "hexrefine_split_cells")) {
             const auto tv = values(*t);
             for (size_t i = 0; i + 3 < tv.size(); i += 4) {

@@ -26,12 +26,15 @@ using Progress = std::function<void(double fraction)>;
 using SplitCell = std::array<int32_t, 4>;  // (L, i, j, k): level-L cell (i,j,k) must be split
 
 // Writes exactly `path`; wrap in an AtomicFile (io/atomic_file.h) for all-or-nothing.
+// wholeDomain: the mesh fills its base grid's box (false for the hexes kept inside or
+// outside a surface), recorded so that `check` knows which faces may be open.
 void writeVtu(const std::string& path, const HexMesh& mesh, const BigVector<float>& scaledJacobian,
-              const std::vector<SplitCell>& targets, const Progress& progress = {});
+              const std::vector<SplitCell>& targets, const Progress& progress = {}, bool wholeDomain = true);
 
 struct VtuContents {
     HexMesh mesh;  // nodes as exact keys: from the recorded lattice, or quantised
     bool hexrefineGrid = false;  // the file carries hexrefine's base grid and lattice
+    bool wholeDomain = false;    // ... and the mesh fills that grid's box
     std::vector<SplitCell> targets;  // the refinement request, when recorded
     bool hasTargets = false;
     BigVector<float> scaledJacobian;  // as stored, when present

@@ -259,6 +259,16 @@ TEST_F(Cli, BadVolumeAndMeshInputs) {
     expectRefused("refine " + path("x.xyz") + out, "unknown input type");
 }
 
+TEST_F(Cli, ChecksAKeptPartAsAPart) {
+    const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
+    ASSERT_EQ(run("refine " + bunny + " --levels 2 --cells 10 --keep inside -q -o " + path("in.vtu")).status, 0);
+    Result c = run("check " + path("in.vtu"));
+    EXPECT_EQ(c.status, 0) << c.out;
+    EXPECT_NE(c.out.find("a part of its grid"), std::string::npos) << c.out;
+    EXPECT_NE(c.out.find("conformity: ok"), std::string::npos) << c.out;
+    EXPECT_NE(c.out.find("coverage: ok"), std::string::npos) << c.out;
+}
+
 TEST_F(Cli, VolumeOutputsAreByteIdenticalForOneAndTwoThreads) {
     const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
     const char* exts[] = {"exo", "vtu", "msh", "inp", "vdb", "exr", "png"};

@@ -314,9 +314,12 @@ int cmdCheck(const std::vector<std::string>& args) {
     }
     ValidateOptions vo;
     if (c.hasTargets) vo.coverage = coverageFromSplitCells(c.mesh.unitShift, c.targets);
-    vo.boxDomain = c.hexrefineGrid;
+    vo.boxDomain = c.hexrefineGrid && c.wholeDomain;
     ValidationReport v = validate(c.mesh, vo);
-    std::cout << path << ": " << (c.hexrefineGrid ? "hexrefine mesh" : "hex mesh without hexrefine grid data") << "\n"
+    std::cout << path << ": "
+              << (c.hexrefineGrid ? (c.wholeDomain ? "hexrefine mesh" : "hexrefine mesh, a part of its grid (kept inside or outside)")
+                                  : "hex mesh without hexrefine grid data")
+              << "\n"
               << formatValidation(v);
     bool ok = v.ok();
     if (c.hexrefineGrid && c.maxSnapError > 1e-6) {
