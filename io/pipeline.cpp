@@ -305,6 +305,14 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         if (targets.levels() == 0) warn("no criterion marked any cell: the mesh is the base grid");
     }
     sum.grid = grid;
+    if (s.slice) {
+        const int a = s.slice->axis;
+        const double lo = grid.origin[size_t(a)], hi = lo + double(grid.dims[size_t(a)]) * grid.cellSize;
+        if (s.slice->value < lo || s.slice->value > hi)
+            throw InputError("--slice: the plane " + std::string(1, "xyz"[a]) + "=" + fmt(s.slice->value) +
+                             " does not cut the grid, which spans " + fmt(lo) + " to " + fmt(hi) + " along " +
+                             std::string(1, "xyz"[a]));
+    }
 
     // --- refinement ---------------------------------------------------------------------
     RefineOptions ro = s.refine;
