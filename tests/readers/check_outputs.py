@@ -17,6 +17,20 @@ import sys
 
 failures = []
 
+HEX_FACES = [(0, 4, 7, 3), (1, 2, 6, 5), (0, 1, 5, 4), (3, 7, 6, 2), (0, 3, 2, 1), (4, 5, 6, 7)]  # VTK order
+# Abaqus C3D8 face labels S1..S6 (1-based node positions of the element).
+ABAQUS_FACES = {1: (1, 2, 3, 4), 2: (5, 8, 7, 6), 3: (1, 5, 6, 2), 4: (2, 6, 7, 3), 5: (3, 7, 8, 4), 6: (4, 8, 5, 1)}
+
+
+def face_counts(hexes):
+    """How many hexes use each face (as a sorted node tuple)."""
+    counts = {}
+    for h in hexes:
+        for f in HEX_FACES:
+            k = tuple(sorted(h[i] for i in f))
+            counts[k] = counts.get(k, 0) + 1
+    return counts
+
 
 def check(cond, what):
     print(("ok    " if cond else "FAIL  ") + what)
@@ -108,6 +122,36 @@ def run(hexrefine, src, work, keep, blockMode):
             check(len(got) > 0, "exo: side set %s has %d sides (%s)" % (s, n, counts.get(s)))
     total = sum(n for n in blocks.values())
     check(total == hexes, "exo: %d elements in all" % total)
+    # Side sets as VTK reads them (each side a quad of global node ids) must be faces
+    # used by exactly one hex: checks the Exodus side numbering end to end.
+    e2 = vtk.vtkExodusIIReader()
+    e2.SetFileName(out["exo"])
+    e2.UpdateInformation()
+    for i in range(e2.GetNumberOfObjects(e2.ELEM_BLOCK)):
+        e2.SetObjectStatus(e2.ELEM_BLOCK, i, 1)
+    for i in range(e2.GetNumberOfObjects(e2.SIDE_SET)):
+        e2.SetObjectStatus(e2.SIDE_SET, i, 1)
+    e2.GenerateGlobalNodeIdArrayOn()
+    e2.Update()
+    hexlist, quads = [], []
+    it = e2.GetOutput().NewIterator()
+    it.InitTraversal()
+    while not it.IsDoneWithTraversal():
+        d = it.GetCurrentDataObject()
+        gid = d.GetPointData().GetArray("GlobalNodeId")
+        name = it.GetCurrentMetaData().Get(vtk.vtkCompositeDataSet.NAME()).split(" ")[0]
+        for c in range(d.GetNumberOfCells()):
+            cell = d.GetCell(c)
+            ids = [int(gid.GetValue(cell.GetPointId(k))) for k in range(cell.GetNumberOfPoints())]
+            if cell.GetNumberOfPoints() == 8:
+                hexlist.append(ids)
+            elif name == "boundary":
+                quads.append(tuple(sorted(ids)))
+        it.GoToNextItem()
+    fc = face_counts(hexlist)
+    bad = sum(1 for q in quads if fc.get(q) != 1)
+    check(len(quads) == sides["boundary"] and bad == 0,
+          "exo: all %d boundary sides are faces of exactly one hex (%d are not)" % (len(quads), bad))
 
     # --- .msh -------------------------------------------------------------------------
     import gmsh
@@ -126,8 +170,19 @@ def run(hexrefine, src, work, keep, blockMode):
         check(n == want, "msh: group %s has %d elements" % (name, n))
     ntags, _, _ = gmsh.model.mesh.getNodes()
     check(len(ntags) == nodes, "msh: %d nodes" % len(ntags))
-    types, _, _ = gmsh.model.mesh.getElements(3)
+    types, _, hexnodes = gmsh.model.mesh.getElements(3)
     check(list(types) == [5], "msh: volume elements are 8-node hexahedra (type 5)")
+    flat = [int(x) for x in hexnodes[0]]
+    fc = face_counts([flat[i:i + 8] for i in range(0, len(flat), 8)])
+    tag = groups.get((2, "boundary"))
+    if tag is not None:
+        qs = []
+        for ent in gmsh.model.getEntitiesForPhysicalGroup(2, tag):
+            _, _, qn = gmsh.model.mesh.getElements(2, ent)
+            f = [int(x) for x in qn[0]]
+            qs += [tuple(sorted(f[i:i + 4])) for i in range(0, len(f), 4)]
+        bad = sum(1 for q in qs if fc.get(q) != 1)
+        check(bad == 0, "msh: all %d boundary quads are faces of exactly one hex" % len(qs))
     gmsh.finalize()
 
     # --- .inp -------------------------------------------------------------------------
@@ -144,6 +199,25 @@ def run(hexrefine, src, work, keep, blockMode):
         if n:
             got = len(m.point_sets.get(s, []))
             check(got == n, "inp: node set %s has %d nodes" % (s, got))
+    # Element surfaces: element sets boundary_S<k> with Abaqus face label k must name
+    # faces used by exactly one hex (checks the face numbering).
+    allhex = [list(map(int, row)) for c in m.cells if c.type == "hexahedron" for row in c.data]
+    fc = face_counts(allhex)
+    nfaces = bad = 0
+    for label, local in ABAQUS_FACES.items():
+        name = "boundary_S%d" % label
+        if name not in m.cell_sets:
+            continue
+        offset = 0
+        for block, c in zip(m.cell_sets[name], m.cells):
+            if block is not None and c.type == "hexahedron":
+                for e in block:
+                    h = c.data[e]
+                    q = tuple(sorted(int(h[i - 1]) for i in local))
+                    nfaces += 1
+                    bad += fc.get(q) != 1
+    check(nfaces == sides["boundary"] and bad == 0,
+          "inp: all %d boundary element faces (S1..S6) are faces of exactly one hex (%d are not)" % (nfaces, bad))
 
     # --- .vdb and .exr ----------------------------------------------------------------
     v = subprocess.run(["vdb_print", out["vdb"]], capture_output=True, text=True, check=True).stdout
