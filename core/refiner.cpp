@@ -604,6 +604,12 @@ RefineOutput refineImpl(const GridSpec& grid, const RefinementTargets& targets, 
             }
             stats.fixupMarks = marks.fixupMarks;
             stats.retemplateViolations = marks.retemplateViolations;
+            // The padding guarantees a level never touches the previous level's hexes;
+            // if it did, the mesh would not be conformal. Never hand such a mesh out.
+            if (marks.retemplateViolations > 0 && opt.paddingFineLayers >= 3)
+                throw InternalError("level " + std::to_string(L) + " marks " +
+                                    std::to_string(marks.retemplateViolations) +
+                                    " nodes of the previous level's hexes (its padding failed)");
             clock.lap("marking");
             syn = synthesizeLevel(L, dom, marks, split, table, opt, stats);
             clock.lap("synthesis");

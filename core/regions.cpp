@@ -98,12 +98,15 @@ LevelRegions computeRegions(const GridSpec& grid, const RefinementTargets& targe
         auto t = std::make_shared<MaskTree>(*targets.split[size_t(L)]);
         const CoordBBox grid_(Coord(0), Coord(int(grid.dims[0] << L) - 1, int(grid.dims[1] << L) - 1,
                                               int(grid.dims[2] << L) - 1));
+        // Criteria fill large boxes as active tiles; everything downstream (dilation with
+        // IGNORE_TILES, leaf loops) works on voxels.
+        if (t->hasActiveTiles()) t->voxelizeActiveTiles();
         clipToBox(*t, grid_);
         out.required[size_t(L)] = t;
     }
     out.split[size_t(N - 1)] = out.required[size_t(N - 1)];
     for (int L = N - 2; L >= 0; --L) {
-        auto grown = std::make_shared<MaskTree>(*out.split[size_t(L + 1)]);
+        auto grown = voxelized(*out.split[size_t(L + 1)]);
         if (pad > 0)
             openvdb::tools::dilateActiveValues(*grown, pad, openvdb::tools::NN_FACE_EDGE_VERTEX,
                                                openvdb::tools::IGNORE_TILES);

@@ -159,6 +159,32 @@ TEST(Criteria, FeatureThresholdsMapToLevels) {
     EXPECT_TRUE(t.split[1]->isValueOn(openvdb::Coord(4, 1, 1)));
 }
 
+TEST(Criteria, CoarseFeatureVoxelsStillGetTheirPadding) {
+    // A feature voxel much larger than the cells marks whole 8^3 blocks at once (stored
+    // as tiles); the padding around them must be as around single cells. Two placements:
+    // aligned with the tree's leaves and not.
+    for (double shift : {0.0, 0.0125}) {
+        auto fog = FloatGrid::create(0.f);
+        fog->setTransform(openvdb::math::Transform::createLinearTransform(1.0));
+        fog->tree().setValue(openvdb::Coord(1, 1, 1), 1.0f);  // spans [0.5, 1.5]^3
+        GridSpec g;
+        g.dims = {48, 48, 48};
+        g.cellSize = 0.05;
+        g.origin = {-0.3 + shift, -0.3 + shift, -0.3 + shift};  // 0: the box is 8-block aligned at level 1
+        CriteriaOptions o;
+        o.feature = fog.get();
+        o.featureThresholds = {0.5, 0.5};
+        RefinementTargets t = evaluateCriteria(g, nullptr, o);
+        ASSERT_EQ(t.levels(), 2);
+        RefineOutput out = refine(g, t, {});
+        ValidateOptions vo;
+        vo.coverage = coverageFromSplitCells(out.mesh.unitShift, splitRecords(t));
+        ValidationReport v = validate(out.mesh, vo);
+        EXPECT_TRUE(v.ok()) << "shift " << shift << "\n" << formatValidation(v);
+        EXPECT_EQ(out.report.retemplateViolations(), 0);
+    }
+}
+
 TEST(FeModel, KeptSphereHasTheSpheresVolumeAndASurfaceSideSet) {
     const double R = 1.0;
     auto ls = sphere(R, Vec3d(0), 0.01);
