@@ -50,10 +50,13 @@ float toFloat(const std::string& s, const std::string& path) {
     return v;
 }
 
-int64_t toInt(const std::string& s, const std::string& path) {
+// An index; OBJ's "v/vt/vn" form is allowed where `objForm`.
+int64_t toInt(const std::string& s, const std::string& path, bool objForm = true) {
     char* e = nullptr;
+    errno = 0;
     const long long v = std::strtoll(s.c_str(), &e, 10);
-    if (e == s.c_str() || (*e && *e != '/')) throw IoError(path + ": '" + s + "' is not an index");
+    if (e == s.c_str() || errno == ERANGE || (*e && !(objForm && *e == '/')))
+        throw IoError(path + ": '" + s + "' is not an index");
     return v;
 }
 
@@ -163,44 +166,48 @@ TriangleMesh readObj(const std::string& path) {
     return m;
 }
 
+// OFF: "OFF", then "V F E", V vertex lines and F face lines "k i1 .. ik [colour]";
+// '#' comments. Line-based, so per-face colours and per-vertex extras are skipped.
 TriangleMesh readOff(const std::string& path) {
     const std::string d = readAll(path);
-    Tokens tk(d);
-    std::string t;
-    // Skip comments: OFF allows '#' lines; strip them first.
-    std::string clean;
-    {
-        std::istringstream in(d);
-        std::string line;
+    std::istringstream in(d);
+    std::string line;
+    auto nextLine = [&](std::vector<std::string>& tok) {
         while (std::getline(in, line)) {
             const auto h = line.find('#');
-            clean += (h == std::string::npos ? line : line.substr(0, h)) + "\n";
+            if (h != std::string::npos) line.resize(h);
+            std::istringstream ls(line);
+            tok.clear();
+            std::string t;
+            while (ls >> t) tok.push_back(t);
+            if (!tok.empty()) return true;
         }
-    }
-    Tokens c(clean);
-    if (!c.next(t) || (t != "OFF" && t.substr(t.size() > 3 ? t.size() - 3 : 0) != "OFF"))
+        return false;
+    };
+    std::vector<std::string> tok;
+    if (!nextLine(tok) || tok[0].find("OFF") == std::string::npos)
         throw IoError(path + " is not an OFF file (no OFF header)");
-    std::string nv, nf, ne;
-    if (!c.next(nv) || !c.next(nf) || !c.next(ne)) throw IoError(path + " is cut off in its header");
-    const int64_t V = toInt(nv, path), Fc = toInt(nf, path);
+    if (tok[0] != "OFF")
+        throw IoError(path + ": OFF variant '" + tok[0] + "' is not supported (plain OFF only)");
+    tok.erase(tok.begin());  // the counts may follow on the same line
+    if (tok.empty() && !nextLine(tok)) throw IoError(path + " is cut off in its header");
+    if (tok.size() < 2) throw IoError(path + ": the OFF header needs vertex and face counts");
+    const int64_t V = toInt(tok[0], path, false), Fc = toInt(tok[1], path, false);
+    if (V < 0 || Fc < 0) throw IoError(path + ": negative counts in the OFF header");
+    if (V > int64_t(d.size()) || Fc > int64_t(d.size()))
+        throw IoError(path + " is cut off: its header announces more vertices or faces than the file can hold");
     TriangleMesh m;
     for (int64_t i = 0; i < V; ++i) {
-        std::string x, y, z;
-        if (!c.next(x) || !c.next(y) || !c.next(z))
+        if (!nextLine(tok) || tok.size() < 3)
             throw IoError(path + " is cut off: " + std::to_string(i) + " of " + std::to_string(V) + " vertices");
-        m.points.push_back({toFloat(x, path), toFloat(y, path), toFloat(z, path)});
+        m.points.push_back({toFloat(tok[0], path), toFloat(tok[1], path), toFloat(tok[2], path)});
     }
     for (int64_t f = 0; f < Fc; ++f) {
-        std::string n;
-        if (!c.next(n)) throw IoError(path + " is cut off: " + std::to_string(f) + " of " + std::to_string(Fc) + " faces");
-        const int64_t k = toInt(n, path);
+        if (!nextLine(tok)) throw IoError(path + " is cut off: " + std::to_string(f) + " of " + std::to_string(Fc) + " faces");
+        const int64_t k = toInt(tok[0], path, false);
+        if (k < 0 || k + 1 > int64_t(tok.size())) throw IoError(path + " is cut off inside face " + std::to_string(f));
         std::vector<int64_t> idx;
-        for (int64_t i = 0; i < k; ++i) {
-            std::string v;
-            if (!c.next(v)) throw IoError(path + " is cut off inside face " + std::to_string(f));
-            idx.push_back(toInt(v, path));
-        }
-        // Colours may follow on the same line; OFF faces carry them rarely, ignored here.
+        for (int64_t i = 1; i <= k; ++i) idx.push_back(toInt(tok[size_t(i)], path, false));
         if (k >= 3) addPolygon(m, idx, path);
     }
     return m;
@@ -223,7 +230,7 @@ TriangleMesh readPly(const std::string& path) {
     };
     struct Element {
         std::string name;
-        int64_t count;
+        int64_t count = 0;
         std::vector<Prop> props;
     };
     std::vector<Element> elems;
@@ -234,7 +241,8 @@ TriangleMesh readPly(const std::string& path) {
         if (w == "format") ls >> format;
         else if (w == "element") {
             Element e;
-            ls >> e.name >> e.count;
+            if (!(ls >> e.name >> e.count) || e.count < 0)
+                throw IoError(path + ": bad PLY element line '" + line + "'");
             elems.push_back(e);
         } else if (w == "property" && !elems.empty()) {
             Prop p;
@@ -258,11 +266,24 @@ TriangleMesh readPly(const std::string& path) {
     if (!ascii && format != "binary_little_endian" && !big) throw IoError(path + ": unknown PLY format '" + format + "'");
     size_t p = body;
     Tokens tk(d, body);
+    // No element may announce more than the rest of the file can hold.
+    for (const Element& e : elems) {
+        if (e.count > 0 && e.props.empty())
+            throw IoError(path + ": PLY element '" + e.name + "' has a count but no properties");
+        size_t least = 0;
+        for (const Prop& pr : e.props) least += ascii ? 2 : std::max<size_t>(1, size(pr.list ? pr.countType : pr.type));
+        if (least && uint64_t(e.count) > (d.size() - body) / least)
+            throw IoError(path + " is cut off: element '" + e.name + "' announces " + std::to_string(e.count) +
+                          " entries, more than the file holds");
+    }
     auto readValue = [&](const std::string& type) -> double {
         if (ascii) {
             std::string t;
             if (!tk.next(t)) throw IoError(path + " is cut off");
-            return std::strtod(t.c_str(), nullptr);
+            char* end = nullptr;
+            const double v = std::strtod(t.c_str(), &end);
+            if (end == t.c_str() || *end) throw IoError(path + ": '" + t + "' is not a number");
+            return v;
         }
         const size_t n = size(type);
         if (!n) throw IoError(path + ": unsupported PLY type '" + type + "'");
@@ -286,9 +307,16 @@ TriangleMesh readPly(const std::string& path) {
             std::vector<int64_t> idx;
             for (const Prop& pr : e.props) {
                 if (pr.list) {
-                    const int64_t k = int64_t(readValue(pr.countType));
+                    const double kd = readValue(pr.countType);
+                    if (!(kd >= 0 && kd <= 1e6) || kd != std::floor(kd))
+                        throw IoError(path + ": a PLY list of " + std::to_string(kd) + " entries");
+                    const int64_t k = int64_t(kd);
                     std::vector<int64_t> vals;
-                    for (int64_t j = 0; j < k; ++j) vals.push_back(int64_t(readValue(pr.type)));
+                    for (int64_t j = 0; j < k; ++j) {
+                        const double x = readValue(pr.type);
+                        if (!(std::abs(x) < 4e18)) throw IoError(path + ": a PLY index out of range");
+                        vals.push_back(int64_t(x));
+                    }
                     if (e.name == "face" && (pr.name == "vertex_indices" || pr.name == "vertex_index")) idx = vals;
                 } else {
                     const double v = readValue(pr.type);

@@ -113,7 +113,7 @@ std::vector<std::string> gridNames(openvdb::io::File& file, const std::string& p
     }
     std::vector<std::string> names;
     for (auto it = file.beginName(); it != file.endName(); ++it) names.push_back(it.gridName());
-    if (names.empty()) throw InputError(path + " holds no grids");
+    if (names.empty()) throw InputError(path + " holds no grids (or is cut off after its header)");
     return names;
 }
 
@@ -145,7 +145,12 @@ openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string&
     if (name.empty()) {
         std::vector<std::string> levelSets;
         for (auto it = file.beginName(); it != file.endName(); ++it) {
-            openvdb::GridBase::ConstPtr meta = file.readGridMetadata(it.gridName());
+            openvdb::GridBase::ConstPtr meta;
+            try {
+                meta = file.readGridMetadata(it.gridName());
+            } catch (const std::exception& e) {
+                throw InputError(path + " is cut off or corrupt (" + e.what() + ")");
+            }
             if (meta->getGridClass() == openvdb::GRID_LEVEL_SET) levelSets.push_back(it.gridName());
         }
         if (levelSets.empty() && !required) return nullptr;

@@ -146,6 +146,24 @@ struct ArrayInfo {
     std::string inlineText;
 };
 
+// A whole-number attribute; anything else is a malformed file, not a crash.
+int64_t attrInt(const std::string& tag, const std::string& key, int64_t fallback, const std::string& path) {
+    const std::string v = [&] {
+        const std::string k = " " + key + "=\"";
+        const auto p = tag.find(k);
+        if (p == std::string::npos) return std::string();
+        const auto e = tag.find('"', p + k.size());
+        return tag.substr(p + k.size(), e - p - k.size());
+    }();
+    if (v.empty()) return fallback;
+    char* end = nullptr;
+    errno = 0;
+    const long long x = std::strtoll(v.c_str(), &end, 10);
+    if (end != v.c_str() + v.size() || errno == ERANGE || x < 0)
+        throw IoError(path + ": attribute " + key + "=\"" + v + "\" is not a count");
+    return int64_t(x);
+}
+
 std::string attr(const std::string& tag, const std::string& key) {
     const std::string k = " " + key + "=\"";
     const auto p = tag.find(k);
@@ -229,8 +247,8 @@ VtuContents readVtu(const std::string& path) {
         if (e == std::string::npos) throw IoError(path + " is cut off (unterminated XML tag)");
         const std::string tag = data.substr(p, e - p + 1);
         if (tag.rfind("<Piece", 0) == 0) {
-            numPoints = std::stoll(attr(tag, "NumberOfPoints").empty() ? "-1" : attr(tag, "NumberOfPoints"));
-            numCells = std::stoll(attr(tag, "NumberOfCells").empty() ? "-1" : attr(tag, "NumberOfCells"));
+            numPoints = attrInt(tag, "NumberOfPoints", -1, path);
+            numCells = attrInt(tag, "NumberOfCells", -1, path);
         }
         for (const char* s : {"Points", "Cells", "CellData", "PointData", "FieldData"}) {
             if (tag == std::string("<") + s + ">" || tag.rfind(std::string("<") + s + " ", 0) == 0) section = s;
@@ -242,8 +260,8 @@ VtuContents readVtu(const std::string& path) {
             a.type = attr(tag, "type");
             a.format = attr(tag, "format");
             const std::string nc = attr(tag, "NumberOfComponents");
-            a.components = nc.empty() ? 1 : std::stoi(nc);
-            if (a.format == "appended") a.offset = std::stoull(attr(tag, "offset"));
+            a.components = int(std::min<int64_t>(attrInt(tag, "NumberOfComponents", 1, path), 64));
+            if (a.format == "appended") a.offset = uint64_t(attrInt(tag, "offset", 0, path));
             else if (tag[tag.size() - 2] != '/') {
                 const size_t close = data.find("</DataArray>", e);
                 if (close == std::string::npos) throw IoError(path + " is cut off inside a DataArray");
@@ -270,16 +288,17 @@ VtuContents readVtu(const std::string& path) {
         uint64_t n = 0;
         if (a.format == "appended") {
             if (appendedStart == std::string::npos) throw IoError(path + ": appended array without AppendedData");
-            const size_t at = appendedStart + a.offset;
             const size_t hs = header64 ? 8 : 4;
-            if (at + hs > data.size()) throw IoError(path + " is cut off (array '" + a.name + "')");
+            if (a.offset > data.size() - appendedStart || hs > data.size() - appendedStart - a.offset)
+                throw IoError(path + " is cut off (array '" + a.name + "')");
+            const size_t at = appendedStart + a.offset;
             if (header64) std::memcpy(&n, data.data() + at, 8);
             else {
                 uint32_t n32;
                 std::memcpy(&n32, data.data() + at, 4);
                 n = n32;
             }
-            if (at + hs + n > data.size()) throw IoError(path + " is cut off (array '" + a.name + "')");
+            if (n > data.size() - at - hs) throw IoError(path + " is cut off (array '" + a.name + "')");
             bytes = reinterpret_cast<const uint8_t*>(data.data() + at + hs);
         } else {
             raw = base64(a.inlineText);
@@ -321,22 +340,45 @@ VtuContents readVtu(const std::string& path) {
 
     // The lattice: hexrefine's own, or a fine one over the bounding box.
     if (const ArrayInfo* d = find("FieldData", "hexrefine_dims")) {
-        const auto dims = values(*d);
-        const auto org = values(*find("FieldData", "hexrefine_origin"));
-        const auto cs = values(*find("FieldData", "hexrefine_cell_size"));
-        const auto sh = values(*find("FieldData", "hexrefine_unit_shift"));
+        // hexrefine's own grid: every array present, of the right length, in range.
+        auto field = [&](const char* name, size_t n) {
+            const ArrayInfo* a = find("FieldData", name);
+            if (!a) throw IoError(path + ": has hexrefine_dims but no " + name + " (a damaged hexrefine file)");
+            std::vector<double> v = values(*a);
+            if (v.size() < n) throw IoError(path + ": " + name + " is too short");
+            for (double x : v)
+                if (!std::isfinite(x)) throw IoError(path + ": " + name + " holds a non-finite value");
+            return v;
+        };
+        const auto dims = field("hexrefine_dims", 3);
+        const auto org = field("hexrefine_origin", 3);
+        const auto cs = field("hexrefine_cell_size", 1);
+        const auto sh = field("hexrefine_unit_shift", 1);
+        (void)d;
         for (int a = 0; a < 3; ++a) {
+            if (dims[size_t(a)] < 1 || dims[size_t(a)] >= double(1 << 30) || dims[size_t(a)] != std::floor(dims[size_t(a)]))
+                throw IoError(path + ": hexrefine_dims out of range");
             m.grid.dims[size_t(a)] = int64_t(dims[size_t(a)]);
             m.grid.origin[size_t(a)] = org[size_t(a)];
         }
+        if (!(cs[0] > 0)) throw IoError(path + ": hexrefine_cell_size must be positive");
+        if (sh[0] < 0 || sh[0] > 50 || sh[0] != std::floor(sh[0])) throw IoError(path + ": hexrefine_unit_shift out of range");
         m.grid.cellSize = cs[0];
         m.unitShift = int(sh[0]);
         out.hexrefineGrid = true;
         const ArrayInfo* whole = find("FieldData", "hexrefine_whole_domain");
-        out.wholeDomain = !whole || values(*whole).at(0) != 0;
+        if (whole) {
+            const auto w = values(*whole);
+            out.wholeDomain = w.empty() || w[0] != 0;
+        } else {
+            out.wholeDomain = true;
+        }
         if (const ArrayInfo* t = find("FieldData", "hexrefine_split_cells")) {
             const auto tv = values(*t);
             for (size_t i = 0; i + 3 < tv.size(); i += 4) {
+                for (size_t k = 0; k < 4; ++k)
+                    if (!(tv[i + k] >= 0 && tv[i + k] < double(INT32_MAX)))
+                        throw IoError(path + ": recorded split cell out of range");
                 const SplitCell c = {int32_t(tv[i]), int32_t(tv[i + 1]), int32_t(tv[i + 2]), int32_t(tv[i + 3])};
                 if (c[0] < 0 || c[0] > 30) throw IoError(path + ": recorded split cell has a bad level");
                 for (int a = 0; a < 3; ++a)
@@ -365,6 +407,7 @@ VtuContents readVtu(const std::string& path) {
         for (int a = 0; a < 3; ++a) {
             const double u = (P[size_t(3 * n + a)] - m.grid.origin[size_t(a)]) * inv;
             const double r = std::nearbyint(u);
+            if (!(std::abs(r) < 4e18)) throw IoError(path + ": point " + std::to_string(n) + " lies far outside the grid");
             out.maxSnapError = std::max(out.maxSnapError, std::abs(u - r) / double(int64_t(1) << m.unitShift));
             m.nodes[size_t(n)][a] = int64_t(r);
         }

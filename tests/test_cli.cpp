@@ -190,6 +190,20 @@ TEST_F(Cli, CheckRejectsBrokenFiles) {
     Result c = run("check " + path("cut.vtu"));
     EXPECT_EQ(c.status, 2);
     EXPECT_NE(c.err.find("cut off"), std::string::npos) << c.err;
+    // Damaged hexrefine files: a field array missing, a count that is not a number.
+    auto damaged = [&](const std::string& from, const std::string& to, const std::string& why) {
+        std::string t = whole;
+        const auto at = t.find(from);
+        ASSERT_NE(at, std::string::npos);
+        t.replace(at, from.size(), to);
+        std::ofstream(path("bad.vtu"), std::ios::binary) << t;
+        Result r = run("check " + path("bad.vtu"));
+        EXPECT_EQ(r.status, 2) << r.err;
+        EXPECT_NE(r.err.find(why), std::string::npos) << r.err;
+    };
+    damaged("hexrefine_origin", "hexrefine_orxgin", "no hexrefine_origin");
+    damaged("NumberOfPoints=\"", "NumberOfPoints=\"x", "is not a count");
+    damaged("offset=\"", "offset=\"99999999999", "cut off");
 }
 
 TEST_F(Cli, OutputFilesAreByteIdenticalForOneAndTwoThreads) {

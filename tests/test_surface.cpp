@@ -164,6 +164,16 @@ TEST(SurfaceMesh, BrokenFilesAreRefusedWithAReason) {
     refused(tmp("empty.obj"), "no triangles");
     std::ofstream(tmp("junk.ply")) << "not a ply\n";
     refused(tmp("junk.ply"), "not a PLY");
+    // Headers that announce more than the file holds are refused before any allocation.
+    std::ofstream(tmp("huge.ply")) << "ply\nformat ascii 1.0\nelement vertex 3000000000\nproperty float x\n"
+                                      "property float y\nproperty float z\nend_header\n0 0 0\n";
+    refused(tmp("huge.ply"), "more than the file holds");
+    std::ofstream(tmp("empty_element.ply")) << "ply\nformat ascii 1.0\nelement foo 9000000000000000000\nend_header\n";
+    refused(tmp("empty_element.ply"), "no properties");
+    std::ofstream(tmp("huge.off")) << "OFF\n2000000000 1 0\n0 0 0\n";
+    refused(tmp("huge.off"), "cut off");
+    std::ofstream(tmp("c.off")) << "COFF\n3 1 0\n0 0 0 1 1 1 1\n1 0 0 1 1 1 1\n0 1 0 1 1 1 1\n3 0 1 2\n";
+    refused(tmp("c.off"), "not supported");
     refused(tmp("missing.stl"), "cannot open");
 }
 
