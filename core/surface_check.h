@@ -3,7 +3,7 @@
 // Counts open edges (used by one triangle) and their largest hole, non-manifold edges
 // (three or more triangles), degenerate triangles and self-intersections (pairs of
 // triangles not sharing a vertex whose interiors cross, found through a uniform grid
-// broad phase, exact orientation tests in double precision). A level set made from an
+// broad phase, orientation tests in double precision). A level set made from an
 // open or self-intersecting surface has an ill-defined inside, which the caller reports.
 #pragma once
 
