@@ -43,8 +43,10 @@ public:
         int64_t a[3], b[3];
         for (int k = 0; k < 3; ++k) {
             const int64_t n = g_.dims[size_t(k)] << L;
-            a[k] = std::max<int64_t>(0, int64_t(std::floor((lo[k] - g_.origin[size_t(k)]) / h)));
-            b[k] = std::min<int64_t>(n - 1, int64_t(std::floor((hi[k] - g_.origin[size_t(k)]) / h)));
+            // Clamped as doubles: a sample far outside a user-placed grid must not overflow int64.
+            const double top = double(n - 1);
+            a[k] = int64_t(std::clamp(std::floor((lo[k] - g_.origin[size_t(k)]) / h), 0.0, top + 1));
+            b[k] = int64_t(std::clamp(std::floor((hi[k] - g_.origin[size_t(k)]) / h), -1.0, top));
             if (a[k] > b[k]) return;
         }
         const int64_t vol = (b[0] - a[0] + 1) * (b[1] - a[1] + 1) * (b[2] - a[2] + 1);

@@ -20,6 +20,8 @@ struct GridSpec {
     double cellSize = 1.0;
     std::array<double, 3> origin{0.0, 0.0, 0.0};
     int64_t cellCount() const { return dims[0] * dims[1] * dims[2]; }
+    // For estimates: dims can be large enough that the product overflows int64.
+    double cellCountDouble() const { return double(dims[0]) * double(dims[1]) * double(dims[2]); }
 };
 
 struct HexMesh {

@@ -324,8 +324,9 @@ public:
 
     Key globalKey(int L, const Coord& c, const Key& local) const {
         const int cs = shift_ - L, ls = N_ - L;
-        return {(int64_t(c.x()) << cs) + (local.x << ls), (int64_t(c.y()) << cs) + (local.y << ls),
-                (int64_t(c.z()) << cs) + (local.z << ls)};
+        // Multiplications, not shifts: a left shift of a negative value is undefined in C++17.
+        const int64_t cu = int64_t(1) << cs, lu = int64_t(1) << ls;
+        return {c.x() * cu + local.x * lu, c.y() * cu + local.y * lu, c.z() * cu + local.z * lu};
     }
 
     // Id of the node at global key g as claimed by its owner; -1 if the owner lacks it.
@@ -347,9 +348,10 @@ public:
         const int cs = shift_ - lv.L, ls = N_ - lv.L;
         Key local;
         for (int a = 0; a < 3; ++a) {
-            const int64_t r = g[a] - (int64_t(c[a]) << cs);
-            if (r & ((int64_t(1) << ls) - 1)) return -1;
-            local[a] = r >> ls;
+            const int64_t lu = int64_t(1) << ls;
+            const int64_t r = g[a] - int64_t(c[a]) * (int64_t(1) << cs);
+            if (r % lu != 0) return -1;
+            local[a] = r / lu;
         }
         const Pattern& P = patternOf(lv, slot);
         const int n = P.findNode(local);

@@ -114,8 +114,22 @@ SurfaceReport checkSurface(const std::vector<std::array<float, 3>>& pts,
     }
     if (nt == 0) return r;
     std::nth_element(extents.begin(), extents.begin() + long(nt / 2), extents.end());
-    const double cell = std::max(2.0 * extents[nt / 2], 1e-12);
+    // Cell: twice the median triangle extent, grown until the boxes cover at most ~16
+    // cells per triangle, so a few huge or sliver triangles cannot blow up the grid.
+    double diag = 0;
+    for (int a = 0; a < 3; ++a) diag = std::max(diag, r.hi[size_t(a)] - r.lo[size_t(a)]);
+    double cell = std::max({2.0 * extents[nt / 2], diag * 1e-6, 1e-300});
     auto cellOf = [&](double v, int a) { return int64_t(std::floor((v - r.lo[size_t(a)]) / cell)); };
+    for (;;) {
+        double entries = 0;
+        for (size_t i = 0; i < nt; ++i) {
+            double n = 1;
+            for (int a = 0; a < 3; ++a) n *= double(cellOf(box[i][1][size_t(a)], a) - cellOf(box[i][0][size_t(a)], a) + 1);
+            entries += n;
+        }
+        if (entries <= 16.0 * double(nt) + 64) break;
+        cell *= 2;
+    }
     auto key = [](int64_t x, int64_t y, int64_t z) {
         return uint64_t(x & 0x1FFFFF) | (uint64_t(y & 0x1FFFFF) << 21) | (uint64_t(z & 0x1FFFFF) << 42);
     };

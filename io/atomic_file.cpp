@@ -1,9 +1,13 @@
 #include "io/atomic_file.h"
 
+#include <sys/stat.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cerrno>
+#include <climits>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 
@@ -21,11 +25,28 @@ std::string baseOf(const std::string& p) {
     return s == std::string::npos ? p : p.substr(s + 1);
 }
 
+// Unique within the process (two AtomicFiles for one path never share a temporary)
+// and across processes (the pid).
+std::string uniqueSuffix(const char* what) {
+    static std::atomic<uint64_t> counter{0};
+    return std::string(".") + what + std::to_string(getpid()) + "-" + std::to_string(counter.fetch_add(1));
+}
+
+bool exists(const std::string& p) {
+    struct stat st;
+    return ::lstat(p.c_str(), &st) == 0;
+}
+
+bool isDirectory(const std::string& p) {
+    struct stat st;
+    return ::stat(p.c_str(), &st) == 0 && S_ISDIR(st.st_mode);
+}
+
 }  // namespace
 
 AtomicFile::AtomicFile(const std::string& destination) : dest_(destination) {
     if (dest_.empty()) throw IoError("empty output path");
-    temp_ = directoryOf(dest_) + "/." + baseOf(dest_) + ".tmp" + std::to_string(getpid());
+    temp_ = directoryOf(dest_) + "/." + baseOf(dest_) + uniqueSuffix("tmp");
 }
 
 AtomicFile::~AtomicFile() {
@@ -38,12 +59,69 @@ void AtomicFile::commit() {
     done_ = true;
 }
 
+AtomicFile& CommitGroup::add(const std::string& destination) {
+    files_.push_back(std::make_unique<AtomicFile>(destination));
+    return *files_.back();
+}
+
+void CommitGroup::commitAll() {
+    struct Step {
+        AtomicFile* file;
+        std::string backup;  // where the earlier destination waits; empty if there was none
+        bool placed = false;
+    };
+    std::vector<Step> steps;
+    for (auto& f : files_) steps.push_back({f.get(), "", false});
+    auto rollback = [&] {
+        for (auto it = steps.rbegin(); it != steps.rend(); ++it) {
+            if (it->placed) std::rename(it->file->dest_.c_str(), it->file->temp_.c_str());  // temp removed by ~AtomicFile
+            if (!it->backup.empty()) std::rename(it->backup.c_str(), it->file->dest_.c_str());
+        }
+    };
+    for (Step& st : steps) {
+        const std::string& d = st.file->dest_;
+        if (isDirectory(d)) {
+            rollback();
+            throw IoError("cannot write " + d + ": it is a directory; no output was changed");
+        }
+        if (exists(d)) {
+            st.backup = directoryOf(d) + "/." + baseOf(d) + uniqueSuffix("old");
+            if (std::rename(d.c_str(), st.backup.c_str()) != 0) {
+                const std::string why = std::strerror(errno);
+                st.backup.clear();
+                rollback();
+                throw IoError("cannot replace " + d + ": " + why + "; no output was changed");
+            }
+        }
+        if (std::rename(st.file->temp_.c_str(), d.c_str()) != 0) {
+            const std::string why = std::strerror(errno);
+            rollback();
+            throw IoError("cannot move the finished file into place at " + d + ": " + why + "; no output was changed");
+        }
+        st.placed = true;
+    }
+    for (Step& st : steps) {
+        st.file->done_ = true;
+        if (!st.backup.empty()) std::remove(st.backup.c_str());
+    }
+}
+
 void checkWritable(const std::string& path) {
+    if (isDirectory(path))
+        throw IoError("cannot write " + path + ": it is a directory; give a file name such as " +
+                      (path.empty() || path.back() == '/' ? path : path + "/") + "mesh.exo");
     AtomicFile probe(path);
     std::ofstream f(probe.tempPath(), std::ios::binary);
     if (!f)
         throw IoError("cannot write " + path + ": " + std::strerror(errno) +
                       " (check that the directory exists and is writable)");
+}
+
+std::string canonicalDestination(const std::string& path) {
+    char buf[PATH_MAX];
+    const std::string dir = directoryOf(path);
+    const char* real = ::realpath(dir.c_str(), buf);
+    return (real ? std::string(real) : dir) + "/" + baseOf(path);
 }
 
 }  // namespace hexrefine::io

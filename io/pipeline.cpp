@@ -71,7 +71,7 @@ GridSpec baseGridFor(const WorldBox& box, const JobSpec& s) {
 // as many again.
 SizeEstimate estimateFromTargets(const GridSpec& g, const RefinementTargets& t) {
     SizeEstimate e;
-    e.hexes = double(g.cellCount());
+    e.hexes = g.cellCountDouble();
     for (const auto& s : t.split) e.hexes += 14.0 * double(s->activeVoxelCount());
     e.bytes = e.hexes * kPeakBytesPerHex;
     return e;
@@ -124,15 +124,22 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
 
     // --- refuse early -------------------------------------------------------------------
     if (s.outputs.empty()) throw InputError("no output given: add -o OUT.exo (or .vtu, .msh, .inp, .vdb, .exr)");
+    std::vector<std::string> destinations;  // outputs and report, as the files they name
     for (size_t i = 0; i < s.outputs.size(); ++i) {
         checkOutputPath(s.outputs[i]);
+        checkWritable(s.outputs[i]);
+        destinations.push_back(canonicalDestination(s.outputs[i]));
         for (size_t j = 0; j < i; ++j)
-            if (s.outputs[j] == s.outputs[i]) throw InputError("output " + s.outputs[i] + " given twice");
+            if (destinations[j] == destinations[i])
+                throw InputError("output " + s.outputs[i] + " given twice" +
+                                 (s.outputs[j] == s.outputs[i] ? std::string() : " (also as " + s.outputs[j] + ")"));
     }
-    for (const auto& o : s.outputs) checkWritable(o);
     if (!s.report.empty()) {
         if (extensionOf(s.report) != ".json") throw InputError("--report writes JSON: give a .json path");
         checkWritable(s.report);
+        const std::string r = canonicalDestination(s.report);
+        for (size_t j = 0; j < destinations.size(); ++j)
+            if (destinations[j] == r) throw InputError("--report " + s.report + " is also output " + s.outputs[j]);
     }
     if (s.levels < 0 || s.levels > 12) throw InputError("--levels must be between 0 and 12");
     const bool explicitTargets = !s.targetLevels.empty() || !s.boxes.empty();
@@ -143,9 +150,20 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
                          "--target-levels or --refine-box");
     if (!s.featureGrid.empty() && s.featureLevels.empty())
         throw InputError("--feature-grid needs --feature-levels T1,T2,... (value >= T_L asks for level L)");
+    if (s.featureLevels.size() > 12) throw InputError("--feature-levels gives more than 12 thresholds: at most 12 levels");
     for (size_t i = 1; i < s.featureLevels.size(); ++i)
         if (s.featureLevels[i] < s.featureLevels[i - 1])
             throw InputError("--feature-levels must not decrease (T1 <= T2 <= ...)");
+    if (!s.featureLevels.empty() && s.featureGrid.empty())
+        throw InputError("--feature-levels needs --feature-grid NAME (or FILE.vdb:NAME) to compare against");
+    const bool needsLevelSet = s.keep != Keep::All || s.blocks == BlockMode::Region;
+    const std::string levelSetOption =
+        s.keep != Keep::All ? std::string("--keep ") + keepName(s.keep) : std::string("--blocks region");
+    if (needsLevelSet && explicitTargets)
+        throw InputError(levelSetOption + " needs a level set to tell inside from outside, and --target-levels/"
+                                          "--refine-box give none: drop it, or refine from a level set or surface mesh");
+    // Levels the run can reach: fixes the finest cell and the index space before anything is read.
+    const int maxLevels = std::max(s.levels, int(s.featureLevels.size()));
 
     // --- input and base grid ------------------------------------------------------------
     GridSpec grid;
@@ -161,6 +179,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         grid.dims = *s.dims;
         if (s.cellSize) grid.cellSize = *s.cellSize;
         if (s.origin) grid.origin = *s.origin;
+        checkFeasible(grid, 0, estimateSize(grid, {}), s.maxMemory);  // bounds the products below
         for (const RefineBox& b : s.boxes)
             for (int k = 0; k < 3; ++k)
                 if (b.lo[size_t(k)] < 0 || b.hi[size_t(k)] > grid.dims[size_t(k)])
@@ -204,7 +223,8 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
                      " crossing triangle pairs, e.g. near " + fmt3(sr.intersection) +
                      "); the level set follows the union of the enclosed volumes");
             grid = baseGridFor(box, s);
-            const int N = std::max(s.levels, int(s.featureLevels.size()));
+            checkFeasible(grid, maxLevels, estimateSize(grid, {}), s.maxMemory);
+            const int N = maxLevels;
             const double voxel = grid.cellSize / double(int64_t(1) << N) / s.voxelsPerCell;
             if (sr.openEdges) {
                 std::ostringstream o;
@@ -228,8 +248,8 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
             const double interior = 3.0;  // the interior's sign is flood-filled: rays need no wider band
             const double lsVoxels = area / (voxel * voxel) * (3.0 + interior);
             SizeEstimate lsSize;
-            lsSize.hexes = double(grid.cellCount()) + lsVoxels / 4;
-            lsSize.bytes = lsVoxels * 8.0 + double(grid.cellCount()) * kPeakBytesPerHex;
+            lsSize.hexes = grid.cellCountDouble() + lsVoxels / 4;
+            lsSize.bytes = lsVoxels * 8.0 + grid.cellCountDouble() * kPeakBytesPerHex;
             checkFeasible(grid, N, lsSize, s.maxMemory);
             phase("read input", t0);
             t0 = Clock::now();
@@ -255,6 +275,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
                                                          " active voxels"});
             }
             grid = baseGridFor(box, s);
+            checkFeasible(grid, maxLevels, estimateSize(grid, {}), s.maxMemory);
             phase("read input", t0);
         } else {
             throw InputError("unknown input type '" + s.input + "': give a .vdb level set or feature grid, or a surface "
@@ -264,7 +285,9 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
             feature = readFeatureGrid(s.featureGrid, "");
         }
         if (levelSet) sum.notes.push_back({"level set", levelSetSource});
-        checkFeasible(grid, 0, estimateSize(grid, {}), s.maxMemory);
+        if (needsLevelSet && !levelSet)
+            throw InputError(levelSetOption + " needs a level set to tell inside from outside, and " + s.input +
+                             " gives only the feature grid: drop it, or add a level set grid (--grid NAME)");
 
         // --- criteria -------------------------------------------------------------------
         t0 = Clock::now();
@@ -334,13 +357,12 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     cpuMark = processCpuSeconds();
     progress("blocks and sets", 0.72);
     std::vector<uint8_t> inside;
-    if (levelSet && (s.keep != Keep::All || s.blocks == BlockMode::Region)) {
+    if (needsLevelSet) {
+        if (!levelSet) throw InternalError("inside test without a level set (refused before reading)");
         inside = insideAtCentroids(out.mesh, *levelSet);
         phase("inside test", t0);
         t0 = Clock::now();
     }
-    if ((s.keep != Keep::All || s.blocks == BlockMode::Region) && !levelSet)
-        throw InputError(std::string("--keep ") + keepName(s.keep) + " and --blocks region need a level set");
     FeModel model = buildFeModel(out.mesh, out.scaledJacobian, inside, s.keep, s.blocks);
     sum.keep = keepName(s.keep);
     sum.keptHexes = int64_t(model.mesh.hexCount());
@@ -359,15 +381,14 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
                         std::to_string(grid.dims[2]) + ", cell " + fmt(grid.cellSize) + ", origin " + fmt3(grid.origin) +
                         ", keep " + keepName(s.keep));
     const std::vector<SplitCell> records = splitRecords(targets);
-    std::vector<std::unique_ptr<AtomicFile>> files;
+    CommitGroup files;  // every output and the report appear together, or none does
     for (size_t k = 0; k < s.outputs.size(); ++k) {
         const std::string& o = s.outputs[k];
         const std::string e = extensionOf(o);
         t0 = Clock::now();
         cpuMark = processCpuSeconds();
         progress("writing " + o, 0.75 + 0.2 * double(k) / double(s.outputs.size()));
-        files.push_back(std::make_unique<AtomicFile>(o));
-        const std::string& tmp = files.back()->tempPath();
+        const std::string& tmp = files.add(o).tempPath();
         if (e == ".vtu") writeVtu(tmp, model.mesh, model.scaledJacobian, records, {}, s.keep == Keep::All);
         else if (e == ".exo" || e == ".e") writeExodus(tmp, model, info);
         else if (e == ".msh") writeGmsh(tmp, model, info);
@@ -395,21 +416,16 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         result.validated = true;
         phase("validation", t0);
     }
-    for (auto& f : files) {
-        f->commit();
-        sum.outputs.push_back(f->destination());
-    }
+    sum.outputs = s.outputs;
     sum.warnings = result.warnings;
     sum.totalSeconds = since(start);
     if (!s.report.empty()) {
-        AtomicFile rf(s.report);
-        {
-            std::ofstream r(rf.tempPath());
-            r << toJson(sum, result.validated ? &result.validation : nullptr);
-            if (!r) throw IoError("cannot write " + s.report);
-        }
-        rf.commit();
+        std::ofstream r(files.add(s.report).tempPath());
+        r << toJson(sum, result.validated ? &result.validation : nullptr);
+        r.close();
+        if (!r) throw IoError("cannot write " + s.report);
     }
+    files.commitAll();
     progress("done", 1.0);
     return result;
 }

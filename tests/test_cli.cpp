@@ -228,6 +228,21 @@ TEST_F(Cli, BadVolumeAndMeshInputs) {
         expectRefused("refine " + path("fog.vdb") + out, "holds no level set");
         expectRefused("refine " + path("fog.vdb") + " --grid density" + out, "not of class level set");
         expectRefused("refine " + path("fog.vdb") + " --feature-grid density" + out, "--feature-levels");
+        expectRefused("refine " + path("fog.vdb") + " --feature-grid density --feature-levels 0.1 --keep inside" + out,
+                      "--keep inside needs a level set");
+        expectRefused("refine " + path("fog.vdb") + " --feature-grid density --feature-levels 0.1 --blocks region" + out,
+                      "--blocks region needs a level set");
+        expectRefused("refine " + path("fog.vdb") + " --feature-levels 0.1" + out, "--feature-levels needs --feature-grid");
+        expectRefused("refine " + path("fog.vdb") + " --feature-grid density --feature-levels 1,2,3,4,5,6,7,8,9,10,11,12,13" +
+                          out, "more than 12");
+        expectRefused("refine --dims 4,4,4 --refine-box 0,0,0:1,1,1=1 --keep outside" + out, "--keep outside needs a level set");
+        const std::string box = "refine --dims 4,4,4 --refine-box 0,0,0:1,1,1=1 -q";
+        expectRefused(box + " -o " + path("m.vtu") + " -o " + dir_ + "/../" + dir_.substr(dir_.rfind('/') + 1) + "/m.vtu",
+                      "given twice");
+        expectRefused(box + " -o " + path("m.vtu") + " --report " + path("m.vtu"), "--report writes JSON");
+        ASSERT_EQ(mkdir(path("sub.vtu").c_str(), 0755), 0);
+        expectRefused(box + " -o " + path("sub.vtu"), "is a directory");
+        rmdir(path("sub.vtu").c_str());
     }
     {
         auto empty = openvdb::FloatGrid::create(0.3f);

@@ -81,8 +81,9 @@ TEST(Criteria, SurfaceHugsTheSphereAtEveryLevel) {
             for (int j = 0; j < cells; ++j)
                 for (int i = 0; i < cells; ++i) {
                     const auto [near, far] = distRange(g, L, openvdb::Coord(i, j, k), Vec3d(0.03, -0.01, 0.02));
-                    if (near < R - v && far > R + v)
+                    if (near < R - v && far > R + v) {
                         EXPECT_TRUE(t.split[size_t(L)]->isValueOn(openvdb::Coord(i, j, k))) << "level " << L;
+                    }
                 }
         // ...and the split cells are a shell, not a ball: about area / h^2 of them.
         const double shell = 4 * M_PI * R * R / (h * h);
@@ -223,7 +224,9 @@ TEST(FeModel, KeptSphereHasTheSpheresVolumeAndASurfaceSideSet) {
         EXPECT_NEAR(c.length(), R, 0.05);
     }
     for (const auto& s : m.sideSets)
-        if (s.name != "surface" && s.name != "boundary") EXPECT_TRUE(s.sides.empty()) << s.name;
+        if (s.name != "surface" && s.name != "boundary") {
+            EXPECT_TRUE(s.sides.empty()) << s.name;
+        }
 }
 
 TEST(FeModel, DomainFaceSideSetsCoverTheFaces) {

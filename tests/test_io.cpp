@@ -1,11 +1,19 @@
 // File round trips: what we write, we (and VTK-style readers) read back unchanged.
 #include <gtest/gtest.h>
 
+#include <dirent.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
+#include <set>
+#include <sstream>
 
 #include "core/refiner.h"
 #include "core/validate.h"
+#include "io/atomic_file.h"
 #include "io/vdb_io.h"
 #include "io/vtu.h"
 #include "tests/test_util.h"
@@ -70,4 +78,64 @@ TEST(Vtu, ReadsAsciiFilesFromOtherTools) {
     EXPECT_TRUE(v.ok()) << formatValidation(v);
     EXPECT_EQ(v.boundaryFaces, 10);
     EXPECT_NEAR(v.volume, 2.0, 1e-12);
+}
+
+namespace {
+std::string readAll(const std::string& p) {
+    std::ifstream f(p, std::ios::binary);
+    std::stringstream b;
+    b << f.rdbuf();
+    return b.str();
+}
+std::set<std::string> entries(const std::string& dir) {
+    std::set<std::string> out;
+    DIR* d = opendir(dir.c_str());
+    if (!d) return {"(not a directory)"};
+    while (dirent* e = readdir(d))
+        if (std::string(e->d_name) != "." && std::string(e->d_name) != "..") out.insert(e->d_name);
+    closedir(d);
+    return out;
+}
+}  // namespace
+
+std::string freshDir() {
+    char tmpl[] = "/tmp/hexrefine-commit-XXXXXX";
+    return mkdtemp(tmpl);
+}
+
+TEST(CommitGroup, ReplacesAndCreatesAllFilesLeavingNothingElse) {
+    const std::string dir = freshDir();
+    std::ofstream(dir + "/a.txt") << "old a";
+    {
+        io::CommitGroup g;
+        std::ofstream(g.add(dir + "/a.txt").tempPath()) << "new a";
+        std::ofstream(g.add(dir + "/b.txt").tempPath()) << "new b";
+        g.commitAll();
+    }
+    EXPECT_EQ(readAll(dir + "/a.txt"), "new a");
+    EXPECT_EQ(readAll(dir + "/b.txt"), "new b");
+    EXPECT_EQ(entries(dir), (std::set<std::string>{"a.txt", "b.txt"}));
+}
+
+TEST(CommitGroup, OneFailedRenameUndoesTheOthers) {
+    const std::string dir = freshDir();
+    std::ofstream(dir + "/a.txt") << "old a";
+    {
+        io::CommitGroup g;
+        std::ofstream(g.add(dir + "/a.txt").tempPath()) << "new a";
+        std::ofstream(g.add(dir + "/b.txt").tempPath()) << "new b";
+        std::ofstream(g.add(dir + "/d").tempPath()) << "new d";
+        ASSERT_EQ(mkdir((dir + "/d").c_str(), 0755), 0);  // a file cannot replace a directory
+        std::ofstream(dir + "/d/x") << "x";
+        EXPECT_THROW(g.commitAll(), io::IoError);
+    }
+    EXPECT_EQ(readAll(dir + "/a.txt"), "old a");  // restored
+    EXPECT_EQ(entries(dir), (std::set<std::string>{"a.txt", "d"}));  // b undone, no temporaries or backups
+    EXPECT_EQ(entries(dir + "/d"), (std::set<std::string>{"x"}));
+}
+
+TEST(AtomicFile, TemporariesAreUniqueWithinAProcess) {
+    io::AtomicFile a("/tmp/x.vtu"), b("/tmp/x.vtu");
+    EXPECT_NE(a.tempPath(), b.tempPath());
+    EXPECT_EQ(io::canonicalDestination("/tmp/../tmp/./x.vtu"), io::canonicalDestination("/tmp/x.vtu"));
 }

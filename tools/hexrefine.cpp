@@ -7,7 +7,6 @@
 // Exit status: 0 success, 1 a check failed, 2 bad input or usage, 3 internal error.
 #include <unistd.h>
 
-#include <chrono>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -131,10 +130,6 @@ public:
 private:
     bool on_, dirty_ = false;
 };
-
-double seconds(std::chrono::steady_clock::time_point a) {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count();
-}
 
 int cmdRefine(const std::vector<std::string>& args) {
     io::JobSpec job;
