@@ -196,3 +196,24 @@ TEST(SurfaceMesh, ChecksFindHolesAndSelfIntersections) {
     EXPECT_NEAR(x.intersection[0], 0.6, 0.4);
     EXPECT_EQ(x.openEdges, 0);
 }
+
+TEST(SurfaceMesh, AHugeTriangleAmongSmallOnesIsCheckedAgainstAllItCrosses) {
+    // A plane-like triangle 400 times wider than the sphere cuts it at z = 0.1: it crosses
+    // exactly the sphere's triangles that straddle that plane.
+    TriangleMesh m = icosphere(4);
+    int64_t straddling = 0;
+    for (const auto& t : m.triangles) {
+        int below = 0, above = 0;
+        for (uint32_t v : t) (m.points[v][2] < 0.1f ? below : above)++;
+        straddling += below > 0 && above > 0;
+    }
+    const uint32_t base = uint32_t(m.points.size());
+    m.points.push_back({-400.f, -400.f, 0.1f});
+    m.points.push_back({400.f, -400.f, 0.1f});
+    m.points.push_back({0.f, 400.f, 0.1f});
+    m.triangles.push_back({base, base + 1, base + 2});
+    const SurfaceReport r = checkSurface(m.points, m.triangles);
+    EXPECT_GT(straddling, 50);
+    EXPECT_EQ(r.selfIntersections, straddling);
+    EXPECT_NEAR(r.intersection[2], 0.1, 1e-6);
+}
