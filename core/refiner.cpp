@@ -469,6 +469,8 @@ public:
         tbb::parallel_sort(orphans_.begin(), orphans_.end());
         orphans_.erase(std::unique(orphans_.begin(), orphans_.end()), orphans_.end());
         orphanBase_ = nodeTotal;
+        if (nodeTotal + int64_t(orphans_.size()) >= int64_t(UINT32_MAX))
+            throw InputError("the mesh would have more than 4 billion nodes; use a coarser cell size");
 
         // 4. Node keys, written once in parallel.
         mesh.nodes.resize(size_t(nodeTotal) + orphans_.size());
