@@ -1,6 +1,7 @@
 #include "io/vdb_io.h"
 
 #include <openvdb/io/File.h>
+#include <openvdb/tree/LeafManager.h>
 #include <sys/stat.h>
 
 #include <algorithm>
@@ -16,6 +17,17 @@
 namespace hexrefine::io {
 
 namespace {
+
+// A library's message, cut to a readable length: a corrupt header can make OpenVDB echo
+// megabytes of garbage back as a grid or map name.
+std::string brief(const std::exception& e) {
+    std::string m = e.what();
+    for (char& c : m)
+        if (c < 32 || c > 126) c = '?';
+    m.erase(std::unique(m.begin(), m.end(), [](char a, char b) { return a == ' ' && b == ' '; }), m.end());
+    if (m.size() > 200) m = m.substr(0, 200) + "...";
+    return m;
+}
 
 std::string cellStr(const Coord& c) {
     std::ostringstream o;
@@ -102,14 +114,98 @@ void stampContentUuid(const std::string& path) {
     if (!f) throw IoError("cannot write " + path);
 }
 
+// What the file's grid descriptors (format 222 and later) say about its layout. Delayed
+// loading maps the file, and a leaf past a cut-off end would be a bus error, not an
+// exception, so it is used only when every grid ends within the file. OpenVDB's serial
+// reader does not notice a cut in the last leaves either: a cut is refused here.
+struct Layout {
+    enum Kind { Checked, CutOff, Unknown } kind = Unknown;
+    std::string grid;  // CutOff: the first grid that ends past the end of the file
+    int64_t end = 0, size = 0;
+};
+
+Layout checkLayout(const std::string& path, int64_t fileSize) {
+    Layout out;
+    out.size = fileSize;
+    std::ifstream f(path, std::ios::binary);
+    auto get = [&](auto& v) { return bool(f.read(reinterpret_cast<char*>(&v), sizeof v)); };
+    auto getString = [&](std::string* into) {
+        uint32_t n = 0;
+        if (!get(n) || int64_t(n) > fileSize) return false;
+        if (into) {
+            into->resize(n);
+            return bool(f.read(into->data(), n));
+        }
+        f.seekg(std::streamoff(n), std::ios::cur);
+        return bool(f);
+    };
+    int64_t magic = 0;
+    uint32_t version = 0, major = 0, minor = 0, count = 0;
+    char offsets = 0;
+    if (!get(magic) || magic != 0x56444220 || !get(version) || version < 222 || version > 224 || !get(major) ||
+        !get(minor) || !get(offsets) || !offsets)
+        return out;
+    f.seekg(36, std::ios::cur);  // the UUID, as text
+    if (!get(count)) return out;
+    for (uint32_t i = 0; i < count; ++i) {  // file metadata: name, type, byte count, bytes
+        uint32_t bytes = 0;
+        if (!getString(nullptr) || !getString(nullptr) || !get(bytes) || int64_t(bytes) > fileSize) return out;
+        f.seekg(std::streamoff(bytes), std::ios::cur);
+    }
+    int32_t grids = 0;
+    if (!get(grids) || grids < 0) return out;
+    for (int32_t i = 0; i < grids; ++i) {  // descriptor: name, type, instance parent, three offsets
+        std::string name;
+        int64_t gridPos = 0, blockPos = 0, endPos = 0;
+        if (!getString(&name) || !getString(nullptr) || !getString(nullptr) || !get(gridPos) || !get(blockPos) ||
+            !get(endPos) || !(0 < gridPos && gridPos <= blockPos && blockPos <= endPos))
+            return out;
+        if (endPos > fileSize) {
+            out.kind = Layout::CutOff;
+            out.grid = name.substr(0, name.find('\x1e'));  // instanced names carry a suffix
+            out.end = endPos;
+            return out;
+        }
+        f.seekg(std::streamoff(endPos));
+        if (!f) return out;
+    }
+    out.kind = Layout::Checked;
+    return out;
+}
+
+// Decompresses delay-loaded leaf buffers in parallel (each leaf loads itself, under its
+// own lock, from the mapped file); whatever remains, the tree loads serially.
+template <typename GridT>
+bool loadLeavesOf(openvdb::GridBase& g) {
+    auto* grid = dynamic_cast<GridT*>(&g);
+    if (!grid) return false;
+    openvdb::tree::LeafManager<typename GridT::TreeType> lm(grid->tree());
+    lm.foreach([](typename GridT::TreeType::LeafNodeType& leaf, size_t) { leaf.buffer().data(); });
+    return true;
+}
+
+void loadAllLeaves(openvdb::GridBase& g) {
+    loadLeavesOf<openvdb::FloatGrid>(g) || loadLeavesOf<openvdb::DoubleGrid>(g) || loadLeavesOf<openvdb::Int32Grid>(g) ||
+        loadLeavesOf<openvdb::Int64Grid>(g);
+    g.baseTree().readNonresidentBuffers();
+}
+
 // Opens a VDB file and lists its grids, with the messages every reader shares.
 std::vector<std::string> gridNames(openvdb::io::File& file, const std::string& path) {
     struct stat st;
     if (stat(path.c_str(), &st) != 0) throw InputError("cannot open " + path + ": no such file");
+    const Layout layout = checkLayout(path, int64_t(st.st_size));
+    if (layout.kind == Layout::CutOff)
+        throw InputError(path + " is cut off: its grid '" + layout.grid + "' should end at byte " +
+                         std::to_string(layout.end) + " but the file has " + std::to_string(layout.size) +
+                         " bytes; copy or write the file again");
     try {
-        file.open(false);
+        // Delayed loading lets readNamed decompress the leaves on every core instead of
+        // one; the file is mapped in place (no private copy) only while it is read.
+        file.setCopyMaxBytes(0);
+        file.open(layout.kind == Layout::Checked);
     } catch (const std::exception& e) {
-        throw InputError(path + " is not a readable VDB file (" + e.what() + ")");
+        throw InputError(path + " is not a readable VDB file (" + brief(e) + ")");
     }
     std::vector<std::string> names;
     for (auto it = file.beginName(); it != file.endName(); ++it) names.push_back(it.gridName());
@@ -127,15 +223,28 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
                                  const std::vector<std::string>& names) {
     if (std::find(names.begin(), names.end(), name) == names.end())
         throw InputError(path + " has no grid named '" + name + "'; it holds: " + listOf(names));
+    openvdb::GridBase::Ptr g;
     try {
-        return file.readGrid(name);
+        g = file.readGrid(name);
+        loadAllLeaves(*g);
+        return g;
     } catch (const std::exception& e) {
+        // A delay-loaded leaf whose data fails to decompress is left in a state that
+        // OpenVDB 10 cannot destroy (it frees its buffer as file info). The grid is
+        // abandoned, not freed: this is an error path, and the caller learns why. (The
+        // serial read throws before it hands out a grid, so g is set only here.)
+        if (g) new openvdb::GridBase::Ptr(std::move(g));
         throw InputError("cannot read grid '" + name + "' from " + path + ": the file is cut off or corrupt (" +
-                         e.what() + ")");
+                         brief(e) + ")");
     }
 }
 
 }  // namespace
+
+bool vdbGridsEndWithinFile(const std::string& path) {
+    struct stat st;
+    return stat(path.c_str(), &st) == 0 && checkLayout(path, int64_t(st.st_size)).kind == Layout::Checked;
+}
 
 openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string& nameIn, bool required) {
     openvdb::initialize();
@@ -149,7 +258,7 @@ openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string&
             try {
                 meta = file.readGridMetadata(it.gridName());
             } catch (const std::exception& e) {
-                throw InputError(path + " is cut off or corrupt (" + e.what() + ")");
+                throw InputError(path + " is cut off or corrupt (" + brief(e) + ")");
             }
             if (meta->getGridClass() == openvdb::GRID_LEVEL_SET) levelSets.push_back(it.gridName());
         }

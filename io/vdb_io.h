@@ -1,6 +1,11 @@
 // vdb_io.h: target levels in, refinement grids out, as OpenVDB files.
 //
-// Reading: any scalar grid (float, double, integer) whose active values are whole
+// Reading decompresses a grid's leaves on every core (delayed loading, then a parallel
+// touch of each leaf), but only after checking that every grid the file's descriptors
+// list ends within the file: a mapped leaf past a cut-off end would be a bus error. A
+// file that fails the check is read serially, which reports the damage as an error.
+//
+// Target levels: any scalar grid (float, double, integer) whose active values are whole
 // numbers >= 0, or a bool/mask grid meaning level 1, in base-cell index space (voxel
 // (i,j,k) is base cell (i,j,k)). Tiles count as all the voxels they cover. Every
 // problem (not a VDB, cut off, no such grid, a fractional, negative or NaN level, a
@@ -51,5 +56,9 @@ openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string&
 // A feature grid, from FILE.vdb:NAME or NAME (in defaultFile): float or double values
 // as they are, bool and mask grids as 1 where active. Uniform transform required.
 openvdb::FloatGrid::Ptr readFeatureGrid(const std::string& spec, const std::string& defaultFile);
+
+// True if `path` is a VDB file (format 222-224) whose every grid descriptor says the
+// grid ends within the file: the condition for the parallel read. Exposed for tests.
+bool vdbGridsEndWithinFile(const std::string& path);
 
 }  // namespace hexrefine::io

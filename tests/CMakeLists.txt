@@ -29,6 +29,10 @@ target_link_libraries(test_io PRIVATE hexrefine_io GTest::gtest GTest::gtest_mai
 gtest_discover_tests(test_io DISCOVERY_TIMEOUT 60)
 hexrefine_test(test_criteria test_criteria.cpp)
 
+add_executable(test_vdb_read test_vdb_read.cpp)
+target_link_libraries(test_vdb_read PRIVATE hexrefine_io GTest::gtest GTest::gtest_main)
+gtest_discover_tests(test_vdb_read DISCOVERY_TIMEOUT 60)
+
 add_executable(test_surface test_surface.cpp)
 target_link_libraries(test_surface PRIVATE hexrefine_io GTest::gtest GTest::gtest_main)
 gtest_discover_tests(test_surface DISCOVERY_TIMEOUT 60)

@@ -142,6 +142,19 @@ TEST_F(Cli, BadVdbInputs) {
         expectRefused("refine --dims 4,4,4 --target-levels " + path("full.vdb") + out, "outside --dims");
     }
     {
+        // A level set read in parallel (delayed loading): cut off or with corrupt leaf data,
+        // still a clear error and a clean exit.
+        auto ls = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(20.f, openvdb::Vec3f(0), 0.5f);
+        ls->setName("ball");
+        writeGrid("ball.vdb", ls);
+        std::string bytes = slurp(path("ball.vdb"));
+        std::ofstream(path("ball_cut.vdb"), std::ios::binary) << bytes.substr(0, bytes.size() - 3);
+        expectRefused("refine " + path("ball_cut.vdb") + " --cells 8" + out, "is cut off");
+        for (size_t i = bytes.size() / 2; i < bytes.size() / 2 + 512; ++i) bytes[i] = char(0x5A);
+        std::ofstream(path("ball_bad.vdb"), std::ios::binary) << bytes;
+        expectRefused("refine " + path("ball_bad.vdb") + " --cells 8" + out, "corrupt");
+    }
+    {
         auto g = openvdb::FloatGrid::create(0.f);
         g->setName("neg");
         g->tree().setValue(openvdb::Coord(1, 1, 1), -1.f);

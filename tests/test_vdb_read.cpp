@@ -1,0 +1,126 @@
+// The parallel .vdb read: the same grid as OpenVDB's own serial read, and damaged files
+// (cut off anywhere, or with corrupt leaf data) refused with an InputError, never a crash.
+#include <gtest/gtest.h>
+#include <openvdb/io/File.h>
+#include <openvdb/tools/LevelSetSphere.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "core/errors.h"
+#include "io/vdb_io.h"
+
+using namespace hexrefine;
+
+namespace {
+
+std::string slurp(const std::string& p) {
+    std::ifstream f(p, std::ios::binary);
+    std::stringstream s;
+    s << f.rdbuf();
+    return s.str();
+}
+
+void spit(const std::string& p, const std::string& bytes) { std::ofstream(p, std::ios::binary) << bytes; }
+
+class VdbRead : public ::testing::Test {
+protected:
+    void SetUp() override {
+        char tmpl[] = "/tmp/hexrefine-vdbread-XXXXXX";
+        dir_ = mkdtemp(tmpl);
+        openvdb::initialize();
+        // Two level sets, so a cut inside the second leaves the first one whole.
+        auto a = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(24.f, openvdb::Vec3f(1, 2, 3), 0.5f);
+        a->setName("first");
+        auto b = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(16.f, openvdb::Vec3f(-5, 0, 0), 0.5f);
+        b->setName("second");
+        openvdb::io::File(path("two.vdb")).write({a, b});
+        whole_ = slurp(path("two.vdb"));
+    }
+    void TearDown() override { std::system(("rm -rf " + dir_).c_str()); }
+    std::string path(const std::string& name) const { return dir_ + "/" + name; }
+
+    static openvdb::FloatGrid::Ptr serialRead(const std::string& file, const std::string& name) {
+        openvdb::io::File f(file);
+        f.open(false);
+        return openvdb::gridPtrCast<openvdb::FloatGrid>(f.readGrid(name));
+    }
+
+    static void expectSameGrid(const openvdb::FloatGrid& got, const openvdb::FloatGrid& want) {
+        ASSERT_EQ(got.tree().leafCount(), want.tree().leafCount());
+        ASSERT_EQ(got.activeVoxelCount(), want.activeVoxelCount());
+        EXPECT_EQ(got.transform(), want.transform());
+        EXPECT_EQ(got.background(), want.background());
+        auto acc = got.getConstAccessor();
+        int64_t compared = 0;
+        for (auto it = want.cbeginValueOn(); it; ++it, ++compared) {
+            ASSERT_TRUE(acc.isValueOn(it.getCoord())) << it.getCoord();
+            ASSERT_EQ(acc.getValue(it.getCoord()), *it) << it.getCoord();
+        }
+        EXPECT_EQ(compared, int64_t(want.activeVoxelCount()));
+    }
+
+    std::string dir_, whole_;
+};
+
+TEST_F(VdbRead, ParallelReadGivesTheSerialReadsGrid) {
+    ASSERT_TRUE(io::vdbGridsEndWithinFile(path("two.vdb")));  // so the parallel path is the one tested
+    for (const char* name : {"first", "second"}) {
+        auto got = io::readLevelSet(path("two.vdb"), name);
+        ASSERT_TRUE(got);
+        expectSameGrid(*got, *serialRead(path("two.vdb"), name));
+    }
+}
+
+TEST_F(VdbRead, EveryCutOffFileIsRefusedAsCutOff) {
+    // 97 cut points spread over the file, plus the last few bytes (which OpenVDB's own
+    // serial reader does not notice).
+    std::vector<size_t> cuts;
+    for (int i = 1; i < 98; ++i) cuts.push_back(whole_.size() * i / 98);
+    for (size_t k = 1; k <= 4; ++k) cuts.push_back(whole_.size() - k);
+    for (size_t cut : cuts) {
+        spit(path("cut.vdb"), whole_.substr(0, cut));
+        EXPECT_FALSE(io::vdbGridsEndWithinFile(path("cut.vdb"))) << "cut at " << cut;
+        for (const char* name : {"first", "second", ""}) {
+            try {
+                io::readLevelSet(path("cut.vdb"), name);
+                ADD_FAILURE() << "cut at " << cut << " read grid '" << name << "'";
+            } catch (const InputError& e) {
+                EXPECT_NE(std::string(e.what()).find("cut off"), std::string::npos) << e.what();
+            }
+        }
+    }
+}
+
+TEST_F(VdbRead, CorruptLeafDataIsAnErrorNotACrash) {
+    // Overwrite bytes inside the first grid's leaf data (past its header and topology).
+    int refused = 0;
+    for (int at : {30, 45, 60}) {
+        std::string bad = whole_;
+        const size_t pos = bad.size() * at / 200;
+        for (size_t i = pos; i < pos + 256; ++i) bad[i] = char(0xA5);
+        spit(path("bad.vdb"), bad);
+        ASSERT_TRUE(io::vdbGridsEndWithinFile(path("bad.vdb")));  // descriptors intact: parallel path
+        try {
+            io::readLevelSet(path("bad.vdb"), "first");
+        } catch (const InputError& e) {
+            ++refused;
+            EXPECT_NE(std::string(e.what()).find("corrupt"), std::string::npos) << e.what();
+            EXPECT_LT(std::string(e.what()).size(), 600u) << "the message should stay readable";
+        }
+    }
+    EXPECT_EQ(refused, 3);
+}
+
+TEST_F(VdbRead, NonVdbFilesFailTheCheck) {
+    spit(path("text.vdb"), "not a vdb at all, just some text that is long enough to parse");
+    EXPECT_FALSE(io::vdbGridsEndWithinFile(path("text.vdb")));
+    EXPECT_FALSE(io::vdbGridsEndWithinFile(path("missing.vdb")));
+    EXPECT_THROW(io::readLevelSet(path("text.vdb"), ""), InputError);
+}
+
+}  // namespace
