@@ -11,6 +11,7 @@
 #include <cstddef>
 #include <cstdlib>
 #include <new>
+#include <type_traits>
 #include <vector>
 
 namespace hexrefine {
@@ -39,10 +40,15 @@ struct BigAllocator {
     }
     void deallocate(T* p, size_t) { std::free(p); }
 
-    // resize() default-initialises: no zero fill of memory about to be overwritten.
+    // resize() leaves new elements unset: no zero fill of memory about to be
+    // overwritten. Plain data (trivially copyable, like Key despite its member
+    // initialisers) is not touched at all, so the first write, in a parallel loop, is
+    // also where the kernel supplies the pages: on every core, not in resize. Every big
+    // array is written in full right after it is sized.
     template <typename U>
     void construct(U* p) noexcept {
-        ::new (static_cast<void*>(p)) U;
+        if constexpr (!(std::is_trivially_copyable_v<U> && std::is_trivially_destructible_v<U>))
+            ::new (static_cast<void*>(p)) U;
     }
     template <typename U, typename... Args>
     void construct(U* p, Args&&... args) {

@@ -10,6 +10,7 @@
 
 #include <algorithm>
 
+#include "core/big_vector.h"
 #include "core/errors.h"
 #include "core/hex_topology.h"
 
@@ -30,8 +31,8 @@ constexpr size_t kChunk = size_t(1) << 15;
 
 // Indices i in [0, n) with pick(i) >= 0, grouped by pick(i) (stable within a group),
 // computed in parallel chunks. Returns the group starts (size groups + 1).
-template <typename Pick>
-std::vector<uint64_t> stableGroups(size_t n, int groups, Pick pick, std::vector<uint32_t>& out) {
+template <typename Pick, typename Out>
+std::vector<uint64_t> stableGroups(size_t n, int groups, Pick pick, Out& out) {
     const size_t chunks = (n + kChunk - 1) / kChunk;
     std::vector<uint64_t> count(chunks * size_t(groups), 0);
     tbb::parallel_for(size_t(0), chunks, [&](size_t c) {
@@ -60,6 +61,38 @@ std::vector<uint64_t> stableGroups(size_t n, int groups, Pick pick, std::vector<
     return start;
 }
 
+// Per-node flags, set by plain (relaxed) stores from many threads: no read-modify-write.
+using Flags = BigVector<std::atomic<uint8_t>>;
+
+Flags zeroFlags(size_t n) {
+    Flags f(n);
+    tbb::parallel_for(size_t(0), n, [&](size_t i) { f[i].store(0, std::memory_order_relaxed); });
+    return f;
+}
+
+// first[i] = sum of count(j) for j < i, in parallel chunks (first has n + 1 entries).
+template <typename Count>
+BigVector<uint64_t> prefixSums(size_t n, Count count) {
+    BigVector<uint64_t> first(n + 1);
+    const size_t chunks = (n + kChunk - 1) / kChunk;
+    std::vector<uint64_t> chunkStart(chunks + 1, 0);
+    tbb::parallel_for(size_t(0), chunks, [&](size_t c) {
+        uint64_t sum = 0;
+        for (size_t i = c * kChunk; i < std::min(n, (c + 1) * kChunk); ++i) sum += count(i);
+        chunkStart[c + 1] = sum;
+    });
+    for (size_t c = 0; c < chunks; ++c) chunkStart[c + 1] += chunkStart[c];
+    tbb::parallel_for(size_t(0), chunks, [&](size_t c) {
+        uint64_t at = chunkStart[c];
+        for (size_t i = c * kChunk; i < std::min(n, (c + 1) * kChunk); ++i) {
+            first[i] = at;
+            at += count(i);
+        }
+    });
+    first[n] = chunkStart[chunks];
+    return first;
+}
+
 }  // namespace
 
 FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::vector<uint8_t>& inside, Keep keep,
@@ -79,7 +112,7 @@ FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::v
         if (keep != Keep::All && (keep == Keep::Inside) != in_) return -1;
         return mode == BlockMode::Level ? int(in.level[h]) : (in_ ? 0 : 1);
     };
-    std::vector<uint32_t> order;  // kept hexes by block: new hex i is old hex order[i]
+    BigVector<uint32_t> order;  // kept hexes by block: new hex i is old hex order[i]
     const std::vector<uint64_t> start = stableGroups(nh, nBlocks, blockOf, order);
     const uint64_t kept = order.size();
     if (kept == 0)
@@ -90,14 +123,13 @@ FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::v
     m.mesh.grid = in.grid;
     m.mesh.unitShift = in.unitShift;
     // Nodes renumbered in their original order.
-    std::vector<std::atomic<uint8_t>> used(nn);
-    tbb::parallel_for(size_t(0), nn, [&](size_t n) { used[n].store(0, std::memory_order_relaxed); });
+    Flags used = zeroFlags(nn);
     tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
         for (uint32_t n : in.hexes[order[i]]) used[n].store(1, std::memory_order_relaxed);
     });
-    std::vector<uint32_t> keptNodes;
+    BigVector<uint32_t> keptNodes;
     stableGroups(nn, 1, [&](size_t n) { return used[n].load(std::memory_order_relaxed) ? 0 : -1; }, keptNodes);
-    std::vector<uint32_t> renumber(nn, UINT32_MAX);
+    BigVector<uint32_t> renumber(nn);  // written for kept nodes, read only for them
     m.mesh.nodes.resize(keptNodes.size());
     tbb::parallel_for(size_t(0), keptNodes.size(), [&](size_t i) {
         renumber[keptNodes[i]] = uint32_t(i);
@@ -134,28 +166,30 @@ FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::v
     std::array<int64_t, 3> extent;
     for (int a = 0; a < 3; ++a) extent[size_t(a)] = in.grid.dims[size_t(a)] << in.unitShift;
     enum : uint8_t { kDropped = 1, kKept = 2, kBox = 4 };
-    std::vector<std::atomic<uint8_t>> flag(nn);
-    tbb::parallel_for(size_t(0), nn, [&](size_t n) {
-        uint8_t f = used[n].load(std::memory_order_relaxed) ? kKept : 0;
-        for (int a = 0; a < 3; ++a) f |= (in.nodes[n][a] == 0 || in.nodes[n][a] == extent[size_t(a)]) ? kBox : 0;
-        flag[n].store(f, std::memory_order_relaxed);
-    });
-    std::vector<uint32_t> droppedHexes;
+    BigVector<uint32_t> droppedHexes;
     stableGroups(nh, 1, [&](size_t h) { return blockOf(h) < 0 ? 0 : -1; }, droppedHexes);
+    Flags dropped = zeroFlags(nn);
     tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
-        for (uint32_t n : in.hexes[droppedHexes[i]]) flag[n].fetch_or(kDropped, std::memory_order_relaxed);
+        for (uint32_t n : in.hexes[droppedHexes[i]]) dropped[n].store(1, std::memory_order_relaxed);
+    });
+    BigVector<uint8_t> flag(nn);
+    tbb::parallel_for(size_t(0), nn, [&](size_t n) {
+        uint8_t f = (used[n].load(std::memory_order_relaxed) ? kKept : 0) |
+                    (dropped[n].load(std::memory_order_relaxed) ? kDropped : 0);
+        for (int a = 0; a < 3; ++a) f |= (in.nodes[n][a] == 0 || in.nodes[n][a] == extent[size_t(a)]) ? kBox : 0;
+        flag[n] = f;
     });
     // node -> dropped hexes, for nodes where kept and dropped hexes meet (CSR).
-    auto frontierNode = [&](uint32_t n) { return (flag[n].load(std::memory_order_relaxed) & (kKept | kDropped)) == (kKept | kDropped); };
-    std::vector<std::atomic<uint32_t>> degree(nn + 1);
-    tbb::parallel_for(size_t(0), nn + 1, [&](size_t n) { degree[n].store(0, std::memory_order_relaxed); });
+    auto frontierNode = [&](uint32_t n) { return (flag[n] & (kKept | kDropped)) == (kKept | kDropped); };
+    BigVector<std::atomic<uint32_t>> degree(nn);
+    tbb::parallel_for(size_t(0), nn, [&](size_t n) { degree[n].store(0, std::memory_order_relaxed); });
     tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
         for (uint32_t n : in.hexes[droppedHexes[i]])
             if (frontierNode(n)) degree[n].fetch_add(1, std::memory_order_relaxed);
     });
-    std::vector<uint64_t> first(nn + 1, 0);
-    for (size_t n = 0; n < nn; ++n) first[n + 1] = first[n] + degree[n].load(std::memory_order_relaxed);
-    std::vector<uint32_t> around(first[nn]);
+    const BigVector<uint64_t> first =
+        prefixSums(nn, [&](size_t n) { return uint64_t(degree[n].load(std::memory_order_relaxed)); });
+    BigVector<uint32_t> around(first[nn]);
     tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
         const uint32_t h = droppedHexes[i];
         for (uint32_t n : in.hexes[h])
@@ -172,7 +206,7 @@ FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::v
                 uint8_t all = 0xFF;
                 for (int k = 0; k < 4; ++k) {
                     q[k] = c[size_t(kFace[f][k])];
-                    all &= flag[q[k]].load(std::memory_order_relaxed);
+                    all &= flag[q[k]];
                 }
                 if (all & kBox) {
                     int plane = -1;
@@ -211,8 +245,7 @@ FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::v
     tbb::parallel_sort(sides[7].sides.begin(), sides[7].sides.end());
 
     // Node sets: each kept node carries one bit per set it belongs to.
-    std::vector<std::atomic<uint8_t>> member(m.mesh.nodes.size());
-    tbb::parallel_for(size_t(0), member.size(), [&](size_t n) { member[n].store(0, std::memory_order_relaxed); });
+    Flags member = zeroFlags(m.mesh.nodes.size());
     for (size_t k = 0; k < 7; ++k)
         tbb::parallel_for(size_t(0), sides[k].sides.size(), [&](size_t i) {
             const auto& [h, f] = sides[k].sides[i];

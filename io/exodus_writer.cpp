@@ -9,6 +9,7 @@
 #include <cstring>
 #include <ctime>
 
+#include "core/big_vector.h"
 #include "core/hex_topology.h"
 #include "io/atomic_file.h"
 #include "io/fe_writers.h"
@@ -131,9 +132,9 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
     writeRecords(f.id, info, path);
 
     // The arrays, as (prepare, put) steps.
-    struct Buffer {
-        std::vector<double> real;
-        std::vector<int> a, b;
+    struct Buffer {  // sized without a zero fill: each array is written in full
+        BigVector<double> real;
+        BigVector<int> a, b;
     };
     struct Step {
         std::function<void(Buffer&)> prepare, put;
