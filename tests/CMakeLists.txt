@@ -14,6 +14,7 @@ hexrefine_test(test_random test_random.cpp)
 
 add_executable(test_cli test_cli.cpp)
 target_link_libraries(test_cli PRIVATE OpenVDB::openvdb GTest::gtest GTest::gtest_main)
+target_include_directories(test_cli PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(test_cli PRIVATE HEXREFINE_BIN="$<TARGET_FILE:hexrefine>"
                                            HEXREFINE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(test_cli hexrefine)

@@ -15,39 +15,33 @@
 #include <sstream>
 #include <string>
 
+#include "tests/test_files.h"
+
 #ifndef HEXREFINE_BIN
 #error "HEXREFINE_BIN must point at the hexrefine executable"
 #endif
 
 namespace {
 
+using hexrefine::testing::readFile;
+
 struct Result {
     int status;
     std::string out, err;
 };
 
-std::string slurp(const std::string& p) {
-    std::ifstream f(p);
-    std::stringstream s;
-    s << f.rdbuf();
-    return s.str();
-}
-
 class Cli : public ::testing::Test {
 protected:
     void SetUp() override {
-        char tmpl[] = "/tmp/hexrefine-cli-XXXXXX";
-        dir_ = mkdtemp(tmpl);
         openvdb::initialize();
     }
-    void TearDown() override { std::system(("rm -rf " + dir_).c_str()); }
 
     std::string path(const std::string& name) const { return dir_ + "/" + name; }
 
     Result run(const std::string& args) {
         const std::string out = path("stdout.txt"), err = path("stderr.txt");
         const int rc = std::system((std::string(HEXREFINE_BIN) + " " + args + " >" + out + " 2>" + err).c_str());
-        Result r{WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, slurp(out), slurp(err)};
+        Result r{WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, readFile(out), readFile(err)};
         std::remove(out.c_str());
         std::remove(err.c_str());
         return r;
@@ -81,7 +75,8 @@ protected:
         EXPECT_EQ(leftovers(before), std::vector<std::string>{});
     }
 
-    std::string dir_;
+    hexrefine::testing::TempDir tmp_{"cli"};
+    const std::string dir_ = tmp_.path();
 };
 
 }  // namespace
@@ -96,7 +91,7 @@ TEST_F(Cli, RefinesAndChecksABox) {
     Result c = run("check " + path("m.vtu"));
     EXPECT_EQ(c.status, 0) << c.out;
     EXPECT_NE(c.out.find("coverage: ok"), std::string::npos);
-    EXPECT_NE(slurp(path("r.json")).find("\"scaled_jacobian\""), std::string::npos);
+    EXPECT_NE(readFile(path("r.json")).find("\"scaled_jacobian\""), std::string::npos);
     // Nothing but the three outputs.
     auto left = leftovers({});
     std::sort(left.begin(), left.end());
@@ -134,7 +129,7 @@ TEST_F(Cli, BadVdbInputs) {
         g->setName("levels");
         for (int k = 0; k < 8; ++k) g->tree().setValue(openvdb::Coord(k, k, k), 1.f);
         writeGrid("full.vdb", g);
-        const std::string whole = slurp(path("full.vdb"));
+        const std::string whole = readFile(path("full.vdb"));
         std::ofstream(path("cut.vdb"), std::ios::binary) << whole.substr(0, whole.size() / 2);
         expectRefused("refine --dims 8,8,8 --target-levels " + path("cut.vdb") + out, "cut off");
         expectRefused("refine --dims 8,8,8 --target-levels " + path("full.vdb") + ":nosuch" + out,
@@ -147,7 +142,7 @@ TEST_F(Cli, BadVdbInputs) {
         auto ls = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(20.f, openvdb::Vec3f(0), 0.5f);
         ls->setName("ball");
         writeGrid("ball.vdb", ls);
-        std::string bytes = slurp(path("ball.vdb"));
+        std::string bytes = readFile(path("ball.vdb"));
         std::ofstream(path("ball_cut.vdb"), std::ios::binary) << bytes.substr(0, bytes.size() - 3);
         expectRefused("refine " + path("ball_cut.vdb") + " --cells 8" + out, "is cut off");
         for (size_t i = bytes.size() / 2; i < bytes.size() / 2 + 512; ++i) bytes[i] = char(0x5A);
@@ -198,7 +193,7 @@ TEST_F(Cli, CheckRejectsBrokenFiles) {
     EXPECT_EQ(r.status, 2);
     EXPECT_NE(r.err.find("not a VTK XML"), std::string::npos) << r.err;
     ASSERT_EQ(run("refine --dims 6,6,6 --refine-box 2,2,2:3,3,3=1 -q -o " + path("m.vtu")).status, 0);
-    const std::string whole = slurp(path("m.vtu"));
+    const std::string whole = readFile(path("m.vtu"));
     std::ofstream(path("cut.vtu"), std::ios::binary) << whole.substr(0, whole.size() * 2 / 3);
     Result c = run("check " + path("cut.vtu"));
     EXPECT_EQ(c.status, 2);
@@ -226,9 +221,9 @@ TEST_F(Cli, OutputFilesAreByteIdenticalForOneAndTwoThreads) {
                        path(std::string("m") + t + ".vtu") + " -o " + path(std::string("m") + t + ".vdb"));
         ASSERT_EQ(r.status, 0) << r.err;
     }
-    EXPECT_GT(slurp(path("m1.vtu")).size(), 1000000u);
-    EXPECT_TRUE(slurp(path("m1.vtu")) == slurp(path("m2.vtu")));
-    EXPECT_TRUE(slurp(path("m1.vdb")) == slurp(path("m2.vdb")));
+    EXPECT_GT(readFile(path("m1.vtu")).size(), 1000000u);
+    EXPECT_TRUE(readFile(path("m1.vtu")) == readFile(path("m2.vtu")));
+    EXPECT_TRUE(readFile(path("m1.vdb")) == readFile(path("m2.vdb")));
 }
 
 TEST_F(Cli, BadVolumeAndMeshInputs) {
@@ -323,5 +318,5 @@ TEST_F(Cli, VolumeOutputsAreByteIdenticalForOneAndTwoThreads) {
         ASSERT_EQ(r.status, 0) << r.err;
     }
     for (const char* e : exts)
-        EXPECT_TRUE(slurp(path(std::string("t1/m.") + e)) == slurp(path(std::string("t2/m.") + e))) << e;
+        EXPECT_TRUE(readFile(path(std::string("t1/m.") + e)) == readFile(path(std::string("t2/m.") + e))) << e;
 }

@@ -16,9 +16,11 @@
 #include "io/atomic_file.h"
 #include "io/vdb_io.h"
 #include "io/vtu.h"
+#include "tests/test_files.h"
 #include "tests/test_util.h"
 
 using namespace hexrefine;
+using hexrefine::testing::readFile;
 using hexrefine::testing::Targets;
 
 TEST(Vtu, RoundTripKeepsExactKeysFieldsAndTargets) {
@@ -81,12 +83,6 @@ TEST(Vtu, ReadsAsciiFilesFromOtherTools) {
 }
 
 namespace {
-std::string readAll(const std::string& p) {
-    std::ifstream f(p, std::ios::binary);
-    std::stringstream b;
-    b << f.rdbuf();
-    return b.str();
-}
 std::set<std::string> entries(const std::string& dir) {
     std::set<std::string> out;
     DIR* d = opendir(dir.c_str());
@@ -98,13 +94,9 @@ std::set<std::string> entries(const std::string& dir) {
 }
 }  // namespace
 
-std::string freshDir() {
-    char tmpl[] = "/tmp/hexrefine-commit-XXXXXX";
-    return mkdtemp(tmpl);
-}
-
 TEST(CommitGroup, ReplacesAndCreatesAllFilesLeavingNothingElse) {
-    const std::string dir = freshDir();
+    const hexrefine::testing::TempDir tmp("commit");
+    const std::string& dir = tmp.path();
     std::ofstream(dir + "/a.txt") << "old a";
     {
         io::CommitGroup g;
@@ -112,13 +104,14 @@ TEST(CommitGroup, ReplacesAndCreatesAllFilesLeavingNothingElse) {
         std::ofstream(g.add(dir + "/b.txt").tempPath()) << "new b";
         g.commitAll();
     }
-    EXPECT_EQ(readAll(dir + "/a.txt"), "new a");
-    EXPECT_EQ(readAll(dir + "/b.txt"), "new b");
+    EXPECT_EQ(readFile(dir + "/a.txt"), "new a");
+    EXPECT_EQ(readFile(dir + "/b.txt"), "new b");
     EXPECT_EQ(entries(dir), (std::set<std::string>{"a.txt", "b.txt"}));
 }
 
 TEST(CommitGroup, OneFailedRenameUndoesTheOthers) {
-    const std::string dir = freshDir();
+    const hexrefine::testing::TempDir tmp("commit");
+    const std::string& dir = tmp.path();
     std::ofstream(dir + "/a.txt") << "old a";
     {
         io::CommitGroup g;
@@ -129,7 +122,7 @@ TEST(CommitGroup, OneFailedRenameUndoesTheOthers) {
         std::ofstream(dir + "/d/x") << "x";
         EXPECT_THROW(g.commitAll(), io::IoError);
     }
-    EXPECT_EQ(readAll(dir + "/a.txt"), "old a");  // restored
+    EXPECT_EQ(readFile(dir + "/a.txt"), "old a");  // restored
     EXPECT_EQ(entries(dir), (std::set<std::string>{"a.txt", "d"}));  // b undone, no temporaries or backups
     EXPECT_EQ(entries(dir + "/d"), (std::set<std::string>{"x"}));
 }

@@ -12,6 +12,7 @@
 #include "core/surface_check.h"
 #include "io/atomic_file.h"
 #include "io/surface_mesh.h"
+#include "tests/test_files.h"
 
 using namespace hexrefine;
 using io::TriangleMesh;
@@ -117,11 +118,6 @@ void writeAll(const TriangleMesh& m) {
     }
 }
 
-std::string slurp(const std::string& p) {
-    std::ifstream f(p, std::ios::binary);
-    return std::string((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
-}
-
 }  // namespace
 
 TEST(SurfaceMesh, EveryFormatReadsTheSameClosedSurface) {
@@ -151,7 +147,7 @@ TEST(SurfaceMesh, BrokenFilesAreRefusedWithAReason) {
         }
     };
     for (const char* f : {"s.off", "s_ascii.stl", "s_bin.stl", "s_bin.ply", "s_ascii.ply", "s.obj"}) {
-        const std::string whole = slurp(tmp(f));
+        const std::string whole = hexrefine::testing::readFile(tmp(f));
         std::ofstream(tmp(std::string("cut_") + f), std::ios::binary) << whole.substr(0, whole.size() * 2 / 3);
     }
     refused(tmp("cut_s.off"), "cut off");

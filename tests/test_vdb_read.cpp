@@ -3,35 +3,23 @@
 #include <gtest/gtest.h>
 #include <openvdb/io/File.h>
 #include <openvdb/tools/LevelSetSphere.h>
-#include <unistd.h>
-
-#include <cstdio>
-#include <cstdlib>
-#include <fstream>
-#include <sstream>
 #include <string>
+#include <vector>
 
 #include "core/errors.h"
 #include "io/vdb_io.h"
+#include "tests/test_files.h"
 
 using namespace hexrefine;
 
 namespace {
 
-std::string slurp(const std::string& p) {
-    std::ifstream f(p, std::ios::binary);
-    std::stringstream s;
-    s << f.rdbuf();
-    return s.str();
-}
-
-void spit(const std::string& p, const std::string& bytes) { std::ofstream(p, std::ios::binary) << bytes; }
+using hexrefine::testing::readFile;
+using hexrefine::testing::writeFile;
 
 class VdbRead : public ::testing::Test {
 protected:
     void SetUp() override {
-        char tmpl[] = "/tmp/hexrefine-vdbread-XXXXXX";
-        dir_ = mkdtemp(tmpl);
         openvdb::initialize();
         // Two level sets, so a cut inside the second leaves the first one whole.
         auto a = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(24.f, openvdb::Vec3f(1, 2, 3), 0.5f);
@@ -39,10 +27,9 @@ protected:
         auto b = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(16.f, openvdb::Vec3f(-5, 0, 0), 0.5f);
         b->setName("second");
         openvdb::io::File(path("two.vdb")).write({a, b});
-        whole_ = slurp(path("two.vdb"));
+        whole_ = readFile(path("two.vdb"));
     }
-    void TearDown() override { std::system(("rm -rf " + dir_).c_str()); }
-    std::string path(const std::string& name) const { return dir_ + "/" + name; }
+    std::string path(const std::string& name) const { return dir_ / name; }
 
     static openvdb::FloatGrid::Ptr serialRead(const std::string& file, const std::string& name) {
         openvdb::io::File f(file);
@@ -64,7 +51,8 @@ protected:
         EXPECT_EQ(compared, int64_t(want.activeVoxelCount()));
     }
 
-    std::string dir_, whole_;
+    hexrefine::testing::TempDir dir_{"vdbread"};
+    std::string whole_;
 };
 
 TEST_F(VdbRead, ParallelReadGivesTheSerialReadsGrid) {
@@ -83,7 +71,7 @@ TEST_F(VdbRead, EveryCutOffFileIsRefusedAsCutOff) {
     for (int i = 1; i < 98; ++i) cuts.push_back(whole_.size() * i / 98);
     for (size_t k = 1; k <= 4; ++k) cuts.push_back(whole_.size() - k);
     for (size_t cut : cuts) {
-        spit(path("cut.vdb"), whole_.substr(0, cut));
+        writeFile(path("cut.vdb"), whole_.substr(0, cut));
         EXPECT_FALSE(io::vdbGridsEndWithinFile(path("cut.vdb"))) << "cut at " << cut;
         for (const char* name : {"first", "second", ""}) {
             try {
@@ -103,7 +91,7 @@ TEST_F(VdbRead, CorruptLeafDataIsAnErrorNotACrash) {
         std::string bad = whole_;
         const size_t pos = bad.size() * at / 200;
         for (size_t i = pos; i < pos + 256; ++i) bad[i] = char(0xA5);
-        spit(path("bad.vdb"), bad);
+        writeFile(path("bad.vdb"), bad);
         ASSERT_TRUE(io::vdbGridsEndWithinFile(path("bad.vdb")));  // descriptors intact: parallel path
         try {
             io::readLevelSet(path("bad.vdb"), "first");
@@ -117,7 +105,7 @@ TEST_F(VdbRead, CorruptLeafDataIsAnErrorNotACrash) {
 }
 
 TEST_F(VdbRead, NonVdbFilesFailTheCheck) {
-    spit(path("text.vdb"), "not a vdb at all, just some text that is long enough to parse");
+    writeFile(path("text.vdb"), "not a vdb at all, just some text that is long enough to parse");
     EXPECT_FALSE(io::vdbGridsEndWithinFile(path("text.vdb")));
     EXPECT_FALSE(io::vdbGridsEndWithinFile(path("missing.vdb")));
     EXPECT_THROW(io::readLevelSet(path("text.vdb"), ""), InputError);
