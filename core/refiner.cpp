@@ -6,6 +6,7 @@
 #include <tbb/combinable.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
 #include <tbb/parallel_sort.h>
 #include <tbb/task_arena.h>
 
@@ -271,12 +272,21 @@ Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks
     stats.threeTemplates = threes.combine([](int64_t x, int64_t y) { return x + y; });
     stats.gatheredMarks = gathered.combine([](int64_t x, int64_t y) { return x + y; });
 
-    // Every synthesized cell of R_L must have ended as its 8 children.
-    MAcc inSplit(split);
-    for (size_t i = 0; i < syn.cells.size(); ++i)
-        if (inSplit.isValueOn(syn.cells[i]) && !isEightCubes(table[syn.pattern[i]]))
-            throw InternalError(coordStr(L, syn.cells[i]) +
-                                ", marked for 1-to-8 refinement, did not end as 8 cubes");
+    // Every synthesized cell of R_L must have ended as its 8 children: decided once per
+    // distinct pattern, checked per cell in parallel, the first offender reported.
+    std::vector<uint8_t> eight(table.size());
+    tbb::parallel_for(size_t(0), eight.size(), [&](size_t p) { eight[p] = isEightCubes(table[uint32_t(p)]); });
+    const size_t bad = tbb::parallel_reduce(
+        tbb::blocked_range<size_t>(0, syn.cells.size(), 4096), syn.cells.size(),
+        [&](const auto& r, size_t first) {
+            MAcc inSplit(split);
+            for (size_t i = r.begin(); i != r.end() && i < first; ++i)
+                if (!eight[syn.pattern[i]] && inSplit.isValueOn(syn.cells[i])) return i;
+            return first;
+        },
+        [](size_t a, size_t b) { return std::min(a, b); });
+    if (bad < syn.cells.size())
+        throw InternalError(coordStr(L, syn.cells[bad]) + ", marked for 1-to-8 refinement, did not end as 8 cubes");
     return syn;
 }
 
