@@ -16,6 +16,11 @@
 
 namespace hexrefine {
 
+// Opt-in: BigVector<T>::resize may leave T's member initialisers unrun. Only for plain
+// data (trivially copyable and destructible) whose big arrays are always written in full.
+template <typename T>
+struct LeaveUnset : std::false_type {};
+
 template <typename T>
 struct BigAllocator {
     using value_type = T;
@@ -41,14 +46,13 @@ struct BigAllocator {
     void deallocate(T* p, size_t) { std::free(p); }
 
     // resize() leaves new elements unset: no zero fill of memory about to be
-    // overwritten. Plain data (trivially copyable, like Key despite its member
-    // initialisers) is not touched at all, so the first write, in a parallel loop, is
-    // also where the kernel supplies the pages: on every core, not in resize. Every big
-    // array is written in full right after it is sized.
+    // overwritten. Types with nothing to initialise are untouched anyway; plain data
+    // with member initialisers (Key) opts in through LeaveUnset, so its pages are first
+    // touched by the parallel loop that writes them, on every core, not in resize.
+    // Every big array is written in full right after it is sized.
     template <typename U>
     void construct(U* p) noexcept {
-        if constexpr (!(std::is_trivially_copyable_v<U> && std::is_trivially_destructible_v<U>))
-            ::new (static_cast<void*>(p)) U;
+        if constexpr (!LeaveUnset<U>::value) ::new (static_cast<void*>(p)) U;
     }
     template <typename U, typename... Args>
     void construct(U* p, Args&&... args) {

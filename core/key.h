@@ -9,6 +9,9 @@
 #include <cstddef>
 #include <cstdint>
 #include <functional>
+#include <type_traits>
+
+#include "core/big_vector.h"
 
 namespace hexrefine {
 
@@ -27,6 +30,12 @@ struct Key {
     }
     friend Key operator+(const Key& a, const Key& b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
     friend Key operator-(const Key& a, const Key& b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
+};
+
+// The mesh's node array is sized, then written in full in parallel (core/big_vector.h).
+template <>
+struct LeaveUnset<Key> : std::true_type {
+    static_assert(std::is_trivially_copyable_v<Key> && std::is_trivially_destructible_v<Key>);
 };
 
 struct KeyHash {

@@ -117,27 +117,30 @@ void stampContentUuid(const std::string& path) {
 // What the file's grid descriptors (format 222 and later) say about its layout. Delayed
 // loading maps the file, and a leaf past a cut-off end would be a bus error, not an
 // exception, so it is used only when every grid ends within the file. OpenVDB's serial
-// reader does not notice a cut in the last leaves either: a cut is refused here.
+// reader does not notice a cut in the last leaves either: a cut is refused here. Files
+// this does not understand (older formats, streams without grid offsets, odd values)
+// are left to OpenVDB's serial reader, as before.
 struct Layout {
     enum Kind { Checked, CutOff, Unknown } kind = Unknown;
-    std::string grid;  // CutOff: the first grid that ends past the end of the file
-    int64_t end = 0, size = 0;
+    std::string why;  // CutOff: where the file ends too early
 };
 
 Layout checkLayout(const std::string& path, int64_t fileSize) {
     Layout out;
-    out.size = fileSize;
     std::ifstream f(path, std::ios::binary);
     auto get = [&](auto& v) { return bool(f.read(reinterpret_cast<char*>(&v), sizeof v)); };
     auto getString = [&](std::string* into) {
         uint32_t n = 0;
-        if (!get(n) || int64_t(n) > fileSize) return false;
-        if (into) {
-            into->resize(n);
-            return bool(f.read(into->data(), n));
-        }
-        f.seekg(std::streamoff(n), std::ios::cur);
-        return bool(f);
+        if (!get(n)) return false;
+        std::string s(std::min<size_t>(n, size_t(fileSize)), '\0');
+        if (!f.read(s.data(), std::streamsize(s.size())) || s.size() < n) return false;
+        if (into) *into = std::move(s);
+        return true;
+    };
+    auto cutOff = [&](const std::string& why) {
+        out.kind = Layout::CutOff;
+        out.why = why + ", but the file has " + std::to_string(fileSize) + " bytes";
+        return out;
     };
     int64_t magic = 0;
     uint32_t version = 0, major = 0, minor = 0, count = 0;
@@ -145,29 +148,36 @@ Layout checkLayout(const std::string& path, int64_t fileSize) {
     if (!get(magic) || magic != 0x56444220 || !get(version) || version < 222 || version > 224 || !get(major) ||
         !get(minor) || !get(offsets) || !offsets)
         return out;
-    f.seekg(36, std::ios::cur);  // the UUID, as text
-    if (!get(count)) return out;
+    // From here on, running out of bytes means the file was cut.
+    char uuid[36];  // as text
+    if (!f.read(uuid, sizeof uuid) || !get(count)) return cutOff("it ends inside its header");
     for (uint32_t i = 0; i < count; ++i) {  // file metadata: name, type, byte count, bytes
         uint32_t bytes = 0;
-        if (!getString(nullptr) || !getString(nullptr) || !get(bytes) || int64_t(bytes) > fileSize) return out;
+        if (!getString(nullptr) || !getString(nullptr) || !get(bytes)) return cutOff("it ends inside its metadata");
+        if (int64_t(f.tellg()) + int64_t(bytes) > fileSize) return cutOff("its metadata runs past the end");
         f.seekg(std::streamoff(bytes), std::ios::cur);
     }
     int32_t grids = 0;
-    if (!get(grids) || grids < 0) return out;
+    if (!get(grids)) return cutOff("it ends inside its header");
+    if (grids < 0) return out;
+    int64_t previousEnd = 0;
     for (int32_t i = 0; i < grids; ++i) {  // descriptor: name, type, instance parent, three offsets
-        std::string name;
+        const std::string which = "grid " + std::to_string(i + 1) + " of " + std::to_string(grids);
+        std::string name, parent;
         int64_t gridPos = 0, blockPos = 0, endPos = 0;
-        if (!getString(&name) || !getString(nullptr) || !getString(nullptr) || !get(gridPos) || !get(blockPos) ||
-            !get(endPos) || !(0 < gridPos && gridPos <= blockPos && blockPos <= endPos))
-            return out;
-        if (endPos > fileSize) {
-            out.kind = Layout::CutOff;
-            out.grid = name.substr(0, name.find('\x1e'));  // instanced names carry a suffix
-            out.end = endPos;
-            return out;
-        }
+        if (!getString(&name) || !getString(nullptr) || !getString(&parent) || !get(gridPos) || !get(blockPos) ||
+            !get(endPos))
+            return cutOff("it ends inside the description of " + which);
+        name = name.substr(0, name.find('\x1e'));  // instanced names carry a suffix
+        // Offsets only move forward (so this ends); an instance has no blocks of its own.
+        const bool blocksOk = parent.empty() ? (gridPos <= blockPos && blockPos <= endPos) : blockPos == 0;
+        if (!(gridPos >= int64_t(f.tellg()) && gridPos <= endPos && blocksOk && endPos >= previousEnd)) return out;
+        if (endPos > fileSize)
+            return cutOff("its " + which + ", '" + name + "', should end at byte " + std::to_string(endPos));
+        previousEnd = endPos;
         f.seekg(std::streamoff(endPos));
-        if (!f) return out;
+        if (i + 1 < grids && f.peek() == std::char_traits<char>::eof())
+            return cutOff("it ends after " + which + ", '" + name + "'");
     }
     out.kind = Layout::Checked;
     return out;
@@ -190,27 +200,38 @@ void loadAllLeaves(openvdb::GridBase& g) {
     g.baseTree().readNonresidentBuffers();
 }
 
+bool changedSince(const std::string& path, const struct stat& before) {
+    struct stat now;
+    return stat(path.c_str(), &now) != 0 || now.st_size != before.st_size || now.st_ino != before.st_ino ||
+           now.st_mtim.tv_sec != before.st_mtim.tv_sec || now.st_mtim.tv_nsec != before.st_mtim.tv_nsec;
+}
+
+struct Listing {
+    std::vector<std::string> names;
+    struct stat st;  // when opened: the mapped file must stay as it was
+};
+
 // Opens a VDB file and lists its grids, with the messages every reader shares.
-std::vector<std::string> gridNames(openvdb::io::File& file, const std::string& path) {
+Listing gridNames(openvdb::io::File& file, const std::string& path) {
     struct stat st;
     if (stat(path.c_str(), &st) != 0) throw InputError("cannot open " + path + ": no such file");
     const Layout layout = checkLayout(path, int64_t(st.st_size));
     if (layout.kind == Layout::CutOff)
-        throw InputError(path + " is cut off: its grid '" + layout.grid + "' should end at byte " +
-                         std::to_string(layout.end) + " but the file has " + std::to_string(layout.size) +
-                         " bytes; copy or write the file again");
+        throw InputError(path + " is cut off: " + layout.why + "; copy or write the file again");
     try {
         // Delayed loading lets readNamed decompress the leaves on every core instead of
-        // one; the file is mapped in place (no private copy) only while it is read.
+        // one. The file is mapped in place (no private copy): it must not change while
+        // it is read, which is checked as far as it can be, here and after reading.
         file.setCopyMaxBytes(0);
         file.open(layout.kind == Layout::Checked);
     } catch (const std::exception& e) {
         throw InputError(path + " is not a readable VDB file (" + brief(e) + ")");
     }
+    if (changedSince(path, st)) throw InputError(path + " changed while it was being read; read it again once it is written");
     std::vector<std::string> names;
     for (auto it = file.beginName(); it != file.endName(); ++it) names.push_back(it.gridName());
     if (names.empty()) throw InputError(path + " holds no grids (or is cut off after its header)");
-    return names;
+    return {names, st};
 }
 
 std::string listOf(const std::vector<std::string>& names) {
@@ -220,14 +241,19 @@ std::string listOf(const std::vector<std::string>& names) {
 }
 
 openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& path, const std::string& name,
-                                 const std::vector<std::string>& names) {
+                                 const Listing& listing) {
+    const auto& names = listing.names;
     if (std::find(names.begin(), names.end(), name) == names.end())
         throw InputError(path + " has no grid named '" + name + "'; it holds: " + listOf(names));
     openvdb::GridBase::Ptr g;
     try {
         g = file.readGrid(name);
         loadAllLeaves(*g);
+        if (changedSince(path, listing.st))
+            throw InputError(path + " changed while it was being read; read it again once it is written");
         return g;
+    } catch (const InputError&) {
+        throw;
     } catch (const std::exception& e) {
         // A delay-loaded leaf whose data fails to decompress is left in a state that
         // OpenVDB 10 cannot destroy (it frees its buffer as file info). The grid is
@@ -249,7 +275,8 @@ bool vdbGridsEndWithinFile(const std::string& path) {
 openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string& nameIn, bool required) {
     openvdb::initialize();
     openvdb::io::File file(path);
-    const auto names = gridNames(file, path);
+    const Listing listing = gridNames(file, path);
+    const auto& names = listing.names;
     std::string name = nameIn;
     if (name.empty()) {
         std::vector<std::string> levelSets;
@@ -271,7 +298,7 @@ openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string&
                              "); choose one with --grid NAME");
         name = levelSets[0];
     }
-    openvdb::GridBase::Ptr g = readNamed(file, path, name, names);
+    openvdb::GridBase::Ptr g = readNamed(file, path, name, listing);
     const std::string what = "grid '" + name + "' of " + path;
     openvdb::FloatGrid::Ptr out;
     if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g)) out = f;
@@ -313,8 +340,8 @@ openvdb::FloatGrid::Ptr readFeatureGrid(const std::string& spec, const std::stri
     }
     if (path.empty()) throw InputError("--feature-grid " + spec + ": give it as FILE.vdb:NAME");
     openvdb::io::File file(path);
-    const auto names = gridNames(file, path);
-    openvdb::GridBase::Ptr g = readNamed(file, path, name, names);
+    const Listing listing = gridNames(file, path);
+    openvdb::GridBase::Ptr g = readNamed(file, path, name, listing);
     const std::string what = "feature grid '" + name + "' of " + path;
     checkUniformTransform(*g, what);
     auto out = openvdb::FloatGrid::create(0.f);
@@ -355,14 +382,15 @@ TargetLevels readTargetLevels(const std::string& spec, const GridSpec& grid) {
         name = spec.substr(p + 5);
     }
     openvdb::io::File file(path);
-    const auto names = gridNames(file, path);
+    const Listing listing = gridNames(file, path);
+    const auto& names = listing.names;
     if (name.empty()) {
         if (names.size() > 1)
             throw InputError(path + " holds " + std::to_string(names.size()) + " grids (" + listOf(names) +
                              "); choose one with " + path + ":GRID");
         name = names[0];
     }
-    openvdb::GridBase::Ptr g = readNamed(file, path, name, names);
+    openvdb::GridBase::Ptr g = readNamed(file, path, name, listing);
     TargetLevels out;
     out.gridName = name;
     out.tree = std::make_shared<Int32Tree>(0);

@@ -3,7 +3,10 @@
 // Reading decompresses a grid's leaves on every core (delayed loading, then a parallel
 // touch of each leaf), but only after checking that every grid the file's descriptors
 // list ends within the file: a mapped leaf past a cut-off end would be a bus error. A
-// file that fails the check is read serially, which reports the damage as an error.
+// file cut off anywhere is refused as such. Files the check does not understand (VDB
+// formats before 222, streams written without grid offsets) are read serially by
+// OpenVDB, which does not notice a cut inside the last leaves. The input must not change
+// while it is read (it is mapped): a change of size or time is refused.
 //
 // Target levels: any scalar grid (float, double, integer) whose active values are whole
 // numbers >= 0, or a bool/mask grid meaning level 1, in base-cell index space (voxel
@@ -57,8 +60,9 @@ openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string&
 // as they are, bool and mask grids as 1 where active. Uniform transform required.
 openvdb::FloatGrid::Ptr readFeatureGrid(const std::string& spec, const std::string& defaultFile);
 
-// True if `path` is a VDB file (format 222-224) whose every grid descriptor says the
-// grid ends within the file: the condition for the parallel read. Exposed for tests.
+// True if `path` is a VDB file (format 222-224, with grid offsets) whose every grid
+// descriptor says the grid ends within the file: the condition for the parallel read.
+// Exposed for tests.
 bool vdbGridsEndWithinFile(const std::string& path);
 
 }  // namespace hexrefine::io

@@ -84,6 +84,47 @@ TEST_F(VdbRead, EveryCutOffFileIsRefusedAsCutOff) {
     }
 }
 
+// Cuts right at and just past each grid's end, and inside each descriptor: where the
+// descriptor read runs out of bytes rather than where a grid's data does.
+TEST_F(VdbRead, CutsAtGridBoundariesAreRefusedAsCutOff) {
+    // The first grid ends where the second grid's descriptor begins, with its name as a
+    // length-prefixed string; the second ends with the file.
+    const std::string second = std::string("\x06\0\0\0", 4) + "second";
+    const size_t firstEnd = whole_.find(second);
+    ASSERT_NE(firstEnd, std::string::npos);
+    const std::vector<int64_t> ends = {int64_t(firstEnd), int64_t(whole_.size())};
+    for (int64_t end : ends)
+        for (int64_t delta : {-1, 0, 1, 5, 20, 60}) {
+            const int64_t cut = end + delta;
+            if (cut <= 0 || cut >= int64_t(whole_.size())) continue;
+            writeFile(path("cut.vdb"), whole_.substr(0, size_t(cut)));
+            for (const char* name : {"first", "second"}) {
+                try {
+                    io::readLevelSet(path("cut.vdb"), name);
+                    ADD_FAILURE() << "cut at " << cut << " read grid '" << name << "'";
+                } catch (const InputError& e) {
+                    EXPECT_NE(std::string(e.what()).find("cut off"), std::string::npos) << cut << ": " << e.what();
+                }
+            }
+        }
+}
+
+TEST_F(VdbRead, InstancedGridsAreCheckedAndReadInParallel) {
+    auto a = serialRead(path("two.vdb"), "first");
+    auto b = a->copyGrid();  // shares the tree: written as an instance of a
+    b->setName("twin");
+    openvdb::io::File(path("inst.vdb")).write({a, b});
+    ASSERT_TRUE(io::vdbGridsEndWithinFile(path("inst.vdb")));
+    auto got = io::readLevelSet(path("inst.vdb"), "twin");
+    expectSameGrid(*got, *a);
+    const std::string bytes = readFile(path("inst.vdb"));
+    for (size_t k : {size_t(1), size_t(3), bytes.size() / 3}) {
+        writeFile(path("inst_cut.vdb"), bytes.substr(0, bytes.size() - k));
+        EXPECT_FALSE(io::vdbGridsEndWithinFile(path("inst_cut.vdb")));
+        EXPECT_THROW(io::readLevelSet(path("inst_cut.vdb"), "twin"), InputError);
+    }
+}
+
 TEST_F(VdbRead, CorruptLeafDataIsAnErrorNotACrash) {
     // Overwrite bytes inside the first grid's leaf data (past its header and topology).
     int refused = 0;
