@@ -1,12 +1,9 @@
-#include <tbb/parallel_for.h>
-
-#include <cerrno>
 #include <charconv>
-#include <cstdio>
 #include <cstring>
 
 #include "core/hex_topology.h"
 #include "io/atomic_file.h"
+#include "io/chunk_stream.h"
 #include "io/fe_writers.h"
 
 namespace hexrefine::io {
@@ -26,24 +23,6 @@ void putReal(std::string& s, double v) {
     if (std::memchr(b, '.', size_t(r.ptr - b)) == nullptr && std::memchr(b, 'e', size_t(r.ptr - b)) == nullptr) s += '.';
 }
 
-// Formats [0, n) in parallel chunks and writes them in order.
-template <typename Fn>
-void emitLines(FILE* f, const std::string& path, size_t n, Fn line) {
-    const size_t chunk = 1 << 15;
-    const size_t nChunks = (n + chunk - 1) / chunk;
-    for (size_t base = 0; base < nChunks; base += 16) {
-        const size_t end = std::min(nChunks, base + 16);
-        std::vector<std::string> parts(end - base);
-        tbb::parallel_for(base, end, [&](size_t c) {
-            std::string& s = parts[c - base];
-            for (size_t i = c * chunk; i < std::min(n, (c + 1) * chunk); ++i) line(s, i);
-        });
-        for (const auto& s : parts)
-            if (std::fwrite(s.data(), 1, s.size(), f) != s.size())
-                throw IoError("write failed for " + path + ": " + std::strerror(errno));
-    }
-}
-
 void idList(std::string& s, const std::vector<uint64_t>& ids) {
     for (size_t i = 0; i < ids.size(); ++i) {
         putInt(s, ids[i]);
@@ -60,23 +39,13 @@ int abaqusFace(int face) {
 
 void writeAbaqus(const std::string& path, const FeModel& m, const FeWriteInfo& info) {
     const HexMesh& mesh = m.mesh;
-    FILE* f = std::fopen(path.c_str(), "wb");
-    if (!f) throw IoError("cannot write " + path + ": " + std::strerror(errno));
-    struct Closer {
-        FILE*& f;
-        ~Closer() {
-            if (f) std::fclose(f);
-        }
-    } closer{f};
-    std::setvbuf(f, nullptr, _IOFBF, size_t(1) << 22);
-    auto put = [&](const std::string& s) {
-        if (std::fwrite(s.data(), 1, s.size(), f) != s.size()) throw IoError("write failed for " + path);
-    };
+    OutputFile o(path);
+    auto put = [&](const std::string& s) { o.text(s); };
     put("*Heading\n" + info.title + "\n");
     for (const auto& l : info.info) put("** " + l + "\n");
     const double sc = mesh.grid.cellSize / double(int64_t(1) << mesh.unitShift);
     put("*Node\n");
-    emitLines(f, path, mesh.nodes.size(), [&](std::string& s, size_t n) {
+    streamChunks(o, mesh.nodes.size(), 64, [&](std::string& s, size_t n) {
         putInt(s, n + 1);
         for (int a = 0; a < 3; ++a) {
             s += ", ";
@@ -86,7 +55,7 @@ void writeAbaqus(const std::string& path, const FeModel& m, const FeWriteInfo& i
     });
     for (const ElementBlock& b : m.blocks) {
         put("*Element, type=C3D8, elset=" + b.name + "\n");
-        emitLines(f, path, size_t(b.count), [&](std::string& s, size_t i) {
+        streamChunks(o, size_t(b.count), 80, [&](std::string& s, size_t i) {
             const size_t h = size_t(b.begin) + i;
             putInt(s, h + 1);
             for (uint32_t n : mesh.hexes[h]) {
@@ -120,9 +89,7 @@ void writeAbaqus(const std::string& path, const FeModel& m, const FeWriteInfo& i
         }
         put(surface);
     }
-    const int rc = std::fclose(f);
-    f = nullptr;
-    if (rc != 0) throw IoError("write failed for " + path);
+    o.close();
 }
 
 }  // namespace hexrefine::io

@@ -4,6 +4,7 @@
 
 #include "core/hex_topology.h"
 #include "io/atomic_file.h"
+#include "io/chunk_stream.h"
 #include "io/output_file.h"
 #include "io/fe_writers.h"
 
@@ -85,24 +86,10 @@ void writeGmsh(const std::string& path, const FeModel& m, const FeWriteInfo&) {
     o.value(int(m.blocks.empty() ? 1 : m.blocks[0].id));
     o.value(int(0));
     o.value(size_t(nn));
-    {
-        std::vector<size_t> tags(std::min<size_t>(nn, 1 << 20));
-        for (size_t b = 0; b < nn; b += tags.size()) {
-            const size_t n = std::min(tags.size(), nn - b);
-            for (size_t i = 0; i < n; ++i) tags[i] = b + i + 1;
-            o.write(tags.data(), n * sizeof(size_t));
-        }
-        std::vector<double> xyz;
-        xyz.reserve(3 << 18);
-        for (uint32_t n = 0; n < nn; ++n) {
-            for (int a = 0; a < 3; ++a) xyz.push_back(pos(n, a));
-            if (xyz.size() >= (3 << 18)) {
-                o.write(xyz.data(), xyz.size() * 8);
-                xyz.clear();
-            }
-        }
-        o.write(xyz.data(), xyz.size() * 8);
-    }
+    streamChunks(o, nn, 8, [](std::string& b, size_t n) { appendRaw(b, size_t(n + 1)); });
+    streamChunks(o, nn, 24, [&](std::string& b, size_t n) {
+        for (int a = 0; a < 3; ++a) appendRaw(b, pos(uint32_t(n), a));
+    });
     o.text("\n$EndNodes\n");
 
     // Elements: hexes per block, then each side set's faces as quads.
@@ -113,38 +100,29 @@ void writeGmsh(const std::string& path, const FeModel& m, const FeWriteInfo&) {
     o.value(size_t(total));
     o.value(size_t(1));
     o.value(size_t(total));
-    size_t tag = 1;
-    std::vector<size_t> buf;
-    buf.reserve(9 << 16);
-    auto flush = [&](bool force) {
-        if (buf.size() >= (9 << 16) || (force && !buf.empty())) {
-            o.write(buf.data(), buf.size() * sizeof(size_t));
-            buf.clear();
-        }
-    };
+    size_t tag = 1;  // running over the blocks, then the side sets
     for (const ElementBlock& b : m.blocks) {
         o.value(int(3));
         o.value(int(b.id));
         o.value(int(kHex));
         o.value(size_t(b.count));
-        for (uint64_t h = b.begin; h < b.begin + b.count; ++h) {
-            buf.push_back(tag++);
-            for (uint32_t n : mesh.hexes[size_t(h)]) buf.push_back(size_t(n) + 1);
-            flush(false);
-        }
-        flush(true);
+        streamChunks(o, size_t(b.count), 72, [&, first = tag](std::string& buf, size_t i) {
+            appendRaw(buf, size_t(first + i));
+            for (uint32_t n : mesh.hexes[size_t(b.begin + i)]) appendRaw(buf, size_t(n) + 1);
+        });
+        tag += size_t(b.count);
     }
     for (const SideSet* ss : surfaces) {
         o.value(int(2));
         o.value(int(ss->id));
         o.value(int(kQuad));
         o.value(size_t(ss->sides.size()));
-        for (const auto& [h, face] : ss->sides) {
-            buf.push_back(tag++);
-            for (int k = 0; k < 4; ++k) buf.push_back(size_t(mesh.hexes[h][size_t(kFace[face][k])]) + 1);
-            flush(false);
-        }
-        flush(true);
+        streamChunks(o, ss->sides.size(), 40, [&, first = tag](std::string& buf, size_t i) {
+            const auto& [h, face] = ss->sides[i];
+            appendRaw(buf, size_t(first + i));
+            for (int k = 0; k < 4; ++k) appendRaw(buf, size_t(mesh.hexes[h][size_t(kFace[face][k])]) + 1);
+        });
+        tag += ss->sides.size();
     }
     o.text("\n$EndElements\n");
     o.close();

@@ -3,9 +3,11 @@
 
 #include <openvdb/io/File.h>
 #include <tbb/task_arena.h>
+#include <tbb/task_group.h>
 
 #include <chrono>
 #include <cmath>
+#include <exception>
 #include <fstream>
 #include <memory>
 #include <sstream>
@@ -382,13 +384,11 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
                         ", keep " + keepName(s.keep));
     const std::vector<SplitCell> records = splitRecords(targets);
     CommitGroup files;  // every output and the report appear together, or none does
-    for (size_t k = 0; k < s.outputs.size(); ++k) {
-        const std::string& o = s.outputs[k];
-        const std::string e = extensionOf(o);
-        t0 = Clock::now();
-        cpuMark = processCpuSeconds();
-        progress("writing " + o, 0.75 + 0.2 * double(k) / double(s.outputs.size()));
-        const std::string& tmp = files.add(o).tempPath();
+    std::vector<std::string> temps;
+    for (const std::string& o : s.outputs) temps.push_back(files.add(o).tempPath());
+    auto writeOne = [&](size_t k) {
+        const std::string e = extensionOf(s.outputs[k]);
+        const std::string& tmp = temps[k];
         if (e == ".vtu") writeVtu(tmp, model.mesh, model.scaledJacobian, records, {}, s.keep == Keep::All);
         else if (e == ".exo" || e == ".e") writeExodus(tmp, model, info);
         else if (e == ".msh") writeGmsh(tmp, model, info);
@@ -403,7 +403,48 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
             if (e == ".exr") writeSliceExr(tmp, img, model.mesh, model.scaledJacobian);
             else writeSlicePng(tmp, img, model.mesh, model.scaledJacobian);
         }
-        phase("write " + o, t0);
+    };
+    // Exodus goes through HDF5, which writes on one thread and must not be entered from
+    // two. With other outputs beside it, the Exodus files are written as one task while
+    // the others are written beside it, so the second core is not idle while HDF5 writes.
+    // Every writer only reads the model: the files are the same either way.
+    std::vector<size_t> exodus, others;
+    for (size_t k = 0; k < s.outputs.size(); ++k) {
+        const std::string e = extensionOf(s.outputs[k]);
+        (e == ".exo" || e == ".e" ? exodus : others).push_back(k);
+    }
+    if (exodus.empty() || others.empty() || tbb::this_task_arena::max_concurrency() < 2) {
+        for (size_t k = 0; k < s.outputs.size(); ++k) {
+            t0 = Clock::now();
+            cpuMark = processCpuSeconds();
+            progress("writing " + s.outputs[k], 0.75 + 0.2 * double(k) / double(s.outputs.size()));
+            writeOne(k);
+            phase("write " + s.outputs[k], t0);
+        }
+    } else {
+        t0 = Clock::now();
+        cpuMark = processCpuSeconds();
+        progress("writing " + std::to_string(s.outputs.size()) + " outputs", 0.75);
+        std::vector<std::exception_ptr> failed(s.outputs.size());
+        auto writeAll = [&](const std::vector<size_t>& ks) {
+            for (size_t k : ks) {
+                try {
+                    writeOne(k);
+                } catch (...) {
+                    failed[k] = std::current_exception();
+                    return;
+                }
+            }
+        };
+        tbb::task_group hdf5;
+        hdf5.run([&] { writeAll(exodus); });
+        writeAll(others);
+        hdf5.wait();
+        for (const auto& f : failed)  // the first output's failure, whichever finished first
+            if (f) std::rethrow_exception(f);
+        std::string names;
+        for (const std::string& o : s.outputs) names += (names.empty() ? "" : ", ") + o;
+        phase("write " + names + " (Exodus beside the others)", t0);
     }
     if (s.validate) {
         t0 = Clock::now();

@@ -1,5 +1,6 @@
 // File round trips: what we write, we (and VTK-style readers) read back unchanged.
 #include <gtest/gtest.h>
+#include <tbb/task_arena.h>
 
 #include <dirent.h>
 #include <sys/stat.h>
@@ -14,6 +15,7 @@
 #include "core/refiner.h"
 #include "core/validate.h"
 #include "io/atomic_file.h"
+#include "io/chunk_stream.h"
 #include "io/vdb_io.h"
 #include "io/vtu.h"
 #include "tests/test_files.h"
@@ -131,4 +133,38 @@ TEST(AtomicFile, TemporariesAreUniqueWithinAProcess) {
     io::AtomicFile a("/tmp/x.vtu"), b("/tmp/x.vtu");
     EXPECT_NE(a.tempPath(), b.tempPath());
     EXPECT_EQ(io::canonicalDestination("/tmp/../tmp/./x.vtu"), io::canonicalDestination("/tmp/x.vtu"));
+}
+
+// The chunked writer: the same bytes as writing item by item, for sizes around its
+// chunk and batch boundaries and for one and two threads; a full disk is an IoError.
+TEST(ChunkStream, WritesTheItemsInOrderForAnyThreadCount) {
+    const hexrefine::testing::TempDir tmp("chunks");
+    const size_t chunk = size_t(1) << 14, batch = chunk * 32;
+    for (size_t n : {size_t(0), size_t(1), chunk - 1, chunk + 1, batch, 2 * batch + 7}) {
+        std::string want;
+        auto format = [](std::string& s, size_t i) {
+            s += std::to_string(i * 2654435761u % 1000003);
+            s += (i % 7 == 0) ? '\n' : ',';
+        };
+        for (size_t i = 0; i < n; ++i) format(want, i);
+        for (int threads : {1, 2}) {
+            tbb::task_arena arena(threads);
+            arena.execute([&] {
+                io::OutputFile o(tmp / "c.txt");
+                io::streamChunks(o, n, 8, format);
+                o.close();
+            });
+            EXPECT_TRUE(readFile(tmp / "c.txt") == want) << "n " << n << ", threads " << threads;
+        }
+    }
+}
+
+TEST(ChunkStream, AFullDiskIsAnIoError) {
+    io::OutputFile o("/dev/full");
+    EXPECT_THROW(
+        {
+            io::streamChunks(o, size_t(1) << 20, 8, [](std::string& s, size_t i) { io::appendRaw(s, uint64_t(i)); });
+            o.close();
+        },
+        io::IoError);
 }
