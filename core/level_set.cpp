@@ -156,13 +156,14 @@ void overlaySurface(SliceImage& img, const openvdb::FloatGrid& g) {
             img.sdf[y * w + x] = sampler.wsSample(p);
         }
     });
-    for (size_t y = 0; y < h; ++y)
+    tbb::parallel_for(size_t(0), h, [&](size_t y) {
         for (size_t x = 0; x < w; ++x) {
             const float v = img.sdf[y * w + x];
             const bool right = x + 1 < w && (v < 0) != (img.sdf[y * w + x + 1] < 0);
             const bool up = y + 1 < h && (v < 0) != (img.sdf[(y + 1) * w + x] < 0);
             if (right || up) img.surface[y * w + x] = 1;
         }
+    });
 }
 
 std::vector<uint8_t> insideAtCentroids(const HexMesh& m, const openvdb::FloatGrid& g) {

@@ -36,12 +36,12 @@ SliceImage sliceMesh(const HexMesh& m, const SliceSpec& spec) {
     img.u0 = m.grid.origin[size_t(ua)];
     img.v0 = m.grid.origin[size_t(va)];
     const size_t np = size_t(img.width) * size_t(img.height);
-    std::vector<std::atomic<int32_t>> owner(np);
-    std::vector<std::atomic<uint8_t>> border(np);
-    for (size_t i = 0; i < np; ++i) {
+    BigVector<std::atomic<int32_t>> owner(np);
+    BigVector<std::atomic<uint8_t>> border(np);
+    tbb::parallel_for(size_t(0), np, [&](size_t i) {
         owner[i].store(INT32_MAX, std::memory_order_relaxed);
         border[i].store(0, std::memory_order_relaxed);
-    }
+    });
     const double pxUnits = img.pixel / unit;
     tbb::parallel_for(size_t(0), m.hexes.size(), [&](size_t h) {
         const auto& c = m.hexes[h];
@@ -107,11 +107,11 @@ SliceImage sliceMesh(const HexMesh& m, const SliceSpec& spec) {
     });
     img.hex.resize(np);
     img.border.resize(np);
-    for (size_t i = 0; i < np; ++i) {
-        const int32_t o = owner[i].load();
+    tbb::parallel_for(size_t(0), np, [&](size_t i) {
+        const int32_t o = owner[i].load(std::memory_order_relaxed);
         img.hex[i] = o == INT32_MAX ? -1 : o;
-        img.border[i] = border[i].load();
-    }
+        img.border[i] = border[i].load(std::memory_order_relaxed);
+    });
     return img;
 }
 

@@ -5,7 +5,10 @@
 #include <ImfHeader.h>
 #include <ImfOutputFile.h>
 #include <ImfStringAttribute.h>
+#include <tbb/parallel_for.h>
 #include <zlib.h>
+
+#include <algorithm>
 
 #include <cerrno>
 #include <cmath>
@@ -45,13 +48,51 @@ void pixelColour(const SliceImage& img, const HexMesh& m, size_t i, float rgb[3]
 // Image row r (top = high v) to slice row.
 size_t sliceRow(const SliceImage& img, int r) { return size_t(img.height - 1 - r); }
 
+// A zlib stream of `raw`, deflated in fixed 1 MiB blocks on every core (each block
+// primed with the 32 KiB before it, so matches still reach back), joined by sync
+// flushes. The bytes depend on the data only, not on the thread count.
+std::vector<uint8_t> zlibParallel(const std::vector<uint8_t>& raw) {
+    constexpr size_t kBlock = size_t(1) << 20, kWindow = size_t(1) << 15;
+    const size_t blocks = std::max<size_t>(1, (raw.size() + kBlock - 1) / kBlock);
+    std::vector<std::vector<uint8_t>> parts(blocks);
+    std::vector<uLong> adler(blocks);
+    tbb::parallel_for(size_t(0), blocks, [&](size_t b) {
+        const size_t lo = b * kBlock, n = std::min(raw.size(), lo + kBlock) - lo;
+        z_stream z{};
+        if (deflateInit2(&z, 9, Z_DEFLATED, -15, 9, Z_DEFAULT_STRATEGY) != Z_OK) throw IoError("zlib: out of memory");
+        if (lo > 0) {
+            const size_t d = std::min(kWindow, lo);
+            deflateSetDictionary(&z, raw.data() + lo - d, uInt(d));
+        }
+        parts[b].resize(deflateBound(&z, uLong(n)) + 16);
+        z.next_in = const_cast<Bytef*>(raw.data() + lo);
+        z.avail_in = uInt(n);
+        z.next_out = parts[b].data();
+        z.avail_out = uInt(parts[b].size());
+        const int rc = deflate(&z, b + 1 == blocks ? Z_FINISH : Z_SYNC_FLUSH);
+        parts[b].resize(parts[b].size() - z.avail_out);
+        deflateEnd(&z);
+        if (rc != (b + 1 == blocks ? Z_STREAM_END : Z_OK)) throw IoError("zlib: deflate failed");
+        adler[b] = adler32(adler32(0, nullptr, 0), raw.data() + lo, uInt(n));
+    });
+    std::vector<uint8_t> out = {0x78, 0xDA};  // zlib header: deflate, 32 KiB window, best compression
+    uLong sum = adler32(0, nullptr, 0);
+    for (size_t b = 0; b < blocks; ++b) {
+        out.insert(out.end(), parts[b].begin(), parts[b].end());
+        const size_t lo = b * kBlock, n = std::min(raw.size(), lo + kBlock) - lo;
+        sum = adler32_combine(sum, adler[b], z_off_t(n));
+    }
+    for (int k = 3; k >= 0; --k) out.push_back(uint8_t(sum >> (8 * k)));
+    return out;
+}
+
 }  // namespace
 
 void writeSliceExr(const std::string& path, const SliceImage& img, const HexMesh& m, const BigVector<float>& sj) {
     const size_t w = size_t(img.width), h = size_t(img.height);
     std::vector<float> level(w * h), tmpl(w * h), quality(w * h), R(w * h), G(w * h), B(w * h), sdf(w * h);
     const float nan = std::numeric_limits<float>::quiet_NaN();
-    for (int r = 0; r < img.height; ++r)
+    tbb::parallel_for(0, img.height, [&](int r) {
         for (size_t x = 0; x < w; ++x) {
             const size_t src = sliceRow(img, r) * w + x, dst = size_t(r) * w + x;
             const int32_t hx = img.hex[src];
@@ -63,6 +104,7 @@ void writeSliceExr(const std::string& path, const SliceImage& img, const HexMesh
             pixelColour(img, m, src, rgb);
             R[dst] = rgb[0], G[dst] = rgb[1], B[dst] = rgb[2];
         }
+    });
     try {
         Imf::Header header(img.width, img.height);
         for (const char* c : {"level", "template", "quality", "R", "G", "B"})
@@ -71,6 +113,8 @@ void writeSliceExr(const std::string& path, const SliceImage& img, const HexMesh
         char desc[160];
         std::snprintf(desc, sizeof desc, "hexrefine slice %c=%g, pixel %g", "xyz"[img.axis], img.value, img.pixel);
         header.insert("comments", Imf::StringAttribute(desc));
+        // OpenEXR compresses on one thread unless its global thread pool is sized, which is
+        // process-wide state a library should not change: the caller may.
         Imf::OutputFile out(path.c_str(), header);
         Imf::FrameBuffer fb;
         const std::vector<float>* chans[7] = {&level, &tmpl, &quality, &R, &G, &B, &sdf};
@@ -86,20 +130,18 @@ void writeSliceExr(const std::string& path, const SliceImage& img, const HexMesh
 
 void writeSlicePng(const std::string& path, const SliceImage& img, const HexMesh& m, const BigVector<float>&) {
     const size_t w = size_t(img.width), h = size_t(img.height);
-    std::vector<uint8_t> raw;
-    raw.reserve((3 * w + 1) * h);
-    for (int r = 0; r < img.height; ++r) {
-        raw.push_back(0);  // filter: none
+    const size_t stride = 3 * w + 1;  // a filter byte (none), then RGB
+    std::vector<uint8_t> raw(stride * h);
+    tbb::parallel_for(size_t(0), h, [&](size_t r) {
+        uint8_t* row = raw.data() + r * stride;
+        row[0] = 0;
         for (size_t x = 0; x < w; ++x) {
             float rgb[3];
-            pixelColour(img, m, sliceRow(img, r) * w + x, rgb);
-            for (float c : rgb) raw.push_back(uint8_t(std::lround(std::clamp(c, 0.f, 1.f) * 255)));
+            pixelColour(img, m, sliceRow(img, int(r)) * w + x, rgb);
+            for (int c = 0; c < 3; ++c) row[1 + 3 * x + size_t(c)] = uint8_t(std::lround(std::clamp(rgb[c], 0.f, 1.f) * 255));
         }
-    }
-    uLongf zlen = compressBound(uLong(raw.size()));
-    std::vector<uint8_t> z(zlen);
-    if (compress2(z.data(), &zlen, raw.data(), uLong(raw.size()), 9) != Z_OK) throw IoError("cannot compress " + path);
-    z.resize(zlen);
+    });
+    const std::vector<uint8_t> z = zlibParallel(raw);
     FILE* f = std::fopen(path.c_str(), "wb");
     if (!f) throw IoError("cannot write " + path + ": " + std::strerror(errno));
     auto be32 = [](uint32_t v, uint8_t* b) {

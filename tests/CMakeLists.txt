@@ -26,7 +26,7 @@ hexrefine_test(test_marking test_marking.cpp)
 hexrefine_test(test_validate test_validate.cpp)
 
 add_executable(test_io test_io.cpp)
-target_link_libraries(test_io PRIVATE hexrefine_io GTest::gtest GTest::gtest_main)
+target_link_libraries(test_io PRIVATE hexrefine_io ZLIB::ZLIB GTest::gtest GTest::gtest_main)
 gtest_discover_tests(test_io DISCOVERY_TIMEOUT 60)
 hexrefine_test(test_criteria test_criteria.cpp)
 

@@ -1,6 +1,7 @@
 // File round trips: what we write, we (and VTK-style readers) read back unchanged.
 #include <gtest/gtest.h>
 #include <tbb/task_arena.h>
+#include <zlib.h>
 
 #include <dirent.h>
 #include <sys/stat.h>
@@ -16,6 +17,7 @@
 #include "core/validate.h"
 #include "io/atomic_file.h"
 #include "io/chunk_stream.h"
+#include "io/slice_image.h"
 #include "io/vdb_io.h"
 #include "io/vtu.h"
 #include "tests/test_files.h"
@@ -167,4 +169,54 @@ TEST(ChunkStream, AFullDiskIsAnIoError) {
             o.close();
         },
         io::IoError);
+}
+
+// PNG pixels survive the block-parallel deflate: an image of several deflate blocks,
+// decoded with zlib, has exactly the pixels drawn, and 1 and 2 threads write the same file.
+TEST(SlicePng, BlockParallelDeflateKeepsEveryPixel) {
+    const hexrefine::testing::TempDir tmp("png");
+    SliceImage img;
+    img.width = 1100, img.height = 700;  // 2.3 MB of raw rows: three deflate blocks
+    const size_t np = size_t(img.width) * size_t(img.height);
+    img.hex.assign(np, -1);
+    img.border.assign(np, 0);
+    img.surface.assign(np, 0);
+    uint64_t state = 12345;  // a fixed scatter of surface pixels, hard to compress
+    for (size_t i = 0; i < np; ++i) {
+        state = state * 6364136223846793005ull + 1442695040888963407ull;
+        img.surface[i] = uint8_t((state >> 60) < 5);
+    }
+    const HexMesh mesh;
+    const BigVector<float> sj;
+    std::string bytes[2];
+    for (int threads : {1, 2}) {
+        tbb::task_arena arena(threads);
+        arena.execute([&] { io::writeSlicePng(tmp / "s.png", img, mesh, sj); });
+        bytes[threads - 1] = readFile(tmp / "s.png");
+    }
+    EXPECT_TRUE(bytes[0] == bytes[1]);
+    // The IDAT payload, inflated: rows of a filter byte and RGB, bottom row first.
+    std::string idat;
+    for (size_t at = 8; at + 12 <= bytes[0].size();) {
+        const auto* b = reinterpret_cast<const unsigned char*>(bytes[0].data() + at);
+        const size_t n = (size_t(b[0]) << 24) | (size_t(b[1]) << 16) | (size_t(b[2]) << 8) | size_t(b[3]);
+        if (bytes[0].compare(at + 4, 4, "IDAT") == 0) idat += bytes[0].substr(at + 8, n);
+        at += 12 + n;
+    }
+    const size_t stride = 3 * size_t(img.width) + 1;
+    std::vector<unsigned char> raw(stride * size_t(img.height) + 1);
+    uLongf len = uLongf(raw.size());
+    ASSERT_EQ(uncompress(raw.data(), &len, reinterpret_cast<const Bytef*>(idat.data()), uLong(idat.size())), Z_OK);
+    ASSERT_EQ(size_t(len), stride * size_t(img.height));
+    size_t wrong = 0;
+    for (int r = 0; r < img.height; ++r) {
+        EXPECT_EQ(raw[size_t(r) * stride], 0);
+        for (int x = 0; x < img.width; ++x) {
+            const size_t src = size_t(img.height - 1 - r) * size_t(img.width) + size_t(x);
+            const unsigned char* p = &raw[size_t(r) * stride + 1 + 3 * size_t(x)];
+            const bool red = p[0] == 217 && p[1] == 13 && p[2] == 13, white = p[0] == 255 && p[1] == 255 && p[2] == 255;
+            wrong += img.surface[src] ? !red : !white;
+        }
+    }
+    EXPECT_EQ(wrong, 0u);
 }
