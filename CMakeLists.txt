@@ -62,8 +62,11 @@ find_path(EXODUS_INCLUDE_DIR exodusII.h REQUIRED)
 find_library(EXODUS_LIBRARY exoIIv2c REQUIRED)
 find_package(netCDF CONFIG REQUIRED)
 find_package(ZLIB REQUIRED)
-target_include_directories(hexrefine_io PRIVATE ${EXODUS_INCLUDE_DIR})
-target_link_libraries(hexrefine_io PRIVATE ${EXODUS_LIBRARY} netCDF::netcdf OpenEXR::OpenEXR ZLIB::ZLIB)
+# HDF5 (under netCDF-4) directly, for one call: see io/exodus_writer.cpp.
+find_path(HDF5_C_INCLUDE_DIR H5public.h PATHS /usr/include/hdf5/serial REQUIRED)
+find_library(HDF5_C_LIBRARY NAMES hdf5_serial hdf5 REQUIRED)
+target_include_directories(hexrefine_io PRIVATE ${EXODUS_INCLUDE_DIR} ${HDF5_C_INCLUDE_DIR})
+target_link_libraries(hexrefine_io PRIVATE ${EXODUS_LIBRARY} netCDF::netcdf ${HDF5_C_LIBRARY} OpenEXR::OpenEXR ZLIB::ZLIB)
 
 # --- tools: the command line -----------------------------------------------------------
 add_executable(hexrefine tools/hexrefine.cpp)

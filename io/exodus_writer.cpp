@@ -1,5 +1,6 @@
 #include <exodusII.h>
 #include <netcdf.h>
+#include <H5public.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_group.h>
 
@@ -18,16 +19,27 @@ namespace hexrefine::io {
 
 namespace {
 
+// exerrval holds the netCDF status of the call that failed (Exodus 6.02).
 void check(int rc, const std::string& what, const std::string& path) {
-    if (rc < 0) throw IoError("Exodus: cannot write " + what + " to " + path + " (error " + std::to_string(rc) + ")");
+    if (rc >= 0) return;
+    const std::string why = exerrval != 0 ? nc_strerror(exerrval) : "error " + std::to_string(rc);
+    throw IoError("Exodus: cannot write " + what + " to " + path + " (" + why + "; is the disk full?)");
 }
 
-struct ExoFile {
-    int id = -1;
-    ~ExoFile() {
-        if (id >= 0) ex_close(id);
-    }
-};
+// A file whose write failed part way is left open, untouched. After a failed write
+// (a full disk) HDF5 cannot close it: ex_close stops at its sync, nc_abort crashes in
+// HDF5, and so would HDF5's own clean-up at exit, which is therefore switched off before
+// the first file is created (H5dont_atexit must precede HDF5's initialisation; if the
+// caller has already used HDF5 it is a no-op). Files that succeed are closed by
+// ex_close as usual. The cost of a failure is one leaked handle; the temporary file is
+// removed by the caller's CommitGroup.
+void keepHdf5OutOfExit() {
+    static const bool once = [] {
+        H5dont_atexit();
+        return true;
+    }();
+    (void)once;
+}
 
 std::vector<char*> cstrings(std::vector<std::string>& s) {
     std::vector<char*> out;
@@ -82,16 +94,16 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
     if (mesh.nodes.size() >= (size_t(1) << 31) || mesh.hexes.size() >= (size_t(1) << 31))
         throw IoError("Exodus: more than 2^31 nodes or hexes; write .vtu instead");
     int cpuWs = 8, ioWs = 8;
-    ExoFile f;
+    keepHdf5OutOfExit();
     // netCDF-4 (HDF5) storage: the classic format's posix layer writes in file-system
     // blocks (a million 1 KB writes and seeks for a million hexes); HDF5 writes each array
     // in a few large pieces. Every current Exodus reader (SEACAS, VTK/ParaView) reads it.
-    f.id = ex_create(path.c_str(), EX_CLOBBER | EX_NETCDF4 | EX_NOCLASSIC, &cpuWs, &ioWs);
-    if (f.id < 0) throw IoError("Exodus: cannot create " + path);
+    const int exo = ex_create(path.c_str(), EX_CLOBBER | EX_NETCDF4 | EX_NOCLASSIC, &cpuWs, &ioWs);
+    if (exo < 0) throw IoError("Exodus: cannot create " + path);
     int oldFill;
-    nc_set_fill(f.id, NC_NOFILL, &oldFill);  // every array is written in full: no fill pass
+    nc_set_fill(exo, NC_NOFILL, &oldFill);  // every array is written in full: no fill pass
     const std::string title = info.title.substr(0, MAX_LINE_LENGTH);
-    check(ex_put_init(f.id, title.c_str(), 3, int64_t(mesh.nodes.size()), int64_t(mesh.hexes.size()),
+    check(ex_put_init(exo, title.c_str(), 3, int64_t(mesh.nodes.size()), int64_t(mesh.hexes.size()),
                       int64_t(m.blocks.size()), int64_t(m.nodeSets.size()), int64_t(m.sideSets.size())),
           "the header", path);
 
@@ -100,36 +112,36 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
     // array (on this thread), the next is converted in parallel on the others.
     std::vector<std::string> blockNames, nsNames, ssNames;
     for (const ElementBlock& b : m.blocks) {
-        check(ex_put_elem_block(f.id, b.id, "HEX8", int64_t(b.count), 8, 0), "block " + b.name, path);
+        check(ex_put_elem_block(exo, b.id, "HEX8", int64_t(b.count), 8, 0), "block " + b.name, path);
         blockNames.push_back(b.name);
     }
     for (const NodeSet& s : m.nodeSets) {
-        check(ex_put_node_set_param(f.id, s.id, int64_t(s.nodes.size()), 0), "node set " + s.name, path);
+        check(ex_put_node_set_param(exo, s.id, int64_t(s.nodes.size()), 0), "node set " + s.name, path);
         nsNames.push_back(s.name);
     }
     for (const SideSet& s : m.sideSets) {
-        check(ex_put_side_set_param(f.id, s.id, int64_t(s.sides.size()), 0), "side set " + s.name, path);
+        check(ex_put_side_set_param(exo, s.id, int64_t(s.sides.size()), 0), "side set " + s.name, path);
         ssNames.push_back(s.name);
     }
     {
         std::vector<std::string> coord = {"x", "y", "z"}, vars = {"level", "template", "scaled_jacobian"};
         auto c = cstrings(coord), v = cstrings(vars), bn = cstrings(blockNames);
-        check(ex_put_coord_names(f.id, c.data()), "coordinate names", path);
-        check(ex_put_names(f.id, EX_ELEM_BLOCK, bn.data()), "block names", path);
+        check(ex_put_coord_names(exo, c.data()), "coordinate names", path);
+        check(ex_put_names(exo, EX_ELEM_BLOCK, bn.data()), "block names", path);
         if (!nsNames.empty()) {
             auto p = cstrings(nsNames);
-            check(ex_put_names(f.id, EX_NODE_SET, p.data()), "node set names", path);
+            check(ex_put_names(exo, EX_NODE_SET, p.data()), "node set names", path);
         }
         if (!ssNames.empty()) {
             auto p = cstrings(ssNames);
-            check(ex_put_names(f.id, EX_SIDE_SET, p.data()), "side set names", path);
+            check(ex_put_names(exo, EX_SIDE_SET, p.data()), "side set names", path);
         }
-        check(ex_put_var_param(f.id, "e", 3), "element variables", path);
-        check(ex_put_var_names(f.id, "e", 3, v.data()), "element variable names", path);
+        check(ex_put_var_param(exo, "e", 3), "element variables", path);
+        check(ex_put_var_names(exo, "e", 3, v.data()), "element variable names", path);
         std::vector<int> truth(m.blocks.size() * 3, 1);
-        check(ex_put_elem_var_tab(f.id, int(m.blocks.size()), 3, truth.data()), "truth table", path);
+        check(ex_put_elem_var_tab(exo, int(m.blocks.size()), 3, truth.data()), "truth table", path);
     }
-    writeRecords(f.id, info, path);
+    writeRecords(exo, info, path);
 
     // The arrays, as (prepare, put) steps.
     struct Buffer {  // sized without a zero fill: each array is written in full
@@ -149,7 +161,7 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
                              });
                          },
                          [&, a](Buffer& x) {
-                             check(ex_put_coord(f.id, a == 0 ? x.real.data() : nullptr, a == 1 ? x.real.data() : nullptr,
+                             check(ex_put_coord(exo, a == 0 ? x.real.data() : nullptr, a == 1 ? x.real.data() : nullptr,
                                                 a == 2 ? x.real.data() : nullptr),
                                    "coordinates", path);
                          }});
@@ -161,14 +173,14 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
                                      x.a[size_t(h * 8 + uint64_t(v))] = int(mesh.hexes[size_t(b.begin + h)][size_t(v)]) + 1;
                              });
                          },
-                         [&](Buffer& x) { check(ex_put_elem_conn(f.id, b.id, x.a.data()), "connectivity of " + b.name, path); }});
+                         [&](Buffer& x) { check(ex_put_elem_conn(exo, b.id, x.a.data()), "connectivity of " + b.name, path); }});
     for (const NodeSet& s : m.nodeSets)
         if (!s.nodes.empty())
             steps.push_back({[&](Buffer& x) {
                                  x.a.resize(s.nodes.size());
                                  tbb::parallel_for(size_t(0), s.nodes.size(), [&](size_t i) { x.a[i] = int(s.nodes[i]) + 1; });
                              },
-                             [&](Buffer& x) { check(ex_put_node_set(f.id, s.id, x.a.data()), "node set " + s.name, path); }});
+                             [&](Buffer& x) { check(ex_put_node_set(exo, s.id, x.a.data()), "node set " + s.name, path); }});
     for (const SideSet& s : m.sideSets)
         if (!s.sides.empty())
             steps.push_back({[&](Buffer& x) {
@@ -180,11 +192,11 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
                                  });
                              },
                              [&](Buffer& x) {
-                                 check(ex_put_side_set(f.id, s.id, x.a.data(), x.b.data()), "side set " + s.name, path);
+                                 check(ex_put_side_set(exo, s.id, x.a.data(), x.b.data()), "side set " + s.name, path);
                              }});
     steps.push_back({[](Buffer&) {}, [&](Buffer&) {
                          const double time = 0.0;
-                         check(ex_put_time(f.id, 1, &time), "time", path);
+                         check(ex_put_time(exo, 1, &time), "time", path);
                      }});
     for (const ElementBlock& b : m.blocks)
         for (int var = 0; var < 3; ++var)
@@ -198,7 +210,7 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
                                  });
                              },
                              [&, var](Buffer& x) {
-                                 check(ex_put_elem_var(f.id, 1, var + 1, b.id, int64_t(b.count), x.real.data()),
+                                 check(ex_put_elem_var(exo, 1, var + 1, b.id, int64_t(b.count), x.real.data()),
                                        "element variable", path);
                              }});
     Buffer buf[2];
@@ -215,9 +227,7 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
         next.wait();
     }
 
-    const int id = f.id;
-    f.id = -1;
-    check(ex_close(id), "the file", path);
+    check(ex_close(exo), "the file", path);
 }
 
 }  // namespace hexrefine::io

@@ -6,6 +6,7 @@
 #include <tbb/task_group.h>
 
 #include <chrono>
+#include <atomic>
 #include <cmath>
 #include <exception>
 #include <fstream>
@@ -386,7 +387,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     CommitGroup files;  // every output and the report appear together, or none does
     std::vector<std::string> temps;
     for (const std::string& o : s.outputs) temps.push_back(files.add(o).tempPath());
-    auto writeOne = [&](size_t k) {
+    auto writeOutput = [&](size_t k) {
         const std::string e = extensionOf(s.outputs[k]);
         const std::string& tmp = temps[k];
         if (e == ".vtu") writeVtu(tmp, model.mesh, model.scaledJacobian, records, {}, s.keep == Keep::All);
@@ -402,6 +403,15 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
             if (levelSet) overlaySurface(img, *levelSet);
             if (e == ".exr") writeSliceExr(tmp, img, model.mesh, model.scaledJacobian);
             else writeSlicePng(tmp, img, model.mesh, model.scaledJacobian);
+        }
+    };
+    auto writeOne = [&](size_t k) {
+        try {
+            writeOutput(k);
+        } catch (const IoError& err) {  // name the file the user asked for, not its temporary
+            std::string m = err.what();
+            for (size_t at; (at = m.find(temps[k])) != std::string::npos;) m.replace(at, temps[k].size(), s.outputs[k]);
+            throw IoError(m);
         }
     };
     // Exodus goes through HDF5, which writes on one thread and must not be entered from
@@ -426,19 +436,24 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         cpuMark = processCpuSeconds();
         progress("writing " + std::to_string(s.outputs.size()) + " outputs", 0.75);
         std::vector<std::exception_ptr> failed(s.outputs.size());
+        std::atomic<bool> anyFailed{false};  // after a failure, start no further file
         auto writeAll = [&](const std::vector<size_t>& ks) {
             for (size_t k : ks) {
+                if (anyFailed.load()) return;
                 try {
                     writeOne(k);
                 } catch (...) {
                     failed[k] = std::current_exception();
+                    anyFailed.store(true);
                     return;
                 }
             }
         };
         tbb::task_group hdf5;
         hdf5.run([&] { writeAll(exodus); });
-        writeAll(others);
+        // Isolated, so that waiting inside these writers' parallel loops never runs the
+        // Exodus task on this thread, nested and in their way.
+        tbb::this_task_arena::isolate([&] { writeAll(others); });
         hdf5.wait();
         for (const auto& f : failed)  // the first output's failure, whichever finished first
             if (f) std::rethrow_exception(f);

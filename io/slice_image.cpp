@@ -62,7 +62,10 @@ std::vector<uint8_t> zlibParallel(const std::vector<uint8_t>& raw) {
         if (deflateInit2(&z, 9, Z_DEFLATED, -15, 9, Z_DEFAULT_STRATEGY) != Z_OK) throw IoError("zlib: out of memory");
         if (lo > 0) {
             const size_t d = std::min(kWindow, lo);
-            deflateSetDictionary(&z, raw.data() + lo - d, uInt(d));
+            if (deflateSetDictionary(&z, raw.data() + lo - d, uInt(d)) != Z_OK) {
+                deflateEnd(&z);
+                throw IoError("zlib: cannot prime a block");
+            }
         }
         parts[b].resize(deflateBound(&z, uLong(n)) + 16);
         z.next_in = const_cast<Bytef*>(raw.data() + lo);
@@ -72,7 +75,9 @@ std::vector<uint8_t> zlibParallel(const std::vector<uint8_t>& raw) {
         const int rc = deflate(&z, b + 1 == blocks ? Z_FINISH : Z_SYNC_FLUSH);
         parts[b].resize(parts[b].size() - z.avail_out);
         deflateEnd(&z);
-        if (rc != (b + 1 == blocks ? Z_STREAM_END : Z_OK)) throw IoError("zlib: deflate failed");
+        // All input consumed and room to spare, or the block did not fit its bound.
+        if (rc != (b + 1 == blocks ? Z_STREAM_END : Z_OK) || z.avail_in != 0 || z.avail_out == 0)
+            throw IoError("zlib: deflate failed");
         adler[b] = adler32(adler32(0, nullptr, 0), raw.data() + lo, uInt(n));
     });
     std::vector<uint8_t> out = {0x78, 0xDA};  // zlib header: deflate, 32 KiB window, best compression

@@ -320,3 +320,30 @@ TEST_F(Cli, VolumeOutputsAreByteIdenticalForOneAndTwoThreads) {
     for (const char* e : exts)
         EXPECT_TRUE(readFile(path(std::string("t1/m.") + e)) == readFile(path(std::string("t2/m.") + e))) << e;
 }
+
+// A write that fails part way (here a file-size limit, as a full disk would) is reported
+// with the file the user named, exit status 2, and leaves nothing behind, whichever
+// writer fails and whether the outputs are written one after another or side by side.
+TEST_F(Cli, AFailedWriteIsReportedAndLeavesNothing) {
+    const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
+    const std::vector<std::vector<std::string>> sets = {{"m.exo"}, {"m.msh", "m.exo"}, {"m.exo", "m.vtu", "m.inp"},
+                                                        {"m.inp"}, {"m.vtu"}};
+    for (const auto& names : sets)
+        for (const char* threads : {"1", "2"}) {
+            std::string outs;
+            for (const auto& n : names) outs += " -o " + path(n);
+            const std::string cmd = "bash -c 'ulimit -f 300; exec " + std::string(HEXREFINE_BIN) +
+                                    " refine " + bunny + " --levels 2 --cells 24 -q --threads " + threads + outs +
+                                    "' >" + path("out.txt") + " 2>" + path("err.txt");
+            SCOPED_TRACE(cmd);
+            const int rc = std::system(cmd.c_str());
+            const std::string err = readFile(path("err.txt"));
+            std::remove(path("out.txt").c_str());
+            std::remove(path("err.txt").c_str());
+            ASSERT_TRUE(WIFEXITED(rc)) << "killed by a signal; stderr: " << err;
+            EXPECT_EQ(WEXITSTATUS(rc), 2) << err;
+            EXPECT_NE(err.find(path(names[0]).substr(0, path("").size())), std::string::npos) << err;
+            EXPECT_EQ(err.find(".tmp"), std::string::npos) << "names a temporary: " << err;
+            EXPECT_EQ(leftovers({}), std::vector<std::string>{});
+        }
+}
