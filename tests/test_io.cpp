@@ -96,16 +96,21 @@ std::set<std::string> entries(const std::string& dir) {
     closedir(d);
     return out;
 }
+
+// dir holds a.txt ("old a"); g is to replace it and create b.txt.
+void replaceAAndAddB(io::CommitGroup& g, const std::string& dir) {
+    std::ofstream(dir + "/a.txt") << "old a";
+    std::ofstream(g.add(dir + "/a.txt").tempPath()) << "new a";
+    std::ofstream(g.add(dir + "/b.txt").tempPath()) << "new b";
+}
 }  // namespace
 
 TEST(CommitGroup, ReplacesAndCreatesAllFilesLeavingNothingElse) {
     const hexrefine::testing::TempDir tmp("commit");
     const std::string& dir = tmp.path();
-    std::ofstream(dir + "/a.txt") << "old a";
     {
         io::CommitGroup g;
-        std::ofstream(g.add(dir + "/a.txt").tempPath()) << "new a";
-        std::ofstream(g.add(dir + "/b.txt").tempPath()) << "new b";
+        replaceAAndAddB(g, dir);
         g.commitAll();
     }
     EXPECT_EQ(readFile(dir + "/a.txt"), "new a");
@@ -116,11 +121,9 @@ TEST(CommitGroup, ReplacesAndCreatesAllFilesLeavingNothingElse) {
 TEST(CommitGroup, OneFailedRenameUndoesTheOthers) {
     const hexrefine::testing::TempDir tmp("commit");
     const std::string& dir = tmp.path();
-    std::ofstream(dir + "/a.txt") << "old a";
     {
         io::CommitGroup g;
-        std::ofstream(g.add(dir + "/a.txt").tempPath()) << "new a";
-        std::ofstream(g.add(dir + "/b.txt").tempPath()) << "new b";
+        replaceAAndAddB(g, dir);
         std::ofstream(g.add(dir + "/d").tempPath()) << "new d";
         ASSERT_EQ(mkdir((dir + "/d").c_str(), 0755), 0);  // a file cannot replace a directory
         std::ofstream(dir + "/d/x") << "x";
