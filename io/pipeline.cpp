@@ -415,9 +415,9 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         }
     };
     // Exodus goes through HDF5, which writes on one thread and must not be entered from
-    // two. With other outputs beside it, the Exodus files are written as one task while
-    // the others are written beside it, so the second core is not idle while HDF5 writes.
-    // Every writer only reads the model: the files are the same either way.
+    // two. With other outputs, the Exodus files are written in one task while this thread
+    // writes the rest, so no core waits on HDF5. Every writer only reads the model: the
+    // files are the same either way.
     std::vector<size_t> exodus, others;
     for (size_t k = 0; k < s.outputs.size(); ++k) {
         const std::string e = extensionOf(s.outputs[k]);
@@ -455,7 +455,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         // Exodus task on this thread, nested and in their way.
         tbb::this_task_arena::isolate([&] { writeAll(others); });
         hdf5.wait();
-        for (const auto& f : failed)  // the first output's failure, whichever finished first
+        for (const auto& f : failed)  // the failure of the first output that failed
             if (f) std::rethrow_exception(f);
         std::string names;
         for (const std::string& o : s.outputs) names += (names.empty() ? "" : ", ") + o;
