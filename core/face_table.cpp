@@ -24,8 +24,8 @@ bool repeatsNode(const std::array<uint32_t, 8>& c) {
 
 FaceTable::FaceTable(const HexMesh& m) {
     const size_t nn = m.nodes.size();
-    std::vector<std::atomic<uint32_t>> count(nn + 1);
-    for (auto& c : count) c.store(0, std::memory_order_relaxed);
+    BigVector<std::atomic<uint32_t>> count(nn + 1);
+    tbb::parallel_for(size_t(0), nn + 1, [&](size_t i) { count[i].store(0, std::memory_order_relaxed); });
     std::atomic<int64_t> degenerate{0};
     tbb::parallel_for(tbb::blocked_range<size_t>(0, m.hexes.size(), 4096), [&](const auto& rg) {
         for (size_t h = rg.begin(); h != rg.end(); ++h) {
@@ -45,7 +45,7 @@ FaceTable::FaceTable(const HexMesh& m) {
     start_.assign(nn + 1, 0);
     for (size_t i = 0; i < nn; ++i) start_[i + 1] = start_[i] + count[i].load();
     entries_.resize(start_[nn]);
-    for (size_t i = 0; i < nn; ++i) count[i].store(0);
+    tbb::parallel_for(size_t(0), nn, [&](size_t i) { count[i].store(0, std::memory_order_relaxed); });
     tbb::parallel_for(tbb::blocked_range<size_t>(0, m.hexes.size(), 4096), [&](const auto& rg) {
         for (size_t h = rg.begin(); h != rg.end(); ++h) {
             const auto& c = m.hexes[h];

@@ -33,7 +33,7 @@ public:
 
 private:
     std::vector<size_t> start_;
-    std::vector<FaceEntry> entries_;
+    BigVector<FaceEntry> entries_;  // sized without a zero fill: every entry is written
     int64_t degenerate_ = 0;
 };
 

@@ -48,18 +48,42 @@ BigVector<float> scaledJacobians(const HexMesh& m) {
 QualityStats qualityStats(const BigVector<float>& sj) {
     QualityStats q;
     if (sj.empty()) return q;
+    // Fixed chunks, combined in order: the same figures (to the last bit of the mean)
+    // for any thread count.
+    constexpr size_t kChunk = size_t(1) << 16;
+    const size_t chunks = (sj.size() + kChunk - 1) / kChunk;
+    std::vector<QualityStats> part(chunks);
+    std::vector<double> sums(chunks, 0.0);
+    tbb::parallel_for(size_t(0), chunks, [&](size_t c) {
+        QualityStats& p = part[c];
+        p.minSJ = 2;
+        p.maxSJ = -2;
+        double sum = 0;
+        for (size_t i = c * kChunk; i < std::min(sj.size(), (c + 1) * kChunk); ++i) {
+            const float v = sj[i];
+            p.minSJ = std::min(p.minSJ, double(v));
+            p.maxSJ = std::max(p.maxSJ, double(v));
+            sum += v;
+            const int b = int(std::floor(double(v) * 10.0));
+            p.histogram[size_t(std::clamp(b, 0, 9))]++;
+            if (v < 0.2f) ++p.below02;
+            if (v < 0.4f) ++p.below04;
+            if (v <= 0.0f) ++p.nonPositive;
+        }
+        sums[c] = sum;
+    });
     q.minSJ = 2;
     q.maxSJ = -2;
     double sum = 0;
-    for (float v : sj) {
-        q.minSJ = std::min(q.minSJ, double(v));
-        q.maxSJ = std::max(q.maxSJ, double(v));
-        sum += v;
-        int b = int(std::floor(double(v) * 10.0));
-        q.histogram[size_t(std::clamp(b, 0, 9))]++;
-        if (v < 0.2f) ++q.below02;
-        if (v < 0.4f) ++q.below04;
-        if (v <= 0.0f) ++q.nonPositive;
+    for (size_t c = 0; c < chunks; ++c) {
+        const QualityStats& p = part[c];
+        q.minSJ = std::min(q.minSJ, p.minSJ);
+        q.maxSJ = std::max(q.maxSJ, p.maxSJ);
+        sum += sums[c];
+        for (size_t b = 0; b < q.histogram.size(); ++b) q.histogram[b] += p.histogram[b];
+        q.below02 += p.below02;
+        q.below04 += p.below04;
+        q.nonPositive += p.nonPositive;
     }
     q.meanSJ = sum / double(sj.size());
     return q;
@@ -124,16 +148,36 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
 
     // Nodes: unique keys, all used.
     {
-        std::vector<Key> sorted(m.nodes.begin(), m.nodes.end());
+        BigVector<Key> sorted(m.nodes.size());
+        tbb::parallel_for(size_t(0), sorted.size(), [&](size_t i) { sorted[i] = m.nodes[i]; });
         tbb::parallel_sort(sorted.begin(), sorted.end());
-        for (size_t i = 1; i < sorted.size(); ++i)
-            if (sorted[i] == sorted[i - 1]) {
-                if (r.duplicateNodes++ == 0) problem("duplicate node at " + keyStr(sorted[i]));
-            }
-        std::vector<char> used(m.nodes.size(), 0);
-        for (const auto& h : m.hexes)
-            for (uint32_t n : h) used[n] = 1;
-        for (char u : used) r.unusedNodes += !u;
+        // Duplicates counted in parallel; the first (smallest) one is reported.
+        using Dup = std::pair<int64_t, size_t>;  // count, first index
+        const Dup dup = tbb::parallel_reduce(
+            tbb::blocked_range<size_t>(1, std::max<size_t>(1, sorted.size()), 1 << 14), Dup{0, SIZE_MAX},
+            [&](const auto& rg, Dup d) {
+                for (size_t i = rg.begin(); i != rg.end(); ++i)
+                    if (sorted[i] == sorted[i - 1]) {
+                        ++d.first;
+                        d.second = std::min(d.second, i);
+                    }
+                return d;
+            },
+            [](Dup a, Dup b) { return Dup{a.first + b.first, std::min(a.second, b.second)}; });
+        r.duplicateNodes = dup.first;
+        if (dup.first) problem("duplicate node at " + keyStr(sorted[dup.second]));
+        BigVector<std::atomic<uint8_t>> used(m.nodes.size());
+        tbb::parallel_for(size_t(0), used.size(), [&](size_t n) { used[n].store(0, std::memory_order_relaxed); });
+        tbb::parallel_for(size_t(0), m.hexes.size(), [&](size_t h) {
+            for (uint32_t n : m.hexes[h]) used[n].store(1, std::memory_order_relaxed);
+        });
+        r.unusedNodes = tbb::parallel_reduce(
+            tbb::blocked_range<size_t>(0, used.size(), 1 << 14), int64_t(0),
+            [&](const auto& rg, int64_t k) {
+                for (size_t n = rg.begin(); n != rg.end(); ++n) k += !used[n].load(std::memory_order_relaxed);
+                return k;
+            },
+            [](int64_t a, int64_t b) { return a + b; });
     }
 
     // Faces: coinciding ones grouped.

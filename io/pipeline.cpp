@@ -457,9 +457,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         hdf5.wait();
         for (const auto& f : failed)  // the failure of the first output that failed
             if (f) std::rethrow_exception(f);
-        std::string names;
-        for (const std::string& o : s.outputs) names += (names.empty() ? "" : ", ") + o;
-        phase("write " + names + " (Exodus beside the others)", t0);
+        phase("write " + std::to_string(s.outputs.size()) + " outputs", t0);  // the report lists them
     }
     if (s.validate) {
         t0 = Clock::now();
