@@ -89,8 +89,7 @@ int exodusSide(int face) {
     return map[face];
 }
 
-void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& info,
-                 const std::function<void()>& setsReady) {
+void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& info) {
     const HexMesh& mesh = m.mesh;
     if (mesh.nodes.size() >= (size_t(1) << 31) || mesh.hexes.size() >= (size_t(1) << 31))
         throw IoError("Exodus: more than 2^31 nodes or hexes; write .vtu instead");
@@ -108,20 +107,35 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
                       int64_t(m.blocks.size()), int64_t(m.nodeSets.size()), int64_t(m.sideSets.size())),
           "the header", path);
 
-    // The mesh is defined first, then its arrays are written, then the sets (which the
-    // caller may still be computing until setsReady returns). The data goes out as a
-    // pipeline: while the HDF5 layer writes one array (on this thread), the next is
-    // converted in parallel on the others.
-    std::vector<std::string> blockNames;
+    // Everything is defined first, then the arrays are written: netCDF leaves define
+    // mode once, and the data goes out as a pipeline: while the HDF5 layer writes one
+    // array (on this thread), the next is converted in parallel on the others.
+    std::vector<std::string> blockNames, nsNames, ssNames;
     for (const ElementBlock& b : m.blocks) {
         check(ex_put_elem_block(exo, b.id, "HEX8", int64_t(b.count), 8, 0), "block " + b.name, path);
         blockNames.push_back(b.name);
+    }
+    for (const NodeSet& s : m.nodeSets) {
+        check(ex_put_node_set_param(exo, s.id, int64_t(s.nodes.size()), 0), "node set " + s.name, path);
+        nsNames.push_back(s.name);
+    }
+    for (const SideSet& s : m.sideSets) {
+        check(ex_put_side_set_param(exo, s.id, int64_t(s.sides.size()), 0), "side set " + s.name, path);
+        ssNames.push_back(s.name);
     }
     {
         std::vector<std::string> coord = {"x", "y", "z"}, vars = {"level", "template", "scaled_jacobian"};
         auto c = cstrings(coord), v = cstrings(vars), bn = cstrings(blockNames);
         check(ex_put_coord_names(exo, c.data()), "coordinate names", path);
         check(ex_put_names(exo, EX_ELEM_BLOCK, bn.data()), "block names", path);
+        if (!nsNames.empty()) {
+            auto p = cstrings(nsNames);
+            check(ex_put_names(exo, EX_NODE_SET, p.data()), "node set names", path);
+        }
+        if (!ssNames.empty()) {
+            auto p = cstrings(ssNames);
+            check(ex_put_names(exo, EX_SIDE_SET, p.data()), "side set names", path);
+        }
         check(ex_put_var_param(exo, "e", 3), "element variables", path);
         check(ex_put_var_names(exo, "e", 3, v.data()), "element variable names", path);
         std::vector<int> truth(m.blocks.size() * 3, 1);
@@ -160,6 +174,26 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
                              });
                          },
                          [&](Buffer& x) { check(ex_put_elem_conn(exo, b.id, x.a.data()), "connectivity of " + b.name, path); }});
+    for (const NodeSet& s : m.nodeSets)
+        if (!s.nodes.empty())
+            steps.push_back({[&](Buffer& x) {
+                                 x.a.resize(s.nodes.size());
+                                 tbb::parallel_for(size_t(0), s.nodes.size(), [&](size_t i) { x.a[i] = int(s.nodes[i]) + 1; });
+                             },
+                             [&](Buffer& x) { check(ex_put_node_set(exo, s.id, x.a.data()), "node set " + s.name, path); }});
+    for (const SideSet& s : m.sideSets)
+        if (!s.sides.empty())
+            steps.push_back({[&](Buffer& x) {
+                                 x.a.resize(s.sides.size());
+                                 x.b.resize(s.sides.size());
+                                 tbb::parallel_for(size_t(0), s.sides.size(), [&](size_t i) {
+                                     x.a[i] = int(s.sides[i].first) + 1;
+                                     x.b[i] = exodusSide(s.sides[i].second);
+                                 });
+                             },
+                             [&](Buffer& x) {
+                                 check(ex_put_side_set(exo, s.id, x.a.data(), x.b.data()), "side set " + s.name, path);
+                             }});
     steps.push_back({[](Buffer&) {}, [&](Buffer&) {
                          const double time = 0.0;
                          check(ex_put_time(exo, 1, &time), "time", path);
@@ -180,64 +214,18 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
                                        "element variable", path);
                              }});
     Buffer buf[2];
-    auto run = [&](const std::vector<Step>& list) {
-        if (list.empty()) return;
-        list[0].prepare(buf[0]);
-        for (size_t k = 0; k < list.size(); ++k) {
-            tbb::task_group next;
-            if (k + 1 < list.size()) next.run([&] { list[k + 1].prepare(buf[(k + 1) & 1]); });
-            try {
-                list[k].put(buf[k & 1]);
-            } catch (...) {
-                next.wait();
-                throw;
-            }
+    steps[0].prepare(buf[0]);
+    for (size_t k = 0; k < steps.size(); ++k) {
+        tbb::task_group next;
+        if (k + 1 < steps.size()) next.run([&] { steps[k + 1].prepare(buf[(k + 1) & 1]); });
+        try {
+            steps[k].put(buf[k & 1]);
+        } catch (...) {
             next.wait();
+            throw;
         }
-    };
-    run(steps);
-
-    // The sets: defined now (Exodus re-enters define mode), then written.
-    if (setsReady) setsReady();
-    std::vector<std::string> nsNames, ssNames;
-    for (const NodeSet& s : m.nodeSets) {
-        check(ex_put_node_set_param(exo, s.id, int64_t(s.nodes.size()), 0), "node set " + s.name, path);
-        nsNames.push_back(s.name);
+        next.wait();
     }
-    for (const SideSet& s : m.sideSets) {
-        check(ex_put_side_set_param(exo, s.id, int64_t(s.sides.size()), 0), "side set " + s.name, path);
-        ssNames.push_back(s.name);
-    }
-    if (!nsNames.empty()) {
-        auto p = cstrings(nsNames);
-        check(ex_put_names(exo, EX_NODE_SET, p.data()), "node set names", path);
-    }
-    if (!ssNames.empty()) {
-        auto p = cstrings(ssNames);
-        check(ex_put_names(exo, EX_SIDE_SET, p.data()), "side set names", path);
-    }
-    std::vector<Step> setSteps;
-    for (const NodeSet& s : m.nodeSets)
-        if (!s.nodes.empty())
-            setSteps.push_back({[&](Buffer& x) {
-                                 x.a.resize(s.nodes.size());
-                                 tbb::parallel_for(size_t(0), s.nodes.size(), [&](size_t i) { x.a[i] = int(s.nodes[i]) + 1; });
-                             },
-                             [&](Buffer& x) { check(ex_put_node_set(exo, s.id, x.a.data()), "node set " + s.name, path); }});
-    for (const SideSet& s : m.sideSets)
-        if (!s.sides.empty())
-            setSteps.push_back({[&](Buffer& x) {
-                                 x.a.resize(s.sides.size());
-                                 x.b.resize(s.sides.size());
-                                 tbb::parallel_for(size_t(0), s.sides.size(), [&](size_t i) {
-                                     x.a[i] = int(s.sides[i].first) + 1;
-                                     x.b[i] = exodusSide(s.sides[i].second);
-                                 });
-                             },
-                             [&](Buffer& x) {
-                                 check(ex_put_side_set(exo, s.id, x.a.data(), x.b.data()), "side set " + s.name, path);
-                             }});
-    run(setSteps);
 
     check(ex_close(exo), "the file", path);
 }

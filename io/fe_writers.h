@@ -12,7 +12,6 @@
 #pragma once
 
 #include <string>
-#include <functional>
 #include <vector>
 
 #include "core/fe_model.h"
@@ -24,11 +23,7 @@ struct FeWriteInfo {
     std::vector<std::string> info;  // free text (command line, inputs)
 };
 
-// The sets' contents are read only after setsReady() returns, once the mesh's arrays
-// are written, so a caller may still be computing them (their number, ids and names
-// must be final). Without it they must be complete.
-void writeExodus(const std::string& path, const FeModel& model, const FeWriteInfo& info,
-                 const std::function<void()>& setsReady = {});
+void writeExodus(const std::string& path, const FeModel& model, const FeWriteInfo& info);
 void writeGmsh(const std::string& path, const FeModel& model, const FeWriteInfo& info);
 void writeAbaqus(const std::string& path, const FeModel& model, const FeWriteInfo& info);
 
