@@ -303,20 +303,11 @@ openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string&
     openvdb::FloatGrid::Ptr out;
     if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g)) out = f;
     else if (auto d = openvdb::gridPtrCast<openvdb::DoubleGrid>(g)) {
-        out = openvdb::FloatGrid::create(float(d->background()));
+        // Every value converted, inactive ones too: the inside of a level set is its
+        // negative inactive values and tiles, which the inside test samples.
+        out = openvdb::FloatGrid::create(std::make_shared<openvdb::FloatTree>(d->tree()));
         out->setTransform(d->transform().copy());
         out->setGridClass(d->getGridClass());
-        out->setTree(std::make_shared<openvdb::FloatTree>(d->tree(), float(d->background()), openvdb::TopologyCopy()));
-        auto acc = out->getAccessor();
-        for (auto it = d->cbeginValueOn(); it; ++it) {
-            if (it.isTileValue()) {
-                CoordBBox b;
-                it.getBoundingBox(b);
-                out->tree().fill(b, float(*it), true);
-            } else {
-                acc.setValueOn(it.getCoord(), float(*it));
-            }
-        }
         out->setName(d->getName());
     } else {
         throw InputError(what + " is of type " + g->valueType() + "; a level set is a float or double grid");

@@ -153,3 +153,29 @@ TEST_F(VdbRead, NonVdbFilesFailTheCheck) {
 }
 
 }  // namespace
+
+// A double level set reads as the same level set in float, inside included: its
+// inactive values and tiles (negative inside the band) keep their sign.
+TEST(VdbReadDouble, KeepsTheInsideOfADoubleLevelSet) {
+    openvdb::initialize();
+    const hexrefine::testing::TempDir dir("vdbdouble");
+    auto d = openvdb::tools::createLevelSetSphere<openvdb::DoubleGrid>(1.0, openvdb::Vec3d(0), 0.02);
+    d->setName("ball");
+    openvdb::io::File(dir / "d.vdb").write({d});
+    const auto got = io::readLevelSet(dir / "d.vdb", "ball");
+    ASSERT_TRUE(got);
+    EXPECT_EQ(got->activeVoxelCount(), d->activeVoxelCount());
+    EXPECT_EQ(got->background(), float(d->background()));
+    auto acc = got->getConstAccessor();
+    auto want = d->getConstAccessor();
+    int64_t inside = 0;
+    for (int k = -60; k <= 60; k += 3)
+        for (int j = -60; j <= 60; j += 3)
+            for (int i = -60; i <= 60; i += 3) {
+                const openvdb::Coord c(i, j, k);
+                ASSERT_EQ(acc.getValue(c), float(want.getValue(c))) << c;
+                ASSERT_EQ(acc.isValueOn(c), want.isValueOn(c)) << c;
+                inside += acc.getValue(c) < 0;
+            }
+    EXPECT_GT(inside, 1000);  // the deep interior (inactive) is there, not only the band
+}
