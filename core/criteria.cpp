@@ -205,10 +205,11 @@ RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGri
                     ++count.local();
                 }
         });
-        // Active tiles (large constant regions).
+        // Active tiles (large constant regions), without walking the voxels again.
         LevelMarksLocal& m = locals.local();
-        for (auto it = fg.tree().cbeginValueOn(); it; ++it) {
-            if (!it.isTileValue()) continue;
+        auto it = fg.tree().cbeginValueOn();
+        it.setMaxDepth(openvdb::FloatTree::ValueOnCIter::LEAF_DEPTH - 1);
+        for (; it; ++it) {
             const int r = levelOf(*it);
             if (!r) continue;
             CoordBBox b;

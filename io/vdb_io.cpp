@@ -200,10 +200,20 @@ void loadAllLeaves(openvdb::GridBase& g) {
     g.baseTree().readNonresidentBuffers();
 }
 
-bool changedSince(const std::string& path, const struct stat& before) {
+// The file is mapped while it is read: refuse it if it changed meanwhile.
+void refuseIfChanged(const std::string& path, const struct stat& before) {
     struct stat now;
-    return stat(path.c_str(), &now) != 0 || now.st_size != before.st_size || now.st_ino != before.st_ino ||
-           now.st_mtim.tv_sec != before.st_mtim.tv_sec || now.st_mtim.tv_nsec != before.st_mtim.tv_nsec;
+    if (stat(path.c_str(), &now) != 0 || now.st_size != before.st_size || now.st_ino != before.st_ino ||
+        now.st_mtim.tv_sec != before.st_mtim.tv_sec || now.st_mtim.tv_nsec != before.st_mtim.tv_nsec)
+        throw InputError(path + " changed while it was being read; read it again once it is written");
+}
+
+// FILE.vdb:GRID into path and name; anything else leaves both as the caller set them.
+void splitGridSpec(const std::string& spec, std::string& path, std::string& name) {
+    const auto p = spec.rfind(".vdb:");
+    if (p == std::string::npos) return;
+    path = spec.substr(0, p + 4);
+    name = spec.substr(p + 5);
 }
 
 struct Listing {
@@ -227,7 +237,7 @@ Listing gridNames(openvdb::io::File& file, const std::string& path) {
     } catch (const std::exception& e) {
         throw InputError(path + " is not a readable VDB file (" + brief(e) + ")");
     }
-    if (changedSince(path, st)) throw InputError(path + " changed while it was being read; read it again once it is written");
+    refuseIfChanged(path, st);
     std::vector<std::string> names;
     for (auto it = file.beginName(); it != file.endName(); ++it) names.push_back(it.gridName());
     if (names.empty()) throw InputError(path + " holds no grids (or is cut off after its header)");
@@ -249,8 +259,7 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
     try {
         g = file.readGrid(name);
         loadAllLeaves(*g);
-        if (changedSince(path, listing.st))
-            throw InputError(path + " changed while it was being read; read it again once it is written");
+        refuseIfChanged(path, listing.st);
         return g;
     } catch (const InputError&) {
         throw;
@@ -324,11 +333,7 @@ openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string&
 openvdb::FloatGrid::Ptr readFeatureGrid(const std::string& spec, const std::string& defaultFile) {
     openvdb::initialize();
     std::string path = defaultFile, name = spec;
-    const auto p = spec.rfind(".vdb:");
-    if (p != std::string::npos) {
-        path = spec.substr(0, p + 4);
-        name = spec.substr(p + 5);
-    }
+    splitGridSpec(spec, path, name);
     if (path.empty()) throw InputError("--feature-grid " + spec + ": give it as FILE.vdb:NAME");
     openvdb::io::File file(path);
     const Listing listing = gridNames(file, path);
@@ -367,11 +372,7 @@ openvdb::FloatGrid::Ptr readFeatureGrid(const std::string& spec, const std::stri
 TargetLevels readTargetLevels(const std::string& spec, const GridSpec& grid) {
     openvdb::initialize();
     std::string path = spec, name;
-    const auto p = spec.rfind(".vdb:");
-    if (p != std::string::npos) {
-        path = spec.substr(0, p + 4);
-        name = spec.substr(p + 5);
-    }
+    splitGridSpec(spec, path, name);
     openvdb::io::File file(path);
     const Listing listing = gridNames(file, path);
     const auto& names = listing.names;
