@@ -5,12 +5,13 @@
 #include <tbb/task_arena.h>
 #include <tbb/task_group.h>
 
-#include <chrono>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <exception>
 #include <fstream>
 #include <memory>
+#include <optional>
 #include <sstream>
 
 #include "core/errors.h"
@@ -32,7 +33,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
-
 
 std::string fmt(double v) {
     std::ostringstream o;
@@ -346,13 +346,12 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     RefineArtifacts artifacts;
     RefineOutput out = refine(grid, targets, ro, &artifacts);
     {
-        RunSummary r = summarize(grid, out.mesh, out.scaledJacobian, out.report);
+        RunSummary r = summarize(grid, out.mesh, out.report);
         sum.refine = r.refine;
         sum.hexes = r.hexes;
         sum.nodes = r.nodes;
         sum.hexesPerLevel = r.hexesPerLevel;
         sum.hexesPerOrigin = r.hexesPerOrigin;
-        sum.quality = r.quality;
     }
 
     // --- what to keep: blocks and sets ----------------------------------------------------
@@ -387,22 +386,29 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     CommitGroup files;  // every output and the report appear together, or none does
     std::vector<std::string> temps;
     for (const std::string& o : s.outputs) temps.push_back(files.add(o).tempPath());
+    auto isExodus = [&](size_t k) {
+        const std::string e = extensionOf(s.outputs[k]);
+        return e == ".exo" || e == ".e";
+    };
+    std::optional<SliceImage> slice;  // made once for .png and .exr alike (never on the Exodus task)
     auto writeOutput = [&](size_t k) {
         const std::string e = extensionOf(s.outputs[k]);
         const std::string& tmp = temps[k];
         if (e == ".vtu") writeVtu(tmp, model.mesh, model.scaledJacobian, records, {}, s.keep == Keep::All);
-        else if (e == ".exo" || e == ".e") writeExodus(tmp, model, info);
+        else if (isExodus(k)) writeExodus(tmp, model, info);
         else if (e == ".msh") writeGmsh(tmp, model, info);
         else if (e == ".inp") writeAbaqus(tmp, model, info);
         else if (e == ".vdb") writeRefinementVdb(tmp, grid, targets, artifacts, out.mesh, out.scaledJacobian);
         else {
-            SliceSpec sl;
-            if (s.slice) sl = *s.slice;
-            else sl.value = grid.origin[2] + 0.5 * double(grid.dims[2]) * grid.cellSize;
-            SliceImage img = sliceMesh(model.mesh, sl);
-            if (levelSet) overlaySurface(img, *levelSet);
-            if (e == ".exr") writeSliceExr(tmp, img, model.mesh, model.scaledJacobian);
-            else writeSlicePng(tmp, img, model.mesh, model.scaledJacobian);
+            if (!slice) {
+                SliceSpec sl;
+                if (s.slice) sl = *s.slice;
+                else sl.value = grid.origin[2] + 0.5 * double(grid.dims[2]) * grid.cellSize;
+                slice = sliceMesh(model.mesh, sl);
+                if (levelSet) overlaySurface(*slice, *levelSet);
+            }
+            if (e == ".exr") writeSliceExr(tmp, *slice, model.mesh, model.scaledJacobian);
+            else writeSlicePng(tmp, *slice, model.mesh, model.scaledJacobian);
         }
     };
     auto writeOne = [&](size_t k) {
@@ -419,10 +425,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     // writes the rest, so no core waits on HDF5. Every writer only reads the model: the
     // files are the same either way.
     std::vector<size_t> exodus, others;
-    for (size_t k = 0; k < s.outputs.size(); ++k) {
-        const std::string e = extensionOf(s.outputs[k]);
-        (e == ".exo" || e == ".e" ? exodus : others).push_back(k);
-    }
+    for (size_t k = 0; k < s.outputs.size(); ++k) (isExodus(k) ? exodus : others).push_back(k);
     if (exodus.empty() || others.empty() || tbb::this_task_arena::max_concurrency() < 2) {
         for (size_t k = 0; k < s.outputs.size(); ++k) {
             t0 = Clock::now();

@@ -1,5 +1,9 @@
 #include "io/report.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_reduce.h>
+
+#include <array>
 #include <cstdio>
 #include <sstream>
 
@@ -34,20 +38,34 @@ std::string jsonString(const std::string& s) {
 
 }  // namespace
 
-RunSummary summarize(const GridSpec& grid, const HexMesh& mesh, const BigVector<float>& sj,
-                     const RefineReport& report) {
+RunSummary summarize(const GridSpec& grid, const HexMesh& mesh, const RefineReport& report) {
     RunSummary s;
     s.grid = grid;
     s.refine = report;
     s.hexes = int64_t(mesh.hexCount());
     s.nodes = int64_t(mesh.nodes.size());
-    for (size_t h = 0; h < mesh.level.size(); ++h) {
-        const size_t L = mesh.level[h];
-        if (s.hexesPerLevel.size() <= L) s.hexesPerLevel.resize(L + 1, 0);
-        ++s.hexesPerLevel[L];
-        ++s.hexesPerOrigin[size_t(mesh.origin[h])];
-    }
-    s.quality = qualityStats(sj);
+    struct Counts {
+        std::array<int64_t, 256> level{};
+        std::array<int64_t, kHexOriginCount> origin{};
+    };
+    const Counts c = tbb::parallel_reduce(
+        tbb::blocked_range<size_t>(0, mesh.level.size(), 1 << 16), Counts{},
+        [&](const auto& r, Counts acc) {
+            for (size_t h = r.begin(); h != r.end(); ++h) {
+                ++acc.level[mesh.level[h]];
+                ++acc.origin[size_t(mesh.origin[h])];
+            }
+            return acc;
+        },
+        [](Counts a, const Counts& b) {
+            for (size_t i = 0; i < a.level.size(); ++i) a.level[i] += b.level[i];
+            for (size_t i = 0; i < a.origin.size(); ++i) a.origin[i] += b.origin[i];
+            return a;
+        });
+    for (size_t L = 0; L < c.level.size(); ++L)
+        if (c.level[L]) s.hexesPerLevel.resize(L + 1, 0);
+    for (size_t L = 0; L < s.hexesPerLevel.size(); ++L) s.hexesPerLevel[L] = c.level[L];
+    s.hexesPerOrigin = c.origin;
     return s;
 }
 

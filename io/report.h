@@ -35,8 +35,9 @@ struct RunSummary {
     std::vector<std::string> warnings;
 };
 
-RunSummary summarize(const GridSpec& grid, const HexMesh& mesh, const BigVector<float>& sj,
-                     const RefineReport& report);
+// Counts of the refined mesh (hexes per level and per template). The quality figures
+// are the caller's: of the kept mesh the user gets.
+RunSummary summarize(const GridSpec& grid, const HexMesh& mesh, const RefineReport& report);
 
 std::string formatSummary(const RunSummary& s);
 std::string toJson(const RunSummary& s, const ValidationReport* validation = nullptr);
