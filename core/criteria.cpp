@@ -115,14 +115,7 @@ RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGri
                     const float v0 = *it;
                     if (std::abs(v0) > 2 * v) continue;
                     const Coord c = it.getCoord();
-                    for (int a = 0; a < 3; ++a) {
-                        Coord n = c;
-                        n[a] += 1;
-                        const float v1 = acc.getValue(n);
-                        if ((v0 < 0) == (v1 < 0)) continue;
-                        const double t = double(v0) / double(v0 - v1);
-                        openvdb::Vec3d ip = c.asVec3d();
-                        ip[a] += t;
+                    forEachZeroCrossing(acc, c, v0, [&](const Coord& n, float v1, const openvdb::Vec3d& ip) {
                         const openvdb::Vec3d x = xf.indexToWorld(ip);
                         const Coord near = std::abs(v0) <= std::abs(v1) ? c : n;
                         int r = opt.surface ? lsLevels : 0;
@@ -168,7 +161,7 @@ RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGri
                         ++m.samples[size_t(r)];
                         const openvdb::Vec3d half(0.5 * v);
                         marker.mark(m, r, x - half, x + half);
-                    }
+                    });
                 }
         });
     }

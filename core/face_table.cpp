@@ -8,6 +8,7 @@
 #include <atomic>
 
 #include "core/hex_topology.h"
+#include "core/parallel_arrays.h"
 
 namespace hexrefine {
 
@@ -24,8 +25,7 @@ bool repeatsNode(const std::array<uint32_t, 8>& c) {
 
 FaceTable::FaceTable(const HexMesh& m) {
     const size_t nn = m.nodes.size();
-    BigVector<std::atomic<uint32_t>> count(nn + 1);
-    tbb::parallel_for(size_t(0), nn + 1, [&](size_t i) { count[i].store(0, std::memory_order_relaxed); });
+    AtomicArray<uint32_t> count = atomicsFilled<uint32_t>(nn + 1, 0);
     std::atomic<int64_t> degenerate{0};
     tbb::parallel_for(tbb::blocked_range<size_t>(0, m.hexes.size(), 4096), [&](const auto& rg) {
         for (size_t h = rg.begin(); h != rg.end(); ++h) {
@@ -42,10 +42,9 @@ FaceTable::FaceTable(const HexMesh& m) {
         }
     });
     degenerate_ = degenerate;
-    start_.assign(nn + 1, 0);
-    for (size_t i = 0; i < nn; ++i) start_[i + 1] = start_[i] + count[i].load();
+    start_ = prefixSums(nn, [&](size_t i) { return uint64_t(count[i].load(std::memory_order_relaxed)); });
     entries_.resize(start_[nn]);
-    tbb::parallel_for(size_t(0), nn, [&](size_t i) { count[i].store(0, std::memory_order_relaxed); });
+    count = atomicsFilled<uint32_t>(nn + 1, 0);  // now the fill position in each bucket
     tbb::parallel_for(tbb::blocked_range<size_t>(0, m.hexes.size(), 4096), [&](const auto& rg) {
         for (size_t h = rg.begin(); h != rg.end(); ++h) {
             const auto& c = m.hexes[h];

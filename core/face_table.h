@@ -32,7 +32,7 @@ public:
     void forEachGroup(const std::function<void(uint32_t, const FaceEntry*, size_t)>& fn) const;
 
 private:
-    std::vector<size_t> start_;
+    BigVector<uint64_t> start_;  // bucket n holds entries [start_[n], start_[n + 1])
     BigVector<FaceEntry> entries_;  // sized without a zero fill: every entry is written
     int64_t degenerate_ = 0;
 };

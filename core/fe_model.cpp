@@ -6,11 +6,11 @@
 #include <tbb/parallel_sort.h>
 
 #include <atomic>
-#include <unordered_map>
 
 #include <algorithm>
 
 #include "core/big_vector.h"
+#include "core/parallel_arrays.h"
 #include "core/errors.h"
 #include "core/hex_topology.h"
 
@@ -62,36 +62,9 @@ std::vector<uint64_t> stableGroups(size_t n, int groups, Pick pick, Out& out) {
 }
 
 // Per-node flags, set by plain (relaxed) stores from many threads: no read-modify-write.
-using Flags = BigVector<std::atomic<uint8_t>>;
+using Flags = AtomicArray<uint8_t>;
 
-Flags zeroFlags(size_t n) {
-    Flags f(n);
-    tbb::parallel_for(size_t(0), n, [&](size_t i) { f[i].store(0, std::memory_order_relaxed); });
-    return f;
-}
-
-// first[i] = sum of count(j) for j < i, in parallel chunks (first has n + 1 entries).
-template <typename Count>
-BigVector<uint64_t> prefixSums(size_t n, Count count) {
-    BigVector<uint64_t> first(n + 1);
-    const size_t chunks = (n + kChunk - 1) / kChunk;
-    std::vector<uint64_t> chunkStart(chunks + 1, 0);
-    tbb::parallel_for(size_t(0), chunks, [&](size_t c) {
-        uint64_t sum = 0;
-        for (size_t i = c * kChunk; i < std::min(n, (c + 1) * kChunk); ++i) sum += count(i);
-        chunkStart[c + 1] = sum;
-    });
-    for (size_t c = 0; c < chunks; ++c) chunkStart[c + 1] += chunkStart[c];
-    tbb::parallel_for(size_t(0), chunks, [&](size_t c) {
-        uint64_t at = chunkStart[c];
-        for (size_t i = c * kChunk; i < std::min(n, (c + 1) * kChunk); ++i) {
-            first[i] = at;
-            at += count(i);
-        }
-    });
-    first[n] = chunkStart[chunks];
-    return first;
-}
+Flags zeroFlags(size_t n) { return atomicsFilled<uint8_t>(n, 0); }
 
 }  // namespace
 
@@ -181,8 +154,7 @@ FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::v
     });
     // node -> dropped hexes, for nodes where kept and dropped hexes meet (CSR).
     auto frontierNode = [&](uint32_t n) { return (flag[n] & (kKept | kDropped)) == (kKept | kDropped); };
-    BigVector<std::atomic<uint32_t>> degree(nn);
-    tbb::parallel_for(size_t(0), nn, [&](size_t n) { degree[n].store(0, std::memory_order_relaxed); });
+    AtomicArray<uint32_t> degree = atomicsFilled<uint32_t>(nn, 0);
     tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
         for (uint32_t n : in.hexes[droppedHexes[i]])
             if (frontierNode(n)) degree[n].fetch_add(1, std::memory_order_relaxed);

@@ -105,21 +105,11 @@ WorldBox zeroCrossingBounds(const openvdb::FloatGrid& g) {
         auto acc = g.getConstAccessor();
         WorldBox& b = boxes.local();
         for (auto leaf = r.begin(); leaf; ++leaf)
-            for (auto it = leaf->cbeginValueOn(); it; ++it) {
-                const float v0 = *it;
-                const openvdb::Coord c = it.getCoord();
-                for (int a = 0; a < 3; ++a) {
-                    openvdb::Coord n = c;
-                    n[a] += 1;
-                    const float v1 = acc.getValue(n);
-                    if ((v0 < 0) == (v1 < 0)) continue;
-                    const double t = double(v0) / double(v0 - v1);
-                    openvdb::Vec3d p = c.asVec3d();
-                    p[a] += t;
+            for (auto it = leaf->cbeginValueOn(); it; ++it)
+                forEachZeroCrossing(acc, it.getCoord(), *it, [&](const openvdb::Coord&, float, const openvdb::Vec3d& p) {
                     const openvdb::Vec3d w = xf.indexToWorld(p);
                     b.addPoint({w.x(), w.y(), w.z()});
-                }
-            }
+                });
     });
     WorldBox out;
     boxes.combine_each([&](const WorldBox& b) { out.add(b); });

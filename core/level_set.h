@@ -33,6 +33,22 @@ struct WorldBox {
     }
 };
 
+// The surface samples of voxel c (value v0): for each axis whose +1 neighbour n lies
+// across the zero level, fn(n, v1, p) with p the crossing in index space (linear
+// interpolation along the voxel edge). Each lattice edge is seen from one end only.
+template <typename Accessor, typename Fn>
+void forEachZeroCrossing(const Accessor& acc, const openvdb::Coord& c, float v0, Fn&& fn) {
+    for (int a = 0; a < 3; ++a) {
+        openvdb::Coord n = c;
+        n[a] += 1;
+        const float v1 = acc.getValue(n);
+        if ((v0 < 0) == (v1 < 0)) continue;
+        openvdb::Vec3d p = c.asVec3d();
+        p[a] += double(v0) / double(v0 - v1);
+        fn(n, v1, p);
+    }
+}
+
 // Signed distance field of a closed surface; bands in voxels on either side.
 openvdb::FloatGrid::Ptr levelSetFromTriangles(const std::vector<std::array<float, 3>>& points,
                                               const std::vector<std::array<uint32_t, 3>>& triangles,

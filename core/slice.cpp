@@ -8,6 +8,7 @@
 
 #include "core/errors.h"
 #include "core/hex_topology.h"
+#include "core/parallel_arrays.h"
 
 namespace hexrefine {
 
@@ -36,12 +37,8 @@ SliceImage sliceMesh(const HexMesh& m, const SliceSpec& spec) {
     img.u0 = m.grid.origin[size_t(ua)];
     img.v0 = m.grid.origin[size_t(va)];
     const size_t np = size_t(img.width) * size_t(img.height);
-    BigVector<std::atomic<int32_t>> owner(np);
-    BigVector<std::atomic<uint8_t>> border(np);
-    tbb::parallel_for(size_t(0), np, [&](size_t i) {
-        owner[i].store(INT32_MAX, std::memory_order_relaxed);
-        border[i].store(0, std::memory_order_relaxed);
-    });
+    AtomicArray<int32_t> owner = atomicsFilled<int32_t>(np, INT32_MAX);
+    AtomicArray<uint8_t> border = atomicsFilled<uint8_t>(np, 0);
     const double pxUnits = img.pixel / unit;
     tbb::parallel_for(size_t(0), m.hexes.size(), [&](size_t h) {
         const auto& c = m.hexes[h];

@@ -15,6 +15,7 @@
 
 #include "core/face_table.h"
 #include "core/hex_topology.h"
+#include "core/parallel_arrays.h"
 #include "core/quality.h"
 
 namespace hexrefine {
@@ -166,8 +167,7 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
             [](Dup a, Dup b) { return Dup{a.first + b.first, std::min(a.second, b.second)}; });
         r.duplicateNodes = dup.first;
         if (dup.first) problem("duplicate node at " + keyStr(sorted[dup.second]));
-        BigVector<std::atomic<uint8_t>> used(m.nodes.size());
-        tbb::parallel_for(size_t(0), used.size(), [&](size_t n) { used[n].store(0, std::memory_order_relaxed); });
+        AtomicArray<uint8_t> used = atomicsFilled<uint8_t>(m.nodes.size(), 0);
         tbb::parallel_for(size_t(0), m.hexes.size(), [&](size_t h) {
             for (uint32_t n : m.hexes[h]) used[n].store(1, std::memory_order_relaxed);
         });
