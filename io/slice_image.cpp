@@ -10,13 +10,12 @@
 
 #include <algorithm>
 
-#include <cerrno>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <limits>
 
 #include "io/atomic_file.h"
+#include "io/output_file.h"
 
 namespace hexrefine::io {
 
@@ -147,20 +146,21 @@ void writeSlicePng(const std::string& path, const SliceImage& img, const HexMesh
         }
     });
     const std::vector<uint8_t> z = zlibParallel(raw);
-    FILE* f = std::fopen(path.c_str(), "wb");
-    if (!f) throw IoError("cannot write " + path + ": " + std::strerror(errno));
+    OutputFile o(path);
     auto be32 = [](uint32_t v, uint8_t* b) {
         b[0] = uint8_t(v >> 24), b[1] = uint8_t(v >> 16), b[2] = uint8_t(v >> 8), b[3] = uint8_t(v);
     };
-    bool ok = std::fwrite("\x89PNG\r\n\x1a\n", 1, 8, f) == 8;
+    o.write("\x89PNG\r\n\x1a\n", 8);
     auto chunk = [&](const char* type, const uint8_t* data, size_t n) {
         uint8_t len[4], crcb[4];
         be32(uint32_t(n), len);
         uLong crc = crc32(0, reinterpret_cast<const Bytef*>(type), 4);
         if (n) crc = crc32(crc, data, uInt(n));
         be32(uint32_t(crc), crcb);
-        ok = ok && std::fwrite(len, 1, 4, f) == 4 && std::fwrite(type, 1, 4, f) == 4 &&
-             (n == 0 || std::fwrite(data, 1, n, f) == n) && std::fwrite(crcb, 1, 4, f) == 4;
+        o.write(len, 4);
+        o.write(type, 4);
+        o.write(data, n);
+        o.write(crcb, 4);
     };
     uint8_t ihdr[13];
     be32(uint32_t(w), ihdr);
@@ -169,8 +169,7 @@ void writeSlicePng(const std::string& path, const SliceImage& img, const HexMesh
     chunk("IHDR", ihdr, 13);
     chunk("IDAT", z.data(), z.size());
     chunk("IEND", nullptr, 0);
-    ok = std::fclose(f) == 0 && ok;
-    if (!ok) throw IoError("write failed for " + path);
+    o.close();
 }
 
 }  // namespace hexrefine::io
