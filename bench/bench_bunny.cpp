@@ -7,15 +7,26 @@
 // peak memory is its own. Prints time per stage (wall and CPU: cores in use) and bytes
 // per kept hex.
 //
+// The write's floor: after each run the child writes the .exo's byte count again, raw, to
+// a new file in the same directory, with 1 and with 2 threads (pwrite of 8 MiB pieces from
+// an already touched buffer). That is what the kernel needs to take the bytes into the
+// page cache whatever the library above it does, so the Exodus write can be compared with
+// it: a write near the floor is bound by the kernel, not by hexrefine's cores.
+//
 //   bench_bunny [--cells N1,N2,N3] [--data DIR] [--out DIR]
+#include <fcntl.h>
 #include <sys/resource.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <openvdb/io/File.h>
@@ -34,6 +45,7 @@ constexpr int kLevels = 3;
 struct Result {
     int64_t hexes = 0, refined = 0;
     double peakBytes = 0, total = 0;
+    double exoBytes = 0, writeSeconds = 0, floorSeconds[2] = {0, 0};  // floor with 1 and 2 threads
     char phases[2048] = {0};  // "name=wall/cpu;..."
 };
 
@@ -50,6 +62,29 @@ std::string makeLevelSet(const std::string& obj, const std::string& out, int cel
     const std::string path = out + "/bunny_" + std::to_string(cells) + ".vdb";
     openvdb::io::File(path).write({ls});
     return path;
+}
+
+// Seconds to write `bytes` into a new file at `path` with `threads` threads (open to close).
+double rawWrite(const std::string& path, size_t bytes, int threads) {
+    constexpr size_t kPiece = size_t(8) << 20;
+    static std::vector<char> piece(kPiece, 1);  // touched once: the floor is the kernel's
+    const auto t0 = std::chrono::steady_clock::now();
+    const int fd = open(path.c_str(), O_CREAT | O_TRUNC | O_WRONLY, 0644);
+    if (fd < 0) return 0;
+    bool ok = true;
+    std::vector<std::thread> pool;
+    for (int t = 0; t < threads; ++t)
+        pool.emplace_back([&, t] {
+            for (size_t o = size_t(t) * kPiece; o < bytes; o += size_t(threads) * kPiece) {
+                const size_t n = std::min(kPiece, bytes - o);
+                if (pwrite(fd, piece.data(), n, off_t(o)) != ssize_t(n)) ok = false;
+            }
+        });
+    for (auto& th : pool) th.join();
+    ok = close(fd) == 0 && ok;
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::remove(path.c_str());
+    return ok ? s : 0;
 }
 
 Result run(const std::string& vdb, int cells, int threads, const std::string& exo) {
@@ -75,12 +110,18 @@ Result run(const std::string& vdb, int cells, int threads, const std::string& ex
     add("refinement", refineWall, refineCpu);
     for (const Phase& p : r.summary.extraPhases)
         if (p.name == "inside test" || p.name == "blocks and sets") add(p.name, p.seconds, p.cpuSeconds);
-        else if (p.name.rfind("write ", 0) == 0) add("write .exo", p.seconds, p.cpuSeconds);
+        else if (p.name.rfind("write ", 0) == 0) {
+            add("write .exo", p.seconds, p.cpuSeconds);
+            out.writeSeconds = p.seconds;
+        }
     std::snprintf(out.phases, sizeof out.phases, "%s", o.str().c_str());
     struct rusage ru;
     getrusage(RUSAGE_SELF, &ru);
     out.peakBytes = double(ru.ru_maxrss) * 1024.0;
+    struct stat st {};
+    if (stat(exo.c_str(), &st) == 0) out.exoBytes = double(st.st_size);
     std::remove(exo.c_str());
+    for (int t : {1, 2}) out.floorSeconds[t - 1] = rawWrite(exo + ".raw", size_t(out.exoBytes), t);
     return out;
 }
 
@@ -104,6 +145,8 @@ int main(int argc, char** argv) {
     std::printf("| cells | threads | hexes refined / kept | read | criteria | refinement | inside test | blocks+sets | write .exo | total | "
                 "peak bytes per refined / kept hex |\n");
     std::printf("|---:|---:|---:|---|---|---|---|---|---|---:|---:|\n");
+    std::vector<Result> floors;
+    std::vector<int> floorCells;
     for (int c : cells) {
         // Everything that uses threads runs in a child: a forked child of a process whose
         // TBB pool already runs would get one thread only.
@@ -130,9 +173,15 @@ int main(int argc, char** argv) {
                         (long long)r.hexes, cellsOut.c_str(), r.total, r.peakBytes / double(r.refined),
                         r.peakBytes / double(r.hexes));
             std::fflush(stdout);
+            if (threads == 2) floors.push_back(r), floorCells.push_back(c);
         }
         std::remove(vdb.c_str());
     }
     std::printf("\n(wall seconds, in brackets CPU seconds / wall seconds = cores kept busy)\n");
+    std::printf("\nThe write's floor: the .exo's bytes written raw to a new file in the same directory\n\n");
+    std::printf("| cells | .exo MB | write .exo (2 threads) | raw, 1 thread | raw, 2 threads |\n|---:|---:|---:|---:|---:|\n");
+    for (size_t i = 0; i < floors.size(); ++i)
+        std::printf("| %d | %.0f | %.3f s | %.3f s | %.3f s |\n", floorCells[i], floors[i].exoBytes / 1e6, floors[i].writeSeconds,
+                    floors[i].floorSeconds[0], floors[i].floorSeconds[1]);
     return 0;
 }

@@ -325,6 +325,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         if (feature) crit += std::string(crit.empty() ? "" : "; ") + "feature grid (" + std::to_string(crep.featureVoxels) +
                              " voxels at or above the thresholds)";
         sum.notes.push_back({"criteria", crit});
+        feature.reset();  // read by the criteria only: its memory goes to the refinement
         sum.targetCellsPerLevel = baseCellsPerLevel(targets);
         phase("criteria", t0);
         checkFeasible(grid, targets.levels(), estimateFromTargets(grid, targets), s.maxMemory);
@@ -343,8 +344,13 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     // --- refinement ---------------------------------------------------------------------
     RefineOptions ro = s.refine;
     ro.progress = [&](const std::string& st, double f) { progress(st, 0.1 + 0.6 * f); };
+    // The refined mesh and the passes' marks are kept past the FE model only for what
+    // still reads them: a .vdb output and --validate.
+    bool wantsVdb = false;
+    for (const std::string& o : s.outputs) wantsVdb = wantsVdb || extensionOf(o) == ".vdb";
+    const bool keepsRefined = wantsVdb || s.validate;
     RefineArtifacts artifacts;
-    RefineOutput out = refine(grid, targets, ro, &artifacts);
+    RefineOutput out = refine(grid, targets, ro, wantsVdb ? &artifacts : nullptr);
     {
         RunSummary r = summarize(grid, out.mesh, out.report);
         sum.refine = r.refine;
@@ -373,6 +379,13 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     for (const auto& ss : model.sideSets) sum.sideSets.push_back({ss.name, int64_t(ss.sides.size())});
     for (const auto& ns : model.nodeSets) sum.nodeSets.push_back({ns.name, int64_t(ns.nodes.size())});
     sum.quality = qualityStats(model.scaledJacobian);  // of what the user gets
+    if (!keepsRefined) {
+        // Released before the writes, which then have that memory (and the page cache
+        // the pages it frees) instead of asking the system for more.
+        out.mesh = HexMesh{};
+        out.scaledJacobian = BigVector<float>{};
+    }
+    inside = std::vector<uint8_t>{};
     phase("blocks and sets", t0);
 
     // --- outputs -------------------------------------------------------------------------
