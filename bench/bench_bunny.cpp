@@ -7,11 +7,11 @@
 // peak memory is its own. Prints time per stage (wall and CPU: cores in use) and bytes
 // per kept hex.
 //
-// The write's floor: after each run the child writes the .exo's byte count again, raw, to
-// a new file in the same directory, with 1 and with 2 threads (pwrite of 8 MiB pieces from
-// an already touched buffer). That is what the kernel needs to take the bytes into the
-// page cache whatever the library above it does, so the Exodus write can be compared with
-// it: a write near the floor is bound by the kernel, not by hexrefine's cores.
+// The write's floor: after each run the child writes the .exo's byte count again, raw,
+// to a new file in the same directory, with 1 and with 2 threads (pwrite of 8 MiB pieces
+// from an already touched buffer; the best of three). That is what the kernel needs to
+// take the bytes into the page cache whatever the libraries above it do: the Exodus
+// write's time above it is conversion, HDF5 and netCDF.
 //
 //   bench_bunny [--cells N1,N2,N3] [--data DIR] [--out DIR]
 #include <fcntl.h>
@@ -67,7 +67,7 @@ std::string makeLevelSet(const std::string& obj, const std::string& out, int cel
 // Seconds to write `bytes` into a new file at `path` with `threads` threads (open to close).
 double rawWrite(const std::string& path, size_t bytes, int threads) {
     constexpr size_t kPiece = size_t(8) << 20;
-    static std::vector<char> piece(kPiece, 1);  // touched once: the floor is the kernel's
+    const std::vector<char> piece(kPiece, 1);  // touched before the clock: the floor is the kernel's
     const auto t0 = std::chrono::steady_clock::now();
     const int fd = open(path.c_str(), O_CREAT | O_TRUNC | O_WRONLY, 0644);
     if (fd < 0) return 0;
@@ -121,7 +121,12 @@ Result run(const std::string& vdb, int cells, int threads, const std::string& ex
     struct stat st {};
     if (stat(exo.c_str(), &st) == 0) out.exoBytes = double(st.st_size);
     std::remove(exo.c_str());
-    for (int t : {1, 2}) out.floorSeconds[t - 1] = rawWrite(exo + ".raw", size_t(out.exoBytes), t);
+    for (int rep = 0; rep < 3; ++rep)  // the best of three: the floor, not this VM's noise
+        for (int t : {1, 2}) {
+            const double sec = rawWrite(exo + ".raw", size_t(out.exoBytes), t);
+            double& best = out.floorSeconds[t - 1];
+            if (rep == 0 || sec < best) best = sec;
+        }
     return out;
 }
 
