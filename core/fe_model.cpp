@@ -68,8 +68,26 @@ Flags zeroFlags(size_t n) { return atomicsFilled<uint8_t>(n, 0); }
 
 }  // namespace
 
-FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::vector<uint8_t>& inside, Keep keep,
-                     BlockMode mode) {
+namespace {
+
+// Frees a vector's memory now (clear() keeps it).
+template <typename V>
+void release(V* v) {
+    if (v) V().swap(*v);
+}
+
+// The refined mesh's arrays, with their owners when the caller gave them up: then each is
+// freed as soon as the model no longer reads it, so the model's arrays reuse that memory
+// rather than adding to it.
+struct Refined {
+    const HexMesh& in;
+    const BigVector<float>& sj;
+    HexMesh* own = nullptr;
+    BigVector<float>* ownSj = nullptr;
+};
+
+FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMode mode) {
+    const HexMesh& in = r.in;
     const size_t nh = in.hexes.size(), nn = in.nodes.size();
     if (keep != Keep::All && inside.size() != nh)
         throw InputError(std::string("--keep ") + keepName(keep) + " needs a level set to tell inside from outside");
@@ -95,30 +113,6 @@ FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::v
     FeModel m;
     m.mesh.grid = in.grid;
     m.mesh.unitShift = in.unitShift;
-    // Nodes renumbered in their original order.
-    Flags used = zeroFlags(nn);
-    tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
-        for (uint32_t n : in.hexes[order[i]]) used[n].store(1, std::memory_order_relaxed);
-    });
-    BigVector<uint32_t> keptNodes;
-    stableGroups(nn, 1, [&](size_t n) { return used[n].load(std::memory_order_relaxed) ? 0 : -1; }, keptNodes);
-    BigVector<uint32_t> renumber(nn);  // written for kept nodes, read only for them
-    m.mesh.nodes.resize(keptNodes.size());
-    tbb::parallel_for(size_t(0), keptNodes.size(), [&](size_t i) {
-        renumber[keptNodes[i]] = uint32_t(i);
-        m.mesh.nodes[i] = in.nodes[keptNodes[i]];
-    });
-    m.mesh.hexes.resize(kept);
-    m.mesh.level.resize(kept);
-    m.mesh.origin.resize(kept);
-    m.scaledJacobian.resize(kept);
-    tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
-        const uint32_t h = order[i];
-        for (int v = 0; v < 8; ++v) m.mesh.hexes[i][size_t(v)] = renumber[in.hexes[h][size_t(v)]];
-        m.mesh.level[i] = in.level[h];
-        m.mesh.origin[i] = in.origin[h];
-        m.scaledJacobian[i] = sj[h];
-    });
     for (int b = 0; b < nBlocks; ++b) {
         ElementBlock eb;
         eb.id = b + 1;
@@ -128,93 +122,135 @@ FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::v
         if (eb.count) m.blocks.push_back(eb);
     }
 
-    // Side and node sets. The refined mesh is conformal, so a face of a kept hex bounds
-    // the kept region iff it lies on the domain box or its partner hex was dropped. Only
-    // the thin frontier between kept and dropped hexes needs looking at.
+    // Side sets, in new hex numbering (new hex i is old hex order[i]). The refined mesh
+    // is conformal, so a face of a kept hex bounds the kept region iff it lies on the
+    // domain box or its partner hex was dropped. Only the thin frontier between kept and
+    // dropped hexes needs looking at.
+    Flags used = zeroFlags(nn);
+    tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
+        for (uint32_t n : in.hexes[order[i]]) used[n].store(1, std::memory_order_relaxed);
+    });
     const char* faceNames[6] = {"xmin", "xmax", "ymin", "ymax", "zmin", "zmax"};
     std::vector<SideSet> sides(8);
     for (int i = 0; i < 6; ++i) sides[size_t(i)].name = faceNames[i];
     sides[6].name = "surface";
     sides[7].name = "boundary";
-    std::array<int64_t, 3> extent;
-    for (int a = 0; a < 3; ++a) extent[size_t(a)] = in.grid.dims[size_t(a)] << in.unitShift;
-    enum : uint8_t { kDropped = 1, kKept = 2, kBox = 4 };
-    BigVector<uint32_t> droppedHexes;
-    stableGroups(nh, 1, [&](size_t h) { return blockOf(h) < 0 ? 0 : -1; }, droppedHexes);
-    Flags dropped = zeroFlags(nn);
-    tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
-        for (uint32_t n : in.hexes[droppedHexes[i]]) dropped[n].store(1, std::memory_order_relaxed);
-    });
-    BigVector<uint8_t> flag(nn);
-    tbb::parallel_for(size_t(0), nn, [&](size_t n) {
-        uint8_t f = (used[n].load(std::memory_order_relaxed) ? kKept : 0) |
-                    (dropped[n].load(std::memory_order_relaxed) ? kDropped : 0);
-        for (int a = 0; a < 3; ++a) f |= (in.nodes[n][a] == 0 || in.nodes[n][a] == extent[size_t(a)]) ? kBox : 0;
-        flag[n] = f;
-    });
-    // node -> dropped hexes, for nodes where kept and dropped hexes meet (CSR).
-    auto frontierNode = [&](uint32_t n) { return (flag[n] & (kKept | kDropped)) == (kKept | kDropped); };
-    AtomicArray<uint32_t> degree = atomicsFilled<uint32_t>(nn, 0);
-    tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
-        for (uint32_t n : in.hexes[droppedHexes[i]])
-            if (frontierNode(n)) degree[n].fetch_add(1, std::memory_order_relaxed);
-    });
-    const BigVector<uint64_t> first =
-        prefixSums(nn, [&](size_t n) { return uint64_t(degree[n].load(std::memory_order_relaxed)); });
-    BigVector<uint32_t> around(first[nn]);
-    tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
-        const uint32_t h = droppedHexes[i];
-        for (uint32_t n : in.hexes[h])
-            if (frontierNode(n)) around[first[n] + degree[n].fetch_sub(1, std::memory_order_relaxed) - 1] = h;
-    });
-    // In new hex numbering.
-    tbb::enumerable_thread_specific<std::array<std::vector<std::pair<uint32_t, uint8_t>>, 7>> found;
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, size_t(kept), 4096), [&](const auto& rg) {
-        auto& out = found.local();
-        for (size_t i = rg.begin(); i != rg.end(); ++i) {
-            const auto& c = in.hexes[order[i]];
-            for (int f = 0; f < 6; ++f) {
-                uint32_t q[4];
-                uint8_t all = 0xFF;
-                for (int k = 0; k < 4; ++k) {
-                    q[k] = c[size_t(kFace[f][k])];
-                    all &= flag[q[k]];
-                }
-                if (all & kBox) {
-                    int plane = -1;
-                    for (int a = 0; a < 3 && plane < 0; ++a)
-                        for (int s = 0; s < 2 && plane < 0; ++s) {
-                            const int64_t v = s ? extent[size_t(a)] : 0;
-                            bool on = true;
-                            for (int k = 0; k < 4; ++k) on = on && in.nodes[q[k]][a] == v;
-                            if (on) plane = 2 * a + s;
-                        }
-                    if (plane >= 0) {
-                        out[size_t(plane)].push_back({uint32_t(i), uint8_t(f)});
-                        continue;
+    {
+        std::array<int64_t, 3> extent;
+        for (int a = 0; a < 3; ++a) extent[size_t(a)] = in.grid.dims[size_t(a)] << in.unitShift;
+        enum : uint8_t { kDropped = 1, kKept = 2, kBox = 4 };
+        BigVector<uint32_t> droppedHexes;
+        stableGroups(nh, 1, [&](size_t h) { return blockOf(h) < 0 ? 0 : -1; }, droppedHexes);
+        Flags dropped = zeroFlags(nn);
+        tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
+            for (uint32_t n : in.hexes[droppedHexes[i]]) dropped[n].store(1, std::memory_order_relaxed);
+        });
+        BigVector<uint8_t> flag(nn);
+        tbb::parallel_for(size_t(0), nn, [&](size_t n) {
+            uint8_t f = (used[n].load(std::memory_order_relaxed) ? kKept : 0) |
+                        (dropped[n].load(std::memory_order_relaxed) ? kDropped : 0);
+            for (int a = 0; a < 3; ++a) f |= (in.nodes[n][a] == 0 || in.nodes[n][a] == extent[size_t(a)]) ? kBox : 0;
+            flag[n] = f;
+        });
+        release(&dropped);
+        // node -> dropped hexes, for nodes where kept and dropped hexes meet (CSR).
+        auto frontierNode = [&](uint32_t n) { return (flag[n] & (kKept | kDropped)) == (kKept | kDropped); };
+        AtomicArray<uint32_t> degree = atomicsFilled<uint32_t>(nn, 0);
+        tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
+            for (uint32_t n : in.hexes[droppedHexes[i]])
+                if (frontierNode(n)) degree[n].fetch_add(1, std::memory_order_relaxed);
+        });
+        const BigVector<uint64_t> first =
+            prefixSums(nn, [&](size_t n) { return uint64_t(degree[n].load(std::memory_order_relaxed)); });
+        BigVector<uint32_t> around(first[nn]);
+        tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
+            const uint32_t h = droppedHexes[i];
+            for (uint32_t n : in.hexes[h])
+                if (frontierNode(n)) around[first[n] + degree[n].fetch_sub(1, std::memory_order_relaxed) - 1] = h;
+        });
+        release(&droppedHexes);
+        release(&degree);
+        tbb::enumerable_thread_specific<std::array<std::vector<std::pair<uint32_t, uint8_t>>, 7>> found;
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, size_t(kept), 4096), [&](const auto& rg) {
+            auto& out = found.local();
+            for (size_t i = rg.begin(); i != rg.end(); ++i) {
+                const auto& c = in.hexes[order[i]];
+                for (int f = 0; f < 6; ++f) {
+                    uint32_t q[4];
+                    uint8_t all = 0xFF;
+                    for (int k = 0; k < 4; ++k) {
+                        q[k] = c[size_t(kFace[f][k])];
+                        all &= flag[q[k]];
                     }
+                    if (all & kBox) {
+                        int plane = -1;
+                        for (int a = 0; a < 3 && plane < 0; ++a)
+                            for (int s = 0; s < 2 && plane < 0; ++s) {
+                                const int64_t v = s ? extent[size_t(a)] : 0;
+                                bool on = true;
+                                for (int k = 0; k < 4; ++k) on = on && in.nodes[q[k]][a] == v;
+                                if (on) plane = 2 * a + s;
+                            }
+                        if (plane >= 0) {
+                            out[size_t(plane)].push_back({uint32_t(i), uint8_t(f)});
+                            continue;
+                        }
+                    }
+                    if (!(all & kDropped)) continue;
+                    const uint32_t mn = *std::min_element(q, q + 4);
+                    bool cut = false;
+                    for (uint64_t j = first[mn]; j < first[mn + 1] && !cut; ++j) {
+                        int hits = 0;
+                        for (int k = 0; k < 4; ++k)
+                            for (uint32_t n : in.hexes[around[j]]) hits += n == q[k];
+                        cut = hits == 4;
+                    }
+                    if (cut) out[6].push_back({uint32_t(i), uint8_t(f)});
                 }
-                if (!(all & kDropped)) continue;
-                const uint32_t mn = *std::min_element(q, q + 4);
-                bool cut = false;
-                for (uint64_t j = first[mn]; j < first[mn + 1] && !cut; ++j) {
-                    int hits = 0;
-                    for (int k = 0; k < 4; ++k)
-                        for (uint32_t n : in.hexes[around[j]]) hits += n == q[k];
-                    cut = hits == 4;
-                }
-                if (cut) out[6].push_back({uint32_t(i), uint8_t(f)});
             }
-        }
-    });
-    for (auto& arr : found)
-        for (int k = 0; k < 7; ++k)
-            sides[size_t(k)].sides.insert(sides[size_t(k)].sides.end(), arr[size_t(k)].begin(), arr[size_t(k)].end());
+        });
+        for (auto& arr : found)
+            for (int k = 0; k < 7; ++k)
+                sides[size_t(k)].sides.insert(sides[size_t(k)].sides.end(), arr[size_t(k)].begin(), arr[size_t(k)].end());
+    }
     for (int k = 0; k < 7; ++k) {
         tbb::parallel_sort(sides[size_t(k)].sides.begin(), sides[size_t(k)].sides.end());
         sides[7].sides.insert(sides[7].sides.end(), sides[size_t(k)].sides.begin(), sides[size_t(k)].sides.end());
     }
     tbb::parallel_sort(sides[7].sides.begin(), sides[7].sides.end());
+
+    // The kept hexes' cell fields, then their nodes renumbered in their original order,
+    // then the hexes: each refined array is freed (when given up) once copied.
+    m.mesh.level.resize(kept);
+    m.mesh.origin.resize(kept);
+    m.scaledJacobian.resize(kept);
+    tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
+        const uint32_t h = order[i];
+        m.mesh.level[i] = in.level[h];
+        m.mesh.origin[i] = in.origin[h];
+        m.scaledJacobian[i] = r.sj[h];
+    });
+    if (r.own) release(&r.own->level), release(&r.own->origin);
+    release(r.ownSj);
+    BigVector<uint32_t> keptNodes;
+    stableGroups(nn, 1, [&](size_t n) { return used[n].load(std::memory_order_relaxed) ? 0 : -1; }, keptNodes);
+    release(&used);
+    BigVector<uint32_t> renumber(nn);  // written for kept nodes, read only for them
+    m.mesh.nodes.resize(keptNodes.size());
+    tbb::parallel_for(size_t(0), keptNodes.size(), [&](size_t i) {
+        renumber[keptNodes[i]] = uint32_t(i);
+        m.mesh.nodes[i] = in.nodes[keptNodes[i]];
+    });
+    release(&keptNodes);
+    if (r.own) release(&r.own->nodes);
+    m.mesh.hexes.resize(kept);
+    tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
+        const uint32_t h = order[i];
+        for (int v = 0; v < 8; ++v) m.mesh.hexes[i][size_t(v)] = renumber[in.hexes[h][size_t(v)]];
+    });
+    if (r.own) release(&r.own->hexes);
+    release(&renumber);
+    release(&order);
 
     // Node sets: each kept node carries one bit per set it belongs to.
     Flags member = zeroFlags(m.mesh.nodes.size());
@@ -235,6 +271,20 @@ FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::v
         m.nodeSets.push_back(std::move(ns));
     }
     m.sideSets = std::move(sides);
+    return m;
+}
+
+}  // namespace
+
+FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::vector<uint8_t>& inside, Keep keep,
+                     BlockMode mode) {
+    return build({in, sj}, inside, keep, mode);
+}
+
+FeModel buildFeModel(HexMesh&& in, BigVector<float>&& sj, const std::vector<uint8_t>& inside, Keep keep,
+                     BlockMode mode) {
+    FeModel m = build({in, sj, &in, &sj}, inside, keep, mode);
+    in = HexMesh{};  // what was left of it (the grid)
     return m;
 }
 

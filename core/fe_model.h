@@ -50,6 +50,13 @@ struct FeModel {
 FeModel buildFeModel(const HexMesh& mesh, const BigVector<float>& sj, const std::vector<uint8_t>& inside,
                      Keep keep, BlockMode blocks);
 
+// The same model from a refined mesh given up (moved in): each of its arrays is freed as
+// soon as it is copied, so the model reuses that memory and the peak is about the
+// refined mesh plus the largest kept array, not both meshes. `mesh` and `sj` are empty
+// afterwards.
+FeModel buildFeModel(HexMesh&& mesh, BigVector<float>&& sj, const std::vector<uint8_t>& inside, Keep keep,
+                     BlockMode blocks);
+
 const char* keepName(Keep k);
 
 }  // namespace hexrefine

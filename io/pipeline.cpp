@@ -371,7 +371,11 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         phase("inside test", t0);
         t0 = Clock::now();
     }
-    FeModel model = buildFeModel(out.mesh, out.scaledJacobian, inside, s.keep, s.blocks);
+    // Given up when nothing reads it later: the model then reuses its memory, and the
+    // writes get what is left (on this VM a page never touched before costs ~2 ms/MB).
+    FeModel model = keepsRefined ? buildFeModel(out.mesh, out.scaledJacobian, inside, s.keep, s.blocks)
+                                 : buildFeModel(std::move(out.mesh), std::move(out.scaledJacobian), inside, s.keep, s.blocks);
+    inside = std::vector<uint8_t>{};
     sum.keep = keepName(s.keep);
     sum.keptHexes = int64_t(model.mesh.hexCount());
     sum.keptNodes = int64_t(model.mesh.nodes.size());
@@ -379,13 +383,6 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     for (const auto& ss : model.sideSets) sum.sideSets.push_back({ss.name, int64_t(ss.sides.size())});
     for (const auto& ns : model.nodeSets) sum.nodeSets.push_back({ns.name, int64_t(ns.nodes.size())});
     sum.quality = qualityStats(model.scaledJacobian);  // of what the user gets
-    if (!keepsRefined) {
-        // Released before the writes, which then have that memory (and the page cache
-        // the pages it frees) instead of asking the system for more.
-        out.mesh = HexMesh{};
-        out.scaledJacobian = BigVector<float>{};
-    }
-    inside = std::vector<uint8_t>{};
     phase("blocks and sets", t0);
 
     // --- outputs -------------------------------------------------------------------------

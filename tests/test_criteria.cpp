@@ -7,13 +7,16 @@
 #include <openvdb/tools/MeshToVolume.h>
 
 #include <cmath>
+#include <random>
 
 #include "core/criteria.h"
+#include "core/errors.h"
 #include "core/fe_model.h"
 #include "core/hex_topology.h"
 #include "core/level_set.h"
 #include "core/refiner.h"
 #include "core/validate.h"
+#include "tests/random_targets.h"
 
 using namespace hexrefine;
 using openvdb::FloatGrid;
@@ -258,4 +261,54 @@ TEST(FeModel, DomainFaceSideSetsCoverTheFaces) {
     EXPECT_TRUE(m.sideSets[6].sides.empty());  // nothing cut
     EXPECT_EQ(m.sideSets[7].sides.size(), all);
     EXPECT_EQ(m.blocks.size(), 3u);
+}
+
+// The FE model built from a refined mesh that is given up (moved in, freed as it is
+// copied) is the model built from a borrowed one, field by field, on random refined
+// meshes with random inside flags: every keep and block mode, so kept/dropped frontiers
+// of every shape are crossed.
+TEST(FeModel, GivingUpTheRefinedMeshBuildsTheSameModel) {
+    int compared = 0;
+    for (int s = 0; s < 60; ++s) {
+        const hexrefine::testing::Targets t = hexrefine::testing::randomTargets(uint64_t(s) + 9100, 1 + s % 3);
+        const RefineOutput out = refine(t.grid, *targetsFromDense(t.grid, t.level), {});
+        std::mt19937_64 rng{uint64_t(s)};
+        std::vector<uint8_t> inside(out.mesh.hexCount());
+        const unsigned bias = unsigned(s % 5);  // from mostly outside to mostly inside
+        for (auto& v : inside) v = uint8_t(rng() % 5 <= bias);
+        for (Keep keep : {Keep::All, Keep::Inside, Keep::Outside})
+            for (BlockMode mode : {BlockMode::Level, BlockMode::Region}) {
+                FeModel a;
+                try {
+                    a = buildFeModel(out.mesh, out.scaledJacobian, inside, keep, mode);
+                } catch (const InputError&) {  // keeps no hex: both must refuse
+                    HexMesh mesh = out.mesh;
+                    BigVector<float> sj = out.scaledJacobian;
+                    EXPECT_THROW(buildFeModel(std::move(mesh), std::move(sj), inside, keep, mode), InputError);
+                    continue;
+                }
+                HexMesh mesh = out.mesh;
+                BigVector<float> sj = out.scaledJacobian;
+                const FeModel b = buildFeModel(std::move(mesh), std::move(sj), inside, keep, mode);
+                const std::string at = "seed " + std::to_string(s) + " keep " + keepName(keep);
+                EXPECT_TRUE(mesh.hexes.empty() && mesh.nodes.empty() && mesh.level.empty() && sj.empty()) << at;
+                ASSERT_EQ(a.mesh.hexes, b.mesh.hexes) << at;
+                ASSERT_EQ(a.mesh.nodes, b.mesh.nodes) << at;
+                ASSERT_EQ(a.mesh.level, b.mesh.level) << at;
+                ASSERT_EQ(a.mesh.origin, b.mesh.origin) << at;
+                ASSERT_EQ(a.scaledJacobian, b.scaledJacobian) << at;
+                ASSERT_EQ(a.blocks.size(), b.blocks.size()) << at;
+                for (size_t k = 0; k < a.blocks.size(); ++k) {
+                    EXPECT_EQ(a.blocks[k].name, b.blocks[k].name) << at;
+                    EXPECT_EQ(a.blocks[k].begin, b.blocks[k].begin) << at;
+                    EXPECT_EQ(a.blocks[k].count, b.blocks[k].count) << at;
+                }
+                ASSERT_EQ(a.sideSets.size(), b.sideSets.size()) << at;
+                for (size_t k = 0; k < a.sideSets.size(); ++k) EXPECT_EQ(a.sideSets[k].sides, b.sideSets[k].sides) << at;
+                ASSERT_EQ(a.nodeSets.size(), b.nodeSets.size()) << at;
+                for (size_t k = 0; k < a.nodeSets.size(); ++k) EXPECT_EQ(a.nodeSets[k].nodes, b.nodeSets[k].nodes) << at;
+                ++compared;
+            }
+    }
+    EXPECT_GT(compared, 300);  // most combinations keep something
 }
