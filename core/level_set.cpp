@@ -71,15 +71,18 @@ void checkLevelSet(const openvdb::FloatGrid& g, const std::string& what) {
     tbb::combinable<int64_t> bad([] { return int64_t(0); });
     tbb::combinable<openvdb::Coord> where([] { return openvdb::Coord(); });
     openvdb::tree::LeafManager<const openvdb::FloatTree> lm(g.tree());
+    // Inactive values too: interpolation near the band's edge reads them.
     tbb::parallel_for(lm.leafRange(), [&](const auto& r) {
-        for (auto leaf = r.begin(); leaf; ++leaf)
-            for (auto it = leaf->cbeginValueOn(); it; ++it)
-                if (!std::isfinite(*it)) {
-                    if (bad.local()++ == 0) where.local() = it.getCoord();
+        for (auto leaf = r.begin(); leaf; ++leaf) {
+            const float* v = leaf->buffer().data();
+            for (openvdb::Index i = 0; i < leaf->SIZE; ++i)
+                if (!std::isfinite(v[i])) {
+                    if (bad.local()++ == 0) where.local() = leaf->offsetToGlobalCoord(i);
                 }
+        }
     });
-    auto tiles = g.tree().cbeginValueOn();
-    tiles.setMaxDepth(openvdb::FloatTree::ValueOnCIter::LEAF_DEPTH - 1);  // tiles only, not every voxel
+    auto tiles = g.tree().cbeginValueAll();
+    tiles.setMaxDepth(openvdb::FloatTree::ValueAllCIter::LEAF_DEPTH - 1);  // tiles only, not every voxel
     for (; tiles; ++tiles)
         if (!std::isfinite(*tiles)) ++bad.local();
     const int64_t n = bad.combine([](int64_t a, int64_t b) { return a + b; });
@@ -91,28 +94,39 @@ void checkLevelSet(const openvdb::FloatGrid& g, const std::string& what) {
     }
 }
 
-WorldBox checkedSurfaceBounds(const openvdb::FloatGrid& g, const std::string& what) {
-    const WorldBox b = zeroCrossingBounds(g);
-    if (b.empty()) throw InputError(what + " has no zero crossing: there is no surface inside its narrow band");
-    return b;
+ZeroCrossing checkedZeroCrossing(const openvdb::FloatGrid& g, const std::string& what) {
+    ZeroCrossing z = zeroCrossing(g);
+    if (z.bounds.empty()) throw InputError(what + " has no zero crossing: there is no surface inside its narrow band");
+    return z;
 }
 
-WorldBox zeroCrossingBounds(const openvdb::FloatGrid& g) {
+ZeroCrossing zeroCrossing(const openvdb::FloatGrid& g) {
+    struct Part {
+        WorldBox box;
+        int64_t edges = 0;
+    };
     openvdb::tree::LeafManager<const openvdb::FloatTree> lm(g.tree());
-    tbb::combinable<WorldBox> boxes;
+    tbb::combinable<Part> parts;
     const auto& xf = g.transform();
     tbb::parallel_for(lm.leafRange(), [&](const auto& r) {
         auto acc = g.getConstAccessor();
-        WorldBox& b = boxes.local();
+        Part& part = parts.local();
         for (auto leaf = r.begin(); leaf; ++leaf)
             for (auto it = leaf->cbeginValueOn(); it; ++it)
                 forEachZeroCrossing(acc, it.getCoord(), *it, [&](const openvdb::Coord&, float, const openvdb::Vec3d& p) {
                     const openvdb::Vec3d w = xf.indexToWorld(p);
-                    b.addPoint({w.x(), w.y(), w.z()});
+                    part.box.addPoint({w.x(), w.y(), w.z()});
+                    ++part.edges;
                 });
     });
-    WorldBox out;
-    boxes.combine_each([&](const WorldBox& b) { out.add(b); });
+    ZeroCrossing out;
+    int64_t edges = 0;
+    parts.combine_each([&](const Part& p) {
+        out.bounds.add(p.box);
+        edges += p.edges;
+    });
+    const double v = g.voxelSize()[0];
+    out.area = double(edges) * v * v / 1.5;
     return out;
 }
 

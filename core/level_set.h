@@ -2,9 +2,9 @@
 //
 // The input is a narrow-band signed distance field (OpenVDB level set, float, uniform
 // axis-aligned voxels, negative inside). hexrefine makes one from a closed triangle
-// surface with OpenVDB's mesh-to-volume, checks a given one (no NaN or infinity, a
-// uniform unrotated transform, a surface inside its band), finds where its zero level
-// set is, and tells which hexes lie inside.
+// surface with OpenVDB's mesh-to-volume, checks a given one (no NaN or infinity, active
+// or not; a uniform unrotated transform; a surface inside its band), finds where its
+// zero level set is, and tells which hexes lie inside.
 #pragma once
 
 #include <algorithm>
@@ -60,11 +60,18 @@ void checkUniformTransform(const openvdb::GridBase& grid, const std::string& wha
 // Throws InputError unless the grid is a usable level set (see the file comment).
 void checkLevelSet(const openvdb::FloatGrid& grid, const std::string& what);
 
-// The zero crossing's bounds; throws InputError when there is none.
-WorldBox checkedSurfaceBounds(const openvdb::FloatGrid& levelSet, const std::string& what);
+// Where the zero level set crosses the voxel lattice, in world space, and the surface's
+// area estimated from the crossed lattice edges: a surface of area A crosses about
+// 1.5 A / voxel^2 of them (the mean of |nx| + |ny| + |nz| over directions), exact to
+// within a factor 1.5 either way (axis-aligned planes cross fewest).
+struct ZeroCrossing {
+    WorldBox bounds;
+    double area = 0;
+};
+ZeroCrossing zeroCrossing(const openvdb::FloatGrid& levelSet);
 
-// Where the zero level set crosses the voxel lattice, in world space.
-WorldBox zeroCrossingBounds(const openvdb::FloatGrid& levelSet);
+// The same; throws InputError when there is none.
+ZeroCrossing checkedZeroCrossing(const openvdb::FloatGrid& levelSet, const std::string& what);
 
 // World bounds of a grid's active values (voxels and tiles).
 WorldBox activeBounds(const openvdb::GridBase& grid);

@@ -18,6 +18,16 @@ SizeEstimate estimateSize(const GridSpec& grid, const std::vector<int64_t>& cell
     return e;
 }
 
+SizeEstimate estimateSurfaceRefinement(const GridSpec& grid, int levels, double area) {
+    SizeEstimate e;
+    const double finest = grid.cellSize / std::pow(2.0, levels);
+    const double k = levels > 0 ? 20.0 * (1.0 - 0.45 * std::pow(0.5, double(levels - 1))) : 0.0;
+    e.hexes = grid.cellCountDouble() + k * area / (finest * finest);
+    e.bytes = e.hexes * kPeakBytesPerHex;
+    e.lowerBound = false;
+    return e;
+}
+
 int64_t availableMemoryBytes() {
     std::ifstream f("/proc/meminfo");
     std::string key;
@@ -41,13 +51,26 @@ std::string humanBytes(double b) {
     return buf;
 }
 
+std::string humanCount(double n) {
+    char buf[64];
+    if (n < 1e6) std::snprintf(buf, sizeof buf, "%.0f", n);
+    else if (n < 1e9) std::snprintf(buf, sizeof buf, "%.3g million", n / 1e6);
+    else if (n < 1e12) std::snprintf(buf, sizeof buf, "%.3g billion", n / 1e9);
+    else std::snprintf(buf, sizeof buf, "%.3g", n);
+    return buf;
+}
+
 void checkFeasible(const GridSpec& grid, int levels, const SizeEstimate& e, double limit) {
     const double avail = limit > 0 ? limit : double(availableMemoryBytes());
     if (e.bytes > avail) {
         std::ostringstream o;
-        o << "the mesh would have at least " << e.hexes << " hexes and need about " << humanBytes(e.bytes)
-          << " of memory, but " << humanBytes(avail) << " is available; use a coarser grid, fewer levels or a "
+        if (!e.what.empty()) o << e.what << " would need about " << humanBytes(e.bytes);
+        else
+            o << "the mesh would have " << (e.lowerBound ? "at least " : "about ") << humanCount(e.hexes)
+              << " hexes and need about " << humanBytes(e.bytes);
+        o << " of memory, but " << humanBytes(avail) << " is available; use a coarser grid, fewer levels or a "
           << "smaller refined region";
+        if (!e.lowerBound) o << " (or --max-memory BYTES to try anyway: this is an estimate)";
         throw InputError(o.str());
     }
     for (int a = 0; a < 3; ++a) {

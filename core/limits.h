@@ -20,16 +20,27 @@ inline constexpr double kPeakBytesPerHex = 150.0;
 struct SizeEstimate {
     double hexes = 0;
     double bytes = 0;
+    bool lowerBound = true;  // else an estimate either way
+    std::string what;        // when the memory is not the mesh's: what needs it
 };
 
 // cellsPerLevel[L]: base cells whose target is exactly L (L >= 1; [0] ignored).
 SizeEstimate estimateSize(const GridSpec& grid, const std::vector<int64_t>& cellsPerLevel);
 
+// The surface criterion's mesh, before the criteria run, from the surface's area: about
+// k A / h^2 hexes on top of the base cells, h the finest cell, k = 20 (1 - 0.45 / 2^(L-1))
+// for L levels (11 at one level, 19 at five: the coarser levels' transitions count less
+// the more levels there are). Fitted to a sphere at 1 to 5 levels and the bunny at 3
+// and 4; tests check it within a factor 2 on other shapes.
+SizeEstimate estimateSurfaceRefinement(const GridSpec& grid, int levels, double area);
+
 int64_t availableMemoryBytes();
 
 std::string humanBytes(double bytes);
+std::string humanCount(double n);  // 14.1 million
 
-// Throws InputError naming the problem and the estimate; memoryLimit <= 0: available RAM.
+// Throws InputError naming the problem and the estimate; memoryLimit <= 0: available RAM
+// (--max-memory BYTES overrides it, for an estimate that errs on the cautious side).
 void checkFeasible(const GridSpec& grid, int levels, const SizeEstimate& estimate, double memoryLimit = 0);
 
 }  // namespace hexrefine

@@ -2,6 +2,7 @@
 #include "io/pipeline.h"
 
 #include <openvdb/io/File.h>
+#include <sys/stat.h>
 #include <tbb/task_arena.h>
 #include <tbb/task_group.h>
 
@@ -144,6 +145,28 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         for (size_t j = 0; j < destinations.size(); ++j)
             if (destinations[j] == r) throw InputError("--report " + s.report + " is also output " + s.outputs[j]);
     }
+    {
+        // No output may replace a file this run reads (the rename would, at the end).
+        std::vector<std::string> reads;
+        auto fileOf = [](const std::string& spec) {  // FILE.vdb:GRID -> FILE.vdb
+            const auto p = spec.rfind(".vdb:");
+            return p == std::string::npos ? spec : spec.substr(0, p + 4);
+        };
+        if (!s.input.empty()) reads.push_back(s.input);
+        if (!s.targetLevels.empty()) reads.push_back(fileOf(s.targetLevels));
+        if (s.featureGrid.find(".vdb:") != std::string::npos) reads.push_back(fileOf(s.featureGrid));
+        auto sameFile = [](const std::string& a, const std::string& b) {
+            struct stat x, y;
+            return stat(a.c_str(), &x) == 0 && stat(b.c_str(), &y) == 0 && x.st_dev == y.st_dev && x.st_ino == y.st_ino;
+        };
+        std::vector<std::string> writes = s.outputs;
+        if (!s.report.empty()) writes.push_back(s.report);
+        for (const std::string& w : writes)
+            for (const std::string& r : reads)
+                if (sameFile(w, r))
+                    throw InputError("output " + w + " is the input " + r +
+                                     ": it would be replaced by what is made from it; write to another file");
+    }
     if (s.levels < 0 || s.levels > 12) throw InputError("--levels must be between 0 and 12");
     const bool explicitTargets = !s.targetLevels.empty() || !s.boxes.empty();
     if (explicitTargets && !s.input.empty())
@@ -167,6 +190,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
                                           "--refine-box give none: drop it, or refine from a level set or surface mesh");
     // Levels the run can reach: fixes the finest cell and the index space before anything is read.
     const int maxLevels = std::max(s.levels, int(s.featureLevels.size()));
+    const bool surfaceCriterion = s.surface || (!s.curvature && !s.thickness);  // the default
 
     // --- input and base grid ------------------------------------------------------------
     GridSpec grid;
@@ -250,25 +274,38 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
             }
             const double interior = 3.0;  // the interior's sign is flood-filled: rays need no wider band
             const double lsVoxels = area / (voxel * voxel) * (3.0 + interior);
+            // Making it peaks at about 37 B per band voxel (measured on the bunny: OpenVDB's
+            // mesh-to-volume keeps index and distance grids side by side); it then holds
+            // about 12 B per voxel while the mesh is made beside it.
             SizeEstimate lsSize;
             lsSize.hexes = grid.cellCountDouble() + lsVoxels / 4;
-            lsSize.bytes = lsVoxels * 8.0 + grid.cellCountDouble() * kPeakBytesPerHex;
+            lsSize.bytes = lsVoxels * 40.0 + grid.cellCountDouble() * kPeakBytesPerHex;
+            lsSize.lowerBound = false;
+            lsSize.what = "the level set of " + s.input + " (about " + humanCount(lsVoxels) + " voxels of " + fmt(voxel) + ")";
             checkFeasible(grid, N, lsSize, s.maxMemory);
+            if (surfaceCriterion) {
+                SizeEstimate e = estimateSurfaceRefinement(grid, s.levels, area);
+                e.bytes += lsVoxels * 12.0;
+                checkFeasible(grid, s.levels, e, s.maxMemory);
+            }
             phase("read input", t0);
             t0 = Clock::now();
             cpuMark = processCpuSeconds();
             progress("level set from the surface", 0.02);
             levelSet = levelSetFromTriangles(surface.points, surface.triangles, voxel, 3.0, interior);
             levelSetSource = "from " + s.input + ", voxel " + fmt(voxel);
-            if (levelSet->activeVoxelCount() == 0 || zeroCrossingBounds(*levelSet).empty())  // made here: no NaN to fear
+            if (levelSet->activeVoxelCount() == 0 || zeroCrossing(*levelSet).bounds.empty())  // made here: no NaN to fear
                 throw InputError("the level set of " + s.input + " is empty: the surface encloses no volume at voxel size " +
                                  fmt(voxel) + " (is it flat or open?)");
             phase("level set", t0);
         } else if (ext == ".vdb") {
             // With a feature grid the level set is optional: used if the file has one.
             levelSet = readLevelSet(s.input, s.gridName, !s.gridName.empty() || s.featureGrid.empty());
+            double area = 0;
             if (levelSet) {
-                box.add(checkedSurfaceBounds(*levelSet, "grid '" + levelSet->getName() + "' of " + s.input));
+                const ZeroCrossing z = checkedZeroCrossing(*levelSet, "grid '" + levelSet->getName() + "' of " + s.input);
+                box.add(z.bounds);
+                area = z.area;
                 levelSetSource = s.input + " (grid '" + levelSet->getName() + "', voxel " + fmt(levelSet->voxelSize()[0]) + ")";
             }
             if (!s.featureGrid.empty()) {
@@ -279,6 +316,11 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
             }
             grid = baseGridFor(box, s);
             checkFeasible(grid, maxLevels, estimateSize(grid, {}), s.maxMemory);
+            if (levelSet && surfaceCriterion) {  // before the criteria, which would make most of it
+                SizeEstimate e = estimateSurfaceRefinement(grid, s.levels, area);
+                e.bytes += double(levelSet->memUsage());
+                checkFeasible(grid, s.levels, e, s.maxMemory);
+            }
             phase("read input", t0);
         } else {
             throw InputError("unknown input type '" + s.input + "': give a .vdb level set or feature grid, or a surface "
@@ -298,7 +340,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         progress("criteria", 0.05);
         CriteriaOptions co;
         co.levels = s.levels;
-        co.surface = s.surface || (!s.curvature && !s.thickness);
+        co.surface = surfaceCriterion;
         co.curvature = s.curvature;
         co.thickness = s.thickness;
         co.curvatureCells = s.curvatureCells;

@@ -278,9 +278,24 @@ TEST_F(Cli, BadVolumeAndMeshInputs) {
         nan->tree().setValueOn(openvdb::Coord(10, 0, 0), std::numeric_limits<float>::quiet_NaN());
         writeGrid("nan.vdb", nan);
         expectRefused("refine " + path("nan.vdb") + out, "NaN or infinite");
+        auto nanOff = ls->deepCopy();  // NaN where only interpolation near the band's edge reads it
+        nanOff->tree().setValueOff(openvdb::Coord(14, 0, 0), std::numeric_limits<float>::quiet_NaN());
+        ASSERT_FALSE(nanOff->tree().isValueOn(openvdb::Coord(14, 0, 0)));
+        writeGrid("nanoff.vdb", nanOff);
+        expectRefused("refine " + path("nanoff.vdb") + out, "NaN or infinite");
         writeGrid("sphere.vdb", ls);
         // 1e5 cells per axis from a 2-unit sphere: refused with the estimate, at once.
         expectRefused("refine " + path("sphere.vdb") + " --cell-size 0.00002" + out, "memory");
+        // 11 levels on 8 cells: the surface alone would make billions of hexes. Refused from
+        // the surface's area before the criteria run (they would take minutes and GBs):
+        // only that estimate says it is one.
+        expectRefused("refine " + path("sphere.vdb") + " --levels 11 --cells 8" + out, "this is an estimate");
+        // An output that is the input would replace it.
+        const std::string before = readFile(path("sphere.vdb"));
+        expectRefused("refine " + path("sphere.vdb") + " --cells 8 -q -o " + dir_ + "/./sphere.vdb", "is the input");
+        expectRefused("refine --dims 4,4,4 --target-levels " + path("sphere.vdb") + ":ls -q -o " + path("sphere.vdb"),
+                      "is the input");
+        EXPECT_EQ(readFile(path("sphere.vdb")), before);
     }
     {
         std::ofstream(path("flat.obj")) << "v 0 0 0\nv 1 0 0\nv 0 1 0\n";
@@ -291,6 +306,9 @@ TEST_F(Cli, BadVolumeAndMeshInputs) {
         std::ofstream(path("open.obj")) << "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n"
                                            "f 1 4 3 2\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
         expectRefused("refine " + path("open.obj") + out, "is open");
+        // The level set a surface needs at 5 levels, refused before OpenVDB makes it.
+        const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
+        expectRefused("refine " + bunny + " --levels 5 --cells 32 --max-memory 1e9" + out, "the level set of");
     }
     expectRefused("refine " + path("nothing.vdb") + out, "no such file");
     expectRefused("refine " + path("x.xyz") + out, "unknown input type");

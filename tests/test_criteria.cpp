@@ -14,6 +14,7 @@
 #include "core/fe_model.h"
 #include "core/hex_topology.h"
 #include "core/level_set.h"
+#include "core/limits.h"
 #include "core/refiner.h"
 #include "core/validate.h"
 #include "tests/random_targets.h"
@@ -311,4 +312,39 @@ TEST(FeModel, GivingUpTheRefinedMeshBuildsTheSameModel) {
             }
     }
     EXPECT_GT(compared, 300);  // most combinations keep something
+}
+
+// The size estimate that refuses an impossible run before the criteria make it: within
+// a factor 2 of the mesh the surface criterion really makes, from 1 to 4 levels, on
+// shapes it was not fitted to: an axis-aligned box (whose area the crossed edges
+// underestimate) and an off-centre sphere on a coarse grid. Also the area itself.
+TEST(Limits, SurfaceEstimateIsWithinAFactorTwoOfTheMesh) {
+    struct Case {
+        const char* name;
+        FloatGrid::Ptr ls;
+        double area;
+        GridSpec grid;
+    };
+    const double R = 0.8;
+    std::vector<Case> cases = {
+        {"sphere", sphere(R, Vec3d(0.05, -0.03, 0.02), 0.01), 4 * M_PI * R * R, gridAround(-1.0, 1.0, 0.25)},
+        {"box", box(Vec3d(-0.7, -0.5, -0.3), Vec3d(0.6, 0.5, 0.4), 0.01), 2 * (1.3 * 1.0 + 1.3 * 0.7 + 1.0 * 0.7),
+         gridAround(-0.9, 0.9, 0.2)},
+    };
+    for (const Case& c : cases) {
+        const ZeroCrossing z = zeroCrossing(*c.ls);
+        // The crossed edges give the area of a curved surface closely, and an axis-aligned
+        // plane's 1.5 times too small (it crosses edges of one axis only).
+        EXPECT_GT(z.area, c.area / 1.6) << c.name;
+        EXPECT_LT(z.area, c.area * 1.1) << c.name;
+        for (int levels = 1; levels <= 4; ++levels) {
+            CriteriaOptions o;
+            o.levels = levels;
+            const RefineOutput out = refine(c.grid, evaluateCriteria(c.grid, c.ls.get(), o), {});
+            const SizeEstimate e = estimateSurfaceRefinement(c.grid, levels, z.area);
+            const double ratio = e.hexes / double(out.mesh.hexCount());
+            EXPECT_GT(ratio, 0.5) << c.name << " at " << levels << " levels: " << out.mesh.hexCount() << " hexes";
+            EXPECT_LT(ratio, 2.0) << c.name << " at " << levels << " levels: " << out.mesh.hexCount() << " hexes";
+        }
+    }
 }
