@@ -2,7 +2,7 @@
 """Reads hexrefine's outputs with tools that are not hexrefine's and compares what they
 find with what hexrefine says it wrote (its --report JSON):
 
-  .vtu and .exo  VTK's readers (python3-vtk9)
+  .vtu and .exo  VTK's readers (python3-vtk9); the .exo's QA records by ncdump (netcdf-bin)
   .msh           gmsh (python3-gmsh)
   .inp           meshio (python3-meshio)
   .vdb           vdb_print (libopenvdb-tools)
@@ -120,8 +120,15 @@ def run(hexrefine, src, work, keep, blockMode):
         if n:
             got = [c for c in counts.get(s, []) if c[0] == n]
             check(len(got) > 0, "exo: side set %s has %d sides (%s)" % (s, n, counts.get(s)))
+    for s, n in nsets.items():
+        if n:  # a node set reads as n points with a vertex cell each (its side set shares the name)
+            got = [c for c in counts.get(s, []) if c == (n, n)]
+            check(len(got) > 0, "exo: node set %s has %d nodes (%s)" % (s, n, counts.get(s)))
     total = sum(n for n in blocks.values())
     check(total == hexes, "exo: %d elements in all" % total)
+    qa = subprocess.run(["ncdump", "-v", "qa_records", out["exo"]], capture_output=True, text=True, check=True).stdout
+    qa = qa[qa.find("qa_records ="):]
+    check('"hexrefine"' in qa and '"0.1.0"' in qa, "exo: QA record names hexrefine 0.1.0 (ncdump)")
     # Side sets as VTK reads them (each side a quad of global node ids) must be faces
     # used by exactly one hex: checks the Exodus side numbering end to end.
     e2 = vtk.vtkExodusIIReader()
@@ -221,8 +228,28 @@ def run(hexrefine, src, work, keep, blockMode):
 
     # --- .vdb and .exr ----------------------------------------------------------------
     v = subprocess.run(["vdb_print", out["vdb"]], capture_output=True, text=True, check=True).stdout
-    for grid in ("target_level", "target_L0", "split_L0", "split_L1", "marks_L0_X", "marks_L1_Z", "min_scaled_jacobian"):
-        check(grid in v, "vdb_print lists %s" % grid)
+    types = {l.split()[0]: l.split()[1] for l in v.splitlines() if len(l.split()) > 1}
+    want = {"target_level": "int32", "target_L0": "bool", "split_L0": "bool", "split_L1": "bool",
+            "marks_L0_X": "bool", "marks_L1_Z": "bool", "min_scaled_jacobian": "float"}
+    for grid, t in want.items():
+        check(types.get(grid) == t, "vdb_print lists %s as %s (%s)" % (grid, t, types.get(grid)))
+    # Per grid: vdb_print -l's statistics.
+    stats, name = {}, None
+    for l in subprocess.run(["vdb_print", "-l", out["vdb"]], capture_output=True, text=True, check=True).stdout.splitlines():
+        l = l.strip()
+        if l.startswith("Name:"):
+            name = l.split(":", 1)[1].strip()
+        elif ":" in l and name:
+            stats.setdefault(name, {})[l.split(":", 1)[0]] = l.split(":", 1)[1].strip()
+    top = stats.get("target_level", {}).get("Max value")
+    check(top == "2", "vdb: the highest target level is the 2 asked for (%s)" % top)
+    lo = float(stats.get("min_scaled_jacobian", {}).get("Min value", "nan"))
+    # Per base cell over the refined mesh: its minimum is the mesh's, which with --keep
+    # all is the report's (float precision); a kept part can only be better.
+    if keep == "all":
+        check(abs(lo - rep["scaled_jacobian"]["min"]) < 1e-5, "vdb: min_scaled_jacobian's minimum %.6f" % lo)
+    else:
+        check(lo <= rep["scaled_jacobian"]["min"] + 1e-6, "vdb: min_scaled_jacobian's minimum %.6f" % lo)
     x = subprocess.run(["exrheader", out["exr"]], capture_output=True, text=True, check=True).stdout
     for ch in ("level", "template", "quality", "R", "G", "B"):
         check(("    " + ch + ",") in x, "exrheader lists channel %s" % ch)
