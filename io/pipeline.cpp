@@ -294,9 +294,16 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
             progress("level set from the surface", 0.02);
             levelSet = levelSetFromTriangles(surface.points, surface.triangles, voxel, 3.0, interior);
             levelSetSource = "from " + s.input + ", voxel " + fmt(voxel);
-            if (levelSet->activeVoxelCount() == 0 || zeroCrossing(*levelSet).bounds.empty())  // made here: no NaN to fear
+            if (levelSet->activeVoxelCount() == 0 || zeroCrossing(*levelSet).bounds.empty()) {  // made here: no NaN to fear
+                double across = 0;
+                for (int a = 0; a < 3; ++a) across = std::max(across, sr.hi[size_t(a)] - sr.lo[size_t(a)]);
+                if (across < 4 * voxel)
+                    throw InputError("the level set of " + s.input + " is empty: the surface is " + fmt(across) +
+                                     " across, under 4 voxels of " + fmt(voxel) + " (half the finest cell); use a smaller "
+                                     "--cell-size or more --cells");
                 throw InputError("the level set of " + s.input + " is empty: the surface encloses no volume at voxel size " +
                                  fmt(voxel) + " (is it flat or open?)");
+            }
             phase("level set", t0);
         } else if (ext == ".vdb") {
             // With a feature grid the level set is optional: used if the file has one.
@@ -333,6 +340,10 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         if (needsLevelSet && !levelSet)
             throw InputError(levelSetOption + " needs a level set to tell inside from outside, and " + s.input +
                              " gives only the feature grid: drop it, or add a level set grid (--grid NAME)");
+        if (!levelSet && (s.surface || s.curvature || s.thickness))  // asked for, not the default
+            throw InputError(std::string("--criterion ") + (s.surface ? "surface" : s.curvature ? "curvature" : "thickness") +
+                             " needs a level set, and " + s.input + " gives only the feature grid: drop it, or add a "
+                             "level set grid (--grid NAME)");
 
         // --- criteria -------------------------------------------------------------------
         t0 = Clock::now();

@@ -241,6 +241,8 @@ TEST_F(Cli, BadVolumeAndMeshInputs) {
         expectRefused("refine " + path("fog.vdb") + " --feature-grid density --feature-levels 0.1 --blocks region" + out,
                       "--blocks region needs a level set");
         expectRefused("refine " + path("fog.vdb") + " --feature-levels 0.1" + out, "--feature-levels needs --feature-grid");
+        expectRefused("refine " + path("fog.vdb") + " --feature-grid density --feature-levels 0.1 --criterion curvature" + out,
+                      "--criterion curvature needs a level set");
         expectRefused("refine " + path("fog.vdb") + " --feature-grid density --feature-levels 1,2,3,4,5,6,7,8,9,10,11,12,13" +
                           out, "more than 12");
         expectRefused("refine --dims 4,4,4 --refine-box 0,0,0:1,1,1=1 --keep outside" + out, "--keep outside needs a level set");
@@ -306,6 +308,9 @@ TEST_F(Cli, BadVolumeAndMeshInputs) {
         std::ofstream(path("open.obj")) << "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n"
                                            "f 1 4 3 2\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
         expectRefused("refine " + path("open.obj") + out, "is open");
+        std::ofstream(path("cube.obj")) << "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n"
+                                           "f 1 4 3 2\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\nf 5 6 7 8\n";
+        expectRefused("refine " + path("cube.obj") + " --cell-size 1e9" + out, "under 4 voxels");
         // The level set a surface needs at 5 levels, refused before OpenVDB makes it.
         const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
         expectRefused("refine " + bunny + " --levels 5 --cells 32 --max-memory 1e9" + out, "the level set of");
