@@ -143,83 +143,108 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
     }
     writeRecords(exo, info, path);
 
-    // The arrays, as (prepare, put) steps.
-    struct Buffer {  // sized without a zero fill: each array is written in full
-        BigVector<double> real;
-        BigVector<int> a, b;
+    // The arrays go out in chunks through Exodus' partial writes, as a pipeline: while
+    // HDF5 writes one chunk (on this thread), the next is converted in parallel on the
+    // others into the other of two small buffers. Small buffers are reused while they
+    // are in cache, and the write needs no memory the size of the mesh.
+    const uint64_t chunk = std::max<uint64_t>(1, info.exodusChunk);
+    struct Buffer {
+        std::vector<double> real;
+        std::vector<int> a, b;
     };
-    struct Step {
-        std::function<void(Buffer&)> prepare, put;
+    struct Stream {
+        uint64_t count;
+        std::function<void(Buffer&, uint64_t, uint64_t)> prepare, put;  // items [begin, begin + n)
     };
-    std::vector<Step> steps;
+    std::vector<Stream> streams;
     const double sc = mesh.grid.cellSize / double(int64_t(1) << mesh.unitShift);
     for (int a = 0; a < 3; ++a)
-        steps.push_back({[&, a](Buffer& x) {
-                             x.real.resize(mesh.nodes.size());
-                             tbb::parallel_for(size_t(0), x.real.size(), [&](size_t n) {
-                                 x.real[n] = mesh.grid.origin[size_t(a)] + double(mesh.nodes[n][a]) * sc;
-                             });
-                         },
-                         [&, a](Buffer& x) {
-                             check(ex_put_coord(exo, a == 0 ? x.real.data() : nullptr, a == 1 ? x.real.data() : nullptr,
-                                                a == 2 ? x.real.data() : nullptr),
-                                   "coordinates", path);
-                         }});
+        streams.push_back({mesh.nodes.size(),
+                           [&, a](Buffer& x, uint64_t b0, uint64_t n) {
+                               x.real.resize(n);
+                               tbb::parallel_for(uint64_t(0), n, [&](uint64_t i) {
+                                   x.real[i] = mesh.grid.origin[size_t(a)] + double(mesh.nodes[b0 + i][a]) * sc;
+                               });
+                           },
+                           [&, a](Buffer& x, uint64_t b0, uint64_t n) {
+                               const double* v = x.real.data();
+                               check(ex_put_partial_coord(exo, int64_t(b0 + 1), int64_t(n), a == 0 ? v : nullptr,
+                                                          a == 1 ? v : nullptr, a == 2 ? v : nullptr),
+                                     "coordinates", path);
+                           }});
     for (const ElementBlock& b : m.blocks)
-        steps.push_back({[&](Buffer& x) {
-                             x.a.resize(size_t(b.count) * 8);
-                             tbb::parallel_for(uint64_t(0), b.count, [&](uint64_t h) {
-                                 for (int v = 0; v < 8; ++v)
-                                     x.a[size_t(h * 8 + uint64_t(v))] = int(mesh.hexes[size_t(b.begin + h)][size_t(v)]) + 1;
-                             });
-                         },
-                         [&](Buffer& x) { check(ex_put_elem_conn(exo, b.id, x.a.data()), "connectivity of " + b.name, path); }});
+        streams.push_back({b.count,
+                           [&](Buffer& x, uint64_t b0, uint64_t n) {
+                               x.a.resize(n * 8);
+                               tbb::parallel_for(uint64_t(0), n, [&](uint64_t h) {
+                                   const auto& hex = mesh.hexes[size_t(b.begin + b0 + h)];
+                                   for (int v = 0; v < 8; ++v) x.a[h * 8 + uint64_t(v)] = int(hex[size_t(v)]) + 1;
+                               });
+                           },
+                           [&](Buffer& x, uint64_t b0, uint64_t n) {
+                               check(ex_put_partial_elem_conn(exo, b.id, int64_t(b0 + 1), int64_t(n), x.a.data()),
+                                     "connectivity of " + b.name, path);
+                           }});
     for (const NodeSet& s : m.nodeSets)
-        if (!s.nodes.empty())
-            steps.push_back({[&](Buffer& x) {
-                                 x.a.resize(s.nodes.size());
-                                 tbb::parallel_for(size_t(0), s.nodes.size(), [&](size_t i) { x.a[i] = int(s.nodes[i]) + 1; });
-                             },
-                             [&](Buffer& x) { check(ex_put_node_set(exo, s.id, x.a.data()), "node set " + s.name, path); }});
+        streams.push_back({s.nodes.size(),
+                           [&](Buffer& x, uint64_t b0, uint64_t n) {
+                               x.a.resize(n);
+                               tbb::parallel_for(uint64_t(0), n, [&](uint64_t i) { x.a[i] = int(s.nodes[b0 + i]) + 1; });
+                           },
+                           [&](Buffer& x, uint64_t b0, uint64_t n) {
+                               check(ex_put_partial_set(exo, EX_NODE_SET, s.id, int64_t(b0 + 1), int64_t(n), x.a.data(),
+                                                        nullptr),
+                                     "node set " + s.name, path);
+                           }});
     for (const SideSet& s : m.sideSets)
-        if (!s.sides.empty())
-            steps.push_back({[&](Buffer& x) {
-                                 x.a.resize(s.sides.size());
-                                 x.b.resize(s.sides.size());
-                                 tbb::parallel_for(size_t(0), s.sides.size(), [&](size_t i) {
-                                     x.a[i] = int(s.sides[i].first) + 1;
-                                     x.b[i] = exodusSide(s.sides[i].second);
-                                 });
-                             },
-                             [&](Buffer& x) {
-                                 check(ex_put_side_set(exo, s.id, x.a.data(), x.b.data()), "side set " + s.name, path);
-                             }});
-    steps.push_back({[](Buffer&) {}, [&](Buffer&) {
-                         const double time = 0.0;
-                         check(ex_put_time(exo, 1, &time), "time", path);
-                     }});
+        streams.push_back({s.sides.size(),
+                           [&](Buffer& x, uint64_t b0, uint64_t n) {
+                               x.a.resize(n);
+                               x.b.resize(n);
+                               tbb::parallel_for(uint64_t(0), n, [&](uint64_t i) {
+                                   x.a[i] = int(s.sides[b0 + i].first) + 1;
+                                   x.b[i] = exodusSide(s.sides[b0 + i].second);
+                               });
+                           },
+                           [&](Buffer& x, uint64_t b0, uint64_t n) {
+                               check(ex_put_partial_set(exo, EX_SIDE_SET, s.id, int64_t(b0 + 1), int64_t(n), x.a.data(),
+                                                        x.b.data()),
+                                     "side set " + s.name, path);
+                           }});
+    const double time = 0.0;
+    check(ex_put_time(exo, 1, &time), "time", path);
     for (const ElementBlock& b : m.blocks)
         for (int var = 0; var < 3; ++var)
-            steps.push_back({[&, var](Buffer& x) {
-                                 x.real.resize(size_t(b.count));
-                                 tbb::parallel_for(uint64_t(0), b.count, [&](uint64_t h) {
-                                     const size_t e = size_t(b.begin + h);
-                                     x.real[size_t(h)] = var == 0 ? double(mesh.level[e])
-                                                                  : (var == 1 ? double(int(mesh.origin[e]))
-                                                                              : double(m.scaledJacobian[e]));
-                                 });
-                             },
-                             [&, var](Buffer& x) {
-                                 check(ex_put_elem_var(exo, 1, var + 1, b.id, int64_t(b.count), x.real.data()),
-                                       "element variable", path);
-                             }});
+            streams.push_back({b.count,
+                               [&, var](Buffer& x, uint64_t b0, uint64_t n) {
+                                   x.real.resize(n);
+                                   tbb::parallel_for(uint64_t(0), n, [&](uint64_t h) {
+                                       const size_t e = size_t(b.begin + b0 + h);
+                                       x.real[h] = var == 0 ? double(mesh.level[e])
+                                                            : (var == 1 ? double(int(mesh.origin[e]))
+                                                                        : double(m.scaledJacobian[e]));
+                                   });
+                               },
+                               [&, var](Buffer& x, uint64_t b0, uint64_t n) {
+                                   check(ex_put_partial_var(exo, 1, EX_ELEM_BLOCK, var + 1, b.id, int64_t(b0 + 1),
+                                                            int64_t(n), x.real.data()),
+                                         "element variable", path);
+                               }});
+    struct Step {
+        const Stream* stream;
+        uint64_t begin, n;
+    };
+    std::vector<Step> steps;
+    for (const Stream& st : streams)
+        for (uint64_t b0 = 0; b0 < st.count; b0 += chunk) steps.push_back({&st, b0, std::min(chunk, st.count - b0)});
     Buffer buf[2];
-    steps[0].prepare(buf[0]);
+    if (!steps.empty()) steps[0].stream->prepare(buf[0], steps[0].begin, steps[0].n);
     for (size_t k = 0; k < steps.size(); ++k) {
         tbb::task_group next;
-        if (k + 1 < steps.size()) next.run([&] { steps[k + 1].prepare(buf[(k + 1) & 1]); });
+        if (k + 1 < steps.size())
+            next.run([&] { steps[k + 1].stream->prepare(buf[(k + 1) & 1], steps[k + 1].begin, steps[k + 1].n); });
         try {
-            steps[k].put(buf[k & 1]);
+            steps[k].stream->put(buf[k & 1], steps[k].begin, steps[k].n);
         } catch (...) {
             next.wait();
             throw;

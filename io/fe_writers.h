@@ -21,6 +21,7 @@ namespace hexrefine::io {
 struct FeWriteInfo {
     std::string title = "hexrefine mesh";
     std::vector<std::string> info;  // free text (command line, inputs)
+    uint64_t exodusChunk = uint64_t(1) << 18;  // items per partial Exodus write (tests make it small)
 };
 
 void writeExodus(const std::string& path, const FeModel& model, const FeWriteInfo& info);

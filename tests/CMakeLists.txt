@@ -30,6 +30,12 @@ target_link_libraries(test_io PRIVATE hexrefine_io ZLIB::ZLIB GTest::gtest GTest
 gtest_discover_tests(test_io DISCOVERY_TIMEOUT 60)
 hexrefine_test(test_criteria test_criteria.cpp)
 
+# Read back through the Exodus library itself.
+add_executable(test_exodus test_exodus.cpp)
+target_include_directories(test_exodus PRIVATE ${EXODUS_INCLUDE_DIR})
+target_link_libraries(test_exodus PRIVATE hexrefine_io ${EXODUS_LIBRARY} netCDF::netcdf GTest::gtest GTest::gtest_main)
+gtest_discover_tests(test_exodus DISCOVERY_TIMEOUT 60)
+
 add_executable(test_vdb_read test_vdb_read.cpp)
 target_link_libraries(test_vdb_read PRIVATE hexrefine_io GTest::gtest GTest::gtest_main)
 gtest_discover_tests(test_vdb_read DISCOVERY_TIMEOUT 60)
