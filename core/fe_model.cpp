@@ -281,6 +281,39 @@ FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::v
     return build({in, sj}, inside, keep, mode);
 }
 
+NonManifoldEdges nonManifoldEdges(const FeModel& m) {
+    NonManifoldEdges out;
+    const SideSet* boundary = nullptr;
+    for (const SideSet& s : m.sideSets)
+        if (s.name == "boundary") boundary = &s;
+    if (!boundary || boundary->sides.empty()) return out;
+    // Each boundary face's four edges as (low node, high node); a manifold edge is seen
+    // twice, one where two kept hexes touch along it only four times.
+    const auto& sides = boundary->sides;
+    std::vector<uint64_t> edges(sides.size() * 4);
+    tbb::parallel_for(size_t(0), sides.size(), [&](size_t i) {
+        const auto& hex = m.mesh.hexes[sides[i].first];
+        const int* f = kFace[sides[i].second];
+        for (int k = 0; k < 4; ++k) {
+            const uint64_t a = hex[size_t(f[k])], b = hex[size_t(f[(k + 1) % 4])];
+            edges[i * 4 + size_t(k)] = std::min(a, b) << 32 | std::max(a, b);
+        }
+    });
+    tbb::parallel_sort(edges.begin(), edges.end());
+    for (size_t i = 0; i < edges.size();) {
+        size_t j = i;
+        while (j < edges.size() && edges[j] == edges[i]) ++j;
+        if (j - i > 2) {
+            if (out.count++ == 0) {
+                out.where[0] = m.mesh.nodes[edges[i] >> 32];
+                out.where[1] = m.mesh.nodes[edges[i] & 0xFFFFFFFFu];
+            }
+        }
+        i = j;
+    }
+    return out;
+}
+
 FeModel buildFeModel(HexMesh&& in, BigVector<float>&& sj, const std::vector<uint8_t>& inside, Keep keep,
                      BlockMode mode) {
     FeModel m = build({in, sj, &in, &sj}, inside, keep, mode);

@@ -59,4 +59,13 @@ FeModel buildFeModel(HexMesh&& mesh, BigVector<float>&& sj, const std::vector<ui
 
 const char* keepName(Keep k);
 
+// Edges of the kept region's boundary where kept hexes meet along the edge only (four
+// boundary faces share it instead of two): legal in a conformal mesh, but a solver's
+// contact search or a remesher may trip on them. `where` is one of them (node keys).
+struct NonManifoldEdges {
+    uint64_t count = 0;
+    Key where[2];
+};
+NonManifoldEdges nonManifoldEdges(const FeModel& model);
+
 }  // namespace hexrefine

@@ -436,6 +436,20 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     for (const auto& ss : model.sideSets) sum.sideSets.push_back({ss.name, int64_t(ss.sides.size())});
     for (const auto& ns : model.nodeSets) sum.nodeSets.push_back({ns.name, int64_t(ns.nodes.size())});
     sum.quality = qualityStats(model.scaledJacobian);  // of what the user gets
+    {
+        const NonManifoldEdges nm = nonManifoldEdges(model);
+        sum.nonManifoldEdges = int64_t(nm.count);
+        if (nm.count) {
+            const double u = grid.cellSize / double(int64_t(1) << model.mesh.unitShift);
+            auto at = [&](const Key& k) {
+                return fmt3({grid.origin[0] + double(k.x) * u, grid.origin[1] + double(k.y) * u,
+                             grid.origin[2] + double(k.z) * u});
+            };
+            warn("the kept region has " + std::to_string(nm.count) + " non-manifold edges, where kept hexes meet along an "
+                 "edge only (e.g. " + at(nm.where[0]) + " to " + at(nm.where[1]) + "); solvers accept them, contact "
+                 "searches and remeshers may not");
+        }
+    }
     phase("blocks and sets", t0);
 
     // --- outputs -------------------------------------------------------------------------

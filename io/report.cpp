@@ -110,6 +110,8 @@ std::string formatSummary(const RunSummary& s) {
         for (const auto& [n, c] : s.sideSets) o << " " << n << " " << thousands(c) << ";";
         o << "\n";
     }
+    if (s.nonManifoldEdges >= 0)
+        o << "boundary       " << thousands(s.nonManifoldEdges) << " non-manifold edges (kept hexes meeting along an edge only)\n";
     o << "templates     ";
     for (int k = 0; k < kHexOriginCount; ++k)
         if (s.hexesPerOrigin[size_t(k)])
@@ -161,7 +163,7 @@ std::string toJson(const RunSummary& s, const ValidationReport* v) {
     o << "\n  ],\n  \"hexes\": " << s.hexes << ",\n  \"nodes\": " << s.nodes << ",\n";
     if (s.keptHexes >= 0)
         o << "  \"keep\": " << jsonString(s.keep) << ",\n  \"kept_hexes\": " << s.keptHexes << ",\n  \"kept_nodes\": "
-          << s.keptNodes << ",\n";
+          << s.keptNodes << ",\n  \"non_manifold_edges\": " << s.nonManifoldEdges << ",\n";
     auto namedCounts = [&](const char* key, const std::vector<std::pair<std::string, int64_t>>& v) {
         o << "  " << jsonString(key) << ": {";
         for (size_t i = 0; i < v.size(); ++i) o << (i ? ", " : "") << jsonString(v[i].first) << ": " << v[i].second;

@@ -30,6 +30,7 @@ struct RunSummary {
     // The FE model, when one was built (counts of the kept mesh).
     std::string keep;
     int64_t keptHexes = -1, keptNodes = -1;
+    int64_t nonManifoldEdges = -1;  // of the kept region's boundary
     std::vector<std::pair<std::string, int64_t>> blocks, sideSets, nodeSets;
     std::vector<std::pair<std::string, std::string>> notes;  // "level set", "criteria", ...
     std::vector<std::string> warnings;

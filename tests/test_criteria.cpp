@@ -348,3 +348,35 @@ TEST(Limits, SurfaceEstimateIsWithinAFactorTwoOfTheMesh) {
         }
     }
 }
+
+// Two kept cells that share only an edge make one non-manifold edge (two segments
+// when they are stacked twice); a solid block or the whole box makes none.
+TEST(FeModel, NonManifoldEdgesAreWhereKeptHexesMeetAlongAnEdgeOnly) {
+    for (int layers : {1, 2}) {
+        GridSpec g;
+        g.dims = {2, 2, layers};
+        const RefineOutput out = refine(g, Int32Tree(0), {});
+        ASSERT_EQ(out.mesh.hexCount(), size_t(4 * layers));
+        const int64_t unit = int64_t(1) << out.mesh.unitShift;
+        auto cellOf = [&](size_t h, int a) {
+            int64_t lo = INT64_MAX;
+            for (uint32_t n : out.mesh.hexes[h]) lo = std::min(lo, out.mesh.nodes[n][a]);
+            return lo / unit;
+        };
+        std::vector<uint8_t> diagonal(out.mesh.hexCount()), block(out.mesh.hexCount());
+        for (size_t h = 0; h < out.mesh.hexCount(); ++h) {
+            diagonal[h] = uint8_t(cellOf(h, 0) == cellOf(h, 1));
+            block[h] = uint8_t(cellOf(h, 0) == 0);
+        }
+        const FeModel d = buildFeModel(out.mesh, out.scaledJacobian, diagonal, Keep::Inside, BlockMode::Level);
+        const NonManifoldEdges nm = nonManifoldEdges(d);
+        EXPECT_EQ(nm.count, uint64_t(layers));
+        for (const Key& k : nm.where) {  // on the line x = y = 1 (base cells)
+            EXPECT_EQ(k.x, unit);
+            EXPECT_EQ(k.y, unit);
+        }
+        EXPECT_EQ(nonManifoldEdges(buildFeModel(out.mesh, out.scaledJacobian, block, Keep::Inside, BlockMode::Level)).count,
+                  0u);
+        EXPECT_EQ(nonManifoldEdges(buildFeModel(out.mesh, out.scaledJacobian, {}, Keep::All, BlockMode::Level)).count, 0u);
+    }
+}
