@@ -23,12 +23,16 @@ double orient(const P& a, const P& b, const P& c, const P& d) {
 
 int sign(double v) { return v > 0 ? 1 : (v < 0 ? -1 : 0); }
 
-// Does segment pq pass strictly through the interior of triangle abc?
+// Does segment pq pass from one side of triangle abc's plane to the other through the
+// closed triangle (its edges and corners too: two boxes offset by half their size cross
+// exactly on their faces' diagonals)? Callers skip triangle pairs that share a vertex,
+// so a crossing through an edge is a true one. Endpoints on the plane (touching) and
+// coplanar overlaps are not counted.
 bool segmentCrosses(const P& p, const P& q, const P& a, const P& b, const P& c) {
     const int sp = sign(orient(a, b, c, p)), sq = sign(orient(a, b, c, q));
     if (sp == 0 || sq == 0 || sp == sq) return false;
     const int s1 = sign(orient(p, q, a, b)), s2 = sign(orient(p, q, b, c)), s3 = sign(orient(p, q, c, a));
-    return s1 != 0 && s1 == s2 && s2 == s3;
+    return (s1 >= 0 && s2 >= 0 && s3 >= 0) || (s1 <= 0 && s2 <= 0 && s3 <= 0);
 }
 
 }  // namespace

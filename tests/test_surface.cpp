@@ -193,6 +193,31 @@ TEST(SurfaceMesh, ChecksFindHolesAndSelfIntersections) {
     EXPECT_EQ(x.openEdges, 0);
 }
 
+TEST(SurfaceMesh, CrossingsExactlyOnTriangleEdgesAreFound) {
+    // Two unit cubes offset by half their size along every axis: each cube's edges cross
+    // the other's faces exactly at the faces' centres, on the diagonals that split them.
+    TriangleMesh m;
+    for (float o : {0.0f, 0.5f}) {
+        const uint32_t base = uint32_t(m.points.size());
+        for (int c = 0; c < 8; ++c) m.points.push_back({o + float(c & 1), o + float((c >> 1) & 1), o + float((c >> 2) & 1)});
+        const uint32_t quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+        for (const auto& q : quads) {
+            m.triangles.push_back({base + q[0], base + q[1], base + q[2]});
+            m.triangles.push_back({base + q[0], base + q[2], base + q[3]});
+        }
+    }
+    const SurfaceReport r = checkSurface(m.points, m.triangles);
+    EXPECT_EQ(r.openEdges, 0);
+    EXPECT_GT(r.selfIntersections, 0);
+    // One cube alone, and the two apart, do not intersect.
+    TriangleMesh one = m;
+    one.triangles.resize(12);
+    EXPECT_EQ(checkSurface(one.points, one.triangles).selfIntersections, 0);
+    TriangleMesh apart = m;
+    for (size_t i = 8; i < 16; ++i) apart.points[i][0] += 2.0f;
+    EXPECT_EQ(checkSurface(apart.points, apart.triangles).selfIntersections, 0);
+}
+
 TEST(SurfaceMesh, AHugeTriangleAmongSmallOnesIsCheckedAgainstAllItCrosses) {
     // A plane-like triangle 400 times wider than the sphere cuts it at z = 0.1: it crosses
     // exactly the sphere's triangles that straddle that plane.
