@@ -84,7 +84,7 @@ void checkLevelSet(const openvdb::FloatGrid& g, const std::string& what) {
     auto tiles = g.tree().cbeginValueAll();
     tiles.setMaxDepth(openvdb::FloatTree::ValueAllCIter::LEAF_DEPTH - 1);  // tiles only, not every voxel
     for (; tiles; ++tiles)
-        if (!std::isfinite(*tiles)) ++bad.local();
+        if (!std::isfinite(*tiles) && bad.local()++ == 0) where.local() = tiles.getCoord();
     const int64_t n = bad.combine([](int64_t a, int64_t b) { return a + b; });
     if (n) {
         openvdb::Coord c;
@@ -100,7 +100,16 @@ ZeroCrossing checkedZeroCrossing(const openvdb::FloatGrid& g, const std::string&
     return z;
 }
 
-ZeroCrossing zeroCrossing(const openvdb::FloatGrid& g) {
+namespace {
+ZeroCrossing crossings(const openvdb::FloatGrid& g, const WorldBox* within);
+}
+
+ZeroCrossing zeroCrossing(const openvdb::FloatGrid& g) { return crossings(g, nullptr); }
+
+ZeroCrossing zeroCrossingWithin(const openvdb::FloatGrid& g, const WorldBox& within) { return crossings(g, &within); }
+
+namespace {
+ZeroCrossing crossings(const openvdb::FloatGrid& g, const WorldBox* within) {
     struct Part {
         WorldBox box;
         int64_t edges = 0;
@@ -115,6 +124,9 @@ ZeroCrossing zeroCrossing(const openvdb::FloatGrid& g) {
             for (auto it = leaf->cbeginValueOn(); it; ++it)
                 forEachZeroCrossing(acc, it.getCoord(), *it, [&](const openvdb::Coord&, float, const openvdb::Vec3d& p) {
                     const openvdb::Vec3d w = xf.indexToWorld(p);
+                    if (within)
+                        for (int a = 0; a < 3; ++a)
+                            if (w[a] < within->lo[size_t(a)] || w[a] > within->hi[size_t(a)]) return;
                     part.box.addPoint({w.x(), w.y(), w.z()});
                     ++part.edges;
                 });
@@ -129,6 +141,7 @@ ZeroCrossing zeroCrossing(const openvdb::FloatGrid& g) {
     out.area = double(edges) * v * v / 1.5;
     return out;
 }
+}  // namespace
 
 WorldBox activeBounds(const openvdb::GridBase& g) {
     WorldBox out;

@@ -69,6 +69,8 @@ struct ZeroCrossing {
     double area = 0;
 };
 ZeroCrossing zeroCrossing(const openvdb::FloatGrid& levelSet);
+// Only the crossings inside a world box (the part of the surface a base grid holds).
+ZeroCrossing zeroCrossingWithin(const openvdb::FloatGrid& levelSet, const WorldBox& within);
 
 // The same; throws InputError when there is none.
 ZeroCrossing checkedZeroCrossing(const openvdb::FloatGrid& levelSet, const std::string& what);

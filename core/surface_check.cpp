@@ -2,9 +2,11 @@
 
 #include <tbb/combinable.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <mutex>
 #include <unordered_map>
 
@@ -184,6 +186,49 @@ SurfaceReport checkSurface(const std::vector<std::array<float, 3>>& pts,
     });
     r.selfIntersections = found.combine([](int64_t a, int64_t b) { return a + b; });
     return r;
+}
+
+double surfaceAreaWithin(const std::vector<std::array<float, 3>>& pts, const std::vector<std::array<uint32_t, 3>>& tris,
+                         const std::array<double, 3>& lo, const std::array<double, 3>& hi) {
+    return tbb::parallel_deterministic_reduce(  // the same sum for any thread count
+        tbb::blocked_range<size_t>(0, tris.size(), 4096), 0.0,
+        [&](const tbb::blocked_range<size_t>& r, double sum) {
+            std::vector<P> poly, next;
+            for (size_t i = r.begin(); i != r.end(); ++i) {
+                poly.clear();
+                for (uint32_t v : tris[i]) poly.push_back({pts[v][0], pts[v][1], pts[v][2]});
+                // Clipped against the six planes in turn (Sutherland-Hodgman).
+                for (int a = 0; a < 3 && !poly.empty(); ++a)
+                    for (int side = 0; side < 2 && !poly.empty(); ++side) {
+                        auto inside = [&](const P& q) { return side ? q[size_t(a)] <= hi[size_t(a)] : q[size_t(a)] >= lo[size_t(a)]; };
+                        const double plane = side ? hi[size_t(a)] : lo[size_t(a)];
+                        next.clear();
+                        for (size_t k = 0; k < poly.size(); ++k) {
+                            const P& p0 = poly[k];
+                            const P& p1 = poly[(k + 1) % poly.size()];
+                            if (inside(p0)) next.push_back(p0);
+                            if (inside(p0) != inside(p1)) {
+                                const double t = (plane - p0[size_t(a)]) / (p1[size_t(a)] - p0[size_t(a)]);
+                                next.push_back({p0[0] + t * (p1[0] - p0[0]), p0[1] + t * (p1[1] - p0[1]),
+                                                p0[2] + t * (p1[2] - p0[2])});
+                            }
+                        }
+                        std::swap(poly, next);
+                    }
+                // A planar polygon's area: half the length of the sum of its fan's cross products.
+                double c[3] = {0, 0, 0};
+                for (size_t k = 1; k + 1 < poly.size(); ++k) {
+                    const P u = {poly[k][0] - poly[0][0], poly[k][1] - poly[0][1], poly[k][2] - poly[0][2]};
+                    const P w = {poly[k + 1][0] - poly[0][0], poly[k + 1][1] - poly[0][1], poly[k + 1][2] - poly[0][2]};
+                    c[0] += u[1] * w[2] - u[2] * w[1];
+                    c[1] += u[2] * w[0] - u[0] * w[2];
+                    c[2] += u[0] * w[1] - u[1] * w[0];
+                }
+                sum += 0.5 * std::sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
+            }
+            return sum;
+        },
+        std::plus<double>());
 }
 
 }  // namespace hexrefine

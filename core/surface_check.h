@@ -23,4 +23,9 @@ struct SurfaceReport {
 SurfaceReport checkSurface(const std::vector<std::array<float, 3>>& points,
                            const std::vector<std::array<uint32_t, 3>>& triangles);
 
+// The area of the triangles' parts inside the box [lo, hi] (each triangle clipped to it).
+double surfaceAreaWithin(const std::vector<std::array<float, 3>>& points,
+                         const std::vector<std::array<uint32_t, 3>>& triangles, const std::array<double, 3>& lo,
+                         const std::array<double, 3>& hi);
+
 }  // namespace hexrefine

@@ -42,6 +42,15 @@ std::string fmt(double v) {
     return o.str();
 }
 
+// The base grid's extent in world space.
+WorldBox gridBox(const GridSpec& g) {
+    WorldBox b;
+    b.addPoint(g.origin);
+    b.addPoint({g.origin[0] + double(g.dims[0]) * g.cellSize, g.origin[1] + double(g.dims[1]) * g.cellSize,
+                g.origin[2] + double(g.dims[2]) * g.cellSize});
+    return b;
+}
+
 std::string fmt3(const std::array<double, 3>& v) { return "(" + fmt(v[0]) + ", " + fmt(v[1]) + ", " + fmt(v[2]) + ")"; }
 
 // Base grid around a world box: --cell-size or --cells along the longest axis, a margin
@@ -284,7 +293,12 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
             lsSize.what = "the level set of " + s.input + " (about " + humanCount(lsVoxels) + " voxels of " + fmt(voxel) + ")";
             checkFeasible(grid, N, lsSize, s.maxMemory);
             if (surfaceCriterion) {
-                SizeEstimate e = estimateSurfaceRefinement(grid, s.levels, area);
+                // Only the part of the surface inside the base grid is refined (--origin and
+                // --dims may crop it).
+                const double inGrid = s.origin || s.dims ? surfaceAreaWithin(surface.points, surface.triangles,
+                                                                             gridBox(grid).lo, gridBox(grid).hi)
+                                                         : area;
+                SizeEstimate e = estimateSurfaceRefinement(grid, s.levels, inGrid);
                 e.bytes += lsVoxels * 12.0;
                 checkFeasible(grid, s.levels, e, s.maxMemory);
             }
@@ -324,6 +338,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
             grid = baseGridFor(box, s);
             checkFeasible(grid, maxLevels, estimateSize(grid, {}), s.maxMemory);
             if (levelSet && surfaceCriterion) {  // before the criteria, which would make most of it
+                if (s.origin || s.dims) area = zeroCrossingWithin(*levelSet, gridBox(grid)).area;  // cropped
                 SizeEstimate e = estimateSurfaceRefinement(grid, s.levels, area);
                 e.bytes += double(levelSet->memUsage());
                 checkFeasible(grid, s.levels, e, s.maxMemory);

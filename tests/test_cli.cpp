@@ -292,6 +292,14 @@ TEST_F(Cli, BadVolumeAndMeshInputs) {
         // the surface's area before the criteria run (they would take minutes and GBs):
         // only that estimate says it is one.
         expectRefused("refine " + path("sphere.vdb") + " --levels 11 --cells 8" + out, "this is an estimate");
+        {
+            // A grid that holds a small part of the surface is estimated from that part
+            // only: 5 levels on a 4^3 crop fit in 2 GB (the whole sphere would need ~15 GB).
+            Result r = run("refine " + path("sphere.vdb") + " --cell-size 0.05 --origin 0.9,-0.1,-0.1 --dims 4,4,4 "
+                           "--levels 5 --max-memory 2e9 -q -o " + path("crop.vtu"));
+            EXPECT_EQ(r.status, 0) << r.err;
+            std::remove(path("crop.vtu").c_str());
+        }
         // An output that is the input would replace it.
         const std::string before = readFile(path("sphere.vdb"));
         expectRefused("refine " + path("sphere.vdb") + " --cells 8 -q -o " + dir_ + "/./sphere.vdb", "is the input");

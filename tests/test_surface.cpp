@@ -218,6 +218,23 @@ TEST(SurfaceMesh, CrossingsExactlyOnTriangleEdgesAreFound) {
     EXPECT_EQ(checkSurface(apart.points, apart.triangles).selfIntersections, 0);
 }
 
+TEST(SurfaceMesh, AreaWithinABoxClipsEachTriangle) {
+    // The unit cube's six faces, two triangles each, against boxes that hold all of it,
+    // half of it (x <= 0.5: the x = 0 face and half of four others) and none of it.
+    std::vector<std::array<float, 3>> p;
+    for (int c = 0; c < 8; ++c) p.push_back({float(c & 1), float((c >> 1) & 1), float((c >> 2) & 1)});
+    std::vector<std::array<uint32_t, 3>> t;
+    const uint32_t quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+    for (const auto& q : quads) {
+        t.push_back({q[0], q[1], q[2]});
+        t.push_back({q[0], q[2], q[3]});
+    }
+    EXPECT_NEAR(surfaceAreaWithin(p, t, {-1, -1, -1}, {2, 2, 2}), 6.0, 1e-12);
+    EXPECT_NEAR(surfaceAreaWithin(p, t, {-1, -1, -1}, {0.5, 2, 2}), 3.0, 1e-12);
+    EXPECT_NEAR(surfaceAreaWithin(p, t, {0.25, 0.25, -1}, {0.75, 0.75, 2}), 2 * 0.25, 1e-12);  // z faces' middles
+    EXPECT_EQ(surfaceAreaWithin(p, t, {3, 3, 3}, {4, 4, 4}), 0.0);
+}
+
 TEST(SurfaceMesh, AHugeTriangleAmongSmallOnesIsCheckedAgainstAllItCrosses) {
     // A plane-like triangle 400 times wider than the sphere cuts it at z = 0.1: it crosses
     // exactly the sphere's triangles that straddle that plane.
