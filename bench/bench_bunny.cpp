@@ -150,8 +150,7 @@ int main(int argc, char** argv) {
     std::printf("| cells | threads | hexes refined / kept | read | criteria | refinement | inside test | blocks+sets | write .exo | total | "
                 "peak bytes per refined / kept hex |\n");
     std::printf("|---:|---:|---:|---|---|---|---|---|---|---:|---:|\n");
-    std::vector<Result> floors;
-    std::vector<int> floorCells;
+    std::vector<std::pair<int, Result>> floors;  // (cells, the 2-thread run)
     for (int c : cells) {
         // Everything that uses threads runs in a child: a forked child of a process whose
         // TBB pool already runs would get one thread only.
@@ -178,15 +177,15 @@ int main(int argc, char** argv) {
                         (long long)r.hexes, cellsOut.c_str(), r.total, r.peakBytes / double(r.refined),
                         r.peakBytes / double(r.hexes));
             std::fflush(stdout);
-            if (threads == 2) floors.push_back(r), floorCells.push_back(c);
+            if (threads == 2) floors.push_back({c, r});
         }
         std::remove(vdb.c_str());
     }
     std::printf("\n(wall seconds, in brackets CPU seconds / wall seconds = cores kept busy)\n");
     std::printf("\nThe write's floor: the .exo's bytes written raw to a new file in the same directory\n\n");
     std::printf("| cells | .exo MB | write .exo (2 threads) | raw, 1 thread | raw, 2 threads |\n|---:|---:|---:|---:|---:|\n");
-    for (size_t i = 0; i < floors.size(); ++i)
-        std::printf("| %d | %.0f | %.3f s | %.3f s | %.3f s |\n", floorCells[i], floors[i].exoBytes / 1e6, floors[i].writeSeconds,
-                    floors[i].floorSeconds[0], floors[i].floorSeconds[1]);
+    for (const auto& [c, r] : floors)
+        std::printf("| %d | %.0f | %.3f s | %.3f s | %.3f s |\n", c, r.exoBytes / 1e6, r.writeSeconds, r.floorSeconds[0],
+                    r.floorSeconds[1]);
     return 0;
 }

@@ -304,10 +304,7 @@ NonManifoldEdges nonManifoldEdges(const FeModel& m) {
         size_t j = i;
         while (j < edges.size() && edges[j] == edges[i]) ++j;
         if (j - i > 2) {
-            if (out.count++ == 0) {
-                out.where[0] = m.mesh.nodes[edges[i] >> 32];
-                out.where[1] = m.mesh.nodes[edges[i] & 0xFFFFFFFFu];
-            }
+            if (out.count++ == 0) out.where[0] = uint32_t(edges[i] >> 32), out.where[1] = uint32_t(edges[i]);
         }
         i = j;
     }

@@ -61,10 +61,11 @@ const char* keepName(Keep k);
 
 // Edges of the kept region's boundary where kept hexes meet along the edge only (four
 // boundary faces share it instead of two): legal in a conformal mesh, but a solver's
-// contact search or a remesher may trip on them. `where` is one of them (node keys).
+// contact search or a remesher may trip on them. `where` is one of them (the model's
+// node ids).
 struct NonManifoldEdges {
     uint64_t count = 0;
-    Key where[2];
+    uint32_t where[2] = {0, 0};
 };
 NonManifoldEdges nonManifoldEdges(const FeModel& model);
 

@@ -101,14 +101,6 @@ ZeroCrossing checkedZeroCrossing(const openvdb::FloatGrid& g, const std::string&
 }
 
 namespace {
-ZeroCrossing crossings(const openvdb::FloatGrid& g, const WorldBox* within);
-}
-
-ZeroCrossing zeroCrossing(const openvdb::FloatGrid& g) { return crossings(g, nullptr); }
-
-ZeroCrossing zeroCrossingWithin(const openvdb::FloatGrid& g, const WorldBox& within) { return crossings(g, &within); }
-
-namespace {
 ZeroCrossing crossings(const openvdb::FloatGrid& g, const WorldBox* within) {
     struct Part {
         WorldBox box;
@@ -142,6 +134,10 @@ ZeroCrossing crossings(const openvdb::FloatGrid& g, const WorldBox* within) {
     return out;
 }
 }  // namespace
+
+ZeroCrossing zeroCrossing(const openvdb::FloatGrid& g) { return crossings(g, nullptr); }
+
+ZeroCrossing zeroCrossingWithin(const openvdb::FloatGrid& g, const WorldBox& within) { return crossings(g, &within); }
 
 WorldBox activeBounds(const openvdb::GridBase& g) {
     WorldBox out;

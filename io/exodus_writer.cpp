@@ -10,7 +10,6 @@
 #include <cstring>
 #include <ctime>
 
-#include "core/big_vector.h"
 #include "core/hex_topology.h"
 #include "io/atomic_file.h"
 #include "io/fe_writers.h"
@@ -108,8 +107,7 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
           "the header", path);
 
     // Everything is defined first, then the arrays are written: netCDF leaves define
-    // mode once, and the data goes out as a pipeline: while the HDF5 layer writes one
-    // array (on this thread), the next is converted in parallel on the others.
+    // mode once.
     std::vector<std::string> blockNames, nsNames, ssNames;
     for (const ElementBlock& b : m.blocks) {
         check(ex_put_elem_block(exo, b.id, "HEX8", int64_t(b.count), 8, 0), "block " + b.name, path);

@@ -157,13 +157,13 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     {
         // No output may replace a file this run reads (the rename would, at the end).
         std::vector<std::string> reads;
-        auto fileOf = [](const std::string& spec) {  // FILE.vdb:GRID -> FILE.vdb
-            const auto p = spec.rfind(".vdb:");
-            return p == std::string::npos ? spec : spec.substr(0, p + 4);
-        };
         if (!s.input.empty()) reads.push_back(s.input);
-        if (!s.targetLevels.empty()) reads.push_back(fileOf(s.targetLevels));
-        if (s.featureGrid.find(".vdb:") != std::string::npos) reads.push_back(fileOf(s.featureGrid));
+        std::string file = s.targetLevels, grid;  // FILE.vdb[:GRID]
+        splitGridSpec(s.targetLevels, file, grid);
+        if (!file.empty()) reads.push_back(file);
+        file.clear();  // a feature grid named alone is in the input
+        splitGridSpec(s.featureGrid, file, grid);
+        if (!file.empty()) reads.push_back(file);
         auto sameFile = [](const std::string& a, const std::string& b) {
             struct stat x, y;
             return stat(a.c_str(), &x) == 0 && stat(b.c_str(), &y) == 0 && x.st_dev == y.st_dev && x.st_ino == y.st_ino;
@@ -271,16 +271,9 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
                                                "or pass --allow-open to let the level set decide");
                 warn(o.str() + (sr.largestHole <= 2 * voxel ? "; holes this small close in the level set" : ""));
             }
-            // Voxels and memory of the level set, before making it.
-            double area = 0;
-            for (const auto& t : surface.triangles) {
-                const auto& a = surface.points[t[0]];
-                const auto& b = surface.points[t[1]];
-                const auto& c = surface.points[t[2]];
-                const double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, v[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
-                const double x = u[1] * v[2] - u[2] * v[1], y = u[2] * v[0] - u[0] * v[2], z = u[0] * v[1] - u[1] * v[0];
-                area += 0.5 * std::sqrt(x * x + y * y + z * z);
-            }
+            // Voxels and memory of the level set, before making it (the surface's own
+            // bounds clip nothing: its whole area).
+            const double area = surfaceAreaWithin(surface.points, surface.triangles, sr.lo, sr.hi);
             const double interior = 3.0;  // the interior's sign is flood-filled: rays need no wider band
             const double lsVoxels = area / (voxel * voxel) * (3.0 + interior);
             // Making it peaks at about 37 B per band voxel (measured on the bunny: OpenVDB's
@@ -295,8 +288,8 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
             if (surfaceCriterion) {
                 // Only the part of the surface inside the base grid is refined (--origin and
                 // --dims may crop it).
-                const double inGrid = s.origin || s.dims ? surfaceAreaWithin(surface.points, surface.triangles,
-                                                                             gridBox(grid).lo, gridBox(grid).hi)
+                const WorldBox g = gridBox(grid);
+                const double inGrid = s.origin || s.dims ? surfaceAreaWithin(surface.points, surface.triangles, g.lo, g.hi)
                                                          : area;
                 SizeEstimate e = estimateSurfaceRefinement(grid, s.levels, inGrid);
                 e.bytes += lsVoxels * 12.0;
@@ -454,16 +447,10 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     {
         const NonManifoldEdges nm = nonManifoldEdges(model);
         sum.nonManifoldEdges = int64_t(nm.count);
-        if (nm.count) {
-            const double u = grid.cellSize / double(int64_t(1) << model.mesh.unitShift);
-            auto at = [&](const Key& k) {
-                return fmt3({grid.origin[0] + double(k.x) * u, grid.origin[1] + double(k.y) * u,
-                             grid.origin[2] + double(k.z) * u});
-            };
+        if (nm.count)
             warn("the kept region has " + std::to_string(nm.count) + " non-manifold edges, where kept hexes meet along an "
-                 "edge only (e.g. " + at(nm.where[0]) + " to " + at(nm.where[1]) + "); solvers accept them, contact "
-                 "searches and remeshers may not");
-        }
+                 "edge only (e.g. " + fmt3(model.mesh.position(nm.where[0])) + " to " +
+                 fmt3(model.mesh.position(nm.where[1])) + "); solvers accept them, contact searches and remeshers may not");
     }
     phase("blocks and sets", t0);
 

@@ -208,13 +208,6 @@ void refuseIfChanged(const std::string& path, const struct stat& before) {
         throw InputError(path + " changed while it was being read; read it again once it is written");
 }
 
-// FILE.vdb:GRID into path and name; anything else leaves both as the caller set them.
-void splitGridSpec(const std::string& spec, std::string& path, std::string& name) {
-    const auto p = spec.rfind(".vdb:");
-    if (p == std::string::npos) return;
-    path = spec.substr(0, p + 4);
-    name = spec.substr(p + 5);
-}
 
 struct Listing {
     std::vector<std::string> names;
@@ -275,6 +268,13 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
 }
 
 }  // namespace
+
+void splitGridSpec(const std::string& spec, std::string& path, std::string& name) {
+    const auto p = spec.rfind(".vdb:");
+    if (p == std::string::npos) return;
+    path = spec.substr(0, p + 4);
+    name = spec.substr(p + 5);
+}
 
 bool vdbGridsEndWithinFile(const std::string& path) {
     struct stat st;

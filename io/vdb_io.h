@@ -37,6 +37,9 @@ struct TargetLevels {
     std::vector<int64_t> cellsPerLevel;  // [L]: base cells with target exactly L
 };
 
+// FILE.vdb:GRID into path and name; anything else leaves both as the caller set them.
+void splitGridSpec(const std::string& spec, std::string& path, std::string& name);
+
 // spec: FILE.vdb or FILE.vdb:GRID. Without a grid name the file must hold one grid.
 TargetLevels readTargetLevels(const std::string& spec, const GridSpec& grid);
 

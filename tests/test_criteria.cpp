@@ -371,9 +371,9 @@ TEST(FeModel, NonManifoldEdgesAreWhereKeptHexesMeetAlongAnEdgeOnly) {
         const FeModel d = buildFeModel(out.mesh, out.scaledJacobian, diagonal, Keep::Inside, BlockMode::Level);
         const NonManifoldEdges nm = nonManifoldEdges(d);
         EXPECT_EQ(nm.count, uint64_t(layers));
-        for (const Key& k : nm.where) {  // on the line x = y = 1 (base cells)
-            EXPECT_EQ(k.x, unit);
-            EXPECT_EQ(k.y, unit);
+        for (uint32_t n : nm.where) {  // on the line x = y = 1 (base cells)
+            EXPECT_EQ(d.mesh.nodes[n].x, unit);
+            EXPECT_EQ(d.mesh.nodes[n].y, unit);
         }
         EXPECT_EQ(nonManifoldEdges(buildFeModel(out.mesh, out.scaledJacobian, block, Keep::Inside, BlockMode::Level)).count,
                   0u);
