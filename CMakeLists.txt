@@ -9,6 +9,25 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 option(HEXREFINE_TESTS "Build the test suite" ON)
 option(HEXREFINE_BENCH "Build the benchmarks" ON)
+option(HEXREFINE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer (use with Debug)" OFF)
+option(HEXREFINE_FUZZ "Build the libFuzzer targets (clang only; implies the sanitizers)" OFF)
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+endif()
+if(HEXREFINE_FUZZ AND NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  message(FATAL_ERROR "HEXREFINE_FUZZ needs clang (libFuzzer): -DCMAKE_CXX_COMPILER=clang++-14")
+endif()
+if(HEXREFINE_SANITIZE OR HEXREFINE_FUZZ)
+  # Any undefined behaviour stops the run (a test then fails) instead of printing and going on.
+  set(HEXREFINE_SANITIZER_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_compile_options(${HEXREFINE_SANITIZER_FLAGS})
+  add_link_options(${HEXREFINE_SANITIZER_FLAGS})
+endif()
+if(HEXREFINE_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 
 # Debian 12's OpenVDB 10 ships find modules, not a package config.
 list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
@@ -55,6 +74,8 @@ add_library(hexrefine_io STATIC
   io/abaqus_writer.cpp
   io/slice_image.cpp
   io/pipeline.cpp
+  io/cli_args.cpp
+  io/check_mesh.cpp
 )
 target_link_libraries(hexrefine_io PUBLIC hexrefine_core)
 # Exodus 6.02 (Debian libexodusii-dev) has no CMake config: found by hand.
@@ -80,4 +101,8 @@ endif()
 if(HEXREFINE_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(HEXREFINE_FUZZ)
+  enable_testing()
+  add_subdirectory(fuzz)
 endif()

@@ -12,13 +12,18 @@ hexrefine_test(test_reference test_reference.cpp)
 hexrefine_test(test_refiner test_refiner.cpp)
 hexrefine_test(test_random test_random.cpp)
 
-add_executable(test_cli test_cli.cpp)
-target_link_libraries(test_cli PRIVATE OpenVDB::openvdb GTest::gtest GTest::gtest_main)
-target_include_directories(test_cli PRIVATE ${PROJECT_SOURCE_DIR})
-target_compile_definitions(test_cli PRIVATE HEXREFINE_BIN="$<TARGET_FILE:hexrefine>"
-                                           HEXREFINE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_dependencies(test_cli hexrefine)
-gtest_discover_tests(test_cli DISCOVERY_TIMEOUT 60)
+# Tests that drive the real hexrefine binary (tests/cli_fixture.h).
+function(hexrefine_cli_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE OpenVDB::openvdb GTest::gtest GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+  target_compile_definitions(${name} PRIVATE HEXREFINE_BIN="$<TARGET_FILE:hexrefine>"
+                                             HEXREFINE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_dependencies(${name} hexrefine)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+hexrefine_cli_test(test_cli test_cli.cpp)
 hexrefine_test(test_shapes test_shapes.cpp)
 hexrefine_test(test_three_template test_three_template.cpp)
 hexrefine_test(test_determinism test_determinism.cpp)
