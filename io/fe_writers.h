@@ -3,8 +3,9 @@
 // - Exodus II (.exo, .e) through the Exodus library, netCDF-4 storage: coordinates, one HEX8 block per
 //   element block, node sets and side sets with their names, element variables `level`,
 //   `template` and `scaled_jacobian`, QA and info records.
-// - Gmsh .msh 4.1 (binary): one volume entity per block and one surface entity per side
-//   set, each its own physical group; hexes (type 5) and boundary quads (type 3).
+// - Gmsh .msh 4.1 (binary): one volume entity and physical group per block, one physical
+//   group per side set; each boundary quad (type 3) written once, in the surface entity of
+//   exactly the side sets it belongs to, which is in each of their groups.
 // - Abaqus .inp: C3D8 elements with one element set per block, node sets, and element
 //   surfaces for the side sets.
 // Each writes exactly `path` (wrap it in an AtomicFile for all-or-nothing), streaming from

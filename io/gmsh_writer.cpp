@@ -1,3 +1,6 @@
+#include <tbb/parallel_sort.h>
+
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -14,15 +17,51 @@ namespace {
 
 constexpr int kHex = 5, kQuad = 3;
 
+// In Gmsh's model an element belongs to one entity, and an entity to any number of
+// physical groups. A boundary quad in several side sets (a domain face and `boundary`,
+// say) is therefore written once, in the surface entity of exactly the side sets it
+// belongs to, and that entity is listed in each of their groups.
+struct SurfaceEntity {
+    uint64_t sets = 0;  // bit k: in side set k
+    std::vector<std::pair<uint32_t, uint8_t>> sides;  // (hex, local face), ascending
+};
+
+std::vector<SurfaceEntity> surfaceEntities(const std::vector<SideSet>& sideSets) {
+    if (sideSets.size() > 64) throw std::length_error("Gmsh writer: more than 64 side sets");
+    // (hex, face, set) packed so that one sort brings each quad's sets together.
+    std::vector<uint64_t> all;
+    for (const SideSet& ss : sideSets) all.reserve(all.size() + ss.sides.size());
+    for (size_t k = 0; k < sideSets.size(); ++k)
+        for (const auto& [h, f] : sideSets[k].sides) all.push_back(uint64_t(h) << 9 | uint64_t(f) << 6 | k);
+    tbb::parallel_sort(all.begin(), all.end());
+    std::vector<std::pair<uint64_t, uint64_t>> quads;  // (hex << 3 | face, sets)
+    for (uint64_t v : all) {
+        if (quads.empty() || quads.back().first != v >> 6) quads.push_back({v >> 6, 0});
+        quads.back().second |= uint64_t(1) << (v & 63);
+    }
+    std::vector<SurfaceEntity> out;
+    std::vector<uint64_t> masks;
+    for (const auto& q : quads) masks.push_back(q.second);
+    std::sort(masks.begin(), masks.end());
+    masks.erase(std::unique(masks.begin(), masks.end()), masks.end());
+    for (uint64_t m : masks) out.push_back({m, {}});
+    for (const auto& [hf, m] : quads) {
+        auto e = std::lower_bound(masks.begin(), masks.end(), m) - masks.begin();
+        out[size_t(e)].sides.push_back({uint32_t(hf >> 3), uint8_t(hf & 7)});
+    }
+    return out;
+}
+
 }  // namespace
 
 void writeGmsh(const std::string& path, const FeModel& m, const FeWriteInfo&) {
     const HexMesh& mesh = m.mesh;
     const double s = mesh.grid.cellSize / double(int64_t(1) << mesh.unitShift);
     auto pos = [&](uint32_t n, int a) { return mesh.grid.origin[size_t(a)] + double(mesh.nodes[n][a]) * s; };
-    std::vector<const SideSet*> surfaces;
+    std::vector<const SideSet*> surfaces;  // the physical groups of dimension 2
     for (const SideSet& ss : m.sideSets)
         if (!ss.sides.empty()) surfaces.push_back(&ss);
+    const std::vector<SurfaceEntity> entities = surfaceEntities(m.sideSets);
 
     OutputFile o(path);
     o.text("$MeshFormat\n4.1 1 8\n");
@@ -49,17 +88,20 @@ void writeGmsh(const std::string& path, const FeModel& m, const FeWriteInfo&) {
     o.text("$Entities\n");
     o.value(size_t(0));
     o.value(size_t(0));
-    o.value(size_t(surfaces.size()));
+    o.value(size_t(entities.size()));
     o.value(size_t(m.blocks.size()));
-    for (const SideSet* ss : surfaces) {
-        o.value(int(ss->id));
+    for (size_t e = 0; e < entities.size(); ++e) {
+        o.value(int(e + 1));
         const auto b = boxOf([&](auto f) {
-            for (const auto& [h, face] : ss->sides)
+            for (const auto& [h, face] : entities[e].sides)
                 for (int k = 0; k < 4; ++k) f(mesh.hexes[h][size_t(kFace[face][k])]);
         });
         for (double v : b) o.value(v);
-        o.value(size_t(1));
-        o.value(int(ss->id));
+        std::vector<int> groups;
+        for (size_t k = 0; k < m.sideSets.size(); ++k)
+            if (entities[e].sets >> k & 1) groups.push_back(m.sideSets[k].id);
+        o.value(size_t(groups.size()));
+        for (int g : groups) o.value(g);
         o.value(size_t(0));  // no bounding curves
     }
     for (const ElementBlock& bl : m.blocks) {
@@ -92,11 +134,11 @@ void writeGmsh(const std::string& path, const FeModel& m, const FeWriteInfo&) {
     });
     o.text("\n$EndNodes\n");
 
-    // Elements: hexes per block, then each side set's faces as quads.
+    // Elements: hexes per block, then each surface entity's quads.
     size_t total = mesh.hexes.size();
-    for (const SideSet* ss : surfaces) total += ss->sides.size();
+    for (const SurfaceEntity& e : entities) total += e.sides.size();
     o.text("$Elements\n");
-    o.value(size_t(m.blocks.size() + surfaces.size()));
+    o.value(size_t(m.blocks.size() + entities.size()));
     o.value(size_t(total));
     o.value(size_t(1));
     o.value(size_t(total));
@@ -112,17 +154,18 @@ void writeGmsh(const std::string& path, const FeModel& m, const FeWriteInfo&) {
         });
         tag += size_t(b.count);
     }
-    for (const SideSet* ss : surfaces) {
+    for (size_t e = 0; e < entities.size(); ++e) {
+        const auto& sides = entities[e].sides;
         o.value(int(2));
-        o.value(int(ss->id));
+        o.value(int(e + 1));
         o.value(int(kQuad));
-        o.value(size_t(ss->sides.size()));
-        streamChunks(o, ss->sides.size(), 40, [&, first = tag](std::string& buf, size_t i) {
-            const auto& [h, face] = ss->sides[i];
+        o.value(size_t(sides.size()));
+        streamChunks(o, sides.size(), 40, [&, first = tag](std::string& buf, size_t i) {
+            const auto& [h, face] = sides[i];
             appendRaw(buf, size_t(first + i));
             for (int k = 0; k < 4; ++k) appendRaw(buf, size_t(mesh.hexes[h][size_t(kFace[face][k])]) + 1);
         });
-        tag += ss->sides.size();
+        tag += sides.size();
     }
     o.text("\n$EndElements\n");
     o.close();

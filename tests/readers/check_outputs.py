@@ -190,7 +190,18 @@ def run(hexrefine, src, work, keep, blockMode):
             qs += [tuple(sorted(f[i:i + 4])) for i in range(0, len(f), 4)]
         bad = sum(1 for q in qs if fc.get(q) != 1)
         check(bad == 0, "msh: all %d boundary quads are faces of exactly one hex" % len(qs))
+    # An element belongs to one entity: no quad may be written twice.
+    every = []
+    for _, ent in gmsh.model.getEntities(2):
+        _, _, qn = gmsh.model.mesh.getElements(2, ent)
+        f = [int(x) for x in qn[0]] if len(qn) else []
+        every += [tuple(sorted(f[i:i + 4])) for i in range(0, len(f), 4)]
+    check(len(every) == len(set(every)), "msh: %d quads, %d of them written twice" % (len(every), len(every) - len(set(every))))
     gmsh.finalize()
+    # gmsh's own coherence check (duplicate nodes and elements, isolated nodes).
+    chk = subprocess.run(["gmsh", "-check", out["msh"]], capture_output=True, text=True, timeout=300)
+    errs = [l for l in (chk.stdout + chk.stderr).splitlines() if l.startswith(("Error", "Warning"))]
+    check(chk.returncode == 0 and not errs, "gmsh -check: %s" % ("; ".join(errs[-3:]) or "clean"))
 
     # --- .inp -------------------------------------------------------------------------
     import meshio
