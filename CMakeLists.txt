@@ -11,6 +11,7 @@ option(HEXREFINE_TESTS "Build the test suite" ON)
 option(HEXREFINE_BENCH "Build the benchmarks" ON)
 option(HEXREFINE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer (use with Debug)" OFF)
 option(HEXREFINE_FUZZ "Build the libFuzzer targets (clang only; implies the sanitizers)" OFF)
+option(HEXREFINE_ODR_CHECK "Add target odr_check: every source linked once with GCC's link-time ODR check" OFF)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -24,6 +25,13 @@ if(HEXREFINE_SANITIZE OR HEXREFINE_FUZZ)
   set(HEXREFINE_SANITIZER_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
   add_compile_options(${HEXREFINE_SANITIZER_FLAGS})
   add_link_options(${HEXREFINE_SANITIZER_FLAGS})
+  # -O1, as AddressSanitizer recommends: OpenVDB's accessors at -O0 made the suite an hour
+  # long. Still a Debug build: assertions on, no NDEBUG. Tests run a twentieth of their
+  # seeds (tests/test_scale.h).
+  if(CMAKE_BUILD_TYPE STREQUAL "Debug")
+    add_compile_options(-O1)
+  endif()
+  add_compile_definitions(HEXREFINE_TEST_DIVISOR=20)
 endif()
 if(HEXREFINE_FUZZ)
   add_compile_options(-fsanitize=fuzzer-no-link)
@@ -94,6 +102,30 @@ add_executable(hexrefine tools/hexrefine.cpp)
 target_link_libraries(hexrefine PRIVATE hexrefine_io)
 
 add_subdirectory(examples)
+
+# One-definition-rule check: two different types (or inline functions) of one name in
+# two files are undefined behaviour that a Release build may hide (it did: two
+# hexrefine::NodeSet). GCC compares every type's definitions across the files at link
+# time (-Wodr, with LTO); -O0 keeps it quick. Build only this target:
+#   cmake -S . -B build-odr -DHEXREFINE_ODR_CHECK=ON && cmake --build build-odr --target odr_check
+if(HEXREFINE_ODR_CHECK)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    message(FATAL_ERROR "HEXREFINE_ODR_CHECK needs GCC (-Wodr at link time)")
+  endif()
+  find_package(GTest CONFIG REQUIRED)
+  get_target_property(core_sources hexrefine_core SOURCES)
+  get_target_property(io_sources hexrefine_io SOURCES)
+  file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/test_*.cpp)
+  list(FILTER test_sources EXCLUDE REGEX "test_cli")  # they only drive the binary
+  list(TRANSFORM core_sources PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
+  list(TRANSFORM io_sources PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
+  add_executable(odr_check EXCLUDE_FROM_ALL ${core_sources} ${io_sources} ${test_sources})
+  target_include_directories(odr_check PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${EXODUS_INCLUDE_DIR} ${HDF5_C_INCLUDE_DIR})
+  target_compile_options(odr_check PRIVATE -O0 -flto -fno-fat-lto-objects)
+  target_link_options(odr_check PRIVATE -O0 -flto -Werror=odr -Werror=lto-type-mismatch)
+  target_link_libraries(odr_check PRIVATE TBB::tbb OpenVDB::openvdb Threads::Threads ${EXODUS_LIBRARY}
+                        netCDF::netcdf ${HDF5_C_LIBRARY} OpenEXR::OpenEXR ZLIB::ZLIB GTest::gtest GTest::gtest_main)
+endif()
 if(HEXREFINE_BENCH)
   add_subdirectory(bench)
 endif()

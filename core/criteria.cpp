@@ -23,9 +23,10 @@ struct LevelMarksLocal {
     std::vector<MaskTree> trees;
     std::vector<std::unique_ptr<openvdb::tree::ValueAccessor<MaskTree>>> acc;
     std::vector<int64_t> samples;
+    std::vector<int64_t> samplesInGrid;  // of those, the ones whose box reaches into the grid
     double minRadius = 1e300, minThickness = 1e300;
     int64_t count = 0;
-    explicit LevelMarksLocal(int N) : trees(size_t(N)), samples(size_t(N) + 1, 0) {
+    explicit LevelMarksLocal(int N) : trees(size_t(N)), samples(size_t(N) + 1, 0), samplesInGrid(size_t(N) + 1, 0) {
         for (auto& t : trees) acc.push_back(std::make_unique<openvdb::tree::ValueAccessor<MaskTree>>(t));
     }
 };
@@ -73,6 +74,67 @@ int levelFor(double cellsNeeded, double baseSize, double length, int N) {
     return std::min(N, int(std::ceil(std::log2(ratio) - 1e-12)));
 }
 
+// Every surface sample of the level set, leaf by leaf in parallel, in a fixed order
+// within each leaf: visit(leaf index, sample index in the leaf, the voxel nearer the
+// surface, the sample's world position). makeVisitor() is called once per range of
+// leaves, so a visitor can hold its own accessors and stencils.
+template <typename MakeVisitor>
+void forEachSample(const openvdb::FloatGrid& ls, const openvdb::tree::LeafManager<const openvdb::FloatTree>& lm,
+                   MakeVisitor&& makeVisitor) {
+    const double v = ls.voxelSize()[0];
+    const auto& xf = ls.transform();
+    tbb::parallel_for(lm.leafRange(), [&](const auto& range) {
+        auto visit = makeVisitor();
+        auto acc = ls.getConstAccessor();
+        for (auto leaf = range.begin(); leaf; ++leaf) {
+            uint32_t k = 0;
+            for (auto it = leaf->cbeginValueOn(); it; ++it) {
+                const float v0 = *it;
+                if (std::abs(v0) > 2 * v) continue;
+                const Coord c = it.getCoord();
+                forEachZeroCrossing(acc, c, v0, [&](const Coord& n, float v1, const openvdb::Vec3d& ip) {
+                    visit(leaf.pos(), k++, std::abs(v0) <= std::abs(v1) ? c : n, xf.indexToWorld(ip));
+                });
+            }
+        }
+    });
+}
+
+// The feature grid's active voxels and tiles with the level their value asks for (> 0),
+// as index boxes: visit(r, box). Voxels in parallel over leaves, then tiles.
+template <typename Visit>
+void forEachFeatureBox(const openvdb::FloatGrid& fg, const std::vector<double>& thresholds, Visit&& visit) {
+    auto levelOf = [&](float value) {
+        int r = 0;
+        for (double t : thresholds)
+            if (double(value) >= t) ++r;
+        return r;
+    };
+    openvdb::tree::LeafManager<const openvdb::FloatTree> lm(fg.tree());
+    tbb::parallel_for(lm.leafRange(), [&](const auto& range) {
+        for (auto leaf = range.begin(); leaf; ++leaf)
+            for (auto it = leaf->cbeginValueOn(); it; ++it)
+                if (const int r = levelOf(*it)) visit(r, CoordBBox(it.getCoord(), it.getCoord()));
+    });
+    // Active tiles (large constant regions), without walking the voxels again.
+    auto it = fg.tree().cbeginValueOn();
+    it.setMaxDepth(openvdb::FloatTree::ValueOnCIter::LEAF_DEPTH - 1);
+    for (; it; ++it)
+        if (const int r = levelOf(*it)) {
+            CoordBBox b;
+            it.getBoundingBox(b);
+            visit(r, b);
+        }
+}
+
+// Cells of size h a world box of side s overlaps, over a set of such boxes (samples on a
+// surface, or voxels of a feature): a box marks about ((s + h) / h)^3 cells, but a
+// surface's samples lie about s / 1.2 apart, so their boxes overlap into a slab (s + h)
+// thick over an area of about s^2 / 1.5 per sample: s^2 (s + h) / 1.5 h^3 per sample.
+// Feature voxels tile space: (s / h)^3 each when they are larger than the cells.
+double sampleCells(double s, double h) { return s * s * (s + h) / (1.5 * h * h * h); }
+double featureVoxelCells(double s, double h) { return s >= h ? std::pow(s / h, 3) : std::pow(s / h, 2); }
+
 }  // namespace
 
 RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGrid* ls, const CriteriaOptions& opt,
@@ -89,131 +151,147 @@ RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGri
     const CellMarker marker(grid, N);
     tbb::enumerable_thread_specific<LevelMarksLocal> locals([N] { return LevelMarksLocal(N); });
 
-    // Curvature is measured on a copy smoothed at the scale of a voxel (half the finest
-    // cell): a level set made from a faceted surface has a crease at every facet edge,
-    // whose curvature is noise at any cell size. The 3^3 kernel plus the stencil stay
-    // within 3 voxels of the surface, inside any level set's band.
-    openvdb::FloatGrid::Ptr smooth;
-    if (ls && lsLevels > 0 && opt.curvature) {
-        smooth = ls->deepCopy();
-        openvdb::tools::Filter<openvdb::FloatGrid> filter(*smooth);  // values only: no renormalisation
-        filter.gaussian(1, 1);
-    }
+    // Phase 1: the level each surface sample asks for (stencils and rays, the costly part),
+    // kept per leaf in walk order. Marking is what grows with the levels, so the size
+    // is checked between the two.
+    std::vector<std::vector<uint8_t>> sampleLevel;  // [leaf][sample]
+    std::unique_ptr<openvdb::tree::LeafManager<const openvdb::FloatTree>> lm;
     if (ls && lsLevels > 0) {
+        // Curvature is measured on a copy smoothed at the scale of a voxel (half the
+        // finest cell): a level set made from a faceted surface has a crease at every
+        // facet edge, whose curvature is noise at any cell size. The 3^3 kernel plus the
+        // stencil stay within 3 voxels of the surface, inside any level set's band.
+        openvdb::FloatGrid::Ptr smooth;
+        if (opt.curvature) {
+            smooth = ls->deepCopy();
+            openvdb::tools::Filter<openvdb::FloatGrid> filter(*smooth);  // values only: no renormalisation
+            filter.gaussian(1, 1);
+        }
         const double v = ls->voxelSize()[0];
-        const auto& xf = ls->transform();
         // Thicker than M base cells never needs refining: walk no further.
         const double maxDepth = opt.thickness ? opt.thicknessCells * grid.cellSize + v : 0.0;
-        openvdb::tree::LeafManager<const openvdb::FloatTree> lm(ls->tree());
-        tbb::parallel_for(lm.leafRange(), [&](const auto& range) {
-            LevelMarksLocal& m = locals.local();
-            auto acc = ls->getConstAccessor();
-            openvdb::math::CurvatureStencil<openvdb::FloatGrid> curv(smooth ? *smooth : *ls);
-            openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> sampler(acc, xf);
-            for (auto leaf = range.begin(); leaf; ++leaf)
-                for (auto it = leaf->cbeginValueOn(); it; ++it) {
-                    const float v0 = *it;
-                    if (std::abs(v0) > 2 * v) continue;
-                    const Coord c = it.getCoord();
-                    forEachZeroCrossing(acc, c, v0, [&](const Coord& n, float v1, const openvdb::Vec3d& ip) {
-                        const openvdb::Vec3d x = xf.indexToWorld(ip);
-                        const Coord near = std::abs(v0) <= std::abs(v1) ? c : n;
-                        int r = opt.surface ? lsLevels : 0;
-                        if (opt.curvature) {
-                            curv.moveTo(near);
-                            const auto k = curv.principalCurvatures();
-                            double kmax = std::max(std::abs(double(k.first)), std::abs(double(k.second)));
-                            if (!std::isfinite(kmax)) kmax = std::abs(double(curv.meanCurvature()));
-                            if (kmax > 0) {
-                                const double R = 1.0 / kmax;
-                                m.minRadius = std::min(m.minRadius, R);
-                                r = std::max(r, levelFor(opt.curvatureCells, grid.cellSize, R, lsLevels));
-                            }
-                        }
-                        if (opt.thickness) {
-                            // Inward normal from central differences at the sample's voxel.
-                            openvdb::Vec3d gr;
-                            for (int k = 0; k < 3; ++k) {
-                                Coord p = near, q = near;
-                                p[k] += 1;
-                                q[k] -= 1;
-                                gr[k] = double(acc.getValue(p) - acc.getValue(q)) / (2 * v);
-                            }
-                            if (gr.length() > 0) {
-                                gr.normalize();
-                                // Walk inward until the level set turns positive again:
-                                // the distance to the opposite surface along the normal.
-                                double prevS = 0, prevV = -1e-30;
-                                for (double s = 0.5 * v; s <= maxDepth; s += 0.5 * v) {
-                                    const double val = double(sampler.wsSample(x - s * gr));
-                                    if (val > 0) {
-                                        const double thickness = prevS + (s - prevS) * (-prevV) / (val - prevV);
-                                        m.minThickness = std::min(m.minThickness, thickness);
-                                        r = std::max(r, levelFor(opt.thicknessCells, grid.cellSize, thickness, lsLevels));
-                                        break;
-                                    }
-                                    prevS = s;
-                                    prevV = val;
-                                }
-                            }
-                        }
-                        ++m.count;
-                        ++m.samples[size_t(r)];
-                        const openvdb::Vec3d half(0.5 * v);
-                        marker.mark(m, r, x - half, x + half);
-                    });
+        lm = std::make_unique<openvdb::tree::LeafManager<const openvdb::FloatTree>>(ls->tree());
+        sampleLevel.resize(lm->leafCount());
+        // A visitor's accessors and stencil; on the heap, as the sampler points at the accessor.
+        struct Probes {
+            openvdb::FloatGrid::ConstAccessor acc;
+            openvdb::math::CurvatureStencil<openvdb::FloatGrid> curv;
+            openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> sampler;
+            Probes(const openvdb::FloatGrid& g, const openvdb::FloatGrid& curvatureOf)
+                : acc(g.getConstAccessor()), curv(curvatureOf), sampler(acc, g.transform()) {}
+        };
+        forEachSample(*ls, *lm, [&] {
+            return [&, p = std::make_unique<Probes>(*ls, smooth ? *smooth : *ls),
+                    m = &locals.local()](size_t leaf, uint32_t, const Coord& near, const openvdb::Vec3d& x) {
+                auto& acc = p->acc;
+                auto& curv = p->curv;
+                auto& sampler = p->sampler;
+                int r = opt.surface ? lsLevels : 0;
+                if (opt.curvature) {
+                    curv.moveTo(near);
+                    const auto k = curv.principalCurvatures();
+                    double kmax = std::max(std::abs(double(k.first)), std::abs(double(k.second)));
+                    if (!std::isfinite(kmax)) kmax = std::abs(double(curv.meanCurvature()));
+                    if (kmax > 0) {
+                        const double R = 1.0 / kmax;
+                        m->minRadius = std::min(m->minRadius, R);
+                        r = std::max(r, levelFor(opt.curvatureCells, grid.cellSize, R, lsLevels));
+                    }
                 }
+                if (opt.thickness) {
+                    // Inward normal from central differences at the sample's voxel.
+                    openvdb::Vec3d gr;
+                    for (int k = 0; k < 3; ++k) {
+                        Coord p = near, q = near;
+                        p[k] += 1;
+                        q[k] -= 1;
+                        gr[k] = double(acc.getValue(p) - acc.getValue(q)) / (2 * v);
+                    }
+                    if (gr.length() > 0) {
+                        gr.normalize();
+                        // Walk inward until the level set turns positive again:
+                        // the distance to the opposite surface along the normal.
+                        double prevS = 0, prevV = -1e-30;
+                        for (double s = 0.5 * v; s <= maxDepth; s += 0.5 * v) {
+                            const double val = double(sampler.wsSample(x - s * gr));
+                            if (val > 0) {
+                                const double thickness = prevS + (s - prevS) * (-prevV) / (val - prevV);
+                                m->minThickness = std::min(m->minThickness, thickness);
+                                r = std::max(r, levelFor(opt.thicknessCells, grid.cellSize, thickness, lsLevels));
+                                break;
+                            }
+                            prevS = s;
+                            prevV = val;
+                        }
+                    }
+                }
+                ++m->count;
+                ++m->samples[size_t(r)];
+                bool inGrid = true;
+                for (int k = 0; k < 3; ++k) {
+                    const double lo = grid.origin[size_t(k)] - 0.5 * v;
+                    inGrid = inGrid && x[k] >= lo && x[k] <= lo + double(grid.dims[size_t(k)]) * grid.cellSize + v;
+                }
+                m->samplesInGrid[size_t(r)] += inGrid;
+                sampleLevel[leaf].push_back(uint8_t(r));
+            };
         });
     }
+    tbb::combinable<std::vector<int64_t>> featurePerLevel([N] { return std::vector<int64_t>(size_t(N) + 1, 0); });
+    if (opt.feature && !opt.featureThresholds.empty())
+        forEachFeatureBox(*opt.feature, opt.featureThresholds, [&](int r, const CoordBBox& b) {
+            featurePerLevel.local()[size_t(r)] += int64_t(b.volume());
+        });
+    const std::vector<int64_t> featureVoxelsAt =
+        featurePerLevel.combine([](std::vector<int64_t> a, const std::vector<int64_t>& b) {
+            for (size_t i = 0; i < a.size(); ++i) a[i] += b[i];
+            return a;
+        });
+    std::vector<int64_t> inGridPerLevel(size_t(N) + 1, 0);
+    for (LevelMarksLocal& m : locals) {
+        for (int L = 0; L <= N; ++L) rep.samplesPerLevel[size_t(L)] += m.samples[size_t(L)];
+        for (int L = 0; L <= N; ++L) inGridPerLevel[size_t(L)] += m.samplesInGrid[size_t(L)];
+        rep.surfaceSamples += m.count;
+    }
+    if (opt.beforeMarking) {
+        // Cells each level will split: a sample (or feature voxel) asking for level r
+        // splits level-L cells for every L < r.
+        std::vector<double> split(size_t(N), 0.0);
+        int64_t samples = 0, voxels = 0;
+        for (int L = N - 1; L >= 0; --L) {
+            samples += inGridPerLevel[size_t(L) + 1];
+            voxels += featureVoxelsAt[size_t(L) + 1];
+            const double h = grid.cellSize / double(int64_t(1) << L);
+            if (samples) split[size_t(L)] += double(samples) * sampleCells(ls->voxelSize()[0], h);
+            if (voxels) split[size_t(L)] += double(voxels) * featureVoxelCells(opt.feature->voxelSize()[0], h);
+        }
+        opt.beforeMarking(split);
+    }
 
+    // Phase 2: marking, each sample at the level phase 1 found.
+    if (lm) {
+        const double v = ls->voxelSize()[0];
+        forEachSample(*ls, *lm, [&] {
+            return [&, m = &locals.local()](size_t leaf, uint32_t k, const Coord&, const openvdb::Vec3d& x) {
+                const openvdb::Vec3d half(0.5 * v);
+                marker.mark(*m, sampleLevel[leaf][k], x - half, x + half);
+            };
+        });
+        std::vector<std::vector<uint8_t>>().swap(sampleLevel);
+    }
     int64_t featureVoxels = 0;
+    for (size_t r = 1; r < featureVoxelsAt.size(); ++r) featureVoxels += featureVoxelsAt[r];
     if (opt.feature && !opt.featureThresholds.empty()) {
-        const openvdb::FloatGrid& fg = *opt.feature;
-        const auto& xf = fg.transform();
-        auto levelOf = [&](float value) {
-            int r = 0;
-            for (double t : opt.featureThresholds)
-                if (double(value) >= t) ++r;
-            return r;
-        };
-        auto boxOf = [&](const CoordBBox& b, openvdb::Vec3d& lo, openvdb::Vec3d& hi) {
-            lo = xf.indexToWorld(b.min().asVec3d() - openvdb::Vec3d(0.5));
-            hi = xf.indexToWorld(b.max().asVec3d() + openvdb::Vec3d(0.5));
+        const auto& xf = opt.feature->transform();
+        forEachFeatureBox(*opt.feature, opt.featureThresholds, [&](int r, const CoordBBox& b) {
+            openvdb::Vec3d lo = xf.indexToWorld(b.min().asVec3d() - openvdb::Vec3d(0.5));
+            openvdb::Vec3d hi = xf.indexToWorld(b.max().asVec3d() + openvdb::Vec3d(0.5));
             for (int k = 0; k < 3; ++k)
                 if (lo[k] > hi[k]) std::swap(lo[k], hi[k]);
-        };
-        openvdb::tree::LeafManager<const openvdb::FloatTree> lm(fg.tree());
-        tbb::combinable<int64_t> count([] { return int64_t(0); });
-        tbb::parallel_for(lm.leafRange(), [&](const auto& range) {
-            LevelMarksLocal& m = locals.local();
-            for (auto leaf = range.begin(); leaf; ++leaf)
-                for (auto it = leaf->cbeginValueOn(); it; ++it) {
-                    const int r = levelOf(*it);
-                    if (!r) continue;
-                    openvdb::Vec3d lo, hi;
-                    boxOf(CoordBBox(it.getCoord(), it.getCoord()), lo, hi);
-                    // Shrink by a hair so a voxel that only touches a cell face does not mark it.
-                    const openvdb::Vec3d eps(1e-9 * grid.cellSize);
-                    marker.mark(m, r, lo + eps, hi - eps);
-                    ++count.local();
-                }
-        });
-        // Active tiles (large constant regions), without walking the voxels again.
-        LevelMarksLocal& m = locals.local();
-        auto it = fg.tree().cbeginValueOn();
-        it.setMaxDepth(openvdb::FloatTree::ValueOnCIter::LEAF_DEPTH - 1);
-        for (; it; ++it) {
-            const int r = levelOf(*it);
-            if (!r) continue;
-            CoordBBox b;
-            it.getBoundingBox(b);
-            openvdb::Vec3d lo, hi;
-            boxOf(b, lo, hi);
+            // Shrink by a hair so a voxel that only touches a cell face does not mark it.
             const openvdb::Vec3d eps(1e-9 * grid.cellSize);
-            marker.mark(m, r, lo + eps, hi - eps);
-            count.local() += int64_t(b.volume());
-        }
-        featureVoxels = count.combine([](int64_t a, int64_t b) { return a + b; });
+            marker.mark(locals.local(), r, lo + eps, hi - eps);
+        });
     }
 
     // Merge, then every level splits the parents of what the finer levels split.
@@ -222,8 +300,6 @@ RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGri
     double minR = 1e300, minT = 1e300;
     for (LevelMarksLocal& m : locals) {
         for (int L = 0; L < N; ++L) marks[size_t(L)]->topologyUnion(m.trees[size_t(L)]);
-        for (int L = 0; L <= N; ++L) rep.samplesPerLevel[size_t(L)] += m.samples[size_t(L)];
-        rep.surfaceSamples += m.count;
         minR = std::min(minR, m.minRadius);
         minT = std::min(minT, m.minThickness);
     }

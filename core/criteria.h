@@ -22,6 +22,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include <openvdb/openvdb.h>
@@ -40,6 +41,11 @@ struct CriteriaOptions {
     double thicknessCells = 3.0;
     const openvdb::FloatGrid* feature = nullptr;  // values compared with the thresholds
     std::vector<double> featureThresholds;        // T_1 <= T_2 <= ...: value >= T_L asks level L
+    // Called once the level every sample and feature voxel asks for is known and before
+    // any cell is marked (marking is what grows with the levels), with the estimated
+    // number of cells each level L will split: the caller refuses (throws) a run that
+    // cannot fit, before it has cost anything.
+    std::function<void(const std::vector<double>& splitCellsPerLevel)> beforeMarking;
 };
 
 struct CriteriaReport {

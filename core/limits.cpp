@@ -28,6 +28,15 @@ SizeEstimate estimateSurfaceRefinement(const GridSpec& grid, int levels, double 
     return e;
 }
 
+SizeEstimate estimateFromSplitCells(const GridSpec& grid, const std::vector<double>& split) {
+    SizeEstimate e;
+    e.hexes = grid.cellCountDouble();
+    for (double n : split) e.hexes += kHexesPerSplitCell * n;
+    e.bytes = e.hexes * kPeakBytesPerHex;
+    e.lowerBound = false;
+    return e;
+}
+
 int64_t availableMemoryBytes() {
     std::ifstream f("/proc/meminfo");
     std::string key;

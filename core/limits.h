@@ -34,6 +34,15 @@ SizeEstimate estimateSize(const GridSpec& grid, const std::vector<int64_t>& cell
 // and 4; tests check it within a factor 2 on other shapes.
 SizeEstimate estimateSurfaceRefinement(const GridSpec& grid, int levels, double area);
 
+// The mesh from the cells each level will split (estimated by the criteria before they
+// mark anything): a split cell becomes 8, 7 more hexes, and the transitions around the
+// refined region add about twice as many again. With 24 per split cell the estimate was
+// 0.4 to 2.2 times the mesh on a sphere (surface, curvature), a thin plate and a CSG part
+// (thickness), a torus, the bunny and fog volumes at 2 to 5 levels; tests keep it within
+// a factor 3.
+inline constexpr double kHexesPerSplitCell = 24.0;
+SizeEstimate estimateFromSplitCells(const GridSpec& grid, const std::vector<double>& splitCellsPerLevel);
+
 int64_t availableMemoryBytes();
 
 std::string humanBytes(double bytes);

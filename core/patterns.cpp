@@ -78,7 +78,7 @@ void derive(Pattern& p) {
     for (int d = 0; d < 3; ++d)
         for (int s = 0; s < 2; ++s) {
             const int side = s ? 1 : -1;
-            NodeSet sheet(nn), prop(nn);
+            PatternNodeBits sheet(nn), prop(nn);
             for (size_t h = 0; h < p.hexes.size(); ++h)
                 for (int f = 0; f < 6; ++f) {
                     if (offsetComponent(p.neighbour[h][f], d) != side) continue;

@@ -40,14 +40,14 @@ inline int offsetComponent(uint8_t code, int axis) {
     return c[axis];
 }
 
-// A set of a pattern's nodes.
-class NodeSet {
+// A set of a pattern's nodes, one bit each.
+class PatternNodeBits {
 public:
-    NodeSet() = default;
-    explicit NodeSet(size_t n) : w_((n + 63) / 64, 0) {}
+    PatternNodeBits() = default;
+    explicit PatternNodeBits(size_t n) : w_((n + 63) / 64, 0) {}
     void set(size_t i) { w_[i >> 6] |= uint64_t(1) << (i & 63); }
     bool test(size_t i) const { return w_[i >> 6] >> (i & 63) & 1; }
-    NodeSet& operator|=(const NodeSet& o) {
+    PatternNodeBits& operator|=(const PatternNodeBits& o) {
         for (size_t i = 0; i < w_.size() && i < o.w_.size(); ++i) w_[i] |= o.w_[i];
         return *this;
     }
@@ -57,7 +57,7 @@ public:
         return false;
     }
     const std::vector<uint64_t>& words() const { return w_; }
-    friend bool operator==(const NodeSet& a, const NodeSet& b) { return a.w_ == b.w_; }
+    friend bool operator==(const PatternNodeBits& a, const PatternNodeBits& b) { return a.w_ == b.w_; }
 
 private:
     std::vector<uint64_t> w_;
@@ -74,8 +74,8 @@ struct Pattern {
     bool isCube = false;
     bool reachesOut = false;  // a node outside the cell's box (a 3-template merge's wedge)
     std::vector<float> sj;                 // scaled Jacobian per hex
-    std::array<NodeSet, 6> sheet;          // [2*pass + (side>0)]: nodes of sheet faces
-    std::array<NodeSet, 6> propagated;     // nodes this cell's tags propagate to
+    std::array<PatternNodeBits, 6> sheet;       // [2*pass + (side>0)]: nodes of sheet faces
+    std::array<PatternNodeBits, 6> propagated;  // nodes this cell's tags propagate to
     std::array<std::vector<Key>, 6> propagatedOnBoundary;  // those shared with neighbours
     // Nodes the cell owns (those in its half-open box; on the axes flagged in the index,
     // the upper domain boundary too), and each node's index among them or -1.
@@ -102,7 +102,7 @@ struct TransitionInput {
     int8_t side = 1;   // +1: sheet plane at the cell's upper face along the pass axis
     uint8_t nMerges = 0;
     std::array<MergeDesc, 4> merges{};
-    NodeSet marks;  // marked nodes of the pattern
+    PatternNodeBits marks;  // marked nodes of the pattern
 };
 
 uint64_t transitionHash(const TransitionInput& in);

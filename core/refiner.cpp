@@ -195,7 +195,7 @@ Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks
                 in.pattern = syn.pattern[i];
                 in.pass = uint8_t(d);
                 in.side = int8_t(side);
-                in.marks = NodeSet(P.nodes.size());
+                in.marks = PatternNodeBits(P.nodes.size());
                 if (regNow.isValueOn(c)) {
                     // A region cell: its whole sheet face, plus its propagation.
                     in.marks |= P.sheet[sheet];

@@ -1,8 +1,8 @@
 #include "core/templates.h"
 
 #include <algorithm>
-#include <stdexcept>
 
+#include "core/errors.h"
 #include "core/hex_topology.h"
 
 namespace hexrefine {
@@ -274,7 +274,7 @@ int mapFace(int f, const Symmetry& s) {
     for (int k = 0; k < 4; ++k) m |= uint8_t(1u << s.corner[kFace[f][k]]);
     for (int g = 0; g < 6; ++g)
         if (faceMask(g) == m) return g;
-    throw std::logic_error("symmetry does not map faces to faces");
+    throw InternalError("templates: a cube symmetry does not map faces to faces");
 }
 
 std::array<TemplateCase, 256> buildTable() {
@@ -346,7 +346,7 @@ Key applyRecipe(const Recipe& r, const std::array<Key, 8>& c) {
         s.z += r[i] * c[i].z;
     }
     if ((s.x & 15) || (s.y & 15) || (s.z & 15))
-        throw std::runtime_error("internal: node key lattice too coarse for this refinement");
+        throw InternalError("templates: a sub-hex node falls between the integer node keys (key lattice too coarse)");
     return {s.x / 16, s.y / 16, s.z / 16};
 }
 

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <cstring>
 
+#include "core/errors.h"
 #include "core/hex_topology.h"
 #include "io/atomic_file.h"
 #include "io/chunk_stream.h"
@@ -27,7 +28,7 @@ struct SurfaceEntity {
 };
 
 std::vector<SurfaceEntity> surfaceEntities(const std::vector<SideSet>& sideSets) {
-    if (sideSets.size() > 64) throw std::length_error("Gmsh writer: more than 64 side sets");
+    if (sideSets.size() > 64) throw InternalError("Gmsh writer: more than 64 side sets");
     // (hex, face, set) packed so that one sort brings each quad's sets together.
     std::vector<uint64_t> all;
     for (const SideSet& ss : sideSets) all.reserve(all.size() + ss.sides.size());

@@ -366,6 +366,9 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         co.thicknessCells = s.thicknessCells;
         co.feature = feature.get();
         co.featureThresholds = s.featureLevels;
+        co.beforeMarking = [&](const std::vector<double>& split) {
+            checkFeasible(grid, int(split.size()), estimateFromSplitCells(grid, split), s.maxMemory);
+        };
         targets = evaluateCriteria(grid, levelSet.get(), co, &crep);
         if (levelSet && targets.levels() > 0) {
             const double finest = grid.cellSize / double(int64_t(1) << targets.levels());

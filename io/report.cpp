@@ -1,5 +1,6 @@
 #include "io/report.h"
 
+#include <nlohmann/json.hpp>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_reduce.h>
 
@@ -21,19 +22,6 @@ std::string fixed(double v, int digits) {
     char b[64];
     std::snprintf(b, sizeof b, "%.*f", digits, v);
     return b;
-}
-
-std::string jsonString(const std::string& s) {
-    std::string o = "\"";
-    for (char c : s) {
-        if (c == '"' || c == '\\') o += '\\';
-        if (c == '\n') {
-            o += "\\n";
-            continue;
-        }
-        o += c;
-    }
-    return o + "\"";
 }
 
 }  // namespace
@@ -145,67 +133,68 @@ std::string formatSummary(const RunSummary& s) {
 }
 
 std::string toJson(const RunSummary& s, const ValidationReport* v) {
-    std::ostringstream o;
-    o.precision(10);
-    o << "{\n  \"grid\": {\"dims\": [" << s.grid.dims[0] << ", " << s.grid.dims[1] << ", " << s.grid.dims[2]
-      << "], \"cell_size\": " << s.grid.cellSize << ", \"origin\": [" << s.grid.origin[0] << ", " << s.grid.origin[1]
-      << ", " << s.grid.origin[2] << "]},\n";
-    o << "  \"targets\": {\"source\": " << jsonString(s.targetSource) << ", \"base_cells_per_level\": [";
-    for (size_t L = 0; L < s.targetCellsPerLevel.size(); ++L) o << (L ? ", " : "") << s.targetCellsPerLevel[L];
-    o << "]},\n  \"levels\": [";
+    // nlohmann's ordered_json escapes every string (control characters, quotes, invalid
+    // UTF-8 replaced) and writes a non-finite number as null, so any path or message
+    // gives valid JSON.
+    using Json = nlohmann::ordered_json;
+    Json j;
+    j["grid"] = {{"dims", s.grid.dims}, {"cell_size", s.grid.cellSize}, {"origin", s.grid.origin}};
+    j["targets"] = {{"source", s.targetSource}, {"base_cells_per_level", s.targetCellsPerLevel}};
+    Json levels = Json::array();
     for (size_t L = 0; L < s.refine.levels.size(); ++L) {
         const LevelStats& l = s.refine.levels[L];
-        o << (L ? ",\n    " : "\n    ") << "{\"level\": " << L << ", \"split_cells\": " << l.regionCells
-          << ", \"final_cells\": " << l.finalCells << ", \"marked_nodes\": [" << l.markedNodes[0] << ", "
-          << l.markedNodes[1] << ", " << l.markedNodes[2] << "], \"three_templates\": " << l.threeTemplates
-          << ", \"hexes\": " << (L < s.hexesPerLevel.size() ? s.hexesPerLevel[L] : 0) << "}";
+        levels.push_back({{"level", L},
+                          {"split_cells", l.regionCells},
+                          {"final_cells", l.finalCells},
+                          {"marked_nodes", l.markedNodes},
+                          {"three_templates", l.threeTemplates},
+                          {"hexes", L < s.hexesPerLevel.size() ? s.hexesPerLevel[L] : 0}});
     }
-    o << "\n  ],\n  \"hexes\": " << s.hexes << ",\n  \"nodes\": " << s.nodes << ",\n";
-    if (s.keptHexes >= 0)
-        o << "  \"keep\": " << jsonString(s.keep) << ",\n  \"kept_hexes\": " << s.keptHexes << ",\n  \"kept_nodes\": "
-          << s.keptNodes << ",\n  \"non_manifold_edges\": " << s.nonManifoldEdges << ",\n";
-    auto namedCounts = [&](const char* key, const std::vector<std::pair<std::string, int64_t>>& v) {
-        o << "  " << jsonString(key) << ": {";
-        for (size_t i = 0; i < v.size(); ++i) o << (i ? ", " : "") << jsonString(v[i].first) << ": " << v[i].second;
-        o << "},\n";
+    j["levels"] = levels;
+    j["hexes"] = s.hexes;
+    j["nodes"] = s.nodes;
+    if (s.keptHexes >= 0) {
+        j["keep"] = s.keep;
+        j["kept_hexes"] = s.keptHexes;
+        j["kept_nodes"] = s.keptNodes;
+        j["non_manifold_edges"] = s.nonManifoldEdges;
+    }
+    auto namedCounts = [](const std::vector<std::pair<std::string, int64_t>>& v) {
+        Json o = Json::object();
+        for (const auto& [name, n] : v) o[name] = n;
+        return o;
     };
-    namedCounts("blocks", s.blocks);
-    namedCounts("side_sets", s.sideSets);
-    namedCounts("node_sets", s.nodeSets);
-    o << "  \"notes\": {";
-    for (size_t i = 0; i < s.notes.size(); ++i)
-        o << (i ? ", " : "") << jsonString(s.notes[i].first) << ": " << jsonString(s.notes[i].second);
-    o << "},\n  \"warnings\": [";
-    for (size_t i = 0; i < s.warnings.size(); ++i) o << (i ? ", " : "") << jsonString(s.warnings[i]);
-    o << "],\n  \"hexes_per_template\": {";
-    bool first = true;
-    for (int k = 0; k < kHexOriginCount; ++k) {
-        o << (first ? "" : ", ") << jsonString(hexOriginName(HexOrigin(k))) << ": " << s.hexesPerOrigin[size_t(k)];
-        first = false;
-    }
+    j["blocks"] = namedCounts(s.blocks);
+    j["side_sets"] = namedCounts(s.sideSets);
+    j["node_sets"] = namedCounts(s.nodeSets);
+    Json notes = Json::object();
+    for (const auto& [k, text] : s.notes) notes[k] = text;
+    j["notes"] = notes;
+    j["warnings"] = s.warnings;
+    Json perTemplate = Json::object();
+    for (int k = 0; k < kHexOriginCount; ++k) perTemplate[hexOriginName(HexOrigin(k))] = s.hexesPerOrigin[size_t(k)];
+    j["hexes_per_template"] = perTemplate;
     const QualityStats& q = s.quality;
-    o << "},\n  \"scaled_jacobian\": {\"min\": " << q.minSJ << ", \"mean\": " << q.meanSJ << ", \"max\": " << q.maxSJ
-      << ", \"below_0.2\": " << q.below02 << ", \"below_0.4\": " << q.below04 << ", \"histogram\": {\"bin_width\": 0.1, "
-      << "\"counts\": [";
-    for (int b = 0; b < 10; ++b) o << (b ? ", " : "") << q.histogram[size_t(b)];
-    o << "]}},\n  \"seconds\": {";
-    first = true;
+    j["scaled_jacobian"] = {{"min", q.minSJ},
+                            {"mean", q.meanSJ},
+                            {"max", q.maxSJ},
+                            {"below_0.2", q.below02},
+                            {"below_0.4", q.below04},
+                            {"histogram", {{"bin_width", 0.1}, {"counts", q.histogram}}}};
+    Json seconds = Json::object();
     for (const auto* list : {&s.refine.phases, &s.extraPhases})
-        for (const Phase& p : *list) {
-            o << (first ? "" : ", ") << jsonString(p.name) << ": {\"wall\": " << p.seconds << ", \"cpu\": " << p.cpuSeconds << "}";
-            first = false;
-        }
-    o << (first ? "" : ", ") << "\"total\": " << s.totalSeconds << "},\n  \"outputs\": [";
-    for (size_t i = 0; i < s.outputs.size(); ++i) o << (i ? ", " : "") << jsonString(s.outputs[i]);
-    o << "]";
-    if (v) {
-        o << ",\n  \"validation\": {\"ok\": " << (v->ok() ? "true" : "false") << ", \"conforming\": "
-          << (v->conforming() ? "true" : "false") << ", \"inverted_hexes\": " << v->invertedHexes
-          << ", \"coverage_violations\": " << v->coverageViolations << ", \"volume\": " << v->volume
-          << ", \"domain_volume\": " << v->domainVolume << "}";
-    }
-    o << "\n}\n";
-    return o.str();
+        for (const Phase& p : *list) seconds[p.name] = {{"wall", p.seconds}, {"cpu", p.cpuSeconds}};
+    seconds["total"] = s.totalSeconds;
+    j["seconds"] = seconds;
+    j["outputs"] = s.outputs;
+    if (v)
+        j["validation"] = {{"ok", v->ok()},
+                           {"conforming", v->conforming()},
+                           {"inverted_hexes", v->invertedHexes},
+                           {"coverage_violations", v->coverageViolations},
+                           {"volume", v->volume},
+                           {"domain_volume", v->domainVolume}};
+    return j.dump(2, ' ', false, Json::error_handler_t::replace) + "\n";
 }
 
 }  // namespace hexrefine::io

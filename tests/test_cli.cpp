@@ -1,6 +1,7 @@
 // The real command line on good and bad input: every bad input gets a clear message
 // on stderr, exit status 2, and leaves no output (nor temporary) file behind.
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/LevelSetSphere.h>
 #include <sys/stat.h>
@@ -17,6 +18,7 @@
 
 #include "tests/cli_fixture.h"
 #include "tests/test_files.h"
+#include "tests/test_scale.h"
 
 namespace {
 
@@ -237,6 +239,16 @@ TEST_F(Cli, BadVolumeAndMeshInputs) {
         // the surface's area before the criteria run (they would take minutes and GBs):
         // only that estimate says it is one.
         expectRefused("refine " + path("sphere.vdb") + " --levels 11 --cells 8" + out, "this is an estimate");
+        // Curvature, thickness and feature criteria at 12 levels: refused from the levels
+        // their samples ask for, before any cell is marked (marking took 5-10 GB and
+        // minutes before the refusal after the criteria). Only that estimate says it is one.
+        expectRefused("refine " + path("sphere.vdb") + " --criterion curvature --curvature-cells 1000 --levels 12" + out,
+                      "this is an estimate");
+        expectRefused("refine " + path("sphere.vdb") + " --criterion thickness --thickness-cells 1000 --levels 12" + out,
+                      "this is an estimate");
+        expectRefused("refine " + path("fog.vdb") + " --feature-grid density --feature-levels " +
+                          "0.1,0.1,0.1,0.1,0.1,0.1,0.1,0.1,0.1,0.1,0.1,0.1 --cell-size 1" + out,
+                      "this is an estimate");
         {
             // A grid that holds a small part of the surface is estimated from that part
             // only: 5 levels on a 4^3 crop fit in 2 GB (the whole sphere would need ~15 GB).
@@ -282,19 +294,53 @@ TEST_F(Cli, ChecksAKeptPartAsAPart) {
     EXPECT_NE(c.out.find("coverage: ok"), std::string::npos) << c.out;
 }
 
-TEST_F(Cli, VolumeOutputsAreByteIdenticalForOneAndTwoThreads) {
+// Everything a run prints or writes but its timings is the same for any thread count:
+// every output file byte for byte, the JSON report without "seconds", and stdout (the
+// summary and the validators' verdict) without the time table.
+TEST_F(Cli, EverythingButTimingsIsTheSameForAnyThreadCount) {
     const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
     const char* exts[] = {"exo", "vtu", "msh", "inp", "vdb", "exr", "png"};
-    for (const char* t : {"1", "2"}) {
-        const std::string dir = path(std::string("t") + t);
-        mkdir(dir.c_str(), 0755);
+    auto withoutTimes = [](const std::string& text) {
+        std::istringstream in(text);
+        std::string line, out;
+        bool inTable = false;
+        while (std::getline(in, line)) {
+            if (line.rfind("time ", 0) == 0) inTable = true;
+            else if (!line.empty() && line[0] != ' ') inTable = false;
+            if (!inTable) out += line + "\n";
+        }
+        return out;
+    };
+    std::string firstOut;
+    nlohmann::json firstReport;
+    for (const char* t : {"1", "2", "3", "8"}) {
+        SCOPED_TRACE(std::string("threads ") + t);
+        // Every run writes to the same paths (the report and summary name them), then
+        // its directory is set aside.
+        const std::string run_ = path("run"), dir = path(std::string("t") + t);
+        mkdir(run_.c_str(), 0755);
         std::string outs;
-        for (const char* e : exts) outs += " -o " + dir + "/m." + e;
-        Result r = run("refine " + bunny + " --levels 2 --cells 12 --keep inside --threads " + t + " -q" + outs);
+        for (const char* e : exts) outs += " -o " + run_ + "/m." + e;
+        Result r = run("refine " + bunny + " --levels 2 --cells 12 --keep inside --threads " + t +
+                       " --report " + run_ + "/r.json" + outs);
         ASSERT_EQ(r.status, 0) << r.err;
+        ASSERT_EQ(std::rename(run_.c_str(), dir.c_str()), 0);
+        auto report = nlohmann::json::parse(readFile(dir + "/r.json"));
+        ASSERT_TRUE(report.contains("seconds"));
+        report.erase("seconds");
+        const std::string out = withoutTimes(r.out);
+        ASSERT_NE(out.find("scaled Jacobian min"), std::string::npos) << out;
+        ASSERT_EQ(out.find("assembly"), std::string::npos) << out;  // the time table is gone
+        if (firstOut.empty()) {
+            firstOut = out, firstReport = report;
+            continue;
+        }
+        EXPECT_EQ(out, firstOut);
+        for (const auto& [key, value] : firstReport.items()) EXPECT_EQ(report[key], value) << key;
+        EXPECT_EQ(report.size(), firstReport.size());
+        for (const char* e : exts)
+            EXPECT_TRUE(readFile(path(std::string("t1/m.") + e)) == readFile(dir + "/m." + e)) << e;
     }
-    for (const char* e : exts)
-        EXPECT_TRUE(readFile(path(std::string("t1/m.") + e)) == readFile(path(std::string("t2/m.") + e))) << e;
 }
 
 // A write that fails part way (here a file-size limit, as a full disk would) is reported
@@ -304,12 +350,13 @@ TEST_F(Cli, AFailedWriteIsReportedAndLeavesNothing) {
     const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
     const std::vector<std::vector<std::string>> sets = {{"m.exo"}, {"m.msh", "m.exo"}, {"m.exo", "m.vtu", "m.inp"},
                                                         {"m.inp"}, {"m.vtu"}};
+    const std::string cells = hexrefine::testing::kReducedTests ? "16" : "24";  // over the limit either way
     for (const auto& names : sets)
         for (const char* threads : {"1", "2"}) {
             std::string outs;
             for (const auto& n : names) outs += " -o " + path(n);
             const std::string cmd = "bash -c 'ulimit -f 300; exec " + std::string(HEXREFINE_BIN) +
-                                    " refine " + bunny + " --levels 2 --cells 24 -q --threads " + threads + outs +
+                                    " refine " + bunny + " --levels 2 --cells " + cells + " -q --threads " + threads + outs +
                                     "' >" + path("out.txt") + " 2>" + path("err.txt");
             SCOPED_TRACE(cmd);
             const int rc = std::system(cmd.c_str());
@@ -318,7 +365,10 @@ TEST_F(Cli, AFailedWriteIsReportedAndLeavesNothing) {
             std::remove(path("err.txt").c_str());
             ASSERT_TRUE(WIFEXITED(rc)) << "killed by a signal; stderr: " << err;
             EXPECT_EQ(WEXITSTATUS(rc), 2) << err;
-            EXPECT_NE(err.find(path(names[0]).substr(0, path("").size())), std::string::npos) << err;
+            // The message names an output as the user wrote it (a temporary is "dir/.m.exo.tmp...").
+            bool namesAnOutput = false;
+            for (const auto& n : names) namesAnOutput = namesAnOutput || err.find(path(n)) != std::string::npos;
+            EXPECT_TRUE(namesAnOutput) << "names none of the outputs: " << err;
             EXPECT_EQ(err.find(".tmp"), std::string::npos) << "names a temporary: " << err;
             EXPECT_EQ(leftovers({}), std::vector<std::string>{});
         }

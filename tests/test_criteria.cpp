@@ -17,7 +17,9 @@
 #include "core/limits.h"
 #include "core/refiner.h"
 #include "core/validate.h"
+#include "tests/fe_model_reference.h"
 #include "tests/random_targets.h"
+#include "tests/test_scale.h"
 
 using namespace hexrefine;
 using openvdb::FloatGrid;
@@ -264,13 +266,14 @@ TEST(FeModel, DomainFaceSideSetsCoverTheFaces) {
     EXPECT_EQ(m.blocks.size(), 3u);
 }
 
-// The FE model built from a refined mesh that is given up (moved in, freed as it is
-// copied) is the model built from a borrowed one, field by field, on random refined
-// meshes with random inside flags: every keep and block mode, so kept/dropped frontiers
-// of every shape are crossed.
-TEST(FeModel, GivingUpTheRefinedMeshBuildsTheSameModel) {
+// The FE model, built from a borrowed refined mesh and from one given up (moved in,
+// freed as it is copied), is in both cases the model an explicit serial derivation gives
+// (tests/fe_model_reference.h: every face of every hex in a map), field by field, on
+// random refined meshes with random inside flags: every keep and block mode, so
+// kept/dropped frontiers of every shape are crossed.
+TEST(FeModel, BothBuildersGiveTheReferenceModel) {
     int compared = 0;
-    for (int s = 0; s < 60; ++s) {
+    for (int s = 0; s < hexrefine::testing::scaled(60, 6); ++s) {
         const hexrefine::testing::Targets t = hexrefine::testing::randomTargets(uint64_t(s) + 9100, 1 + s % 3);
         const RefineOutput out = refine(t.grid, *targetsFromDense(t.grid, t.level), {});
         std::mt19937_64 rng{uint64_t(s)};
@@ -279,39 +282,54 @@ TEST(FeModel, GivingUpTheRefinedMeshBuildsTheSameModel) {
         for (auto& v : inside) v = uint8_t(rng() % 5 <= bias);
         for (Keep keep : {Keep::All, Keep::Inside, Keep::Outside})
             for (BlockMode mode : {BlockMode::Level, BlockMode::Region}) {
-                FeModel a;
-                try {
-                    a = buildFeModel(out.mesh, out.scaledJacobian, inside, keep, mode);
-                } catch (const InputError&) {  // keeps no hex: both must refuse
+                const std::string at = "seed " + std::to_string(s) + " keep " + keepName(keep) +
+                                       (mode == BlockMode::Level ? " blocks level" : " blocks region");
+                hexrefine::testing::ReferenceFeModel ref;
+                if (!hexrefine::testing::referenceFeModel(out.mesh, inside, keep, mode, ref)) {
+                    // Keeps no hex: both builders refuse.
+                    EXPECT_THROW(buildFeModel(out.mesh, out.scaledJacobian, inside, keep, mode), InputError) << at;
                     HexMesh mesh = out.mesh;
                     BigVector<float> sj = out.scaledJacobian;
-                    EXPECT_THROW(buildFeModel(std::move(mesh), std::move(sj), inside, keep, mode), InputError);
+                    EXPECT_THROW(buildFeModel(std::move(mesh), std::move(sj), inside, keep, mode), InputError) << at;
                     continue;
                 }
                 HexMesh mesh = out.mesh;
                 BigVector<float> sj = out.scaledJacobian;
-                const FeModel b = buildFeModel(std::move(mesh), std::move(sj), inside, keep, mode);
-                const std::string at = "seed " + std::to_string(s) + " keep " + keepName(keep);
+                const FeModel borrowed = buildFeModel(out.mesh, out.scaledJacobian, inside, keep, mode);
+                const FeModel given = buildFeModel(std::move(mesh), std::move(sj), inside, keep, mode);
                 EXPECT_TRUE(mesh.hexes.empty() && mesh.nodes.empty() && mesh.level.empty() && sj.empty()) << at;
-                ASSERT_EQ(a.mesh.hexes, b.mesh.hexes) << at;
-                ASSERT_EQ(a.mesh.nodes, b.mesh.nodes) << at;
-                ASSERT_EQ(a.mesh.level, b.mesh.level) << at;
-                ASSERT_EQ(a.mesh.origin, b.mesh.origin) << at;
-                ASSERT_EQ(a.scaledJacobian, b.scaledJacobian) << at;
-                ASSERT_EQ(a.blocks.size(), b.blocks.size()) << at;
-                for (size_t k = 0; k < a.blocks.size(); ++k) {
-                    EXPECT_EQ(a.blocks[k].name, b.blocks[k].name) << at;
-                    EXPECT_EQ(a.blocks[k].begin, b.blocks[k].begin) << at;
-                    EXPECT_EQ(a.blocks[k].count, b.blocks[k].count) << at;
+                for (const FeModel* m : {&borrowed, &given}) {
+                    const std::string which = at + (m == &borrowed ? " (borrowed)" : " (given up)");
+                    ASSERT_EQ(m->mesh.hexCount(), ref.keptHexes.size()) << which;
+                    ASSERT_EQ(m->mesh.nodes.size(), ref.keptNodes.size()) << which;
+                    for (size_t n = 0; n < ref.keptNodes.size(); ++n)
+                        ASSERT_EQ(m->mesh.nodes[n], out.mesh.nodes[ref.keptNodes[n]]) << which << " node " << n;
+                    for (size_t i = 0; i < ref.keptHexes.size(); ++i) {
+                        const uint32_t h = ref.keptHexes[i];
+                        for (int v = 0; v < 8; ++v)
+                            ASSERT_EQ(m->mesh.nodes[m->mesh.hexes[i][size_t(v)]], out.mesh.nodes[out.mesh.hexes[h][size_t(v)]])
+                                << which << " hex " << i;
+                        ASSERT_EQ(m->mesh.level[i], out.mesh.level[h]) << which;
+                        ASSERT_EQ(m->mesh.origin[i], out.mesh.origin[h]) << which;
+                        ASSERT_EQ(m->scaledJacobian[i], out.scaledJacobian[h]) << which;
+                    }
+                    ASSERT_EQ(m->blocks.size(), ref.blocks.size()) << which;
+                    uint64_t begin = 0;
+                    for (size_t k = 0; k < ref.blocks.size(); ++k) {
+                        EXPECT_EQ(m->blocks[k].name, ref.blocks[k].first) << which;
+                        EXPECT_EQ(m->blocks[k].begin, begin) << which;
+                        EXPECT_EQ(m->blocks[k].count, ref.blocks[k].second) << which;
+                        begin += ref.blocks[k].second;
+                    }
+                    ASSERT_EQ(m->sideSets.size(), ref.sides.size()) << which;
+                    for (size_t k = 0; k < ref.sides.size(); ++k) EXPECT_EQ(m->sideSets[k].sides, ref.sides[k]) << which << " " << m->sideSets[k].name;
+                    ASSERT_EQ(m->nodeSets.size(), ref.nodeSets.size()) << which;
+                    for (size_t k = 0; k < ref.nodeSets.size(); ++k) EXPECT_EQ(m->nodeSets[k].nodes, ref.nodeSets[k]) << which << " " << m->nodeSets[k].name;
                 }
-                ASSERT_EQ(a.sideSets.size(), b.sideSets.size()) << at;
-                for (size_t k = 0; k < a.sideSets.size(); ++k) EXPECT_EQ(a.sideSets[k].sides, b.sideSets[k].sides) << at;
-                ASSERT_EQ(a.nodeSets.size(), b.nodeSets.size()) << at;
-                for (size_t k = 0; k < a.nodeSets.size(); ++k) EXPECT_EQ(a.nodeSets[k].nodes, b.nodeSets[k].nodes) << at;
                 ++compared;
             }
     }
-    EXPECT_GT(compared, 300);  // most combinations keep something
+    EXPECT_GT(compared, hexrefine::testing::scaled(60, 6) * 5);  // most combinations keep something
 }
 
 // The size estimate that refuses an impossible run before the criteria make it: within
@@ -347,6 +365,75 @@ TEST(Limits, SurfaceEstimateIsWithinAFactorTwoOfTheMesh) {
             EXPECT_LT(ratio, 2.0) << c.name << " at " << levels << " levels: " << out.mesh.hexCount() << " hexes";
         }
     }
+}
+
+// The estimate every criterion gives before it marks any cell (from the level each
+// sample or feature voxel asks for) is within a factor 3 of the mesh the marks then make:
+// curvature on a sphere, thickness on a thin box, a feature (fog) grid, and the surface,
+// over several level counts. Marking is what grows with the levels, so this is what lets
+// a run be refused before it costs anything.
+TEST(Limits, CriteriaEstimateBeforeMarkingIsWithinAFactorThreeOfTheMesh) {
+    auto fog = FloatGrid::create(0.f);
+    fog->setTransform(openvdb::math::Transform::createLinearTransform(0.05));
+    for (int k = -8; k <= 8; ++k)
+        for (int j = -8; j <= 8; ++j)
+            for (int i = -8; i <= 8; ++i) {
+                const double r = std::sqrt(double(i * i + j * j + k * k)) / 8;
+                if (r < 1) fog->tree().setValue(openvdb::Coord(i, j, k), float(1 - r));
+            }
+    struct Case {
+        const char* name;
+        FloatGrid::Ptr ls;
+        CriteriaOptions o;
+        GridSpec grid;
+    };
+    std::vector<Case> cases;
+    for (int levels : {2, 4}) {
+        CriteriaOptions curvature;
+        curvature.surface = false;
+        curvature.curvature = true;
+        curvature.curvatureCells = 40;
+        curvature.levels = levels;
+        cases.push_back({"curvature", sphere(0.8, Vec3d(0.05, -0.03, 0.02), 0.02), curvature, gridAround(-1.0, 1.0, 0.25)});
+        CriteriaOptions thickness = curvature;
+        thickness.curvature = false;
+        thickness.thickness = true;
+        thickness.thicknessCells = 4;
+        cases.push_back({"thickness", box(Vec3d(-0.7, -0.5, -0.06), Vec3d(0.6, 0.5, 0.06), 0.01), thickness,
+                         gridAround(-0.9, 0.9, 0.2)});
+        CriteriaOptions surface;
+        surface.levels = levels;
+        cases.push_back({"surface", sphere(0.7, Vec3d(0.0, 0.03, -0.02), 0.02), surface, gridAround(-1.0, 1.0, 0.25)});
+    }
+    for (std::vector<double> t : {std::vector<double>{0.3, 0.6}, std::vector<double>{0.2, 0.4, 0.6, 0.8}}) {
+        CriteriaOptions feature;
+        feature.levels = 0;
+        feature.feature = fog.get();
+        feature.featureThresholds = t;
+        cases.push_back({"feature", nullptr, feature, gridAround(-0.5, 0.5, 0.125)});
+    }
+    for (Case& c : cases) {
+        double estimate = -1;
+        c.o.beforeMarking = [&](const std::vector<double>& split) {
+            EXPECT_EQ(estimate, -1) << "called twice";
+            estimate = estimateFromSplitCells(c.grid, split).hexes;
+        };
+        const RefinementTargets t = evaluateCriteria(c.grid, c.ls.get(), c.o);
+        const std::string what = std::string(c.name) + " at " + std::to_string(t.levels()) + " levels";
+        ASSERT_GE(t.levels(), 2) << what;  // something deep enough to estimate
+        const double hexes = double(refine(c.grid, t, {}).mesh.hexCount());
+        EXPECT_GT(estimate / hexes, 1 / 3.0) << what << ": " << hexes << " hexes, estimated " << estimate;
+        EXPECT_LT(estimate / hexes, 3.0) << what << ": " << hexes << " hexes, estimated " << estimate;
+    }
+    // A refusal thrown from the check stops the criteria before any marking.
+    CriteriaOptions deep;
+    deep.levels = 12;
+    deep.beforeMarking = [](const std::vector<double>& split) {
+        EXPECT_EQ(split.size(), 12u);
+        throw InputError("refused");
+    };
+    const GridSpec g = gridAround(-1.0, 1.0, 0.25);
+    EXPECT_THROW(evaluateCriteria(g, sphere(0.8, Vec3d(0, 0, 0), 0.02).get(), deep), InputError);
 }
 
 // Two kept cells that share only an edge make one non-manifold edge (two segments

@@ -6,6 +6,7 @@
 
 #include "core/refiner.h"
 #include "tests/test_util.h"
+#include "tests/test_scale.h"
 
 using namespace hexrefine;
 using hexrefine::testing::Targets;
@@ -30,14 +31,14 @@ Targets ballAndShell(int n) {
 }  // namespace
 
 TEST(Determinism, OneAndTwoThreadsGiveTheSameMesh) {
-    Targets t = ballAndShell(30);
+    Targets t = ballAndShell(hexrefine::testing::kReducedTests ? 16 : 30);
     auto targets = targetsFromDense(t.grid, t.level);
     RefineOptions one, two;
     one.threads = 1;
     two.threads = 2;
     RefineOutput a = refine(t.grid, *targets, one);
     RefineOutput b = refine(t.grid, *targets, two);
-    ASSERT_GT(a.mesh.hexCount(), 100000u);
+    ASSERT_GT(a.mesh.hexCount(), hexrefine::testing::kReducedTests ? 10000u : 100000u);
     EXPECT_TRUE(a.mesh.nodes == b.mesh.nodes);
     EXPECT_TRUE(a.mesh.hexes == b.mesh.hexes);
     EXPECT_TRUE(a.mesh.level == b.mesh.level);

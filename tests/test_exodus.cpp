@@ -13,6 +13,7 @@
 #include "io/fe_writers.h"
 #include "tests/random_targets.h"
 #include "tests/test_files.h"
+#include "tests/test_scale.h"
 
 using namespace hexrefine;
 
@@ -85,7 +86,7 @@ void expectFileHolds(const std::string& path, const FeModel& m) {
 
 TEST(Exodus, ReadsBackEveryArrayOfRandomModels) {
     hexrefine::testing::TempDir dir("exodus");
-    for (int s = 0; s < 12; ++s) {
+    for (int s = 0; s < hexrefine::testing::scaled(12, 3); ++s) {
         const hexrefine::testing::Targets t = hexrefine::testing::randomTargets(uint64_t(s) + 4400, 1 + s % 3);
         const RefineOutput out = refine(t.grid, *targetsFromDense(t.grid, t.level), {});
         std::mt19937_64 rng{uint64_t(s)};

@@ -7,6 +7,7 @@
 #include "core/refiner.h"
 #include "core/regions.h"
 #include "tests/random_targets.h"
+#include "tests/test_scale.h"
 
 using namespace hexrefine;
 using hexrefine::testing::randomTargets;
@@ -57,7 +58,7 @@ MarkMemory markAll(const GridSpec& grid, const Int32Tree& targets) {
 
 TEST(Regions, SparseTreePaddingEqualsTheNaiveRule) {
     for (int pad : {1, 2, 3})
-        for (int s = 0; s < 120; ++s) {
+        for (int s = 0; s < hexrefine::testing::scaled(120, 6); ++s) {
             Targets t = randomTargets(uint64_t(s) + 7000, 1 + s % 3);
             const auto naive = referenceRegions(t.grid, t.level, pad);
             const LevelRegions fast = computeRegions(t.grid, targetsFromBaseLevels(*targetsFromDense(t.grid, t.level)), pad);

@@ -9,6 +9,7 @@
 #include <map>
 #include <set>
 
+#include "core/errors.h"
 #include "core/hex_topology.h"
 #include "core/quality.h"
 #include "core/templates.h"
@@ -282,5 +283,6 @@ TEST(Templates, InexactMeansAreRefusedNotRounded) {
     Recipe mid{};
     mid[0] = 8;
     mid[1] = 8;
-    EXPECT_THROW(applyRecipe(mid, c), std::runtime_error);
+    // A bug, not bad input: the CLI reports it as an internal error (exit 3).
+    EXPECT_THROW(applyRecipe(mid, c), InternalError);
 }

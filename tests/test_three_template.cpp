@@ -40,7 +40,7 @@ TEST(ThreeTemplate, PairWithNeighboursIsConformalAndExact) {
                 in.pattern = table.cube(true);
                 in.pass = 0;
                 in.side = x == 0 ? 1 : -1;  // the plane is the upper face of layer 0
-                in.marks = NodeSet(8);
+                in.marks = PatternNodeBits(8);
                 for (int v = 0; v < 8; ++v) {
                     if (x + kCorner[v][0] != 1) continue;
                     if (marked(y + kCorner[v][1], z + kCorner[v][2])) in.marks.set(size_t(v));
