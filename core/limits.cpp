@@ -1,5 +1,6 @@
 #include "core/limits.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -91,6 +92,35 @@ void checkFeasible(const GridSpec& grid, int levels, const SizeEstimate& e, doub
               << "use fewer cells or levels";
             throw InputError(o.str());
         }
+    }
+    checkCoordinates(grid, levels);
+}
+
+void checkCoordinates(const GridSpec& grid, int levels) {
+    const double finest = grid.cellSize / std::pow(2.0, levels);
+    double far = 0, extent = 0;
+    for (int a = 0; a < 3; ++a) {
+        const double span = double(grid.dims[size_t(a)]) * grid.cellSize;
+        extent = std::max(extent, span);
+        far = std::max({far, std::abs(grid.origin[size_t(a)]), std::abs(grid.origin[size_t(a)] + span)});
+    }
+    std::ostringstream o;
+    o.precision(6);
+    // Volumes (h^3, the domain's) must stay finite and above the smallest doubles.
+    if (!std::isfinite(far) || extent > 1e90 || finest < 1e-90) {
+        o << "the grid spans " << extent << " with a finest cell of " << finest
+          << ": volumes that large or small are beyond double precision; rescale the model (use other units)";
+        throw InputError(o.str());
+    }
+    // Written coordinates are doubles: at distance `far` from 0 they are 2^-52 far apart.
+    // Nodes sit down to a sixteenth of the finest cell apart; each must be placed to a
+    // thousandth of the finest cell, or distinct nodes share coordinates when written.
+    const double ulp = far * std::ldexp(1.0, -52);
+    if (ulp > finest / 1024) {
+        o << "coordinates cannot be told apart: at " << far << " from the origin of coordinates, doubles are " << ulp
+          << " apart, more than a thousandth of the finest cell (" << finest << "); move the model nearer to 0 (for "
+          << "example, subtract its centre from --origin and the input's coordinates) or use fewer levels";
+        throw InputError(o.str());
     }
 }
 

@@ -52,4 +52,9 @@ std::string humanCount(double n);  // 14.1 million
 // (--max-memory BYTES overrides it, for an estimate that errs on the cautious side).
 void checkFeasible(const GridSpec& grid, int levels, const SizeEstimate& estimate, double memoryLimit = 0);
 
+// Throws InputError when the grid's written coordinates could not tell its nodes apart
+// (far from 0 with tiny cells: doubles there are coarser than a thousandth of the finest
+// cell) or its volumes overflow or underflow doubles. Part of checkFeasible.
+void checkCoordinates(const GridSpec& grid, int levels);
+
 }  // namespace hexrefine

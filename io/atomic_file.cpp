@@ -1,5 +1,6 @@
 #include "io/atomic_file.h"
 
+#include <signal.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -32,6 +33,48 @@ std::string uniqueSuffix(const char* what) {
     return std::string(".") + what + std::to_string(getpid()) + "-" + std::to_string(counter.fetch_add(1));
 }
 
+// The temporaries of live AtomicFiles, for removeTemporariesNow() in a signal handler:
+// fixed slots, claimed and released with atomics, so the handler needs no lock and no
+// allocation. A process holding more at once (it never does) leaves the rest unlisted.
+constexpr size_t kSlots = 256;
+std::atomic<const char*> liveTemporaries[kSlots];
+
+size_t listTemporary(const char* path) {
+    for (size_t i = 0; i < kSlots; ++i) {
+        const char* expected = nullptr;
+        if (liveTemporaries[i].compare_exchange_strong(expected, path)) return i;
+    }
+    return kSlots;
+}
+
+void unlistTemporary(size_t slot) {
+    if (slot < kSlots) liveTemporaries[slot].store(nullptr);
+}
+
+// A stop signal that arrives while files are being moved into place waits for the move
+// to end (on whichever thread it lands), so a destination is never left half-replaced
+// nor a backup behind. The handler records the signal before it looks at the count and
+// a commit lowers the count before it looks at the signal: one of them always acts.
+std::atomic<int> commitsRunning{0};
+std::atomic<int> deferredSignal{0};
+
+class CommitInProgress {
+public:
+    CommitInProgress() { commitsRunning.fetch_add(1); }
+    ~CommitInProgress() {
+        if (commitsRunning.fetch_sub(1) == 1)
+            if (const int sig = deferredSignal.exchange(0)) ::raise(sig);
+    }
+};
+
+void onStopSignal(int sig) {
+    deferredSignal.store(sig);
+    if (commitsRunning.load() > 0) return;
+    removeTemporariesNow();
+    ::signal(sig, SIG_DFL);
+    ::raise(sig);
+}
+
 bool exists(const std::string& p) {
     struct stat st;
     return ::lstat(p.c_str(), &st) == 0;
@@ -47,16 +90,33 @@ bool isDirectory(const std::string& p) {
 AtomicFile::AtomicFile(const std::string& destination) : dest_(destination) {
     if (dest_.empty()) throw IoError("empty output path");
     temp_ = directoryOf(dest_) + "/." + baseOf(dest_) + uniqueSuffix("tmp");
+    slot_ = listTemporary(temp_.c_str());
 }
 
 AtomicFile::~AtomicFile() {
     if (!done_) std::remove(temp_.c_str());
+    unlistTemporary(slot_);
 }
 
 void AtomicFile::commit() {
+    CommitInProgress moving;
     if (std::rename(temp_.c_str(), dest_.c_str()) != 0)
         throw IoError("cannot move the finished file into place at " + dest_ + ": " + std::strerror(errno));
     done_ = true;
+    unlistTemporary(slot_);
+}
+
+void removeTemporariesNow() noexcept {
+    for (auto& slot : liveTemporaries)
+        if (const char* p = slot.load()) ::unlink(p);
+}
+
+void removeTemporariesOnStopSignals() {
+    for (int sig : {SIGINT, SIGTERM, SIGHUP, SIGQUIT}) {
+        struct sigaction now;
+        if (::sigaction(sig, nullptr, &now) == 0 && now.sa_handler == SIG_IGN) continue;  // nohup, a background job
+        ::signal(sig, onStopSignal);
+    }
 }
 
 AtomicFile& CommitGroup::add(const std::string& destination) {
@@ -65,6 +125,7 @@ AtomicFile& CommitGroup::add(const std::string& destination) {
 }
 
 void CommitGroup::commitAll() {
+    CommitInProgress moving;
     struct Step {
         AtomicFile* file;
         std::string backup;  // where the earlier destination waits; empty if there was none
@@ -102,6 +163,7 @@ void CommitGroup::commitAll() {
     }
     for (Step& st : steps) {
         st.file->done_ = true;
+        unlistTemporary(st.file->slot_);
         if (!st.backup.empty()) std::remove(st.backup.c_str());
     }
 }

@@ -29,6 +29,7 @@ private:
     friend class CommitGroup;
     std::string dest_, temp_;
     bool done_ = false;
+    size_t slot_;  // in the list removeTemporariesNow() reads
 };
 
 // All-or-nothing commit of several files (the meshes, images and report of one run).
@@ -43,6 +44,16 @@ public:
 private:
     std::vector<std::unique_ptr<AtomicFile>> files_;
 };
+
+// Removes the temporary file of every AtomicFile not yet committed: async-signal-safe
+// (unlink only; no lock, no allocation).
+void removeTemporariesNow() noexcept;
+
+// For a program (the CLI calls it; a library leaves signals to its host): on SIGINT,
+// SIGTERM, SIGHUP or SIGQUIT, remove the temporaries, then die of the signal as if it were
+// unhandled. A signal during a commit waits until the files are in place. Signals the
+// process was started ignoring (nohup) stay ignored.
+void removeTemporariesOnStopSignals();
 
 // Fails early, with a clear message, if `path` cannot be created (missing directory,
 // no permission, a directory of that name); leaves nothing behind.

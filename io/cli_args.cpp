@@ -204,6 +204,7 @@ RefineArgs parseRefineArgs(const std::vector<std::string>& args) {
             job.report = value();
         } else if (a == "--max-memory") {
             job.maxMemory = parseNumber(value(), "--max-memory");
+            if (!(job.maxMemory > 0)) throw UsageError("--max-memory must be a positive number of bytes, e.g. 8e9");
         } else if (a == "--quiet" || a == "-q") {
             out.quiet = true;
         } else if (!a.empty() && a[0] == '-') {

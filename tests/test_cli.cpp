@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <dirent.h>
@@ -132,6 +133,31 @@ TEST_F(Cli, BadDimsAndOptions) {
     expectRefused("refine --dims 4,4,4 --frobnicate" + box, "unknown option '--frobnicate'");
     expectRefused("refine --dims 4,4,4 -o " + path("o.vtu"), "--target-levels");
     expectRefused("frobnicate", "unknown command");
+    for (const char* m : {"-1", "0", "nan"}) expectRefused("refine --dims 4,4,4 --max-memory " + std::string(m) + box, "--max-memory");
+    // Coordinates that doubles cannot tell apart (a 1e-7 cell at 1e9), volumes that
+    // overflow (1e120) or underflow: refused before any work, not validated as ok.
+    expectRefused("refine --dims 4,4,4 --origin 1e9,0,0 --cell-size 1e-7 --validate" + box, "cannot be told apart");
+    expectRefused("refine --dims 4,4,4 --cell-size 1e120 --validate" + box, "beyond double precision");
+    expectRefused("refine --dims 4,4,4 --cell-size 1e-120 --validate" + box, "beyond double precision");
+    // The same cell near the origin of coordinates is fine.
+    EXPECT_EQ(run("refine --dims 4,4,4 --origin 1,0,0 --cell-size 1e-7 --validate -q" + box).status, 0);
+    std::remove(path("o.vtu").c_str());
+}
+
+// Whatever the paths and messages hold (tabs, quotes, backslashes, control and non-UTF-8
+// bytes), the JSON report parses, and gives the paths back.
+TEST_F(Cli, TheReportIsValidJsonForAnyPath) {
+    const std::string odd = path("a\tb \"q\" back\\slash \x01 \xff.vtu");
+    const std::string report = path("r.json");
+    const std::string cmd = std::string(HEXREFINE_BIN) + " refine --dims 4,4,4 --refine-box 1,1,1:2,2,2=1 -q -o '" +
+                            odd + "' --report " + report;
+    ASSERT_EQ(std::system(cmd.c_str()), 0);
+    nlohmann::json j;
+    ASSERT_NO_THROW(j = nlohmann::json::parse(readFile(report))) << readFile(report);
+    ASSERT_EQ(j["outputs"].size(), 1u);
+    const std::string back = j["outputs"][0];
+    EXPECT_EQ(back.substr(0, odd.size() - 5), odd.substr(0, odd.size() - 5));  // up to the invalid byte
+    EXPECT_TRUE(j["scaled_jacobian"]["min"].is_number());
 }
 
 TEST_F(Cli, CheckRejectsBrokenFiles) {
@@ -340,6 +366,33 @@ TEST_F(Cli, EverythingButTimingsIsTheSameForAnyThreadCount) {
         EXPECT_EQ(report.size(), firstReport.size());
         for (const char* e : exts)
             EXPECT_TRUE(readFile(path(std::string("t1/m.") + e)) == readFile(dir + "/m." + e)) << e;
+    }
+}
+
+// Interrupted by SIGINT or SIGTERM while it writes: the run dies of the signal and leaves
+// no temporary (nor output) behind.
+TEST_F(Cli, AnInterruptedRunLeavesNoTemporaries) {
+    const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
+    const std::string cells = hexrefine::testing::kReducedTests ? "24" : "48";
+    for (const char* sig : {"INT", "TERM"}) {
+        SCOPED_TRACE(sig);
+        const std::string dir = path(std::string("run-") + sig);
+        mkdir(dir.c_str(), 0755);
+        // Job control (set -m) so that the background run does not start with SIGINT ignored.
+        const std::string script = "set -m; " + std::string(HEXREFINE_BIN) + " refine " + bunny + " --levels 2 --cells " +
+                                   cells + " -q -o " + dir + "/m.vtu -o " + dir + "/m.exo -o " + dir + "/m.inp & pid=$!; " +
+                                   "for i in $(seq 6000); do ls -A " + dir + " | grep -q tmp && break; sleep 0.01; done; " +
+                                   "kill -" + sig + " $pid; wait $pid; echo $? >" + path("status.txt");
+        ASSERT_EQ(std::system(("bash -c '" + script + "'").c_str()), 0);
+        const int status = std::atoi(readFile(path("status.txt")).c_str());
+        std::remove(path("status.txt").c_str());
+        EXPECT_EQ(status, 128 + (std::string(sig) == "INT" ? SIGINT : SIGTERM)) << "not killed by the signal";
+        DIR* d = opendir(dir.c_str());
+        std::vector<std::string> left;
+        while (dirent* e = readdir(d))
+            if (std::string(e->d_name) != "." && std::string(e->d_name) != "..") left.push_back(e->d_name);
+        closedir(d);
+        EXPECT_EQ(left, std::vector<std::string>{});
     }
 }
 

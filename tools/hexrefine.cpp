@@ -81,6 +81,8 @@ int main(int argc, char** argv) {
     // Past a file-size limit (ulimit -f) a write should fail with EFBIG, reported like a
     // full disk, with the temporaries removed, instead of the signal killing the run.
     std::signal(SIGXFSZ, SIG_IGN);
+    // Interrupted (Ctrl-C, kill, a batch system's time limit): no temporaries left behind.
+    io::removeTemporariesOnStopSignals();
     std::vector<std::string> args(argv + 1, argv + argc);
     if (args.empty()) {
         std::cerr << kUsage;
