@@ -30,21 +30,28 @@ Targets ballAndShell(int n) {
 
 }  // namespace
 
-TEST(Determinism, OneAndTwoThreadsGiveTheSameMesh) {
+// 1 thread against 2, 3, 4 and 8 (more threads than cores: other splits of the work).
+TEST(Determinism, AnyThreadCountGivesTheSameMesh) {
     Targets t = ballAndShell(hexrefine::testing::kReducedTests ? 16 : 30);
     auto targets = targetsFromDense(t.grid, t.level);
-    RefineOptions one, two;
+    RefineOptions one;
     one.threads = 1;
-    two.threads = 2;
     RefineOutput a = refine(t.grid, *targets, one);
-    RefineOutput b = refine(t.grid, *targets, two);
     ASSERT_GT(a.mesh.hexCount(), hexrefine::testing::kReducedTests ? 10000u : 100000u);
-    EXPECT_TRUE(a.mesh.nodes == b.mesh.nodes);
-    EXPECT_TRUE(a.mesh.hexes == b.mesh.hexes);
-    EXPECT_TRUE(a.mesh.level == b.mesh.level);
-    EXPECT_TRUE(a.mesh.origin == b.mesh.origin);
-    EXPECT_TRUE(a.scaledJacobian == b.scaledJacobian);
+    for (int threads : {2, 3, 4, 8}) {
+        SCOPED_TRACE(std::to_string(threads) + " threads");
+        RefineOptions o;
+        o.threads = threads;
+        RefineOutput b = refine(t.grid, *targets, o);
+        EXPECT_TRUE(a.mesh.nodes == b.mesh.nodes);
+        EXPECT_TRUE(a.mesh.hexes == b.mesh.hexes);
+        EXPECT_TRUE(a.mesh.level == b.mesh.level);
+        EXPECT_TRUE(a.mesh.origin == b.mesh.origin);
+        EXPECT_TRUE(a.scaledJacobian == b.scaledJacobian);
+    }
     // And the same again: nothing depends on the pattern table's fill order.
+    RefineOptions two;
+    two.threads = 2;
     RefineOutput c = refine(t.grid, *targets, two);
-    EXPECT_TRUE(c.mesh.hexes == b.mesh.hexes);
+    EXPECT_TRUE(c.mesh.hexes == a.mesh.hexes);
 }

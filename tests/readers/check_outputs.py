@@ -79,15 +79,18 @@ def run(hexrefine, src, work, keep, blockMode):
     check(types == {vtk.VTK_HEXAHEDRON}, "vtu: all cells are VTK_HEXAHEDRON")
     for name in ("level", "template", "scaled_jacobian"):
         check(g.GetCellData().GetArray(name) is not None, "vtu: cell data '%s'" % name)
-    sj = g.GetCellData().GetArray("scaled_jacobian").GetRange()
-    check(abs(sj[0] - rep["scaled_jacobian"]["min"]) < 1e-6, "vtu: min scaled Jacobian %.4f" % sj[0])
-    # VTK's own quality filter agrees on the minimum (Verdict inside VTK).
+    # VTK's own quality filter (Verdict inside VTK) on the written geometry: its minimum is
+    # the report's, and its value for every cell is the scaled_jacobian hexrefine stored.
     q = vtk.vtkMeshQuality()
     q.SetInputData(g)
     q.SetHexQualityMeasureToScaledJacobian()
     q.Update()
-    vq = q.GetOutput().GetCellData().GetArray("Quality").GetRange()
+    quality = q.GetOutput().GetCellData().GetArray("Quality")
+    vq = quality.GetRange()
     check(abs(vq[0] - rep["scaled_jacobian"]["min"]) < 1e-5, "vtk.vtkMeshQuality: min scaled Jacobian %.4f" % vq[0])
+    stored = g.GetCellData().GetArray("scaled_jacobian")
+    worst = max(abs(quality.GetValue(i) - stored.GetValue(i)) for i in range(g.GetNumberOfCells()))
+    check(worst < 1e-5, "vtk.vtkMeshQuality: every cell's scaled Jacobian is the stored one (largest difference %.2g)" % worst)
 
     # --- .exo -------------------------------------------------------------------------
     e = vtk.vtkExodusIIReader()
