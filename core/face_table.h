@@ -40,4 +40,24 @@ private:
 // Faces used by exactly one hex, as (hex, local face), sorted.
 std::vector<std::pair<uint32_t, uint8_t>> boundaryFaces(const HexMesh& mesh);
 
+// Boundary faces that another boundary face touches: a node of it, or its centre, lies on
+// the face's edge or inside it without being one of its corners. A conformal mesh has
+// none whatever its domain (its faces meet only in shared edges and corners), so this
+// finds hanging nodes and T-junctions without knowing the domain: a hex split 1-to-8
+// beside an unsplit one leaves the coarse face with the fine faces' nodes on it.
+struct FaceContact {
+    uint32_t face;   // index into the boundary face list
+    uint32_t other;  // the node, or the index of the face whose centre it is
+    bool centre;
+    bool onEdge;     // on an edge of the face, else inside it
+};
+struct ContactSearch {
+    int64_t faces = 0;               // boundary faces that are touched
+    std::vector<FaceContact> first;  // one contact of each of the first few, by face index
+};
+// `tolerance` in units: 0 for exact lattice keys (exact integer tests), else the distance
+// within which a point counts as on a face (keys snapped from floating-point points).
+ContactSearch findBoundaryContacts(const HexMesh& mesh, const std::vector<std::pair<uint32_t, uint8_t>>& faces,
+                                   double tolerance, size_t keep);
+
 }  // namespace hexrefine

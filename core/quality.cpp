@@ -4,6 +4,8 @@
 #include <cfloat>
 #include <cmath>
 
+#include "core/hex_topology.h"
+
 namespace hexrefine {
 
 namespace {
@@ -24,6 +26,15 @@ double normalised(const Point3& a, const Point3& b, const Point3& c) {
     const double l = std::sqrt(dot(a, a) * dot(b, b) * dot(c, c));
     if (l <= DBL_MIN) return 0.0;  // a degenerate edge: as bad as flat
     return det3(a, b, c) / l;
+}
+
+// Triple products of exact integer vectors (components below 2^40: no overflow).
+using I128 = __int128;
+inline I128 idet3(const Key& a, const Key& b, const Key& c) {
+    const I128 x = I128(b.y) * c.z - I128(b.z) * c.y;
+    const I128 y = I128(b.z) * c.x - I128(b.x) * c.z;
+    const I128 z = I128(b.x) * c.y - I128(b.y) * c.x;
+    return x * a.x + y * a.y + z * a.z;
 }
 
 }  // namespace
@@ -76,6 +87,32 @@ double hexVolume(const HexPoints& p) {
                 v += det3(dr, ds, dw) / 8.0;
             }
     return v;
+}
+
+__int128 hexVolume12(const HexKeys& q) {
+    // A bilinear face a,b,c,d (outward loop) with e1 = b-a, e2 = d-a, w = a-b+c-d has
+    // flux integral of x: [a,e1,e2] + [a,e1,w]/2 + [a,w,e2]/2 - [e1,e2,w]/4. Faces through
+    // corner 0 (the origin here) keep only the last term.
+    I128 v = 0;
+    for (int f = 0; f < 6; ++f) {
+        const Key& a = q[kFace[f][0]];
+        const Key& b = q[kFace[f][1]];
+        const Key& c = q[kFace[f][2]];
+        const Key& d = q[kFace[f][3]];
+        const Key e1 = b - a, e2 = d - a, w = a - b + c - d;
+        v -= idet3(e1, e2, w);
+        if (a.x == 0 && a.y == 0 && a.z == 0) continue;
+        v += 4 * idet3(a, e1, e2) + 2 * idet3(a, e1, w) + 2 * idet3(a, w, e2);
+    }
+    return v;
+}
+
+bool cornerJacobiansPositive(const HexKeys& q) {
+    for (int n = 0; n < 8; ++n) {
+        const int* e = kCornerEdges[n];
+        if (idet3(q[e[0]] - q[n], q[e[1]] - q[n], q[e[2]] - q[n]) <= 0) return false;
+    }
+    return true;
 }
 
 }  // namespace hexrefine

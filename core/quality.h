@@ -7,6 +7,9 @@
 #pragma once
 
 #include <array>
+#include <cstdint>
+
+#include "core/key.h"
 
 namespace hexrefine {
 
@@ -20,5 +23,16 @@ double minCornerJacobian(const HexPoints& p);
 
 // Exact volume of the trilinear hex (2x2x2 Gauss integration of det J is exact).
 double hexVolume(const HexPoints& p);
+
+// The same on exact integer corners, in integer arithmetic: corners given relative to
+// corner 0, every component below kExactLimit in magnitude (hexrefine's hexes are at
+// most 1.25 base cells of 2^(levels+20) units).
+inline constexpr int64_t kExactLimit = int64_t(1) << 37;
+using HexKeys = std::array<Key, 8>;
+// 12 times the volume (the divergence theorem over the six bilinear faces, whose flux
+// integrals have denominators 4; times 3 for the divergence of x).
+__int128 hexVolume12(const HexKeys& rel);
+// Whether every corner Jacobian determinant is positive, exactly.
+bool cornerJacobiansPositive(const HexKeys& rel);
 
 }  // namespace hexrefine

@@ -9,6 +9,8 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <limits>
+#include <memory>
 #include <mutex>
 #include <sstream>
 #include <unordered_set>
@@ -17,6 +19,7 @@
 #include "core/hex_topology.h"
 #include "core/parallel_arrays.h"
 #include "core/quality.h"
+#include "core/units.h"
 
 namespace hexrefine {
 
@@ -35,6 +38,139 @@ HexPoints localPoints(const HexMesh& m, size_t h) {
     return p;
 }
 
+using I128 = __int128;
+
+// The first few problems of each kind, chosen by a fixed key (a hex, face or node index)
+// and listed by kind, then key: the same list for any thread count.
+class ProblemLog {
+public:
+    enum Kind { Duplicate, Degenerate, Open, OverShared, Misoriented, Hanging, Inverted, Oversized, Coverage,
+                StoredSJ, Level, kKinds };
+    static constexpr size_t kPerKind = 3, kTotal = 20;
+
+    ProblemLog() {
+        for (auto& t : threshold_) t.store(UINT64_MAX, std::memory_order_relaxed);
+    }
+    // Thread-safe; `message` is called only when the problem is kept for now.
+    template <typename Message>
+    void add(Kind k, uint64_t key, Message&& message) {
+        if (key >= threshold_[k].load(std::memory_order_relaxed)) return;
+        std::lock_guard<std::mutex> lock(mutex_);
+        auto& v = kept_[k];
+        if (v.size() == kPerKind && key >= v.back().first) return;
+        v.insert(std::upper_bound(v.begin(), v.end(), key, [](uint64_t x, const auto& e) { return x < e.first; }),
+                 {key, message()});
+        if (v.size() > kPerKind) v.pop_back();
+        if (v.size() == kPerKind) threshold_[k].store(v.back().first, std::memory_order_relaxed);
+    }
+    std::vector<std::string> list() const {
+        std::vector<std::string> out;
+        for (const auto& v : kept_)
+            for (const auto& e : v)
+                if (out.size() < kTotal) out.push_back(e.second);
+        return out;
+    }
+
+private:
+    std::mutex mutex_;
+    std::array<std::vector<std::pair<uint64_t, std::string>>, kKinds> kept_;
+    std::array<std::atomic<uint64_t>, kKinds> threshold_;
+};
+
+// An exact sum of 128-bit integers: the high and low 64-bit halves summed apart, so
+// 2^32 terms of up to 2^126 add up without overflow, in any order.
+struct ExactSum {
+    I128 high = 0;
+    unsigned __int128 low = 0;
+    void add(I128 v) {
+        high += v >> 64;  // arithmetic shift: v = high * 2^64 + low
+        low += uint64_t(v);
+    }
+    void add(const ExactSum& o) {
+        high += o.high;
+        low += o.low;
+    }
+    ExactSum normalised() const {
+        ExactSum n;
+        n.high = high + I128(low >> 64);
+        n.low = uint64_t(low);
+        return n;
+    }
+    friend bool operator==(const ExactSum& a, const ExactSum& b) {
+        const ExactSum x = a.normalised(), y = b.normalised();
+        return x.high == y.high && x.low == y.low;
+    }
+    double toDouble() const {
+        const ExactSum n = normalised();
+        return std::ldexp(double(n.high), 64) + double(uint64_t(n.low));
+    }
+};
+
+// 12 x the domain's volume in units^3, exactly, when it fits in an ExactSum.
+bool domainVolume12(const HexMesh& m, ExactSum& out) {
+    I128 p = 12;
+    for (int a = 0; a < 3; ++a) {
+        const int64_t d = m.grid.dims[size_t(a)];
+        if (d < 0 || d >= (int64_t(1) << 30)) return false;
+        p *= d;
+    }
+    const int s = 3 * m.unitShift;  // p < 2^94
+    if (s < 0 || s > 3 * 40) return false;
+    if (s >= 64) {
+        out.high = p << (s - 64);
+        out.low = 0;
+    } else {
+        out.high = s == 0 ? p >> 64 : p >> (64 - s);
+        out.low = uint64_t(uint64_t(p) << s);
+    }
+    return true;
+}
+
+// Corners relative to corner 0; false when one is too far for exact arithmetic.
+bool relativeKeys(const HexMesh& m, size_t h, HexKeys& rel) {
+    const auto& c = m.hexes[h];
+    const Key& o = m.nodes[c[0]];
+    bool ok = true;
+    for (int i = 0; i < 8; ++i) {
+        rel[i] = m.nodes[c[i]] - o;
+        for (int a = 0; a < 3; ++a) ok = ok && rel[i][a] > -kExactLimit && rel[i][a] < kExactLimit;
+    }
+    return ok;
+}
+
+// The hex is the axis-aligned box spanned by rel[6] in VTK corner order (most hexes are;
+// an axis may point either way).
+bool isBox(const HexKeys& rel) {
+    const Key& d = rel[6];
+    for (int i = 0; i < 8; ++i)
+        if (rel[i] != Key{kCorner[i][0] * d.x, kCorner[i][1] * d.y, kCorner[i][2] * d.z}) return false;
+    return true;
+}
+
+// Why hex h's level and template disagree with its shape on the lattice, or null.
+// Base cells (level 0) and uniform children (level >= 1) are the aligned cube of their
+// level; template hexes lie in the level-L cell of their centroid, widened by the quarter
+// cell a 3-template's merge moves nodes by.
+const char* levelMismatch(const HexMesh& m, size_t h, const Key& lo, const Key& hi, const Key& centroid, bool box) {
+    const int L = m.level[h];
+    const int t = int(m.origin[h]);
+    if (t >= kHexOriginCount) return "its template value is not a template";
+    if (L > m.unitShift - kSubBits) return "its level is deeper than the file's lattice allows";
+    const int64_t F = int64_t(1) << (m.unitShift - L);
+    bool cube = box;
+    for (int a = 0; a < 3 && cube; ++a) cube = hi[a] - lo[a] == F && (lo[a] & (F - 1)) == 0;
+    if (HexOrigin(t) == HexOrigin::Base) return L == 0 ? (cube ? nullptr : "it is marked a base cell but is not one")
+                                                       : "it is marked a base cell at a level above 0";
+    if (HexOrigin(t) == HexOrigin::Uniform)
+        return L == 0 ? "it is marked a uniform child at level 0"
+                      : (cube ? nullptr : "it is marked a uniform child but is not its level's cube");
+    if (cube) return "it is marked a template's hex but is a whole cell of its level";
+    for (int a = 0; a < 3; ++a) {
+        const int64_t c = (centroid[a] >> (m.unitShift - L)) * F;
+        if (lo[a] < c - F / 4 || hi[a] > c + F + F / 4) return "it does not lie in a cell of its level";
+    }
+    return nullptr;
+}
 
 }  // namespace
 
@@ -90,10 +226,6 @@ QualityStats qualityStats(const BigVector<float>& sj) {
     return q;
 }
 
-bool ValidationReport::volumeMatches() const {
-    return std::abs(volume - domainVolume) <= 1e-9 * std::max(1.0, domainVolume);
-}
-
 CoverageFn coverageFromBaseLevels(const GridSpec& grid, int unitShift, const std::vector<uint8_t>& levels) {
     if (int64_t(levels.size()) != grid.cellCount()) return {};
     return [grid, unitShift, &levels](const Key& p) {
@@ -129,21 +261,17 @@ ValidationReport validateMesh(const HexMesh& m, const std::vector<uint8_t>* base
 ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
     ValidationReport r;
     const bool boxDomain = options.boxDomain;
-    const BigVector<float>* sjIn = options.sj;
     r.boxDomain = boxDomain;
     r.hexes = int64_t(m.hexes.size());
     r.nodes = int64_t(m.nodes.size());
-    std::mutex problemMutex;
-    auto problem = [&](const std::string& s) {
-        std::lock_guard<std::mutex> lock(problemMutex);
-        if (r.problems.size() < 20) r.problems.push_back(s);
-    };
+    ProblemLog log;
     auto keyStr = [&](const Key& k) {
         const double s = 1.0 / double(int64_t(1) << m.unitShift);
         std::ostringstream o;
         o << "(" << double(k.x) * s << "," << double(k.y) * s << "," << double(k.z) * s << ")";
         return o.str();
     };
+    auto hexStr = [&](size_t h) { return "hex " + std::to_string(h); };
     std::array<int64_t, 3> extent;
     for (int a = 0; a < 3; ++a) extent[a] = m.grid.dims[a] << m.unitShift;
 
@@ -152,21 +280,17 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
         BigVector<Key> sorted(m.nodes.size());
         tbb::parallel_for(size_t(0), sorted.size(), [&](size_t i) { sorted[i] = m.nodes[i]; });
         tbb::parallel_sort(sorted.begin(), sorted.end());
-        // Duplicates counted in parallel; the first (smallest) one is reported.
-        using Dup = std::pair<int64_t, size_t>;  // count, first index
-        const Dup dup = tbb::parallel_reduce(
-            tbb::blocked_range<size_t>(1, std::max<size_t>(1, sorted.size()), 1 << 14), Dup{0, SIZE_MAX},
-            [&](const auto& rg, Dup d) {
+        r.duplicateNodes = tbb::parallel_reduce(
+            tbb::blocked_range<size_t>(1, std::max<size_t>(1, sorted.size()), 1 << 14), int64_t(0),
+            [&](const auto& rg, int64_t d) {
                 for (size_t i = rg.begin(); i != rg.end(); ++i)
                     if (sorted[i] == sorted[i - 1]) {
-                        ++d.first;
-                        d.second = std::min(d.second, i);
+                        ++d;
+                        log.add(ProblemLog::Duplicate, i, [&] { return "duplicate node at " + keyStr(sorted[i]); });
                     }
                 return d;
             },
-            [](Dup a, Dup b) { return Dup{a.first + b.first, std::min(a.second, b.second)}; });
-        r.duplicateNodes = dup.first;
-        if (dup.first) problem("duplicate node at " + keyStr(sorted[dup.second]));
+            [](int64_t a, int64_t b) { return a + b; });
         AtomicArray<uint8_t> used = atomicsFilled<uint8_t>(m.nodes.size(), 0);
         tbb::parallel_for(size_t(0), m.hexes.size(), [&](size_t h) {
             for (uint32_t n : m.hexes[h]) used[n].store(1, std::memory_order_relaxed);
@@ -181,74 +305,132 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
     }
 
     // Faces: coinciding ones grouped.
-    FaceTable faces(m);
-    r.degenerateHexes = faces.degenerateHexes();
-    if (r.degenerateHexes) problem(std::to_string(r.degenerateHexes) + " hexes repeat a node");
-    struct Tally {
-        int64_t unmatched = 0, over = 0, misoriented = 0, boundary = 0;
-    };
-    tbb::enumerable_thread_specific<Tally> tallies;
-    faces.forEachGroup([&](uint32_t n, const FaceEntry* g, size_t k) {
-        Tally& t = tallies.local();
-        if (k == 1 && !boxDomain) {
-            ++t.boundary;
-        } else if (k == 1) {
-            // Must lie on the domain boundary.
-            ++t.boundary;
-            const Key* q[4] = {&m.nodes[n], &m.nodes[g->o[0]], &m.nodes[g->o[1]], &m.nodes[g->o[2]]};
-            bool onBoundary = false;
-            for (int a = 0; a < 3 && !onBoundary; ++a) {
-                const int64_t v = (*q[0])[a];
-                if (v != 0 && v != extent[a]) continue;
-                bool same = true;
-                for (int i = 1; i < 4; ++i) same = same && (*q[i])[a] == v;
-                onBoundary = same;
+    std::vector<std::pair<uint32_t, uint8_t>> boundary;
+    {
+        FaceTable faces(m);
+        r.degenerateHexes = faces.degenerateHexes();
+        struct Tally {
+            int64_t unmatched = 0, over = 0, misoriented = 0;
+            std::vector<std::pair<uint32_t, uint8_t>> boundary;
+        };
+        tbb::enumerable_thread_specific<Tally> tallies;
+        auto faceKey = [](const FaceEntry& e) { return uint64_t(e.hex) << 3 | e.face; };
+        faces.forEachGroup([&](uint32_t n, const FaceEntry* g, size_t k) {
+            Tally& t = tallies.local();
+            if (k == 1) {
+                t.boundary.push_back({g->hex, g->face});
+                if (!boxDomain) return;
+                // Must lie on the domain boundary.
+                const Key* q[4] = {&m.nodes[n], &m.nodes[g->o[0]], &m.nodes[g->o[1]], &m.nodes[g->o[2]]};
+                bool onBoundary = false;
+                for (int a = 0; a < 3 && !onBoundary; ++a) {
+                    const int64_t v = (*q[0])[a];
+                    if (v != 0 && v != extent[a]) continue;
+                    bool same = true;
+                    for (int i = 1; i < 4; ++i) same = same && (*q[i])[a] == v;
+                    onBoundary = same;
+                }
+                if (onBoundary) return;
+                ++t.unmatched;
+                log.add(ProblemLog::Open, faceKey(*g), [&] {
+                    return "open face of " + hexStr(g->hex) + " inside the domain at " + keyStr(m.nodes[n]);
+                });
+            } else if (k == 2) {
+                if (g[0].succ == g[1].pred && g[0].pred == g[1].succ) return;
+                ++t.misoriented;
+                log.add(ProblemLog::Misoriented, faceKey(g[0]), [&] {
+                    return "hexes " + std::to_string(g[0].hex) + " and " + std::to_string(g[1].hex) +
+                           " share a face with the same orientation";
+                });
+            } else {
+                ++t.over;
+                log.add(ProblemLog::OverShared, faceKey(g[0]),
+                        [&] { return std::to_string(k) + " hexes share one face at " + keyStr(m.nodes[n]); });
             }
-            if (!onBoundary && t.unmatched++ < 3)
-                problem("open face of hex " + std::to_string(g->hex) + " inside the domain at " + keyStr(m.nodes[n]));
-        } else if (k == 2) {
-            if (!(g[0].succ == g[1].pred && g[0].pred == g[1].succ) && t.misoriented++ < 3)
-                problem("hexes " + std::to_string(g[0].hex) + " and " + std::to_string(g[1].hex) +
-                        " share a face with the same orientation");
-        } else if (t.over++ < 3) {
-            problem(std::to_string(k) + " hexes share one face at " + keyStr(m.nodes[n]));
+        });
+        for (Tally& t : tallies) {
+            r.unmatchedInteriorFaces += t.unmatched;
+            r.overSharedFaces += t.over;
+            r.misorientedFaces += t.misoriented;
+            boundary.insert(boundary.end(), t.boundary.begin(), t.boundary.end());
         }
-    });
-    for (const Tally& t : tallies) {
-        r.unmatchedInteriorFaces += t.unmatched;
-        r.overSharedFaces += t.over;
-        r.misorientedFaces += t.misoriented;
-        r.boundaryFaces += t.boundary;
+    }
+    std::sort(boundary.begin(), boundary.end());
+    r.boundaryFaces = int64_t(boundary.size());
+
+    // Hanging nodes and T-junctions: boundary faces that other boundary faces touch.
+    {
+        const ContactSearch cs = findBoundaryContacts(m, boundary, options.tolerance, ProblemLog::kPerKind);
+        r.hangingFaces = cs.faces;
+        for (const FaceContact& c : cs.first) {
+            const auto [h, f] = boundary[c.face];
+            const std::string face = std::string(c.onEdge ? "on an edge of" : "inside") + " the " +
+                                     std::string("-x+x-y+y-z+z").substr(size_t(2 * f), 2) + " face of " + hexStr(h);
+            log.add(ProblemLog::Hanging, c.face, [&] {
+                return c.centre ? "the centre of a boundary face of " + hexStr(boundary[c.other].first) + " lies " +
+                                      face + " (overlapping boundary faces)"
+                                : "node " + std::to_string(c.other) + " at " + keyStr(m.nodes[c.other]) + " lies " +
+                                      face + " (a hanging node: the faces there do not match)";
+            });
+        }
     }
 
-    // Jacobians, volume and coverage.
+    // Scaled Jacobians, and the stored ones compared.
     BigVector<float> own;
-    const BigVector<float>* sj = sjIn;
+    const BigVector<float>* sj = options.sj;
     if (!sj || sj->size() != m.hexes.size()) {
         own = scaledJacobians(m);
         sj = &own;
     }
     r.quality = qualityStats(*sj);
+    const BigVector<float>* stored = options.storedSJ;
+    r.sjChecked = stored && stored->size() == m.hexes.size();
+    r.levelsChecked = options.checkLevels && m.level.size() == m.hexes.size() &&
+                      m.origin.size() == m.hexes.size() && m.unitShift >= kSubBits;
+
+    // Jacobians, cell fields, volume and coverage, hex by hex; exact on the keys.
     const int64_t base = int64_t(1) << m.unitShift;
     r.coverageChecked = bool(options.coverage);
     struct Acc {
-        double volume = 0;
-        int64_t inverted = 0, coverage = 0;
+        ExactSum volume;
+        int64_t inverted = 0, oversized = 0, coverage = 0, sj = 0, level = 0;
     };
     tbb::enumerable_thread_specific<Acc> accs;
     tbb::parallel_for(tbb::blocked_range<size_t>(0, m.hexes.size(), 4096), [&](const auto& rg) {
         Acc& acc = accs.local();
         for (size_t h = rg.begin(); h != rg.end(); ++h) {
-            const HexPoints p = localPoints(m, h);
-            if (minCornerJacobian(p) <= 0) {
-                if (acc.inverted++ < 3)
-                    problem("hex " + std::to_string(h) + " is inverted (corner Jacobian <= 0) at " +
-                            keyStr(m.nodes[m.hexes[h][0]]));
+            const Key& k0 = m.nodes[m.hexes[h][0]];
+            if (r.sjChecked && !(std::abs((*stored)[h] - (*sj)[h]) <= options.sjTolerance)) {
+                ++acc.sj;
+                log.add(ProblemLog::StoredSJ, h, [&] {
+                    std::ostringstream o;
+                    o << hexStr(h) << " at " << keyStr(k0) << " has a stored scaled Jacobian of " << (*stored)[h]
+                      << ", but its shape gives " << (*sj)[h];
+                    return o.str();
+                });
             }
-            const double v = hexVolume(p);
-            acc.volume += v;
-            if (!r.coverageChecked) continue;
-            Key lo = m.nodes[m.hexes[h][0]], hi = lo, sum{0, 0, 0};
+            HexKeys rel;
+            if (!relativeKeys(m, h, rel)) {
+                ++acc.oversized;
+                log.add(ProblemLog::Oversized, h, [&] {
+                    return hexStr(h) + " at " + keyStr(k0) + " spans more than 2^37 lattice units: too large to be a cell";
+                });
+                if (minCornerJacobian(localPoints(m, h)) <= 0) ++acc.inverted;
+                continue;
+            }
+            const bool box = isBox(rel);
+            const I128 boxVolume = box ? I128(rel[6].x) * rel[6].y * rel[6].z : 0;  // signed: axes may be mirrored
+            const bool valid = box ? boxVolume > 0 : cornerJacobiansPositive(rel);
+            if (!valid) {
+                ++acc.inverted;
+                log.add(ProblemLog::Inverted, h, [&] {
+                    return hexStr(h) + " is inverted (corner Jacobian <= 0) at " + keyStr(k0);
+                });
+            }
+            const I128 v12 = box ? 12 * boxVolume : hexVolume12(rel);
+            acc.volume.add(v12);
+            if (!r.coverageChecked && !r.levelsChecked) continue;
+            Key lo = k0, hi = lo, sum{0, 0, 0};
             for (uint32_t n : m.hexes[h]) {
                 const Key& k = m.nodes[n];
                 for (int a = 0; a < 3; ++a) {
@@ -257,28 +439,55 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
                 }
                 sum = sum + k;
             }
-            // The requirement at the centroid (the vertex mean; inside for any valid hex).
+            // The centroid (the vertex mean; inside for any valid hex).
             const Key centroid{sum.x / 8, sum.y / 8, sum.z / 8};
+            if (r.levelsChecked)
+                if (const char* why = levelMismatch(m, h, lo, hi, centroid, box)) {
+                    ++acc.level;
+                    log.add(ProblemLog::Level, h, [&] {
+                        return hexStr(h) + " at " + keyStr(centroid) + " has level " + std::to_string(m.level[h]) +
+                               " and template " + std::to_string(int(m.origin[h])) + ", but " + why;
+                    });
+                }
+            if (!r.coverageChecked) continue;
             const int t = options.coverage(centroid);
             const int64_t size = base >> t;
-            const double cube = std::pow(double(size) / double(base), 3);
-            bool ok = v <= cube * (1 + 1e-9);
+            bool ok = v12 <= 12 * I128(size) * size * size;
             for (int a = 0; a < 3; ++a) ok = ok && (hi[a] - lo[a]) * 4 <= size * 5;
             if (!ok) {
-                if (acc.coverage++ < 3)
-                    problem("hex " + std::to_string(h) + " at " + keyStr(centroid) +
-                            " is coarser than its target level " + std::to_string(t));
+                ++acc.coverage;
+                log.add(ProblemLog::Coverage, h, [&] {
+                    return hexStr(h) + " at " + keyStr(centroid) + " is coarser than its target level " +
+                           std::to_string(t);
+                });
             }
         }
     });
+    ExactSum volume;
     for (const Acc& a : accs) {
-        r.volume += a.volume;
+        volume.add(a.volume);
         r.invertedHexes += a.inverted;
+        r.oversizedHexes += a.oversized;
         r.coverageViolations += a.coverage;
+        r.sjMismatches += a.sj;
+        r.levelMismatches += a.level;
     }
+    if (r.degenerateHexes)
+        for (size_t h = 0, shown = 0; h < m.hexes.size() && shown < ProblemLog::kPerKind; ++h) {
+            const auto& c = m.hexes[h];
+            bool repeats = false;
+            for (int i = 0; i < 8; ++i)
+                for (int j = i + 1; j < 8; ++j) repeats = repeats || c[i] == c[j];
+            if (!repeats) continue;
+            ++shown;
+            log.add(ProblemLog::Degenerate, h, [&] { return hexStr(h) + " repeats a node"; });
+        }
     const double h3 = std::pow(m.grid.cellSize, 3);
-    r.volume *= h3;
+    r.volume = volume.toDouble() / 12 * std::ldexp(h3, -3 * m.unitShift);
     r.domainVolume = double(m.grid.dims[0]) * double(m.grid.dims[1]) * double(m.grid.dims[2]) * h3;
+    ExactSum domain;
+    r.volumeEqual = r.oversizedHexes == 0 && domainVolume12(m, domain) && volume == domain;
+    r.problems = log.list();
     return r;
 }
 
@@ -287,12 +496,24 @@ std::string formatValidation(const ValidationReport& r) {
     o << "hexes " << r.hexes << ", nodes " << r.nodes << "\n";
     o << "conformity: " << (r.conforming() ? "ok" : "FAILED") << " (open interior faces "
       << r.unmatchedInteriorFaces << ", over-shared " << r.overSharedFaces << ", misoriented "
-      << r.misorientedFaces << ", duplicate nodes " << r.duplicateNodes << ", degenerate hexes "
-      << r.degenerateHexes << ", unused nodes " << r.unusedNodes << ")\n";
-    o << "jacobian: " << (r.invertedHexes == 0 ? "ok" : "FAILED") << " (inverted hexes "
-      << r.invertedHexes << ")\n";
+      << r.misorientedFaces << ", faces with hanging nodes " << r.hangingFaces << ", duplicate nodes "
+      << r.duplicateNodes << ", degenerate hexes " << r.degenerateHexes << ", unused nodes " << r.unusedNodes
+      << ")\n";
+    o << "jacobian: " << (r.invertedHexes == 0 && r.oversizedHexes == 0 ? "ok" : "FAILED") << " (inverted hexes "
+      << r.invertedHexes;
+    if (r.oversizedHexes) o << ", hexes too large for the lattice " << r.oversizedHexes;
+    o << ")\n";
     o << "scaled jacobian: min " << r.quality.minSJ << ", mean " << r.quality.meanSJ << ", below 0.2: "
       << r.quality.below02 << ", below 0.4: " << r.quality.below04 << "\n";
+    if (r.sjChecked || r.levelsChecked) {
+        o << "cell fields: " << (r.sjMismatches == 0 && r.levelMismatches == 0 ? "ok" : "FAILED") << " (";
+        if (r.sjChecked) o << "stored scaled_jacobian differs on " << r.sjMismatches << " hexes";
+        if (r.sjChecked && r.levelsChecked) o << ", ";
+        if (r.levelsChecked) o << "level/template inconsistent on " << r.levelMismatches << " hexes";
+        o << ")\n";
+    } else {
+        o << "cell fields: not checked (none stored)\n";
+    }
     if (r.coverageChecked)
         o << "coverage: " << (r.coverageViolations == 0 ? "ok" : "FAILED") << " (violations "
           << r.coverageViolations << ")\n";

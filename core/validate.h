@@ -1,16 +1,20 @@
 // validate.h: the checks a refined mesh must pass, as a library.
 //
 // - Conformity: every face is shared by exactly two hexes with opposite orientation,
-//   except faces on the domain boundary; no face is shared by three or more. With exact
-//   node keys this also rules out hanging nodes: a split face on one side only leaves
-//   unmatched faces in the interior.
-// - Validity: positive Jacobian determinant at every corner of every hex.
+//   except faces on the domain boundary; no face is shared by three or more; and no
+//   boundary face has another boundary face's node or centre on its edge or inside it
+//   (hanging nodes and T-junctions, found without knowing the domain).
+// - Validity: positive Jacobian determinant at every corner of every hex (exact).
 // - Quality: scaled Jacobian as Verdict defines it (corners and centre).
+// - Cell fields: the level and template of each hex agree with its shape on the lattice,
+//   and stored scaled Jacobians (a file's) with the recomputed ones.
 // - Coverage: every hex whose centroid lies in a base cell with target level t is no
 //   bigger than a level-t cube (volume), and reaches at most a quarter cell beyond one
 //   (the 3-template's merge moves nodes by a quarter cell).
-// - Volume: the hexes' exact volumes add up to the domain's.
-// Runs in parallel over hexes; memory is about 150 bytes per hex while it runs.
+// - Volume: the hexes' exact trilinear volumes, summed in integer arithmetic on the node
+//   keys, equal the domain's exactly.
+// Runs in parallel over hexes; every figure and message is the same for any thread
+// count. Memory is about 150 bytes per hex while it runs.
 #pragma once
 
 #include <array>
@@ -43,20 +47,27 @@ struct ValidationReport {
     int64_t unmatchedInteriorFaces = 0;  // hanging / open faces inside the domain
     int64_t overSharedFaces = 0;         // faces shared by more than two hexes
     int64_t misorientedFaces = 0;        // shared faces with the same orientation twice
+    int64_t hangingFaces = 0;            // boundary faces another boundary face touches
     int64_t invertedHexes = 0;           // a corner Jacobian <= 0
+    int64_t oversizedHexes = 0;          // too large for the lattice (> 2^37 units across)
     QualityStats quality;
+    bool sjChecked = false, levelsChecked = false;
+    int64_t sjMismatches = 0;     // stored scaled Jacobian differs from the recomputed one
+    int64_t levelMismatches = 0;  // level or template disagrees with the hex's shape
     bool coverageChecked = false;
     int64_t coverageViolations = 0;
     double volume = 0, domainVolume = 0;
-    std::vector<std::string> problems;  // the first few, with locations
+    bool volumeEqual = false;  // exactly (the sums of exact volumes)
+    std::vector<std::string> problems;  // the first few of each kind, with locations
 
     bool conforming() const {
         return duplicateNodes == 0 && degenerateHexes == 0 && unmatchedInteriorFaces == 0 &&
-               overSharedFaces == 0 && misorientedFaces == 0;
+               overSharedFaces == 0 && misorientedFaces == 0 && hangingFaces == 0;
     }
-    bool volumeMatches() const;
+    bool volumeMatches() const { return volumeEqual; }
     bool ok() const {
-        return conforming() && invertedHexes == 0 && coverageViolations == 0 && (!boxDomain || volumeMatches());
+        return conforming() && invertedHexes == 0 && oversizedHexes == 0 && coverageViolations == 0 &&
+               sjMismatches == 0 && levelMismatches == 0 && (!boxDomain || volumeMatches());
     }
 };
 
@@ -74,6 +85,15 @@ struct ValidateOptions {
     // The mesh must fill mesh.grid's box exactly (false for a foreign mesh: faces with
     // one hex are then counted, not judged, and the volume is reported only).
     bool boxDomain = true;
+    // Scaled Jacobians stored with the mesh (a file's), compared with the recomputed ones.
+    const BigVector<float>* storedSJ = nullptr;
+    double sjTolerance = 1e-6;
+    // mesh.level and mesh.origin describe the hexes on hexrefine's lattice (false for a
+    // foreign mesh, whose keys are a quantised box).
+    bool checkLevels = true;
+    // Distance in units within which a node counts as on another face: 0 for exact
+    // lattice keys, more for keys snapped from a foreign file's floating-point points.
+    double tolerance = 0;
 };
 
 ValidationReport validate(const HexMesh& mesh, const ValidateOptions& options);

@@ -7,8 +7,11 @@
 // split so that
 // `hexrefine check` can verify coverage from the file alone.
 //
-// Reading accepts what VTK writes without compression (appended raw, inline base64 or
-// ascii), hexahedra only; that is what the check command needs.
+// Reading accepts what VTK and meshio write: appended raw or base64, inline binary
+// (base64) or ascii, zlib-compressed or not, UInt32 or UInt64 headers, either byte order;
+// one piece of hexahedra (or voxels). The XML is parsed in full, closing tags included,
+// and every array must have exactly the length the piece's counts give: a cut-off or
+// damaged file is an IoError naming what is wrong, never a partial mesh.
 #pragma once
 
 #include <array>
@@ -37,8 +40,13 @@ struct VtuContents {
     bool wholeDomain = false;    // ... and the mesh fills that grid's box
     std::vector<SplitCell> targets;  // the refinement request, when recorded
     bool hasTargets = false;
+    bool hasLevels = false;           // cell data level and template were stored (in mesh)
     BigVector<float> scaledJacobian;  // as stored, when present
     double maxSnapError = 0;  // largest distance of a point from its lattice key, in cells
+    int64_t offLattice = 0;   // hexrefine grid: points not exactly at their key's position
+    // Distance in units within which two points may be the same (0 on hexrefine's exact
+    // lattice; for a foreign file, the rounding of its coordinates).
+    double tolerance = 0;
 };
 
 VtuContents readVtu(const std::string& path);

@@ -80,6 +80,7 @@ TEST(Vtu, ReadsAsciiFilesFromOtherTools) {
     ASSERT_EQ(c.mesh.hexCount(), 2u);
     ValidateOptions vo;
     vo.boxDomain = false;
+    vo.checkLevels = false;  // no lattice: its keys are a quantised box
     ValidationReport v = validate(c.mesh, vo);
     EXPECT_TRUE(v.ok()) << formatValidation(v);
     EXPECT_EQ(v.boundaryFaces, 10);
