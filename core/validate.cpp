@@ -147,16 +147,25 @@ bool isBox(const HexKeys& rel) {
     return true;
 }
 
+// Bits below a level's cell that its templates' nodes may use: each of the three passes
+// adds midpoints of the sub-hexes before it (a bit each), a 3-template's merge quarter
+// points of one (two more). The property tests' meshes use four.
+constexpr int kTemplateBits = 5;
+
 // Why hex h's level and template disagree with its shape on the lattice, or null.
 // Base cells (level 0) and uniform children (level >= 1) are the aligned cube of their
 // level; template hexes lie in the level-L cell of their centroid, widened by the quarter
-// cell a 3-template's merge moves nodes by.
+// cell a 3-template's merge moves nodes by; every node is on the level's template grid.
 const char* levelMismatch(const HexMesh& m, size_t h, const Key& lo, const Key& hi, const Key& centroid, bool box) {
     const int L = m.level[h];
     const int t = int(m.origin[h]);
     if (t >= kHexOriginCount) return "its template value is not a template";
     if (L > m.unitShift - kSubBits) return "its level is deeper than the file's lattice allows";
     const int64_t F = int64_t(1) << (m.unitShift - L);
+    const int64_t grain = (F >> kTemplateBits) - 1;
+    for (uint32_t n : m.hexes[h])
+        for (int a = 0; a < 3; ++a)
+            if (m.nodes[n][a] & grain) return "a node of it is off the grid of its level's templates";
     bool cube = box;
     for (int a = 0; a < 3 && cube; ++a) cube = hi[a] - lo[a] == F && (lo[a] & (F - 1)) == 0;
     if (HexOrigin(t) == HexOrigin::Base) return L == 0 ? (cube ? nullptr : "it is marked a base cell but is not one")
@@ -265,10 +274,11 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
     r.hexes = int64_t(m.hexes.size());
     r.nodes = int64_t(m.nodes.size());
     ProblemLog log;
-    auto keyStr = [&](const Key& k) {
-        const double s = 1.0 / double(int64_t(1) << m.unitShift);
+    auto keyStr = [&](const Key& k) {  // the physical position
+        const double s = m.grid.cellSize / double(int64_t(1) << m.unitShift);
         std::ostringstream o;
-        o << "(" << double(k.x) * s << "," << double(k.y) * s << "," << double(k.z) * s << ")";
+        o << "(" << m.grid.origin[0] + double(k.x) * s << "," << m.grid.origin[1] + double(k.y) * s << ","
+          << m.grid.origin[2] + double(k.z) * s << ")";
         return o.str();
     };
     auto hexStr = [&](size_t h) { return "hex " + std::to_string(h); };

@@ -151,8 +151,10 @@ namespace {
 
 [[noreturn]] void fail(const std::string& path, const std::string& what) { throw IoError(path + ": " + what); }
 
-// A foreign file's lattice: 2^32 units over its bounding box.
-constexpr int kForeignShift = 32;
+// A foreign file's lattice: 2^36 units over a power of two at least its bounding box's
+// size (so that dyadic coordinates, integers among them, are exact keys), within the
+// 2^37 units a hex may span for exact arithmetic.
+constexpr int kForeignShift = 36;
 
 bool isSpace(char c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r'; }
 bool isNameChar(char c) {
@@ -230,6 +232,9 @@ private:
             return;
         }
         Element& el = mk_.elements[open_.back()];
+        // Only arrays (and the values of VTK's information keys) hold text.
+        if (el.name != "DataArray" && el.name != "Value" && !blank(b, e))
+            fail(path_, "has text in <" + el.name + "> at byte " + std::to_string(b) + " (malformed VTK XML)");
         if (!el.hasText && el.children.empty()) {
             el.hasText = true;
             el.textBegin = b;
@@ -241,6 +246,7 @@ private:
     size_t name(size_t p, std::string& out) const {
         const size_t b = p;
         while (p < d_.size() && isNameChar(d_[p])) ++p;
+        if (p == d_.size()) fail(path_, "is cut off inside an XML tag");
         if (p == b) fail(path_, "has a malformed XML tag at byte " + std::to_string(b));
         out.assign(d_, b, p - b);
         return p;
@@ -287,7 +293,7 @@ private:
         bool empty = false;
         while (true) {
             const size_t q = skipSpace(p);
-            if (q >= d_.size()) fail(path_, "is cut off inside the tag <" + el.name + ">");
+            if (q + 1 >= d_.size()) fail(path_, "is cut off inside the tag <" + el.name + ">");
             if (d_[q] == '>') {
                 p = q + 1;
                 break;
@@ -299,16 +305,18 @@ private:
             }
             if (q == p) fail(path_, "has a malformed tag <" + el.name + "> at byte " + std::to_string(lt));
             std::string key;
+            auto cut = [&] { fail(path_, "is cut off inside the tag <" + el.name + ">"); };
+            auto malformed = [&] { fail(path_, "has a malformed attribute '" + key + "' in <" + el.name + ">"); };
             size_t r = skipSpace(name(q, key));
-            if (r >= d_.size() || d_[r] != '=') fail(path_, "has a malformed attribute '" + key + "' in <" + el.name + ">");
+            if (r >= d_.size()) cut();
+            if (d_[r] != '=') malformed();
             r = skipSpace(r + 1);
-            if (r >= d_.size() || (d_[r] != '"' && d_[r] != '\''))
-                fail(path_, "has a malformed attribute '" + key + "' in <" + el.name + ">");
+            if (r >= d_.size()) cut();
+            if (d_[r] != '"' && d_[r] != '\'') malformed();
             const size_t close = d_.find(d_[r], r + 1);
-            if (close == std::string::npos) fail(path_, "is cut off inside the tag <" + el.name + ">");
+            if (close == std::string::npos) cut();
             const std::string raw = d_.substr(r + 1, close - r - 1);
-            if (raw.find('<') != std::string::npos)
-                fail(path_, "has a malformed attribute '" + key + "' in <" + el.name + ">");
+            if (raw.find('<') != std::string::npos) malformed();
             if (el.attr(key)) fail(path_, "repeats the attribute '" + key + "' in <" + el.name + ">");
             el.attrs.emplace_back(key, entities(raw, r));
             p = close + 1;
@@ -437,6 +445,7 @@ class RawSource {
 public:
     RawSource(const uint8_t* p, size_t n) : p_(p), n_(n) {}
     size_t left() const { return n_ - at_; }
+    size_t used() const { return at_; }
     const uint8_t* take(size_t n, std::vector<uint8_t>&) {
         if (n > left()) return nullptr;
         at_ += n;
@@ -452,8 +461,9 @@ private:
 // its data separately, each padded, so '=' may come in the middle of the text.
 class Base64Source {
 public:
-    Base64Source(const char* b, const char* e, const std::string& path) : p_(b), e_(e), path_(path) {}
+    Base64Source(const char* b, const char* e, const std::string& path) : b_(b), p_(b), e_(e), path_(path) {}
     size_t left() const { return size_t(e_ - p_) / 4 * 3 + (pending_.size() - used_); }
+    size_t used() const { return size_t(p_ - b_); }  // characters
     const uint8_t* take(size_t n, std::vector<uint8_t>& out) {
         if (n > left()) return nullptr;
         out.resize(n);
@@ -494,6 +504,7 @@ private:
         return true;
     }
 
+    const char* b_;
     const char* p_;
     const char* e_;
     const std::string& path_;
@@ -567,13 +578,34 @@ public:
         if (a.offset > len) fail(path_, "is cut off (" + a.what + " starts beyond the appended data)");
         if (mk_.appendedEncoding == "raw") {
             RawSource s(reinterpret_cast<const uint8_t*>(d_.data()) + mk_.appendedBegin + a.offset, len - a.offset);
-            return binary(s, a, count);
+            Values v = binary(s, a, count);
+            ends_[a.offset] = a.offset + s.used();
+            return v;
         }
         if (mk_.appendedEncoding == "base64") {
             Base64Source s(d_.data() + mk_.appendedBegin + a.offset, d_.data() + mk_.appendedEnd, path_);
-            return binary(s, a, count);
+            Values v = binary(s, a, count);
+            ends_[a.offset] = a.offset + s.used();
+            return v;
         }
         fail(path_, "has appended data with encoding '" + mk_.appendedEncoding + "'; VTK writes raw or base64");
+    }
+
+    // After the appended array that starts last, when it was read: only whitespace (a
+    // damaged or padded block would otherwise go unnoticed there).
+    void checkTail() const {
+        if (!mk_.appended) return;
+        uint64_t last = 0;
+        bool any = false;
+        for (const Element& e : mk_.elements)
+            if (e.name == "DataArray" && e.attr("format") && *e.attr("format") == "appended") {
+                last = std::max(last, countAttr(e, "offset", true, path_));
+                any = true;
+            }
+        const auto it = ends_.find(last);
+        if (!any || it == ends_.end()) return;
+        for (size_t i = mk_.appendedBegin + it->second; i < mk_.appendedEnd; ++i)
+            if (!isSpace(d_[i])) fail(path_, "has bytes after its last appended array (a damaged file)");
     }
 
 private:
@@ -716,6 +748,7 @@ private:
     const Markup& mk_;
     const Format& f_;
     const std::string& path_;
+    mutable std::map<uint64_t, size_t> ends_;  // appended arrays read: offset -> end
 };
 
 // --- the unstructured grid
@@ -849,7 +882,7 @@ std::vector<double> fieldValues(const ArrayReader& r, const PieceArrays& pa, con
                                 bool wholeNumbers, const std::string& path) {
     const auto it = pa.fieldData.find(name);
     if (it == pa.fieldData.end())
-        fail(path, "has hexrefine_dims but no " + std::string(name) + " (a damaged hexrefine file)");
+        fail(path, "has hexrefine's field data but no " + std::string(name) + " (a damaged hexrefine file)");
     const ArrayRef a = r.ref(*it->second, std::string("field data ") + name);
     const uint64_t n = countAttr(*it->second, "NumberOfTuples", true, path) * a.components;
     if (need && n != need) fail(path, std::string(name) + " holds " + std::to_string(n) + " values, not " + std::to_string(need));
@@ -865,9 +898,22 @@ std::vector<double> fieldValues(const ArrayReader& r, const PieceArrays& pa, con
     return out;
 }
 
+// hexrefine's field data: any array of it makes a file hexrefine's, which then must
+// have all of them (a damaged name must not turn it into a foreign file checked less).
+constexpr const char* kGridFields[] = {"hexrefine_dims",         "hexrefine_origin",      "hexrefine_cell_size",
+                                       "hexrefine_unit_shift",   "hexrefine_whole_domain", "hexrefine_split_cells"};
+bool hexrefineFile(const PieceArrays& pa) {
+    for (const auto& [name, e] : pa.fieldData)
+        if (name.rfind("hexrefine_", 0) == 0) return true;
+    return false;
+}
+
 // hexrefine's base grid and lattice, from the field data.
 void readGrid(const ArrayReader& r, const PieceArrays& pa, VtuContents& out, const std::string& path) {
     HexMesh& m = out.mesh;
+    for (const char* name : kGridFields)
+        if (!pa.fieldData.count(name))
+            fail(path, "has hexrefine's field data but no " + std::string(name) + " (a damaged hexrefine file)");
     const auto dims = fieldValues(r, pa, "hexrefine_dims", 3, true, path);
     const auto org = fieldValues(r, pa, "hexrefine_origin", 3, false, path);
     const auto cs = fieldValues(r, pa, "hexrefine_cell_size", 1, false, path);
@@ -885,13 +931,9 @@ void readGrid(const ArrayReader& r, const PieceArrays& pa, VtuContents& out, con
     if (!(cs[0] > 0)) fail(path, "hexrefine_cell_size must be positive");
     m.grid.cellSize = cs[0];
     out.hexrefineGrid = true;
-    out.wholeDomain = true;
-    if (pa.fieldData.count("hexrefine_whole_domain")) {
-        const double w = fieldValues(r, pa, "hexrefine_whole_domain", 1, true, path)[0];
-        if (w != 0 && w != 1) fail(path, "hexrefine_whole_domain is neither 0 nor 1");
-        out.wholeDomain = w == 1;
-    }
-    if (!pa.fieldData.count("hexrefine_split_cells")) return;
+    const double w = fieldValues(r, pa, "hexrefine_whole_domain", 1, true, path)[0];
+    if (w != 0 && w != 1) fail(path, "hexrefine_whole_domain is neither 0 nor 1");
+    out.wholeDomain = w == 1;
     const auto tv = fieldValues(r, pa, "hexrefine_split_cells", 0, true, path);
     const int maxLevel = m.unitShift - kSubBits;
     for (size_t i = 0; i + 3 < tv.size(); i += 4) {
@@ -928,11 +970,14 @@ void readPoints(const ArrayReader& r, const PieceArrays& pa, uint64_t points, Vt
         }
         double ext = 0;
         for (int k = 0; k < 3; ++k) ext = std::max(ext, hi[k] - lo[k]);
-        if (!std::isfinite(ext)) fail(path, "has points too far apart to measure in double precision");
-        m.grid.cellSize = ext > 0 ? ext : 1.0;
+        if (!(ext < 1e300)) fail(path, "has points too far apart to measure in double precision");
+        int e = 0;
+        std::frexp(ext > 0 ? ext : 1.0, &e);  // ext < 2^e
+        m.grid.cellSize = std::ldexp(1.0, e);
         m.grid.dims = {1, 1, 1};
-        for (int k = 0; k < 3; ++k) m.grid.origin[size_t(k)] = lo[k];
         m.unitShift = kForeignShift;
+        const double unit = std::ldexp(1.0, e - kForeignShift);
+        for (int k = 0; k < 3; ++k) m.grid.origin[size_t(k)] = std::floor(lo[k] / unit) * unit;
         const double eps = a.type == Type::Float32 ? std::ldexp(1.0, -23) : a.type == Type::Float64 ? std::ldexp(1.0, -52) : 0;
         out.tolerance = 2 + 16 * eps * big * std::ldexp(1.0, kForeignShift) / m.grid.cellSize;
     }
@@ -1026,9 +1071,10 @@ VtuContents readVtu(const std::string& path) {
     const ArrayReader reader(data, mk, format, path);
     VtuContents out;
     readCells(reader, pa, points, cells, out.mesh, path);
-    if (pa.fieldData.count("hexrefine_dims")) readGrid(reader, pa, out, path);
+    if (hexrefineFile(pa)) readGrid(reader, pa, out, path);
     readPoints(reader, pa, points, out, path);
     readCellFields(reader, pa, cells, out, path);
+    reader.checkTail();
     return out;
 }
 

@@ -24,6 +24,7 @@ function(hexrefine_cli_test name)
 endfunction()
 
 hexrefine_cli_test(test_cli test_cli.cpp)
+hexrefine_cli_test(test_cli_check test_cli_check.cpp)
 hexrefine_test(test_shapes test_shapes.cpp)
 hexrefine_test(test_three_template test_three_template.cpp)
 hexrefine_test(test_determinism test_determinism.cpp)
@@ -32,6 +33,7 @@ hexrefine_test(test_validate test_validate.cpp)
 
 add_executable(test_io test_io.cpp)
 target_link_libraries(test_io PRIVATE hexrefine_io ZLIB::ZLIB GTest::gtest GTest::gtest_main)
+target_compile_definitions(test_io PRIVATE HEXREFINE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(test_io DISCOVERY_TIMEOUT 60)
 hexrefine_test(test_criteria test_criteria.cpp)
 

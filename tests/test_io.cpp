@@ -15,7 +15,9 @@
 
 #include "core/refiner.h"
 #include "core/validate.h"
+#include "core/errors.h"
 #include "io/atomic_file.h"
+#include "io/check_mesh.h"
 #include "io/chunk_stream.h"
 #include "io/slice_image.h"
 #include "io/vdb_io.h"
@@ -85,6 +87,103 @@ TEST(Vtu, ReadsAsciiFilesFromOtherTools) {
     EXPECT_TRUE(v.ok()) << formatValidation(v);
     EXPECT_EQ(v.boundaryFaces, 10);
     EXPECT_NEAR(v.volume, 2.0, 1e-12);
+}
+
+namespace {
+
+// A small refined mesh as `refine` writes it: 120 hexes with transitions.
+std::string smallVtu(const std::string& path, bool wholeDomain = true) {
+    Targets t = Targets(5, 2, 2).box({0, 0, 0}, {1, 1, 1}, 1);
+    auto tree = targetsFromDense(t.grid, t.level);
+    RefineOutput out = refine(t.grid, *tree, {});
+    io::writeVtu(path, out.mesh, out.scaledJacobian, splitRecords(targetsFromBaseLevels(*tree)), {}, wholeDomain);
+    return readFile(path);
+}
+
+// What `hexrefine check` says of these bytes: 0 passed, 1 failed, 2 refused (bad input).
+// (On one thread: thousands of tiny meshes gain nothing from waking workers.)
+int checkBytes(const std::string& path, const std::string& bytes, std::string* message = nullptr) {
+    hexrefine::testing::writeFile(path, bytes);
+    std::ostringstream out;
+    tbb::task_arena one(1);
+    return one.execute([&] {
+        try {
+            return io::checkMeshFile(path, 0, out);
+        } catch (const InputError& e) {
+            if (message) *message = e.what();
+            return 2;
+        }
+    });
+}
+
+// Positions to damage: every byte of the XML, every `step`-th of the appended data.
+std::vector<size_t> positions(const std::string& file, size_t step) {
+    std::vector<size_t> at;
+    const size_t data = file.find("<AppendedData");
+    for (size_t i = 0; i < file.size(); i += i < data ? 1 : step) at.push_back(i);
+    return at;
+}
+
+}  // namespace
+
+TEST(Vtu, EveryCutIsRefused) {
+    // Cut after any byte: refused (bad input), as the closing tags are gone.
+    const hexrefine::testing::TempDir tmp("vtu");
+    for (bool whole : {true, false}) {
+        const std::string m = smallVtu(tmp / "m.vtu", whole);
+        ASSERT_EQ(checkBytes(tmp / "m.vtu", m), 0);
+        for (size_t n : positions(m, 7)) {
+            std::string why;
+            ASSERT_EQ(checkBytes(tmp / "cut.vtu", m.substr(0, n), &why), 2) << n;
+            if (n > 40) {
+                EXPECT_NE(why.find("cut off"), std::string::npos) << n << ": " << why;
+            }
+        }
+    }
+}
+
+TEST(Vtu, EveryFlippedByteFailsOrIsRefused) {
+    // Each byte inverted in turn: a failed check or a refusal, never a pass, except in
+    // the metadata the mesh does not depend on (the declaration, the file version, the
+    // points' name, the active scalar's name).
+    const hexrefine::testing::TempDir tmp("vtu");
+    const std::string m = smallVtu(tmp / "m.vtu", true);
+    auto inValue = [&](size_t i, const std::string& value) {
+        const size_t b = m.find(value);
+        return i >= b && i < b + value.size();
+    };
+    int counts[3] = {0, 0, 0};
+    for (size_t i : positions(m, getenv("ALL_BYTES") ? 1 : 2)) {
+        if (i < m.find("<UnstructuredGrid>") && !inValue(i, "type=\"UnstructuredGrid\"") &&
+            !inValue(i, "byte_order=\"LittleEndian\"") && !inValue(i, "header_type=\"UInt64\""))
+            continue;
+        if (inValue(i, "\"scaled_jacobian\">") || inValue(i, "\"Points\"")) continue;
+        std::string b = m;
+        b[i] = char(~b[i]);
+        const int verdict = checkBytes(tmp / "flip.vtu", b);
+        ASSERT_NE(verdict, 0) << "byte " << i << " of " << m.size();
+        ++counts[verdict];
+    }
+    EXPECT_GT(counts[1], 100);  // failed checks: fields, keys, geometry
+    EXPECT_GT(counts[2], 100);  // refusals: markup, headers, counts
+}
+
+TEST(Vtu, DamagedForeignFilesNeverCrash) {
+    // VTK's default encoding (base64, zlib), each byte inverted, cut or dropped: read or
+    // refused with a message, nothing else escapes.
+    const hexrefine::testing::TempDir tmp("vtu");
+    const std::string v = readFile(std::string(HEXREFINE_SOURCE_DIR) + "/tests/data/vtk/block_default.vtu");
+    ASSERT_EQ(checkBytes(tmp / "v.vtu", v), 0);
+    const size_t last = v.find_last_not_of(" \n") + 1;  // cuts in the final whitespace are harmless
+    for (size_t i = 0; i < v.size(); ++i) {
+        std::string b = v;
+        b[i] = char(~b[i]);
+        checkBytes(tmp / "flip.vtu", b);
+        if (i % 3 == 0 && i < last) {
+            EXPECT_EQ(checkBytes(tmp / "cut.vtu", v.substr(0, i)), 2) << i;
+        }
+        if (i % 5 == 0) checkBytes(tmp / "drop.vtu", v.substr(0, i) + v.substr(i + 1));
+    }
 }
 
 namespace {
