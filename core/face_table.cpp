@@ -338,7 +338,7 @@ ContactSearch findBoundaryContacts(const HexMesh& m, const std::vector<std::pair
     const SampleIndex index(std::move(samples));
 
     // Each face's contacts; per thread the first `keep` touched faces it saw.
-    const double tol4 = 4 * tolerance;
+    const double tol4 = std::min(4 * tolerance, std::ldexp(1.0, 56));
     const int64_t pad = int64_t(std::ceil(tol4));
     struct Found {
         int64_t faces = 0;

@@ -836,10 +836,11 @@ constexpr int kVoxelToHex[8] = {0, 1, 3, 2, 4, 5, 7, 6};
 // Cell types, offsets and connectivity into hexes.
 void readCells(const ArrayReader& r, const PieceArrays& pa, uint64_t points, uint64_t cells, HexMesh& m,
                const std::string& path) {
-    std::vector<uint8_t> voxel(size_t(cells), 0);
+    std::vector<uint8_t> voxel;
     {
         const ArrayRef a = r.ref(*pa.types, "the cell types");
         const Values t = r.read(a, cells);
+        voxel.assign(size_t(cells), 0);  // once the file is known to hold that many cells
         for (size_t i = 0; i < cells; ++i) {
             int64_t v;
             if (!t.whole(i, v)) fail(path, "cell " + std::to_string(i) + " has a cell type that is not a number");
@@ -942,7 +943,8 @@ void readGrid(const ArrayReader& r, const PieceArrays& pa, VtuContents& out, con
         SplitCell cell = c;
         for (size_t a = 0; a < 3; ++a) {
             const double v = tv[i + 1 + a];
-            if (!(v >= 0 && v < double(m.grid.dims[a] << c[0]))) fail(path, "recorded split cell outside the grid");
+            if (!(v >= 0 && v < double(m.grid.dims[a] << c[0]) && v < double(INT32_MAX)))
+                fail(path, "recorded split cell outside the grid");
             cell[a + 1] = int32_t(v);
         }
         out.targets.push_back(cell);
@@ -977,9 +979,14 @@ void readPoints(const ArrayReader& r, const PieceArrays& pa, uint64_t points, Vt
         m.grid.dims = {1, 1, 1};
         m.unitShift = kForeignShift;
         const double unit = std::ldexp(1.0, e - kForeignShift);
-        for (int k = 0; k < 3; ++k) m.grid.origin[size_t(k)] = std::floor(lo[k] / unit) * unit;
+        for (int k = 0; k < 3; ++k) {
+            m.grid.origin[size_t(k)] = std::floor(lo[k] / unit) * unit;
+            if (!std::isfinite(m.grid.origin[size_t(k)]))
+                fail(path, "has coordinates too large for how close its points are (beyond double precision)");
+        }
         const double eps = a.type == Type::Float32 ? std::ldexp(1.0, -23) : a.type == Type::Float64 ? std::ldexp(1.0, -52) : 0;
-        out.tolerance = 2 + 16 * eps * big * std::ldexp(1.0, kForeignShift) / m.grid.cellSize;
+        out.tolerance = std::min(2 + 16 * eps * big * std::ldexp(1.0, kForeignShift) / m.grid.cellSize,
+                                 std::ldexp(1.0, kForeignShift));
     }
     const double inv = std::ldexp(1.0, m.unitShift) / m.grid.cellSize;
     // On hexrefine's lattice a point must be exactly where the writer puts its key.

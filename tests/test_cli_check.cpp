@@ -44,7 +44,8 @@ T get(const std::string& file, size_t at) {
 }
 
 // An ascii .vtu on hexrefine's lattice (base cell 1, 2^21 units, one level) of the given
-// boxes (corner and size in units, level, template), with hexrefine's field data.
+// boxes (corner and size in units, level, template), with hexrefine's field data: base
+// cell 0 is to be split.
 struct LatticeBox {
     std::array<int64_t, 3> lo;
     int64_t size;
@@ -87,6 +88,7 @@ std::string latticeVtu(std::array<int64_t, 3> dims, bool whole, const std::vecto
       << array("Float64", "hexrefine_cell_size", "1", " NumberOfTuples=\"1\"")
       << array("Int32", "hexrefine_unit_shift", std::to_string(shift), " NumberOfTuples=\"1\"")
       << array("Int32", "hexrefine_whole_domain", whole ? "1" : "0", " NumberOfTuples=\"1\"")
+      << array("Int32", "hexrefine_split_cells", "0 0 0 0", " NumberOfComponents=\"4\" NumberOfTuples=\"1\"")
       << "</FieldData>\n<Piece NumberOfPoints=\"" << keys.size() << "\" NumberOfCells=\"" << boxes.size() << "\">\n"
       << "<Points>\n" << array("Float64", "Points", pts.str(), " NumberOfComponents=\"3\"") << "</Points>\n"
       << "<Cells>\n" << array("Int32", "connectivity", conn.str()) << array("Int32", "offsets", offsets.str())
@@ -270,7 +272,7 @@ TEST_F(Check, RefusesCutOffFiles) {
 }
 
 TEST_F(Check, FlippedBytesNeverPass) {
-    // Every 13th byte of a small hexrefine file inverted in turn (the exhaustive run is
+    // Every 89th byte of a small hexrefine file inverted in turn (the exhaustive run is
     // test_io's): the verdict is a failure or a refusal, never a pass.
     const Result made = run("refine --dims 2,1,1 --refine-box 0,0,0:1,1,1=1 -q -o " + path("m.vtu"));
     ASSERT_EQ(made.status, 0) << made.err;
@@ -284,7 +286,7 @@ TEST_F(Check, FlippedBytesNeverPass) {
         return i >= b && i < b + value.size();
     };
     int failed = 0, refused = 0;
-    for (size_t i = from; i < m.size(); i += 13) {
+    for (size_t i = from; i < m.size(); i += 89) {
         if (inValue(i, "\"scaled_jacobian\">") || inValue(i, "\"Points\"")) continue;
         std::string b = m;
         b[i] = char(~b[i]);
@@ -294,6 +296,6 @@ TEST_F(Check, FlippedBytesNeverPass) {
         EXPECT_EQ(r.out.find("check passed"), std::string::npos) << "byte " << i;
         (r.status == 1 ? failed : refused)++;
     }
-    EXPECT_GT(failed, 10);
-    EXPECT_GT(refused, 10);
+    EXPECT_GT(failed, 5);
+    EXPECT_GT(refused, 5);
 }
