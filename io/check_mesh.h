@@ -1,5 +1,7 @@
 // check_mesh.h: `hexrefine check`: a .vtu mesh read back and put through every validator
-// (conformity, Jacobians, scaled Jacobian, coverage of the targets it records, volume).
+// (conformity with hanging nodes, Jacobians, scaled Jacobian, the stored cell fields,
+// coverage of the targets it records, volume): exactly on hexrefine's lattice, within
+// the coordinates' rounding for another tool's file.
 #pragma once
 
 #include <ostream>

@@ -609,7 +609,7 @@ public:
     }
 
 private:
-    [[noreturn]] void cutOff(const ArrayRef& a) const { fail(path_, "is cut off (" + a.what + " ends early)"); }
+    [[noreturn]] void cutOff(const ArrayRef& a) const { fail(path_, "is cut off (inside " + a.what + ")"); }
 
     uint64_t word(const uint8_t* p) const {
         return f_.header == 8 ? load<uint64_t>(p, f_.swap) : load<uint32_t>(p, f_.swap);

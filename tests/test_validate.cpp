@@ -2,6 +2,7 @@
 // that cannot fail proves nothing).
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
+#include <tbb/task_arena.h>
 
 #include <cmath>
 #include <cstring>
@@ -365,8 +366,11 @@ TEST(Validate, SameReportForAnyThreadCount) {
         std::string first;
         ValidationReport r1;
         for (int threads : {1, 2, 3, 8}) {
+            // The arena has that many slots; the global limit lets that many threads in
+            // (more than this machine's cores).
             tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(threads));
-            const ValidationReport r = validate(m, o);
+            tbb::task_arena arena(threads);
+            const ValidationReport r = arena.execute([&] { return validate(m, o); });
             const std::string text = formatValidation(r);
             if (threads == 1) {
                 first = text, r1 = r;
