@@ -299,3 +299,25 @@ TEST_F(Check, FlippedBytesNeverPass) {
     EXPECT_GT(failed, 5);
     EXPECT_GT(refused, 5);
 }
+
+TEST_F(Check, ValidationIsTheSameForAnyThreadCount) {
+    // `refine --validate`: the verdict printed and the one in the report, to the last
+    // digit of the volume, for 1 and 8 threads (test_validate runs 1, 2, 3 and 8).
+    const std::string targets = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/ball_targets.vdb";
+    std::string printed, reported;
+    for (const char* t : {"1", "8"}) {
+        const Result r = run("refine --dims 32,32,32 --target-levels " + targets + " --threads " + t +
+                             " --validate -q -o " + path("m.vtu") + " --report " + path("r.json"));
+        ASSERT_EQ(r.status, 0) << r.err;
+        const std::string json = readFile(path("r.json"));
+        const size_t v = json.rfind("\"validation\"");  // the verdict, after the timings
+        ASSERT_NE(v, std::string::npos);
+        EXPECT_NE(r.out.find("volume: ok (32768 of 32768)"), std::string::npos) << r.out;
+        if (printed.empty()) {
+            printed = r.out, reported = json.substr(v);
+            continue;
+        }
+        EXPECT_EQ(r.out, printed) << t << " threads";
+        EXPECT_EQ(json.substr(v), reported) << t << " threads";
+    }
+}
