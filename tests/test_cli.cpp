@@ -347,7 +347,7 @@ TEST_F(Cli, EverythingButTimingsIsTheSameForAnyThreadCount) {
         mkdir(run_.c_str(), 0755);
         std::string outs;
         for (const char* e : exts) outs += " -o " + run_ + "/m." + e;
-        Result r = run("refine " + bunny + " --levels 2 --cells 12 --keep inside --threads " + t +
+        Result r = run("refine " + bunny + " --levels 2 --cells 12 --keep inside --validate --threads " + t +
                        " --report " + run_ + "/r.json" + outs);
         ASSERT_EQ(r.status, 0) << r.err;
         ASSERT_EQ(std::rename(run_.c_str(), dir.c_str()), 0);
@@ -355,7 +355,7 @@ TEST_F(Cli, EverythingButTimingsIsTheSameForAnyThreadCount) {
         ASSERT_TRUE(report.contains("seconds"));
         report.erase("seconds");
         const std::string out = withoutTimes(r.out);
-        ASSERT_NE(out.find("scaled Jacobian min"), std::string::npos) << out;
+        ASSERT_NE(out.find("volume: ok"), std::string::npos) << out;
         ASSERT_EQ(out.find("assembly"), std::string::npos) << out;  // the time table is gone
         if (firstOut.empty()) {
             firstOut = out, firstReport = report;
