@@ -28,8 +28,10 @@ if(HEXREFINE_SANITIZE OR HEXREFINE_FUZZ)
   # -O1, as AddressSanitizer recommends: OpenVDB's accessors at -O0 made the suite an hour
   # long. Still a Debug build: assertions on, no NDEBUG. Tests run a twentieth of their
   # seeds (tests/test_scale.h).
+  # Line tables are all the sanitizers' stack traces need, at a fraction of -g's
+  # compile time and memory on OpenVDB's templates.
   if(CMAKE_BUILD_TYPE STREQUAL "Debug")
-    add_compile_options(-O1)
+    add_compile_options(-O1 $<IF:$<CXX_COMPILER_ID:Clang>,-gline-tables-only,-g1>)
   endif()
   add_compile_definitions(HEXREFINE_TEST_DIVISOR=20)
 endif()

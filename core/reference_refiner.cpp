@@ -70,8 +70,7 @@ struct SheetFace {
 
 class LevelRun {
 public:
-    LevelRun(const GridSpec& grid, int level, int shift, const RefineOptions& opt)
-        : grid_(grid), L_(level), opt_(opt) {
+    LevelRun(const GridSpec& grid, int level, int shift, const RefineOptions& opt) : L_(level), opt_(opt) {
         size_ = int64_t(1) << (shift - level);
         for (int a = 0; a < 3; ++a) {
             nCells_[a] = grid.dims[a] << level;
@@ -361,7 +360,6 @@ private:
         stats.templatedCells[d] = nt;
     }
 
-    const GridSpec& grid_;
     int L_;
     RefineOptions opt_;
     int64_t size_;

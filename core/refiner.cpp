@@ -313,8 +313,8 @@ int64_t floorDiv(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) 
 
 class Assembler {
 public:
-    Assembler(const GridSpec& grid, int N, std::vector<FinalLevel>& levels, const PatternTable& table)
-        : grid_(grid), N_(N), shift_(unitShift(N)), levels_(levels), table_(table) {
+    Assembler(int N, std::vector<FinalLevel>& levels, const PatternTable& table)
+        : N_(N), shift_(unitShift(N)), levels_(levels) {
         // The table is complete once synthesis is done: index it directly.
         for (size_t i = 0; i < table.size(); ++i) byId_.push_back(&table[uint32_t(i)]);
     }
@@ -563,10 +563,8 @@ public:
     }
 
 private:
-    const GridSpec& grid_;
     int N_, shift_;
     std::vector<FinalLevel>& levels_;
-    const PatternTable& table_;
     std::vector<const Pattern*> byId_;
     std::vector<Key> orphans_;
     int64_t orphanBase_ = 0;
@@ -650,7 +648,7 @@ RefineOutput refineImpl(const GridSpec& grid, const RefinementTargets& targets, 
     out.mesh.grid = grid;
     out.mesh.unitShift = unitShift(N);
     progress("assembly", 0.8);
-    Assembler(grid, N, finals, table).run(out.mesh, out.scaledJacobian, clock);
+    Assembler(N, finals, table).run(out.mesh, out.scaledJacobian, clock);
     progress("assembly", 1.0);
     if (artifacts) {
         artifacts->regions = std::move(regions);
