@@ -67,6 +67,7 @@ add_library(hexrefine_io STATIC
   io/atomic_file.cpp
   io/vtu.cpp
   io/vdb_io.cpp
+  io/vdb_check.cpp
   io/report.cpp
   io/surface_mesh.cpp
   io/exodus_writer.cpp
@@ -83,11 +84,15 @@ find_path(EXODUS_INCLUDE_DIR exodusII.h REQUIRED)
 find_library(EXODUS_LIBRARY exoIIv2c REQUIRED)
 find_package(netCDF CONFIG REQUIRED)
 find_package(ZLIB REQUIRED)
+# Blosc directly, to check a .vdb's compressed chunks before OpenVDB decodes them (io/vdb_check).
+find_path(BLOSC_INCLUDE_DIR blosc.h REQUIRED)
+find_library(BLOSC_LIBRARY blosc REQUIRED)
 # HDF5 (under netCDF-4) directly, for one call: see io/exodus_writer.cpp.
 find_path(HDF5_C_INCLUDE_DIR H5public.h PATHS /usr/include/hdf5/serial REQUIRED)
 find_library(HDF5_C_LIBRARY NAMES hdf5_serial hdf5 REQUIRED)
-target_include_directories(hexrefine_io PRIVATE ${EXODUS_INCLUDE_DIR} ${HDF5_C_INCLUDE_DIR})
-target_link_libraries(hexrefine_io PRIVATE ${EXODUS_LIBRARY} netCDF::netcdf ${HDF5_C_LIBRARY} OpenEXR::OpenEXR ZLIB::ZLIB)
+target_include_directories(hexrefine_io PRIVATE ${EXODUS_INCLUDE_DIR} ${HDF5_C_INCLUDE_DIR} ${BLOSC_INCLUDE_DIR})
+target_link_libraries(hexrefine_io PRIVATE ${EXODUS_LIBRARY} netCDF::netcdf ${HDF5_C_LIBRARY} OpenEXR::OpenEXR ZLIB::ZLIB
+                      ${BLOSC_LIBRARY})
 
 # --- tools: the command line -----------------------------------------------------------
 add_executable(hexrefine tools/hexrefine.cpp)

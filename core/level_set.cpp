@@ -48,18 +48,39 @@ void checkUniformTransform(const openvdb::GridBase& g, const std::string& what) 
     const auto& xf = g.transform();
     if (!xf.isLinear())
         throw InputError(what + " has a non-linear (frustum) transform; resample it to a uniform axis-aligned grid");
-    const openvdb::Mat4d m = xf.baseMap()->getAffineMap()->getMat4();
-    const double s = m(0, 0);
+    // The matrix from where the map sends the axes, not from getAffineMap(): OpenVDB
+    // refuses to make an affine map of a tiny voxel, with an exception of its own.
+    const openvdb::math::MapBase& map = *xf.baseMap();
+    const openvdb::Vec3d t = map.applyMap(openvdb::Vec3d(0.0));
+    openvdb::Vec3d axis[3];
+    bool finite = t.isFinite();
+    for (int c = 0; c < 3; ++c) {
+        openvdb::Vec3d e(0.0);
+        e[c] = 1.0;
+        axis[c] = map.applyJacobian(e);
+        finite = finite && axis[c].isFinite();
+    }
+    if (!finite || !xf.voxelSize().isFinite())
+        throw InputError(what + " has a transform with NaN or infinite entries; the file is corrupt: copy or write it again");
+    const double s = axis[0][0];
     bool ok = s > 0;
-    for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) {
-            const double want = r == c ? s : 0.0;
-            ok = ok && std::abs(m(r, c) - want) <= 1e-9 * std::abs(s);
-        }
+    for (int c = 0; c < 3; ++c)
+        for (int r = 0; r < 3; ++r) ok = ok && std::abs(axis[c][r] - (r == c ? s : 0.0)) <= 1e-9 * std::abs(s);
     if (!ok)
         throw InputError(what + " has a non-uniform or rotated transform (voxel size " + vec(xf.voxelSize()) +
                          "); hexrefine needs cubic, axis-aligned voxels: resample it first "
                          "(for example with OpenVDB's resampleToMatch)");
+    // A linear map also stores its voxel size, read from the file as it is.
+    for (int c = 0; c < 3; ++c)
+        if (std::abs(xf.voxelSize()[c] - s) > 1e-9 * s)
+            throw InputError(what + " has an inconsistent transform (scale " + std::to_string(s) + ", voxel size " +
+                             vec(xf.voxelSize()) + "); the file is corrupt: copy or write it again");
+    // OpenVDB makes no transform of a voxel under cbrt(3e-15) (ScaleMap's determinant
+    // test), and later stages make some from this one.
+    if (!(s * s * s >= 3e-15))
+        throw InputError(what + " has voxels of " + std::to_string(s) + " (" + vec(xf.voxelSize()) +
+                         "), smaller than OpenVDB can work with (at least 1.4423e-05); scale the grid up "
+                         "(for example, write it in smaller units)");
 }
 
 void checkLevelSet(const openvdb::FloatGrid& g, const std::string& what) {
@@ -68,30 +89,39 @@ void checkLevelSet(const openvdb::FloatGrid& g, const std::string& what) {
     if (!std::isfinite(g.background()) || g.background() <= 0)
         throw InputError(what + " has background " + std::to_string(g.background()) +
                          "; a level set's background is its positive narrow-band width");
-    tbb::combinable<int64_t> bad([] { return int64_t(0); });
-    tbb::combinable<openvdb::Coord> where([] { return openvdb::Coord(); });
+    // How many values are not finite and the smallest (x, then y, then z) of them: the
+    // same for any thread count and any split of the leaves.
+    struct Bad {
+        int64_t count = 0;
+        openvdb::Coord first = openvdb::Coord::max();
+        void add(const openvdb::Coord& c) {
+            ++count;
+            if (c < first) first = c;
+        }
+    };
+    tbb::combinable<Bad> bad;
     openvdb::tree::LeafManager<const openvdb::FloatTree> lm(g.tree());
     // Inactive values too: interpolation near the band's edge reads them.
     tbb::parallel_for(lm.leafRange(), [&](const auto& r) {
+        Bad& b = bad.local();
         for (auto leaf = r.begin(); leaf; ++leaf) {
             const float* v = leaf->buffer().data();
             for (openvdb::Index i = 0; i < leaf->SIZE; ++i)
-                if (!std::isfinite(v[i])) {
-                    if (bad.local()++ == 0) where.local() = leaf->offsetToGlobalCoord(i);
-                }
+                if (!std::isfinite(v[i])) b.add(leaf->offsetToGlobalCoord(i));
         }
     });
     auto tiles = g.tree().cbeginValueAll();
     tiles.setMaxDepth(openvdb::FloatTree::ValueAllCIter::LEAF_DEPTH - 1);  // tiles only, not every voxel
     for (; tiles; ++tiles)
-        if (!std::isfinite(*tiles) && bad.local()++ == 0) where.local() = tiles.getCoord();
-    const int64_t n = bad.combine([](int64_t a, int64_t b) { return a + b; });
-    if (n) {
-        openvdb::Coord c;
-        where.combine_each([&](const openvdb::Coord& w) { c = w; });
-        throw InputError(what + " holds " + std::to_string(n) + " NaN or infinite values (e.g. at voxel " +
-                         vec(openvdb::Vec3d(c.asVec3d())) + "); repair or rebuild the level set");
-    }
+        if (!std::isfinite(*tiles)) bad.local().add(tiles.getCoord());
+    Bad all;
+    bad.combine_each([&](const Bad& b) {
+        all.count += b.count;
+        if (b.first < all.first) all.first = b.first;
+    });
+    if (all.count)
+        throw InputError(what + " holds " + std::to_string(all.count) + " NaN or infinite values (the first at voxel " +
+                         vec(openvdb::Vec3d(all.first.asVec3d())) + "); repair or rebuild the level set");
 }
 
 ZeroCrossing checkedZeroCrossing(const openvdb::FloatGrid& g, const std::string& what) {

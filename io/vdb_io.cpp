@@ -1,18 +1,26 @@
 #include "io/vdb_io.h"
 
+#include <fcntl.h>
 #include <openvdb/io/File.h>
 #include <openvdb/tree/LeafManager.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
+#include <cstring>
+#include <iomanip>
+#include <memory>
 #include <sstream>
 
 #include "core/errors.h"
 #include "core/level_set.h"
 #include "io/atomic_file.h"
+#include "io/output_file.h"
+#include "io/vdb_check.h"
 
 namespace hexrefine::io {
 
@@ -94,12 +102,10 @@ openvdb::math::Transform::Ptr cellTransform(const GridSpec& g, int L, bool nodeC
 
 // OpenVDB stamps every file with a random UUID (header bytes 21..56). Replace it by
 // one derived from the file's contents, so the same refinement gives the same bytes.
-void stampContentUuid(const std::string& path) {
-    std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
-    std::string data((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+void stampContentUuid(std::string& data) {
     constexpr size_t kAt = 21, kLen = 36;
     if (data.size() < kAt + kLen || data.compare(0, 4, " BDV") != 0 || data[kAt + 8] != '-')
-        throw IoError("unexpected VDB header layout in " + path);
+        throw InternalError("unexpected VDB header layout");
     uint64_t h1 = 0xCBF29CE484222325ull, h2 = 0x84222325CBF29CE4ull;
     for (size_t i = kAt + kLen; i < data.size(); ++i) {
         h1 = (h1 ^ uint8_t(data[i])) * 0x100000001B3ull;
@@ -108,79 +114,26 @@ void stampContentUuid(const std::string& path) {
     char uuid[kLen + 1];
     std::snprintf(uuid, sizeof uuid, "%08x-%04x-%04x-%04x-%012llx", unsigned(h1 >> 32), unsigned(h1 >> 16) & 0xFFFF,
                   unsigned(h1) & 0xFFFF, unsigned(h2 >> 48), (unsigned long long)(h2 & 0xFFFFFFFFFFFFull));
-    f.clear();
-    f.seekp(std::streamoff(kAt));
-    f.write(uuid, kLen);
-    if (!f) throw IoError("cannot write " + path);
+    data.replace(kAt, kLen, uuid, kLen);
 }
 
-// What the file's grid descriptors (format 222 and later) say about its layout. Delayed
-// loading maps the file, and a leaf past a cut-off end would be a bus error, not an
-// exception, so it is used only when every grid ends within the file. OpenVDB's serial
-// reader does not notice a cut in the last leaves either: a cut is refused here. Files
-// this does not understand (older formats, streams without grid offsets, odd values)
-// are left to OpenVDB's serial reader, as before.
-struct Layout {
-    enum Kind { Checked, CutOff, Unknown } kind = Unknown;
-    std::string why;  // CutOff: where the file ends too early
+// OpenVDB's File::write neither checks its stream nor reports a failed close (a full
+// disk gives a cut-off file and no error): the file is made in memory by the same
+// archive writer, then written through OutputFile, which reports every failure.
+class MemoryArchive : public openvdb::io::Archive {
+public:
+    std::string bytes(const openvdb::GridPtrVec& grids) const {
+        std::stringstream s(std::ios::in | std::ios::out | std::ios::binary);
+        write(s, grids, /*seekable=*/true);
+        if (!s) throw InternalError("the VDB writer failed in memory");
+        return s.str();
+    }
 };
 
-Layout checkLayout(const std::string& path, int64_t fileSize) {
-    Layout out;
-    std::ifstream f(path, std::ios::binary);
-    auto get = [&](auto& v) { return bool(f.read(reinterpret_cast<char*>(&v), sizeof v)); };
-    auto getString = [&](std::string* into) {
-        uint32_t n = 0;
-        if (!get(n)) return false;
-        std::string s(std::min<size_t>(n, size_t(fileSize)), '\0');
-        if (!f.read(s.data(), std::streamsize(s.size())) || s.size() < n) return false;
-        if (into) *into = std::move(s);
-        return true;
-    };
-    auto cutOff = [&](const std::string& why) {
-        out.kind = Layout::CutOff;
-        out.why = why + ", but the file has " + std::to_string(fileSize) + " bytes";
-        return out;
-    };
-    int64_t magic = 0;
-    uint32_t version = 0, major = 0, minor = 0, count = 0;
-    char offsets = 0;
-    if (!get(magic) || magic != 0x56444220 || !get(version) || version < 222 || version > 224 || !get(major) ||
-        !get(minor) || !get(offsets) || !offsets)
-        return out;
-    // From here on, running out of bytes means the file was cut.
-    char uuid[36];  // as text
-    if (!f.read(uuid, sizeof uuid) || !get(count)) return cutOff("it ends inside its header");
-    for (uint32_t i = 0; i < count; ++i) {  // file metadata: name, type, byte count, bytes
-        uint32_t bytes = 0;
-        if (!getString(nullptr) || !getString(nullptr) || !get(bytes)) return cutOff("it ends inside its metadata");
-        if (int64_t(f.tellg()) + int64_t(bytes) > fileSize) return cutOff("its metadata runs past the end");
-        f.seekg(std::streamoff(bytes), std::ios::cur);
-    }
-    int32_t grids = 0;
-    if (!get(grids)) return cutOff("it ends inside its header");
-    if (grids < 0) return out;
-    int64_t previousEnd = 0;
-    for (int32_t i = 0; i < grids; ++i) {  // descriptor: name, type, instance parent, three offsets
-        const std::string which = "grid " + std::to_string(i + 1) + " of " + std::to_string(grids);
-        std::string name, parent;
-        int64_t gridPos = 0, blockPos = 0, endPos = 0;
-        if (!getString(&name) || !getString(nullptr) || !getString(&parent) || !get(gridPos) || !get(blockPos) ||
-            !get(endPos))
-            return cutOff("it ends inside the description of " + which);
-        name = name.substr(0, name.find('\x1e'));  // instanced names carry a suffix
-        // Offsets only move forward (so this ends); an instance has no blocks of its own.
-        const bool blocksOk = parent.empty() ? (gridPos <= blockPos && blockPos <= endPos) : blockPos == 0;
-        if (!(gridPos >= int64_t(f.tellg()) && gridPos <= endPos && blocksOk && endPos >= previousEnd)) return out;
-        if (endPos > fileSize)
-            return cutOff("its " + which + ", '" + name + "', should end at byte " + std::to_string(endPos));
-        previousEnd = endPos;
-        f.seekg(std::streamoff(endPos));
-        if (i + 1 < grids && f.peek() == std::char_traits<char>::eof())
-            return cutOff("it ends after " + which + ", '" + name + "'");
-    }
-    out.kind = Layout::Checked;
-    return out;
+std::string shortNumber(double v) {
+    std::ostringstream o;
+    o << std::setprecision(3) << v;
+    return o.str();
 }
 
 // Decompresses delay-loaded leaf buffers in parallel (each leaf loads itself, under its
@@ -209,32 +162,73 @@ void refuseIfChanged(const std::string& path, const struct stat& before) {
 }
 
 
-struct Listing {
-    std::vector<std::string> names;
-    struct stat st;  // when opened: the mapped file must stay as it was
+// The input mapped read-only, for the format check (io/vdb_check) before OpenVDB opens
+// it; and how it was when opened.
+class MappedInput {
+public:
+    explicit MappedInput(const std::string& path) {
+        const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+        if (fd < 0)
+            throw InputError("cannot open " + path + ": " + (errno == ENOENT ? std::string("no such file") : std::strerror(errno)));
+        if (fstat(fd, &st_) != 0 || !S_ISREG(st_.st_mode)) {
+            ::close(fd);
+            throw InputError(path + " is not a regular file; give a .vdb file");
+        }
+        size_ = int64_t(st_.st_size);
+        if (size_ > 0) {
+            void* p = mmap(nullptr, size_t(size_), PROT_READ, MAP_PRIVATE, fd, 0);
+            if (p == MAP_FAILED) {
+                const int err = errno;
+                ::close(fd);
+                throw InputError("cannot read " + path + ": " + std::strerror(err));
+            }
+            data_ = static_cast<const uint8_t*>(p);
+        }
+        ::close(fd);
+    }
+    ~MappedInput() {
+        if (data_) munmap(const_cast<uint8_t*>(data_), size_t(size_));
+    }
+    MappedInput(const MappedInput&) = delete;
+    MappedInput& operator=(const MappedInput&) = delete;
+
+    const uint8_t* data() const { return data_; }
+    int64_t size() const { return size_; }
+    const struct stat& st() const { return st_; }
+
+private:
+    const uint8_t* data_ = nullptr;
+    int64_t size_ = 0;
+    struct stat st_;
 };
 
-// Opens a VDB file and lists its grids, with the messages every reader shares.
+struct Listing {
+    std::vector<std::string> names;
+    std::unique_ptr<MappedInput> input;  // the mapped file must stay as it was
+    VdbLayout layout;
+};
+
+// Opens a VDB file and lists its grids, with the messages every reader shares. OpenVDB
+// opens it only once its header, metadata, descriptors and grid headers passed the
+// check; each grid's tree is checked when it is read.
 Listing gridNames(openvdb::io::File& file, const std::string& path) {
-    struct stat st;
-    if (stat(path.c_str(), &st) != 0) throw InputError("cannot open " + path + ": no such file");
-    const Layout layout = checkLayout(path, int64_t(st.st_size));
-    if (layout.kind == Layout::CutOff)
-        throw InputError(path + " is cut off: " + layout.why + "; copy or write the file again");
+    Listing listing;
+    listing.input = std::make_unique<MappedInput>(path);
+    listing.layout = checkVdbLayout(path, listing.input->data(), listing.input->size());
     try {
         // Delayed loading lets readNamed decompress the leaves on every core instead of
         // one. The file is mapped in place (no private copy): it must not change while
         // it is read, which is checked as far as it can be, here and after reading.
+        // Without grid offsets OpenVDB reads every grid now, serially.
         file.setCopyMaxBytes(0);
-        file.open(layout.kind == Layout::Checked);
+        file.open(listing.layout.offsets);
     } catch (const std::exception& e) {
         throw InputError(path + " is not a readable VDB file (" + brief(e) + ")");
     }
-    refuseIfChanged(path, st);
-    std::vector<std::string> names;
-    for (auto it = file.beginName(); it != file.endName(); ++it) names.push_back(it.gridName());
-    if (names.empty()) throw InputError(path + " holds no grids (or is cut off after its header)");
-    return {names, st};
+    refuseIfChanged(path, listing.input->st());
+    for (auto it = file.beginName(); it != file.endName(); ++it) listing.names.push_back(it.gridName());
+    if (listing.names.empty()) throw InputError(path + " holds no grids");
+    return listing;
 }
 
 std::string listOf(const std::vector<std::string>& names) {
@@ -243,24 +237,32 @@ std::string listOf(const std::vector<std::string>& names) {
     return s;
 }
 
+// Reads a grid once its tree passed the check.
 openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& path, const std::string& name,
-                                 const Listing& listing) {
+                                 Listing& listing) {
     const auto& names = listing.names;
-    if (std::find(names.begin(), names.end(), name) == names.end())
+    const int index = findVdbGrid(listing.layout, name);
+    if (std::find(names.begin(), names.end(), name) == names.end() || index < 0)
         throw InputError(path + " has no grid named '" + name + "'; it holds: " + listOf(names));
+    const std::string& treeType = listing.layout.grids[size_t(index)].treeType;
+    if (!vdbTreeTypeChecked(treeType))
+        throw InputError("grid '" + name + "' of " + path + " is of type " +
+                         openvdb::GridBase::createGrid(treeType)->valueType() +
+                         ", which hexrefine does not read (it reads float, double, int32, int64, bool and mask grids)");
+    checkVdbTree(path, listing.input->data(), listing.input->size(), listing.layout, index);
     openvdb::GridBase::Ptr g;
     try {
         g = file.readGrid(name);
         loadAllLeaves(*g);
-        refuseIfChanged(path, listing.st);
+        refuseIfChanged(path, listing.input->st());
         return g;
     } catch (const InputError&) {
         throw;
     } catch (const std::exception& e) {
-        // A delay-loaded leaf whose data fails to decompress is left in a state that
-        // OpenVDB 10 cannot destroy (it frees its buffer as file info). The grid is
-        // abandoned, not freed: this is an error path, and the caller learns why. (The
-        // serial read throws before it hands out a grid, so g is set only here.)
+        // Not expected once the check passed. A delay-loaded leaf whose data fails to
+        // decompress is left in a state that OpenVDB 10 cannot destroy (it frees its
+        // buffer as file info): the grid is abandoned, not freed. (The serial read
+        // throws before it hands out a grid, so g is set only here.)
         if (g) new openvdb::GridBase::Ptr(std::move(g));
         throw InputError("cannot read grid '" + name + "' from " + path + ": the file is cut off or corrupt (" +
                          brief(e) + ")");
@@ -277,14 +279,18 @@ void splitGridSpec(const std::string& spec, std::string& path, std::string& name
 }
 
 bool vdbGridsEndWithinFile(const std::string& path) {
-    struct stat st;
-    return stat(path.c_str(), &st) == 0 && checkLayout(path, int64_t(st.st_size)).kind == Layout::Checked;
+    try {
+        const MappedInput input(path);
+        return checkVdbLayout(path, input.data(), input.size()).offsets;
+    } catch (const InputError&) {
+        return false;
+    }
 }
 
 openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string& nameIn, bool required) {
     openvdb::initialize();
     openvdb::io::File file(path);
-    const Listing listing = gridNames(file, path);
+    Listing listing = gridNames(file, path);
     const auto& names = listing.names;
     std::string name = nameIn;
     if (name.empty()) {
@@ -336,7 +342,7 @@ openvdb::FloatGrid::Ptr readFeatureGrid(const std::string& spec, const std::stri
     splitGridSpec(spec, path, name);
     if (path.empty()) throw InputError("--feature-grid " + spec + ": give it as FILE.vdb:NAME");
     openvdb::io::File file(path);
-    const Listing listing = gridNames(file, path);
+    Listing listing = gridNames(file, path);
     openvdb::GridBase::Ptr g = readNamed(file, path, name, listing);
     const std::string what = "feature grid '" + name + "' of " + path;
     checkUniformTransform(*g, what);
@@ -374,7 +380,7 @@ TargetLevels readTargetLevels(const std::string& spec, const GridSpec& grid) {
     std::string path = spec, name;
     splitGridSpec(spec, path, name);
     openvdb::io::File file(path);
-    const Listing listing = gridNames(file, path);
+    Listing listing = gridNames(file, path);
     const auto& names = listing.names;
     if (name.empty()) {
         if (names.size() > 1)
@@ -437,9 +443,29 @@ TargetLevels targetLevelsFromBoxes(const std::vector<RefineBox>& boxes, const Gr
     return out;
 }
 
+void checkVdbOutput(const GridSpec& grid, int levels) {
+    openvdb::initialize();
+    for (int L = 0; L < std::max(levels, 1); ++L) {
+        try {
+            cellTransform(grid, L, false);
+            cellTransform(grid, L, true);
+        } catch (const std::exception&) {
+            // ScaleMap refuses |det| < 3e-15: voxels under cbrt(3e-15).
+            const double smallest = std::cbrt(3e-15) * 1.0001;
+            throw InputError("a .vdb output cannot hold the refinement: its level-" + std::to_string(L) + " cells of " +
+                             shortNumber(grid.cellSize / double(int64_t(1) << L)) +
+                             " are smaller than the voxels OpenVDB can store (" + shortNumber(smallest) +
+                             " or larger); use a base cell of at least " +
+                             shortNumber(smallest * double(int64_t(1) << (std::max(levels, 1) - 1))) +
+                             " (--cell-size), fewer --levels, or scale the model up, or drop the .vdb output");
+        }
+    }
+}
+
 void writeRefinementVdb(const std::string& path, const GridSpec& grid, const RefinementTargets& targets,
                         const RefineArtifacts& art, const HexMesh& mesh, const BigVector<float>& sj) {
     openvdb::initialize();
+    checkVdbOutput(grid, int(art.regions.split.size()));
     openvdb::GridPtrVec grids;
     {
         auto g = openvdb::Int32Grid::create(maxLevelPerBaseCell(targets));
@@ -501,14 +527,16 @@ void writeRefinementVdb(const std::string& path, const GridSpec& grid, const Ref
         g->insertMeta("description", openvdb::StringMetadata("minimum scaled Jacobian of the hexes in each base cell"));
         grids.push_back(g);
     }
+    std::string bytes;
     try {
-        openvdb::io::File f(path);
-        f.write(grids);
-        f.close();
+        bytes = MemoryArchive().bytes(grids);
     } catch (const std::exception& e) {
         throw IoError("cannot write " + path + ": " + e.what());
     }
-    stampContentUuid(path);
+    stampContentUuid(bytes);
+    OutputFile f(path);
+    f.write(bytes.data(), bytes.size());
+    f.close();
 }
 
 }  // namespace hexrefine::io

@@ -1,12 +1,14 @@
 // vdb_io.h: target levels in, refinement grids out, as OpenVDB files.
 //
-// Reading decompresses a grid's leaves on every core (delayed loading, then a parallel
-// touch of each leaf), but only after checking that every grid the file's descriptors
-// list ends within the file: a mapped leaf past a cut-off end would be a bus error. A
-// file cut off anywhere is refused as such. Files the check does not understand (VDB
-// formats before 222, streams written without grid offsets) are read serially by
-// OpenVDB, which does not notice a cut inside the last leaves. The input must not change
-// while it is read (it is mapped): a change of size or time is refused.
+// Every .vdb is checked by io/vdb_check before OpenVDB reads any part of it (OpenVDB
+// trusts every count and size in a file): the header, metadata, descriptors and grid
+// headers when it is opened, a grid's whole tree, every compressed chunk decoded, before
+// that grid is read. A file cut off anywhere is refused as cut off, a damaged one as
+// corrupt, naming the part, with the same message for any thread count. Then the
+// grid's leaves are decompressed on every core (delayed loading, then a parallel touch
+// of each leaf). VDB formats 222 (OpenVDB 3) to 224 are read, with grid offsets (files)
+// or without (streams, read serially). The input must not change while it is read (it
+// is mapped): a change of size or time is refused.
 //
 // Target levels: any scalar grid (float, double, integer) whose active values are whole
 // numbers >= 0, or a bool/mask grid meaning level 1, in base-cell index space (voxel
@@ -50,7 +52,14 @@ struct RefineBox {
 };
 TargetLevels targetLevelsFromBoxes(const std::vector<RefineBox>& boxes, const GridSpec& grid);
 
-// Writes exactly `path`; wrap in an AtomicFile (io/atomic_file.h) for all-or-nothing.
+// Throws InputError unless a .vdb output can hold the grids of a refinement of `grid`
+// to `levels` levels: OpenVDB refuses transforms with voxels under about 1.44e-5, so the
+// cells of the finest level (cellSize / 2^(levels-1)) must be at least that. Call it
+// before any work when an output is a .vdb, with the deepest level the run can reach.
+void checkVdbOutput(const GridSpec& grid, int levels);
+
+// Writes exactly `path` (every write and the close checked: a full disk is an IoError);
+// wrap in an AtomicFile (io/atomic_file.h) for all-or-nothing.
 void writeRefinementVdb(const std::string& path, const GridSpec& grid, const RefinementTargets& targets,
                         const RefineArtifacts& artifacts, const HexMesh& mesh, const BigVector<float>& sj);
 
@@ -63,9 +72,9 @@ openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string&
 // as they are, bool and mask grids as 1 where active. Uniform transform required.
 openvdb::FloatGrid::Ptr readFeatureGrid(const std::string& spec, const std::string& defaultFile);
 
-// True if `path` is a VDB file (format 222-224, with grid offsets) whose every grid
-// descriptor says the grid ends within the file: the condition for the parallel read.
-// Exposed for tests.
+// True if `path` is a VDB file with grid offsets whose header, metadata, descriptors and
+// grid headers pass the check (every grid ends within the file): the condition for the
+// parallel read. Exposed for tests.
 bool vdbGridsEndWithinFile(const std::string& path);
 
 }  // namespace hexrefine::io
