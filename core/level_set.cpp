@@ -16,6 +16,12 @@ namespace hexrefine {
 
 namespace {
 
+std::string num(double v) {
+    std::ostringstream o;
+    o << v;
+    return o.str();
+}
+
 std::string vec(const openvdb::Vec3d& v) {
     std::ostringstream o;
     o << "(" << v.x() << ", " << v.y() << ", " << v.z() << ")";
@@ -73,13 +79,13 @@ void checkUniformTransform(const openvdb::GridBase& g, const std::string& what) 
     // A linear map also stores its voxel size, read from the file as it is.
     for (int c = 0; c < 3; ++c)
         if (std::abs(xf.voxelSize()[c] - s) > 1e-9 * s)
-            throw InputError(what + " has an inconsistent transform (scale " + std::to_string(s) + ", voxel size " +
+            throw InputError(what + " has an inconsistent transform (scale " + num(s) + ", voxel size " +
                              vec(xf.voxelSize()) + "); the file is corrupt: copy or write it again");
     // OpenVDB makes no transform of a voxel under cbrt(3e-15) (ScaleMap's determinant
     // test), and later stages make some from this one.
     if (!(s * s * s >= 3e-15))
-        throw InputError(what + " has voxels of " + std::to_string(s) + " (" + vec(xf.voxelSize()) +
-                         "), smaller than OpenVDB can work with (at least 1.4423e-05); scale the grid up "
+        throw InputError(what + " has voxels of " + num(s) +
+                         ", smaller than OpenVDB can work with (at least 1.4423e-05); scale the grid up "
                          "(for example, write it in smaller units)");
 }
 

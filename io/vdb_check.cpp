@@ -197,7 +197,7 @@ VdbLeafIndex leafIndex(const uint8_t* p, uint32_t n, const std::string& what, in
     const std::vector<uint8_t> sizes = array(8);
     out.hasSizes = true;
     out.sizes.resize(out.count);
-    std::memcpy(out.sizes.data(), sizes.data(), sizes.size());
+    if (!sizes.empty()) std::memcpy(out.sizes.data(), sizes.data(), sizes.size());
     return out;
 }
 

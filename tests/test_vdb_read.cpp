@@ -2,7 +2,10 @@
 // (cut off anywhere, or with corrupt leaf data) refused with an InputError, never a crash.
 #include <gtest/gtest.h>
 #include <openvdb/io/File.h>
+#include <openvdb/io/Stream.h>
 #include <openvdb/tools/LevelSetSphere.h>
+
+#include <fstream>
 #include <string>
 #include <vector>
 
@@ -143,6 +146,97 @@ TEST_F(VdbRead, CorruptLeafDataIsAnErrorNotACrash) {
         }
     }
     EXPECT_EQ(refused, 3);
+}
+
+// The check must not refuse what OpenVDB writes: every compression, halves, doubles,
+// streams without grid offsets, instances, and the grid types the other readers take.
+TEST_F(VdbRead, EveryVariantOpenVdbWritesIsRead) {
+    auto ls = serialRead(path("two.vdb"), "first");
+    const std::vector<uint32_t> compressions = {
+        openvdb::io::COMPRESS_NONE, openvdb::io::COMPRESS_ACTIVE_MASK, openvdb::io::COMPRESS_ZIP,
+        openvdb::io::COMPRESS_ZIP | openvdb::io::COMPRESS_ACTIVE_MASK, openvdb::io::COMPRESS_BLOSC,
+        openvdb::io::COMPRESS_BLOSC | openvdb::io::COMPRESS_ACTIVE_MASK};
+    for (uint32_t c : compressions)
+        for (bool half : {false, true}) {
+            SCOPED_TRACE("compression " + std::to_string(c) + (half ? ", half" : ""));
+            auto g = ls->deepCopy();
+            g->setSaveFloatAsHalf(half);
+            openvdb::io::File f(path("v.vdb"));
+            f.setCompression(c);
+            f.write({g});
+            f.close();
+            auto got = io::readLevelSet(path("v.vdb"), "first");
+            expectSameGrid(*got, *serialRead(path("v.vdb"), "first"));
+        }
+    {
+        std::ofstream o(path("stream.vdb"), std::ios::binary);
+        openvdb::io::Stream(o).write(openvdb::GridCPtrVec{ls});
+    }
+    EXPECT_FALSE(io::vdbGridsEndWithinFile(path("stream.vdb")));  // no offsets: read serially
+    expectSameGrid(*io::readLevelSet(path("stream.vdb"), ""), *ls);
+
+    GridSpec spec;
+    spec.dims = {40, 40, 40};
+    auto b = openvdb::BoolGrid::create(false);
+    b->setName("b");
+    b->tree().setValue(openvdb::Coord(3, 4, 5), true);
+    b->tree().addTile(1, openvdb::Coord(8, 16, 24), true, true);
+    auto m = openvdb::MaskGrid::create(false);
+    m->setName("m");
+    m->tree().setValueOn(openvdb::Coord(30, 1, 2));
+    auto l = openvdb::Int64Grid::create(0);
+    l->setName("l");
+    l->tree().setValue(openvdb::Coord(7, 7, 7), 3);
+    auto d = openvdb::DoubleGrid::create(0.0);
+    d->setName("d");
+    d->tree().setValue(openvdb::Coord(1, 2, 3), 2.0);
+    d->setSaveFloatAsHalf(true);
+    auto fog = openvdb::FloatGrid::create(0.f);
+    fog->setName("fog");
+    fog->tree().addTile(1, openvdb::Coord(0, 0, 128), 0.5f, true);
+    for (uint32_t c : compressions) {
+        SCOPED_TRACE("compression " + std::to_string(c));
+        openvdb::io::File f(path("types.vdb"));
+        f.setCompression(c);
+        f.write({b, m, l, d, fog});
+        f.close();
+        EXPECT_EQ(io::readTargetLevels(path("types.vdb") + ":b", spec).markedCells, 8 * 8 * 8 + 1);
+        EXPECT_EQ(io::readTargetLevels(path("types.vdb") + ":m", spec).markedCells, 1);
+        EXPECT_EQ(io::readTargetLevels(path("types.vdb") + ":l", spec).maxLevel, 3);
+        EXPECT_EQ(io::readTargetLevels(path("types.vdb") + ":d", spec).maxLevel, 2);
+        EXPECT_EQ(io::readFeatureGrid("fog", path("types.vdb"))->activeVoxelCount(), 8u * 8 * 8);
+        EXPECT_EQ(io::readFeatureGrid("b", path("types.vdb"))->activeVoxelCount(), 8u * 8 * 8 + 1);
+    }
+}
+
+// Bytes of a small file changed in turn (every byte of the header and descriptor, then
+// a stride over the grid): each read either succeeds or is an InputError (the CLI's
+// exit 2); nothing else escapes and nothing crashes.
+TEST_F(VdbRead, ChangedBytesAreReadOrRefusedNeverAnythingElse) {
+    auto ls = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(3.f, openvdb::Vec3f(10.3f, 10.1f, 10.f), 0.5f, 2.f);
+    ls->setName("ball");
+    openvdb::io::File(path("small.vdb")).write({ls});
+    const std::string bytes = readFile(path("small.vdb"));
+    int read = 0, refused = 0;
+    std::vector<std::pair<size_t, uint8_t>> changes;
+    for (size_t at = 0; at < 140; ++at) changes.push_back({at, uint8_t(0xFF)});
+    for (size_t at = 140; at < bytes.size(); at += bytes.size() / 150)
+        for (uint8_t x : {uint8_t(0xFF), uint8_t(0x01), uint8_t(0x80)}) changes.push_back({at, x});
+    for (const auto& [at, x] : changes) {
+        std::string b = bytes;
+        b[at] = char(b[at] ^ x);
+        writeFile(path("changed.vdb"), b);
+        try {
+            io::readLevelSet(path("changed.vdb"), "");
+            ++read;
+        } catch (const InputError&) {
+            ++refused;
+        } catch (const std::exception& e) {
+            ADD_FAILURE() << "byte " << at << " ^ " << int(x) << ": " << e.what();
+        }
+    }
+    EXPECT_GT(refused, read);  // most bytes of a file are structure
+    EXPECT_GT(read, 0);        // some are values
 }
 
 TEST_F(VdbRead, NonVdbFilesFailTheCheck) {
