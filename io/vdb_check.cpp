@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstring>
 #include <map>
+#include <set>
 
 #include "core/errors.h"
 
@@ -620,17 +621,43 @@ bool validUuid(const uint8_t* p) {
     return true;
 }
 
+// The grids by name, for File::findDescriptor's lookup: grids of that name in file
+// order, else of the name without its "[N]"; the first, unless an "[N]" picks one.
+class GridIndex {
+public:
+    explicit GridIndex(const VdbLayout& layout) : layout_(layout) {
+        for (size_t i = 0; i < layout.grids.size(); ++i) byName_[stripSuffix(layout.grids[i].uniqueName)].push_back(int(i));
+    }
+    int find(const std::string& name) const {
+        const std::string unique = stringAsUniqueName(name);
+        auto it = byName_.find(name);
+        if (it == byName_.end()) it = byName_.find(stripSuffix(unique));
+        if (it == byName_.end()) return -1;
+        if (name == unique) return it->second.front();
+        for (int i : it->second)
+            if (layout_.grids[size_t(i)].uniqueName == unique || layout_.grids[size_t(i)].uniqueName == name) return i;
+        return -1;
+    }
+
+private:
+    const VdbLayout& layout_;
+    std::map<std::string, std::vector<int>> byName_;
+};
+
 // Instances share their parent's tree: the parent must be there, with a tree of its own
 // of the same type (Grid::setTree refuses another).
 void checkInstances(const VdbLayout& layout) {
+    const GridIndex index(layout);
+    std::map<std::string, int> byUniqueName;  // a stream's grids are connected by unique name
+    for (size_t i = 0; i < layout.grids.size(); ++i) byUniqueName[layout.grids[i].uniqueName] = int(i);
     for (const VdbGridEntry& g : layout.grids) {
         if (g.parent.empty()) continue;
         int p = -1;
         if (layout.offsets) {
-            p = findVdbGrid(layout, nameAsString(g.parent));
+            p = index.find(nameAsString(g.parent));
         } else {
-            for (size_t i = 0; i < layout.grids.size(); ++i)
-                if (layout.grids[i].uniqueName == g.parent) p = int(i);
+            const auto it = byUniqueName.find(g.parent);
+            if (it != byUniqueName.end()) p = it->second;
         }
         if (p < 0) throw corrupt(gridWhat(g) + " is an instance of '" + printable(nameAsString(g.parent)) + "', which the file does not hold");
         const VdbGridEntry& parent = layout.grids[size_t(p)];
@@ -651,6 +678,7 @@ VdbLayout layoutOf(const uint8_t* data, int64_t size) {
     const int32_t count = c.get<int32_t>("its list of grids");
     if (count < 0) throw Bad{Kind::CutOrCorrupt, "it lists " + num(count) + " grids"};
     c.fits(uint64_t(count), 36, "the file", "grids");
+    std::set<std::string> uniqueNames;
     for (int32_t i = 0; i < count; ++i) {
         VdbGridEntry g;
         const std::string which = "the description of grid " + num(i + 1) + " of " + num(count);
@@ -665,8 +693,7 @@ VdbLayout layoutOf(const uint8_t* data, int64_t size) {
         g.parent = c.string(which);
         if (!openvdb::GridBase::isRegistered(g.treeType))
             throw corrupt(gridWhat(g) + " is of type '" + printable(g.treeType) + "', which OpenVDB does not know");
-        for (const VdbGridEntry& other : layout.grids)
-            if (other.uniqueName == g.uniqueName) throw corrupt("it holds two grids named '" + printable(g.name) + "'");
+        if (!uniqueNames.insert(g.uniqueName).second) throw corrupt("it holds two grids named '" + printable(g.name) + "'");
         g.gridPos = c.get<int64_t>(which);
         g.blockPos = c.get<int64_t>(which);
         g.endPos = c.get<int64_t>(which);
@@ -726,22 +753,7 @@ VdbLayout checkVdbLayout(const std::string& path, const uint8_t* data, int64_t s
     }
 }
 
-int findVdbGrid(const VdbLayout& layout, const std::string& name) {
-    // File::findDescriptor: grids of that name in file order, else of the name without
-    // its "[N]"; the first unless an "[N]" picks one.
-    const std::string unique = stringAsUniqueName(name);
-    std::vector<int> candidates;
-    for (size_t i = 0; i < layout.grids.size(); ++i)
-        if (stripSuffix(layout.grids[i].uniqueName) == name) candidates.push_back(int(i));
-    if (candidates.empty())
-        for (size_t i = 0; i < layout.grids.size(); ++i)
-            if (stripSuffix(layout.grids[i].uniqueName) == stripSuffix(unique)) candidates.push_back(int(i));
-    if (candidates.empty()) return -1;
-    if (name == unique) return candidates[0];
-    for (int i : candidates)
-        if (layout.grids[size_t(i)].uniqueName == unique || layout.grids[size_t(i)].uniqueName == name) return i;
-    return -1;
-}
+int findVdbGrid(const VdbLayout& layout, const std::string& name) { return GridIndex(layout).find(name); }
 
 void checkVdbTree(const std::string& path, const uint8_t* data, int64_t size, VdbLayout& layout, int index) {
     VdbGridEntry& g = layout.grids.at(size_t(index));

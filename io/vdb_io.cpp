@@ -231,9 +231,18 @@ Listing gridNames(openvdb::io::File& file, const std::string& path) {
     return listing;
 }
 
+// A grid name from a file, for a message: any bytes can be in it.
+std::string shown(const std::string& name) {
+    std::string s;
+    for (size_t i = 0; i < name.size() && i < 80; ++i) s += (name[i] < 32 || name[i] > 126) ? '?' : name[i];
+    return name.size() > 80 ? s + "..." : s;
+}
+
+// The first few names (a corrupt file may list thousands).
 std::string listOf(const std::vector<std::string>& names) {
     std::string s;
-    for (const auto& n : names) s += (s.empty() ? "" : ", ") + n;
+    for (size_t i = 0; i < names.size() && i < 12; ++i) s += (s.empty() ? "" : ", ") + shown(names[i]);
+    if (names.size() > 12) s += " and " + std::to_string(names.size() - 12) + " more";
     return s;
 }
 
@@ -243,10 +252,10 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
     const auto& names = listing.names;
     const int index = findVdbGrid(listing.layout, name);
     if (std::find(names.begin(), names.end(), name) == names.end() || index < 0)
-        throw InputError(path + " has no grid named '" + name + "'; it holds: " + listOf(names));
+        throw InputError(path + " has no grid named '" + shown(name) + "'; it holds: " + listOf(names));
     const std::string& treeType = listing.layout.grids[size_t(index)].treeType;
     if (!vdbTreeTypeChecked(treeType))
-        throw InputError("grid '" + name + "' of " + path + " is of type " +
+        throw InputError("grid '" + shown(name) + "' of " + path + " is of type " +
                          openvdb::GridBase::createGrid(treeType)->valueType() +
                          ", which hexrefine does not read (it reads float, double, int32, int64, bool and mask grids)");
     checkVdbTree(path, listing.input->data(), listing.input->size(), listing.layout, index);
@@ -264,7 +273,7 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
         // buffer as file info): the grid is abandoned, not freed. (The serial read
         // throws before it hands out a grid, so g is set only here.)
         if (g) new openvdb::GridBase::Ptr(std::move(g));
-        throw InputError("cannot read grid '" + name + "' from " + path + ": the file is cut off or corrupt (" +
+        throw InputError("cannot read grid '" + shown(name) + "' from " + path + ": the file is cut off or corrupt (" +
                          brief(e) + ")");
     }
 }
@@ -314,7 +323,7 @@ openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string&
         name = levelSets[0];
     }
     openvdb::GridBase::Ptr g = readNamed(file, path, name, listing);
-    const std::string what = "grid '" + name + "' of " + path;
+    const std::string what = "grid '" + shown(name) + "' of " + path;
     openvdb::FloatGrid::Ptr out;
     if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g)) out = f;
     else if (auto d = openvdb::gridPtrCast<openvdb::DoubleGrid>(g)) {
@@ -323,10 +332,10 @@ openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string&
         out = openvdb::FloatGrid::create(std::make_shared<openvdb::FloatTree>(d->tree()));
         out->setTransform(d->transform().copy());
         out->setGridClass(d->getGridClass());
-        out->setName(d->getName());
     } else {
         throw InputError(what + " is of type " + g->valueType() + "; a level set is a float or double grid");
     }
+    out->setName(shown(name));  // as listed, printable: later messages name it
     if (out->getGridClass() != openvdb::GRID_LEVEL_SET && !nameIn.empty())
         throw InputError(what + " is not of class level set (it is '" +
                          openvdb::GridBase::gridClassToString(out->getGridClass()) +
@@ -344,11 +353,11 @@ openvdb::FloatGrid::Ptr readFeatureGrid(const std::string& spec, const std::stri
     openvdb::io::File file(path);
     Listing listing = gridNames(file, path);
     openvdb::GridBase::Ptr g = readNamed(file, path, name, listing);
-    const std::string what = "feature grid '" + name + "' of " + path;
+    const std::string what = "feature grid '" + shown(name) + "' of " + path;
     checkUniformTransform(*g, what);
     auto out = openvdb::FloatGrid::create(0.f);
     out->setTransform(g->transform().copy());
-    out->setName(name);
+    out->setName(shown(name));
     auto acc = out->getAccessor();
     auto copy = [&](const auto& grid, auto toFloat) {
         for (auto it = grid.cbeginValueOn(); it; ++it) {
@@ -392,7 +401,7 @@ TargetLevels readTargetLevels(const std::string& spec, const GridSpec& grid) {
     TargetLevels out;
     out.gridName = name;
     out.tree = std::make_shared<Int32Tree>(0);
-    const std::string what = "grid '" + name + "' of " + path;
+    const std::string what = "grid '" + shown(name) + "' of " + path;
     if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g)) collect(*f, what, grid, out);
     else if (auto d = openvdb::gridPtrCast<openvdb::DoubleGrid>(g)) collect(*d, what, grid, out);
     else if (auto i = openvdb::gridPtrCast<openvdb::Int32Grid>(g)) collect(*i, what, grid, out);

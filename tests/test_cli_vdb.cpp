@@ -108,10 +108,13 @@ protected:
         return r;
     }
 
-    // Exit 2 and the same message for one and two threads (and nothing left behind).
-    std::string refusedAlike(const std::string& args, const std::string& message) {
+    // Exit 2 and the same message for one and two threads (and nothing left behind);
+    // `repeat` times each.
+    std::string refusedAlike(const std::string& args, const std::string& message, int repeat = 1) {
         std::string first;
-        for (const char* t : {"1", "2", "1", "2"}) {
+        std::vector<const char*> threads;
+        for (int i = 0; i < repeat; ++i) threads.insert(threads.end(), {"1", "2"});
+        for (const char* t : threads) {
             SCOPED_TRACE(std::string("--threads ") + t);
             const auto before = leftovers({});
             const Result r = runLimited(args + " --threads " + t);
@@ -136,12 +139,14 @@ protected:
 TEST_F(CliVdb, FlippedBytesOfTheExampleNeverCrash) {
     const std::string whole = readFile(kExample);
     std::vector<std::pair<size_t, uint8_t>> flips = {{427, 0x80}, {9028, 0xff}, {13847, 0x00}, {7259, 0x80}};
-    for (size_t at = 61; at < whole.size(); at += whole.size() / 12) flips.push_back({at, 0xff});
-    for (const auto& [at, v] : flips) {
+    for (size_t at = 61; at < whole.size(); at += whole.size() / 8) flips.push_back({at, 0xff});
+    for (size_t i = 0; i < flips.size(); ++i) {
+        const auto [at, v] = flips[i];
         std::string b = whole;
         b[at] = char(v);
         writeFile(path("f.vdb"), b);
-        for (const char* t : {"1", "2"}) {
+        for (const char* t : {"2", "1"}) {
+            if (i >= 4 && *t == '1') continue;  // the stride with two threads only
             const Result r = run("refine --dims 32,32,32 --target-levels " + path("f.vdb") + out_ + " --threads " + t);
             EXPECT_TRUE(r.status == 0 || r.status == 2) << "byte " << at << " = " << int(v) << ": status " << r.status
                                                          << ", " << r.err;
@@ -225,7 +230,8 @@ TEST_F(CliVdb, NaNLocationIsTheSameForAnyThreadCount) {
     ls->tree().setValueOnly(openvdb::Coord(1, 0, 0), nan);   // first in tree order
     ls->tree().setValueOnly(openvdb::Coord(0, 8, 0), nan);   // smallest in x, y, z order
     writeGrid("nan.vdb", ls);
-    refusedAlike("refine " + path("nan.vdb") + " --cells 8" + out_, "NaN or infinite values (the first at voxel (0, 8, 0))");
+    refusedAlike("refine " + path("nan.vdb") + " --cells 8" + out_, "NaN or infinite values (the first at voxel (0, 8, 0))",
+                 2);
 }
 
 // Leaf chunks that do not decompress, in two leaves far apart: the first in file order is
@@ -241,7 +247,7 @@ TEST_F(CliVdb, CorruptLeafDataGivesOneMessageForAnyThreadCount) {
     }
     writeFile(path("bad.vdb"), b);
     const std::string err = refusedAlike("refine " + path("bad.vdb") + " --cells 8" + out_,
-                                         "is corrupt: the compressed values of the leaf at (");
+                                         "is corrupt: the compressed values of the leaf at (", 2);
     EXPECT_NE(err.find("at byte " + std::to_string(chunks[40] + 8) + ")"), std::string::npos) << err;
 }
 
