@@ -130,7 +130,12 @@ public:
     }
 };
 
-std::string shortNumber(double v) {
+// Three significant digits; rounded up when `up`, for a bound the user may type back.
+std::string shortNumber(double v, bool up = false) {
+    if (up && v > 0) {
+        const double unit = std::pow(10.0, std::floor(std::log10(v)) - 2);
+        v = std::ceil(v / unit * (1 - 1e-12)) * unit;
+    }
     std::ostringstream o;
     o << std::setprecision(3) << v;
     return o.str();
@@ -454,19 +459,20 @@ TargetLevels targetLevelsFromBoxes(const std::vector<RefineBox>& boxes, const Gr
 
 void checkVdbOutput(const GridSpec& grid, int levels) {
     openvdb::initialize();
-    for (int L = 0; L < std::max(levels, 1); ++L) {
+    const int finest = std::clamp(levels, 1, 30) - 1;  // the grids go down to this level's cells
+    for (int L = 0; L <= finest; ++L) {
         try {
             cellTransform(grid, L, false);
             cellTransform(grid, L, true);
         } catch (const std::exception&) {
             // ScaleMap refuses |det| < 3e-15: voxels under cbrt(3e-15).
-            const double smallest = std::cbrt(3e-15) * 1.0001;
+            const double smallest = std::cbrt(3e-15);
             throw InputError("a .vdb output cannot hold the refinement: its level-" + std::to_string(L) + " cells of " +
                              shortNumber(grid.cellSize / double(int64_t(1) << L)) +
-                             " are smaller than the voxels OpenVDB can store (" + shortNumber(smallest) +
+                             " are smaller than the voxels OpenVDB can store (" + shortNumber(smallest, true) +
                              " or larger); use a base cell of at least " +
-                             shortNumber(smallest * double(int64_t(1) << (std::max(levels, 1) - 1))) +
-                             " (--cell-size), fewer --levels, or scale the model up, or drop the .vdb output");
+                             shortNumber(smallest * double(int64_t(1) << finest), true) +
+                             " (--cell-size) or fewer --levels, scale the model up, or drop the .vdb output");
         }
     }
 }

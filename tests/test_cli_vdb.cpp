@@ -300,8 +300,14 @@ TEST_F(CliVdb, CorruptPartsAreNamedNotLibraryJargon) {
 TEST_F(CliVdb, VdbOutputOfCellsTooSmallForOpenVdbIsRefused) {
     expectRefused("refine --dims 4,4,4 --cell-size 1e-6 --refine-box 1,1,1:2,2,2=1 -q -o " + path("m.vdb"),
                   "a .vdb output cannot hold the refinement: its level-0 cells of 1e-06 are smaller than the voxels "
-                  "OpenVDB can store (1.44e-05 or larger); use a base cell of at least 1.44e-05");
-    const Result ok = run("refine --dims 4,4,4 --cell-size 3e-5 --refine-box 1,1,1:2,2,2=1 -q -o " + path("m.vdb"));
+                  "OpenVDB can store (1.45e-05 or larger); use a base cell of at least 1.45e-05");
+    // The bound given works; with two levels it doubles.
+    Result ok = run("refine --dims 4,4,4 --cell-size 1.45e-5 --refine-box 1,1,1:2,2,2=1 -q -o " + path("m.vdb"));
+    EXPECT_EQ(ok.status, 0) << ok.err;
+    expectRefused("refine --dims 4,4,4 --cell-size 2e-5 --refine-box 1,1,1:2,2,2=2 -q -o " + path("n.vdb"),
+                  "its level-1 cells of 1e-05 are smaller than the voxels OpenVDB can store (1.45e-05 or larger); use "
+                  "a base cell of at least 2.89e-05");
+    ok = run("refine --dims 4,4,4 --cell-size 2.89e-5 --refine-box 1,1,1:2,2,2=2 -q -o " + path("n.vdb"));
     EXPECT_EQ(ok.status, 0) << ok.err;
 }
 
