@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "core/errors.h"
+#include "core/surface_check.h"
 
 namespace hexrefine {
 
@@ -24,22 +25,58 @@ std::string vec(const openvdb::Vec3d& v) {
 
 }  // namespace
 
-openvdb::FloatGrid::Ptr levelSetFromTriangles(const std::vector<std::array<float, 3>>& points,
+openvdb::FloatGrid::Ptr levelSetFromTriangles(const std::vector<std::array<double, 3>>& points,
                                               const std::vector<std::array<uint32_t, 3>>& triangles,
                                               double voxelSize, double exteriorVoxels, double interiorVoxels) {
     openvdb::initialize();
-    auto xform = openvdb::math::Transform::createLinearTransform(voxelSize);
-    std::vector<openvdb::Vec3s> pts(points.size());
-    for (size_t i = 0; i < points.size(); ++i) {
-        const openvdb::Vec3d w(points[i][0], points[i][1], points[i][2]);
-        pts[i] = openvdb::Vec3s(xform->worldToIndex(w));
+    if (!(voxelSize > 0) || !std::isfinite(voxelSize))
+        throw InternalError("levelSetFromTriangles: voxel size " + std::to_string(voxelSize) + " is not positive and finite");
+    // OpenVDB refuses a transform whose scale's cube is below 3 * Tolerance (ScaleMap).
+    if (voxelSize * voxelSize * voxelSize < 3.0 * openvdb::math::Tolerance<double>::value()) {
+        std::ostringstream o;
+        o << "a level-set voxel of " << voxelSize << " is below OpenVDB's smallest (about 1.44e-5 in the mesh's units); "
+          << "give the mesh in smaller units (e.g. millimetres instead of metres), or a larger --cell-size or fewer --levels";
+        throw InputError(o.str());
     }
-    std::vector<openvdb::Vec3I> tris(triangles.size());
-    for (size_t i = 0; i < triangles.size(); ++i) tris[i] = openvdb::Vec3I(triangles[i][0], triangles[i][1], triangles[i][2]);
-    std::vector<openvdb::Vec4I> quads;
+    // Index space relative to a lattice point near the surface: float index coordinates
+    // then stay small (a model at 1e6 would otherwise lose all detail to float steps).
+    std::array<double, 3> lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+    for (const auto& t : triangles)
+        for (uint32_t v : t)
+            for (int a = 0; a < 3; ++a) {
+                lo[size_t(a)] = std::min(lo[size_t(a)], points[v][size_t(a)]);
+                hi[size_t(a)] = std::max(hi[size_t(a)], points[v][size_t(a)]);
+            }
+    openvdb::Vec3d origin(0.0);
+    for (int a = 0; a < 3 && !triangles.empty(); ++a) {
+        origin[a] = std::floor(lo[size_t(a)] / voxelSize) * voxelSize;
+        if ((hi[size_t(a)] - origin[a]) / voxelSize > double(1 << 28)) {
+            std::ostringstream o;
+            o << "the surface spans " << (hi[size_t(a)] - lo[size_t(a)]) / voxelSize << " level-set voxels of " << voxelSize
+              << " along " << "xyz"[a] << ", beyond OpenVDB's index range; use a larger --cell-size or fewer --levels";
+            throw InputError(o.str());
+        }
+    }
+    auto xform = openvdb::math::Transform::createLinearTransform(voxelSize);
+    xform->postTranslate(origin);
+    std::vector<openvdb::Vec3s> pts(points.size());
+    for (size_t i = 0; i < points.size(); ++i)
+        pts[i] = openvdb::Vec3s(float((points[i][0] - origin[0]) / voxelSize), float((points[i][1] - origin[1]) / voxelSize),
+                                float((points[i][2] - origin[2]) / voxelSize));
+    // Repeated triangles change no distance; thousands of coincident copies would each
+    // be voxelised again.
+    const std::vector<uint8_t> repeated = repeatedTriangles(points, triangles);
+    std::vector<openvdb::Vec3I> tris;
+    tris.reserve(triangles.size());
+    for (size_t i = 0; i < triangles.size(); ++i)
+        if (!repeated[i]) tris.push_back(openvdb::Vec3I(triangles[i][0], triangles[i][1], triangles[i][2]));
     openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec3I> mesh(pts, tris);
-    auto grid = openvdb::tools::meshToVolume<openvdb::FloatGrid>(mesh, *xform, float(exteriorVoxels),
-                                                                 float(interiorVoxels));
+    openvdb::FloatGrid::Ptr grid;
+    try {
+        grid = openvdb::tools::meshToVolume<openvdb::FloatGrid>(mesh, *xform, float(exteriorVoxels), float(interiorVoxels));
+    } catch (const openvdb::Exception& e) {
+        throw InternalError(std::string("OpenVDB's mesh-to-volume failed: ") + e.what());
+    }
     grid->setGridClass(openvdb::GRID_LEVEL_SET);
     return grid;
 }

@@ -3,12 +3,13 @@
 #include <tbb/combinable.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
+#include <tbb/parallel_sort.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <deque>
 #include <functional>
-#include <mutex>
-#include <unordered_map>
 
 namespace hexrefine {
 
@@ -37,74 +38,206 @@ bool segmentCrosses(const P& p, const P& q, const P& a, const P& b, const P& c) 
     return (s1 >= 0 && s2 >= 0 && s3 >= 0) || (s1 <= 0 && s2 <= 0 && s3 <= 0);
 }
 
-}  // namespace
+bool zeroArea(const P& a, const P& b, const P& c) {
+    const P u = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, v = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+    return u[1] * v[2] - u[2] * v[1] == 0 && u[2] * v[0] - u[0] * v[2] == 0 && u[0] * v[1] - u[1] * v[0] == 0;
+}
 
-SurfaceReport checkSurface(const std::vector<std::array<float, 3>>& pts,
-                           const std::vector<std::array<uint32_t, 3>>& tris) {
-    SurfaceReport r;
-    r.triangles = int64_t(tris.size());
-    std::vector<P> p(pts.size());
-    for (size_t i = 0; i < pts.size(); ++i) p[i] = {pts[i][0], pts[i][1], pts[i][2]};
-    r.lo = {1e300, 1e300, 1e300};
-    r.hi = {-1e300, -1e300, -1e300};
-    for (const auto& t : tris)
-        for (uint32_t v : t)
-            for (int a = 0; a < 3; ++a) {
-                r.lo[size_t(a)] = std::min(r.lo[size_t(a)], p[v][size_t(a)]);
-                r.hi[size_t(a)] = std::max(r.hi[size_t(a)], p[v][size_t(a)]);
-            }
+bool indexDegenerate(const std::array<uint32_t, 3>& t) { return t[0] == t[1] || t[1] == t[2] || t[0] == t[2]; }
 
-    // Edges: count uses; open edges form the holes.
-    std::unordered_map<uint64_t, int> uses;
-    uses.reserve(tris.size() * 3);
+int64_t pairsOf(size_t n) { return int64_t(n) * (int64_t(n) - 1) / 2; }
+
+// Edge uses, by sorting the edges' keys: open edges (one triangle) and non-manifold
+// ones (three or more). Triangles with a repeated vertex id have no edges to count.
+std::vector<std::array<uint32_t, 2>> countEdges(const std::vector<std::array<uint32_t, 3>>& tris, SurfaceReport& r) {
+    std::vector<uint64_t> keys;
+    keys.reserve(tris.size() * 3);
     for (const auto& t : tris) {
-        if (t[0] == t[1] || t[1] == t[2] || t[0] == t[2]) ++r.degenerate;
+        if (indexDegenerate(t)) continue;
         for (int k = 0; k < 3; ++k) {
-            uint32_t a = t[size_t(k)], b = t[size_t((k + 1) % 3)];
-            if (a > b) std::swap(a, b);
-            ++uses[(uint64_t(a) << 32) | b];
+            const uint32_t a = std::min(t[size_t(k)], t[size_t((k + 1) % 3)]), b = std::max(t[size_t(k)], t[size_t((k + 1) % 3)]);
+            keys.push_back((uint64_t(a) << 32) | b);
         }
     }
-    std::unordered_map<uint32_t, std::vector<uint32_t>> openAdj;
-    for (const auto& [e, n] : uses) {
-        if (n == 1) {
-            ++r.openEdges;
-            openAdj[uint32_t(e >> 32)].push_back(uint32_t(e));
-            openAdj[uint32_t(e)].push_back(uint32_t(e >> 32));
-        } else if (n > 2) {
-            ++r.nonManifoldEdges;
+    tbb::parallel_sort(keys.begin(), keys.end());
+    std::vector<std::array<uint32_t, 2>> open;
+    for (size_t i = 0; i < keys.size();) {
+        size_t j = i;
+        while (j < keys.size() && keys[j] == keys[i]) ++j;
+        if (j - i == 1) open.push_back({uint32_t(keys[i] >> 32), uint32_t(keys[i])});
+        else if (j - i > 2) ++r.nonManifoldEdges;
+        i = j;
+    }
+    r.openEdges = int64_t(open.size());
+    return open;
+}
+
+// Holes: connected components of the open edges, measured by their bounding boxes. The
+// largest wins; of equal ones, the one with the smallest vertex id.
+void findLargestHole(const std::vector<P>& p, const std::vector<std::array<uint32_t, 2>>& open, SurfaceReport& r) {
+    std::vector<uint32_t> verts;
+    for (const auto& e : open) verts.insert(verts.end(), {e[0], e[1]});
+    std::sort(verts.begin(), verts.end());
+    verts.erase(std::unique(verts.begin(), verts.end()), verts.end());
+    auto compact = [&](uint32_t v) { return size_t(std::lower_bound(verts.begin(), verts.end(), v) - verts.begin()); };
+    std::vector<size_t> parent(verts.size());
+    for (size_t i = 0; i < parent.size(); ++i) parent[i] = i;
+    auto root = [&](size_t i) {
+        while (parent[i] != i) i = parent[i] = parent[parent[i]];
+        return i;
+    };
+    for (const auto& e : open) {
+        const size_t a = root(compact(e[0])), b = root(compact(e[1]));
+        if (a != b) parent[std::max(a, b)] = std::min(a, b);  // a component's root is its smallest vertex
+    }
+    std::vector<std::array<P, 2>> box(verts.size(), {P{1e300, 1e300, 1e300}, P{-1e300, -1e300, -1e300}});
+    for (size_t i = 0; i < verts.size(); ++i) {
+        auto& b = box[root(i)];
+        for (int a = 0; a < 3; ++a) {
+            b[0][size_t(a)] = std::min(b[0][size_t(a)], p[verts[i]][size_t(a)]);
+            b[1][size_t(a)] = std::max(b[1][size_t(a)], p[verts[i]][size_t(a)]);
         }
     }
-    // Holes: connected components of open edges, measured by their bounding box.
-    std::unordered_map<uint32_t, bool> seen;
-    for (const auto& [start, _] : openAdj) {
-        if (seen[start]) continue;
-        P lo = p[start], hi = p[start];
-        std::vector<uint32_t> stack = {start};
-        seen[start] = true;
-        while (!stack.empty()) {
-            const uint32_t v = stack.back();
-            stack.pop_back();
-            for (int a = 0; a < 3; ++a) {
-                lo[size_t(a)] = std::min(lo[size_t(a)], p[v][size_t(a)]);
-                hi[size_t(a)] = std::max(hi[size_t(a)], p[v][size_t(a)]);
-            }
-            for (uint32_t w : openAdj[v])
-                if (!seen[w]) {
-                    seen[w] = true;
-                    stack.push_back(w);
-                }
-        }
+    bool any = false;
+    for (size_t i = 0; i < verts.size(); ++i) {
+        if (root(i) != i) continue;
+        const P& lo = box[i][0];
+        const P& hi = box[i][1];
         const double diag = std::sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1]) +
                                       (hi[2] - lo[2]) * (hi[2] - lo[2]));
-        if (diag >= r.largestHole) {
+        if (!any || diag > r.largestHole) {
+            any = true;
             r.largestHole = diag;
             r.hole = {(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2};
         }
     }
+}
 
-    // Self-intersections: grid broad phase; each pair tested once, in the grid cell
-    // holding the low corner of the overlap of the two triangles' boxes.
+// --- self-intersections ---------------------------------------------------------------
+//
+// Broad phase: a uniform grid of root cells (twice the median triangle extent, grown
+// until the boxes cover at most ~16 cells per triangle), each crowded cell split into
+// octants while that at least halves its candidate pairs (a small dense part among
+// large triangles; not coincident or fanned triangles, which no split separates). Each
+// pair is tested once, in the leaf cell holding the low corner of the overlap of the
+// two triangles' boxes. Coordinates are in root-cell units from the surface's low
+// corner, so a cell at depth d is floor(u * 2^d) exactly at every level.
+
+constexpr size_t kLeafTriangles = 32;  // a cell with more is split, while that helps
+constexpr int kMaxDepth = 8;           // down to 1/256 of a root cell
+
+int64_t cellAt(double u, int depth) { return int64_t(std::floor(std::ldexp(u, depth))); }
+
+struct Leaf {
+    int depth;
+    std::array<int64_t, 3> c;  // the cell at that depth
+    const uint32_t* tris;      // ascending triangle ids
+    size_t n;
+};
+
+using UBox = std::array<P, 2>;
+
+void subdivide(const std::vector<UBox>& ub, int depth, const std::array<int64_t, 3>& c, std::vector<uint32_t> tris,
+               std::deque<std::vector<uint32_t>>& store, std::vector<Leaf>& out) {
+    const size_t n = tris.size();
+    if (n > kLeafTriangles && depth < kMaxDepth) {
+        std::array<std::vector<uint32_t>, 8> kids;
+        for (uint32_t t : tris) {
+            int64_t lo[3], hi[3];
+            for (int a = 0; a < 3; ++a) {
+                lo[a] = std::max(2 * c[size_t(a)], cellAt(ub[t][0][size_t(a)], depth + 1)) - 2 * c[size_t(a)];
+                hi[a] = std::min(2 * c[size_t(a)] + 1, cellAt(ub[t][1][size_t(a)], depth + 1)) - 2 * c[size_t(a)];
+            }
+            for (int64_t z = lo[2]; z <= hi[2]; ++z)
+                for (int64_t y = lo[1]; y <= hi[1]; ++y)
+                    for (int64_t x = lo[0]; x <= hi[0]; ++x) kids[size_t(z * 4 + y * 2 + x)].push_back(t);
+        }
+        int64_t kidPairs = 0;
+        for (const auto& k : kids) kidPairs += pairsOf(k.size());
+        if (2 * kidPairs <= pairsOf(n)) {
+            for (int k = 0; k < 8; ++k)
+                if (!kids[size_t(k)].empty())
+                    subdivide(ub, depth + 1, {2 * c[0] + (k & 1), 2 * c[1] + ((k >> 1) & 1), 2 * c[2] + (k >> 2)},
+                              std::move(kids[size_t(k)]), store, out);
+            return;
+        }
+    }
+    store.push_back(std::move(tris));
+    out.push_back({depth, c, store.back().data(), n});
+}
+
+// Candidate pairs of a crowded leaf that share no vertex, by inclusion-exclusion over
+// the vertices, vertex pairs and vertex triples the triangles have in common: zero
+// for a fan (every triangle holds its apex), whose leaves then need no pair loop.
+int64_t pairsSharingNoVertex(const std::vector<std::array<uint32_t, 3>>& tris, const Leaf& leaf) {
+    std::vector<uint64_t> ones, twos;
+    std::vector<std::array<uint32_t, 3>> threes;
+    for (size_t i = 0; i < leaf.n; ++i) {
+        std::array<uint32_t, 3> t = tris[leaf.tris[i]];
+        std::sort(t.begin(), t.end());
+        const size_t m = size_t(std::unique(t.begin(), t.end()) - t.begin());
+        for (size_t a = 0; a < m; ++a) {
+            ones.push_back(t[a]);
+            for (size_t b = a + 1; b < m; ++b) twos.push_back((uint64_t(t[a]) << 32) | t[b]);
+        }
+        if (m == 3) threes.push_back(t);
+    }
+    auto sharing = [](auto& v) {
+        std::sort(v.begin(), v.end());
+        int64_t s = 0;
+        for (size_t i = 0; i < v.size();) {
+            size_t j = i;
+            while (j < v.size() && v[j] == v[i]) ++j;
+            s += pairsOf(j - i);
+            i = j;
+        }
+        return s;
+    };
+    return pairsOf(leaf.n) - (sharing(ones) - sharing(twos) + sharing(threes));
+}
+
+struct Crossings {
+    int64_t count = 0;
+    uint64_t first = UINT64_MAX;  // (i << 32) | j of the crossing pair with the smallest ids
+};
+
+// The leaf's first `limit` pairs (a, b), a < b, in order.
+Crossings testLeaf(const std::vector<P>& p, const std::vector<std::array<uint32_t, 3>>& tris, const std::vector<UBox>& ub,
+                   const Leaf& leaf, int64_t limit) {
+    Crossings out;
+    for (size_t a = 0; a < leaf.n && limit > 0; ++a) {
+        const uint32_t i = leaf.tris[a];
+        const auto& ti = tris[i];
+        const size_t end = a + 1 + size_t(std::min<int64_t>(limit, int64_t(leaf.n - a - 1)));
+        limit -= int64_t(end - a - 1);
+        for (size_t b = a + 1; b < end; ++b) {
+            const uint32_t j = leaf.tris[b];
+            const auto& tj = tris[j];
+            bool shares = false;
+            for (uint32_t u : ti)
+                for (uint32_t v : tj) shares = shares || u == v;
+            if (shares) continue;
+            bool home = true;
+            for (int k = 0; k < 3 && home; ++k) {
+                const double o = std::max(ub[i][0][size_t(k)], ub[j][0][size_t(k)]);
+                home = o <= std::min(ub[i][1][size_t(k)], ub[j][1][size_t(k)]) && cellAt(o, leaf.depth) == leaf.c[size_t(k)];
+            }
+            if (!home) continue;
+            bool cross = false;
+            for (int k = 0; k < 3 && !cross; ++k) {
+                cross = segmentCrosses(p[ti[size_t(k)]], p[ti[size_t((k + 1) % 3)]], p[tj[0]], p[tj[1]], p[tj[2]]) ||
+                        segmentCrosses(p[tj[size_t(k)]], p[tj[size_t((k + 1) % 3)]], p[ti[0]], p[ti[1]], p[ti[2]]);
+            }
+            if (!cross) continue;
+            ++out.count;
+            out.first = std::min(out.first, (uint64_t(i) << 32) | j);
+        }
+    }
+    return out;
+}
+
+void findSelfIntersections(const std::vector<P>& p, const std::vector<std::array<uint32_t, 3>>& tris,
+                           const std::vector<uint8_t>& repeated, SurfaceReport& r) {
     const size_t nt = tris.size();
     std::vector<std::array<P, 2>> box(nt);
     std::vector<double> extents;
@@ -116,85 +249,183 @@ SurfaceReport checkSurface(const std::vector<std::array<float, 3>>& pts,
                 hi[size_t(a)] = std::max(hi[size_t(a)], p[v][size_t(a)]);
             }
         box[i] = {lo, hi};
-        extents.push_back(std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]}));
+        if (!repeated[i]) extents.push_back(std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]}));
     }
-    if (nt == 0) return r;
-    std::nth_element(extents.begin(), extents.begin() + long(nt / 2), extents.end());
-    // Cell: twice the median triangle extent, grown until the boxes cover at most ~16
-    // cells per triangle, so a few huge or sliver triangles cannot blow up the grid.
+    const size_t nc = extents.size();
+    if (nc < 2) return;
+    std::nth_element(extents.begin(), extents.begin() + long(nc / 2), extents.end());
     double diag = 0;
     for (int a = 0; a < 3; ++a) diag = std::max(diag, r.hi[size_t(a)] - r.lo[size_t(a)]);
-    double cell = std::max({2.0 * extents[nt / 2], diag * 1e-6, 1e-300});
-    auto cellOf = [&](double v, int a) { return int64_t(std::floor((v - r.lo[size_t(a)]) / cell)); };
+    double cell = std::max({2.0 * extents[nc / 2], diag * 1e-6, 1e-300});
+    std::vector<UBox> ub(nt);
+    auto toUnits = [&] {
+        for (size_t i = 0; i < nt; ++i)
+            for (int s = 0; s < 2; ++s)
+                for (int a = 0; a < 3; ++a) ub[i][size_t(s)][size_t(a)] = (box[i][size_t(s)][size_t(a)] - r.lo[size_t(a)]) / cell;
+    };
     for (;;) {
+        toUnits();
         double entries = 0;
         for (size_t i = 0; i < nt; ++i) {
+            if (repeated[i]) continue;
             double n = 1;
-            for (int a = 0; a < 3; ++a) n *= double(cellOf(box[i][1][size_t(a)], a) - cellOf(box[i][0][size_t(a)], a) + 1);
+            for (int a = 0; a < 3; ++a) n *= double(cellAt(ub[i][1][size_t(a)], 0) - cellAt(ub[i][0][size_t(a)], 0) + 1);
             entries += n;
         }
-        if (entries <= 16.0 * double(nt) + 64) break;
+        if (entries <= 16.0 * double(nc) + 64) break;
         cell *= 2;
     }
-    auto key = [](int64_t x, int64_t y, int64_t z) {
-        return uint64_t(x & 0x1FFFFF) | (uint64_t(y & 0x1FFFFF) << 21) | (uint64_t(z & 0x1FFFFF) << 42);
-    };
-    std::unordered_map<uint64_t, std::vector<uint32_t>> grid;
-    for (size_t i = 0; i < nt; ++i)
-        for (int64_t z = cellOf(box[i][0][2], 2); z <= cellOf(box[i][1][2], 2); ++z)
-            for (int64_t y = cellOf(box[i][0][1], 1); y <= cellOf(box[i][1][1], 1); ++y)
-                for (int64_t x = cellOf(box[i][0][0], 0); x <= cellOf(box[i][1][0], 0); ++x)
-                    grid[key(x, y, z)].push_back(uint32_t(i));
-    tbb::combinable<int64_t> found([] { return int64_t(0); });
-    std::mutex where;
-    bool located = false;
-    tbb::parallel_for(size_t(0), nt, [&](size_t i) {
-        const auto& ti = tris[i];
-        for (int64_t z = cellOf(box[i][0][2], 2); z <= cellOf(box[i][1][2], 2); ++z)
-            for (int64_t y = cellOf(box[i][0][1], 1); y <= cellOf(box[i][1][1], 1); ++y)
-                for (int64_t x = cellOf(box[i][0][0], 0); x <= cellOf(box[i][1][0], 0); ++x) {
-                    auto it = grid.find(key(x, y, z));
-                    if (it == grid.end()) continue;
-                    for (uint32_t j : it->second) {
-                        if (j <= i) continue;
-                        const auto& tj = tris[j];
-                        bool shares = false;
-                        for (uint32_t a : ti)
-                            for (uint32_t b : tj) shares = shares || a == b;
-                        if (shares) continue;
-                        P olo;
-                        bool overlap = true;
-                        for (int a = 0; a < 3; ++a) {
-                            olo[size_t(a)] = std::max(box[i][0][size_t(a)], box[j][0][size_t(a)]);
-                            overlap = overlap && olo[size_t(a)] <= std::min(box[i][1][size_t(a)], box[j][1][size_t(a)]);
-                        }
-                        if (!overlap || cellOf(olo[0], 0) != x || cellOf(olo[1], 1) != y || cellOf(olo[2], 2) != z) continue;
-                        bool cross = false;
-                        for (int k = 0; k < 3 && !cross; ++k) {
-                            cross = segmentCrosses(p[ti[size_t(k)]], p[ti[size_t((k + 1) % 3)]], p[tj[0]], p[tj[1]], p[tj[2]]) ||
-                                    segmentCrosses(p[tj[size_t(k)]], p[tj[size_t((k + 1) % 3)]], p[ti[0]], p[ti[1]], p[ti[2]]);
-                        }
-                        if (!cross) continue;
-                        ++found.local();
-                        std::lock_guard<std::mutex> lock(where);
-                        if (!located) {
-                            located = true;
-                            r.intersection = olo;
-                        }
-                    }
-                }
+    // Root cells: (cell key, triangle) sorted, so each cell's triangles are ascending.
+    auto key = [](int64_t x, int64_t y, int64_t z) { return uint64_t(x) | (uint64_t(y) << 21) | (uint64_t(z) << 42); };
+    std::vector<std::pair<uint64_t, uint32_t>> entries;
+    for (size_t i = 0; i < nt; ++i) {
+        if (repeated[i]) continue;
+        for (int64_t z = cellAt(ub[i][0][2], 0); z <= cellAt(ub[i][1][2], 0); ++z)
+            for (int64_t y = cellAt(ub[i][0][1], 0); y <= cellAt(ub[i][1][1], 0); ++y)
+                for (int64_t x = cellAt(ub[i][0][0], 0); x <= cellAt(ub[i][1][0], 0); ++x)
+                    entries.push_back({key(x, y, z), uint32_t(i)});
+    }
+    tbb::parallel_sort(entries.begin(), entries.end());
+    std::vector<uint32_t> entryTri(entries.size());
+    std::vector<size_t> starts;
+    for (size_t e = 0; e < entries.size(); ++e) {
+        entryTri[e] = entries[e].second;
+        if (e == 0 || entries[e].first != entries[e - 1].first) starts.push_back(e);
+    }
+    starts.push_back(entries.size());
+    // Leaves, per root cell in key order (crowded ones split in parallel).
+    const size_t roots = starts.size() - 1;
+    std::vector<std::vector<Leaf>> rootLeaves(roots);
+    std::vector<std::deque<std::vector<uint32_t>>> store(roots);
+    tbb::parallel_for(size_t(0), roots, [&](size_t k) {
+        const uint64_t kk = entries[starts[k]].first;
+        const std::array<int64_t, 3> c = {int64_t(kk & 0x1FFFFF), int64_t((kk >> 21) & 0x1FFFFF), int64_t(kk >> 42)};
+        const size_t n = starts[k + 1] - starts[k];
+        if (n <= kLeafTriangles) rootLeaves[k].push_back({0, c, entryTri.data() + starts[k], n});
+        else subdivide(ub, 0, c, std::vector<uint32_t>(entryTri.begin() + long(starts[k]), entryTri.begin() + long(starts[k + 1])),
+                       store[k], rootLeaves[k]);
     });
-    r.selfIntersections = found.combine([](int64_t a, int64_t b) { return a + b; });
+    std::vector<Leaf> leaves;
+    for (auto& l : rootLeaves) leaves.insert(leaves.end(), l.begin(), l.end());
+    // The work of each leaf, and which fit in the budget (in leaf order, the same for
+    // any thread count).
+    std::vector<int64_t> work(leaves.size());
+    tbb::parallel_for(size_t(0), leaves.size(), [&](size_t l) {
+        work[l] = pairsOf(leaves[l].n);
+        if (leaves[l].n > kLeafTriangles && pairsSharingNoVertex(tris, leaves[l]) == 0) work[l] = 0;
+    });
+    // A leaf beyond what is left is tested up to it, the rest counted as unchecked.
+    const int64_t budget = kIntersectionPairBudget + kIntersectionPairsPerTriangle * int64_t(nc);
+    int64_t left = budget;
+    std::vector<std::pair<size_t, int64_t>> tested;  // leaf, pairs to test
+    for (size_t l = 0; l < leaves.size(); ++l) {
+        if (work[l] == 0) continue;
+        const int64_t take = std::min(work[l], left);
+        if (take) tested.push_back({l, take});
+        left -= take;
+        if (take == work[l]) continue;
+        if (r.uncheckedPairs == 0) {
+            const double s = cell / double(int64_t(1) << leaves[l].depth);
+            for (int a = 0; a < 3; ++a) r.unchecked[size_t(a)] = r.lo[size_t(a)] + (double(leaves[l].c[size_t(a)]) + 0.5) * s;
+        }
+        r.uncheckedPairs += work[l] - take;
+    }
+    const Crossings found = tbb::parallel_reduce(
+        tbb::blocked_range<size_t>(0, tested.size(), 1), Crossings(),
+        [&](const tbb::blocked_range<size_t>& range, Crossings acc) {
+            for (size_t k = range.begin(); k != range.end(); ++k) {
+                const Crossings c = testLeaf(p, tris, ub, leaves[tested[k].first], tested[k].second);
+                acc.count += c.count;
+                acc.first = std::min(acc.first, c.first);
+            }
+            return acc;
+        },
+        [](Crossings a, const Crossings& b) {
+            a.count += b.count;
+            a.first = std::min(a.first, b.first);
+            return a;
+        });
+    r.selfIntersections = found.count;
+    if (found.count) {
+        const size_t i = size_t(found.first >> 32), j = size_t(found.first & 0xFFFFFFFFu);
+        for (int a = 0; a < 3; ++a) r.intersection[size_t(a)] = std::max(box[i][0][size_t(a)], box[j][0][size_t(a)]);
+    }
+}
+
+}  // namespace
+
+std::vector<uint8_t> repeatedTriangles(const std::vector<std::array<double, 3>>& p,
+                                       const std::vector<std::array<uint32_t, 3>>& tris) {
+    auto corners = [&](uint32_t i) {
+        std::array<P, 3> c = {p[tris[i][0]], p[tris[i][1]], p[tris[i][2]]};
+        std::sort(c.begin(), c.end());
+        return c;
+    };
+    // Sorted by a hash of the corners (16 bytes a triangle, not 72), then by id; equal
+    // corners have equal hashes (-0 is hashed as 0, as it compares).
+    std::vector<std::pair<uint64_t, uint32_t>> order(tris.size());
+    tbb::parallel_for(size_t(0), tris.size(), [&](size_t i) {
+        uint64_t h = 0x9E3779B97F4A7C15ull;
+        for (const P& q : corners(uint32_t(i)))
+            for (double v : q) {
+                uint64_t bits;
+                const double w = v == 0 ? 0.0 : v;
+                std::memcpy(&bits, &w, 8);
+                h = (h ^ bits) * 0x100000001B3ull;
+                h ^= h >> 29;
+            }
+        order[i] = {h, uint32_t(i)};
+    });
+    tbb::parallel_sort(order.begin(), order.end());
+    std::vector<uint8_t> repeated(tris.size(), 0);
+    std::vector<std::array<P, 3>> firsts;  // distinct corner sets of one hash, smallest id first
+    for (size_t k = 0; k < order.size();) {
+        size_t e = k;
+        while (e < order.size() && order[e].first == order[k].first) ++e;
+        firsts.clear();
+        for (size_t m = k; m < e; ++m) {
+            const std::array<P, 3> c = corners(order[m].second);
+            if (std::find(firsts.begin(), firsts.end(), c) != firsts.end()) repeated[order[m].second] = 1;
+            else firsts.push_back(c);
+        }
+        k = e;
+    }
+    return repeated;
+}
+
+SurfaceReport checkSurface(const std::vector<std::array<double, 3>>& p, const std::vector<std::array<uint32_t, 3>>& tris) {
+    SurfaceReport r;
+    r.triangles = int64_t(tris.size());
+    r.lo = {1e300, 1e300, 1e300};
+    r.hi = {-1e300, -1e300, -1e300};
+    for (const auto& t : tris)
+        for (uint32_t v : t)
+            for (int a = 0; a < 3; ++a) {
+                r.lo[size_t(a)] = std::min(r.lo[size_t(a)], p[v][size_t(a)]);
+                r.hi[size_t(a)] = std::max(r.hi[size_t(a)], p[v][size_t(a)]);
+            }
+    for (const auto& t : tris) r.degenerate += zeroArea(p[t[0]], p[t[1]], p[t[2]]);
+    findLargestHole(p, countEdges(tris, r), r);
+    const std::vector<uint8_t> repeated = repeatedTriangles(p, tris);
+    for (size_t i = 0; i < tris.size(); ++i) {
+        if (!repeated[i]) continue;
+        if (r.duplicates++ == 0)
+            for (int a = 0; a < 3; ++a)
+                r.duplicate[size_t(a)] = (p[tris[i][0]][size_t(a)] + p[tris[i][1]][size_t(a)] + p[tris[i][2]][size_t(a)]) / 3;
+    }
+    findSelfIntersections(p, tris, repeated, r);
     return r;
 }
 
-double surfaceAreaWithin(const std::vector<std::array<float, 3>>& pts, const std::vector<std::array<uint32_t, 3>>& tris,
+double surfaceAreaWithin(const std::vector<std::array<double, 3>>& pts, const std::vector<std::array<uint32_t, 3>>& tris,
                          const std::array<double, 3>& lo, const std::array<double, 3>& hi) {
+    const std::vector<uint8_t> repeated = repeatedTriangles(pts, tris);  // no more surface: counted once
     return tbb::parallel_deterministic_reduce(  // the same sum for any thread count
         tbb::blocked_range<size_t>(0, tris.size(), 4096), 0.0,
         [&](const tbb::blocked_range<size_t>& r, double sum) {
             std::vector<P> poly, next;
             for (size_t i = r.begin(); i != r.end(); ++i) {
+                if (repeated[i]) continue;
                 poly.clear();
                 for (uint32_t v : tris[i]) poly.push_back({pts[v][0], pts[v][1], pts[v][2]});
                 // Clipped against the six planes in turn (Sutherland-Hodgman).

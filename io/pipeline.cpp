@@ -254,10 +254,16 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
             if (sr.nonManifoldEdges)
                 warn(s.input + " has " + std::to_string(sr.nonManifoldEdges) +
                      " non-manifold edges (three or more triangles on one edge)");
+            if (sr.duplicates)
+                warn(s.input + " repeats " + std::to_string(sr.duplicates) + " triangles (the corners of another, e.g. near " +
+                     fmt3(sr.duplicate) + "); each is used once");
             if (sr.selfIntersections)
-                warn(s.input + " intersects itself (" + std::to_string(sr.selfIntersections) +
-                     " crossing triangle pairs, e.g. near " + fmt3(sr.intersection) +
+                warn(s.input + " intersects itself (" + (sr.uncheckedPairs ? "at least " : "") +
+                     std::to_string(sr.selfIntersections) + " crossing triangle pairs, e.g. near " + fmt3(sr.intersection) +
                      "); the level set follows the union of the enclosed volumes");
+            if (sr.uncheckedPairs)
+                warn("the self-intersection check left " + std::to_string(sr.uncheckedPairs) + " triangle pairs of " +
+                     s.input + " untested: too many triangles crowd one place (e.g. near " + fmt3(sr.unchecked) + ")");
             grid = baseGridFor(box, s);
             checkFeasible(grid, maxLevels, estimateSize(grid, {}), s.maxMemory);
             const int N = maxLevels;

@@ -2,8 +2,11 @@
 // (ascii and binary).
 //
 // Polygons are split into triangle fans; STL's unshared corners are welded by exact
-// position. A file that ends before its declared content, refers to missing vertices
-// or holds no triangle is an IoError that says so.
+// position. Coordinates are kept in double precision: georeferenced models sit at
+// 1e6 and beyond, where a float's step is 0.06. A file that ends before its declared
+// content, refers to missing vertices, holds no triangle or only triangles of zero
+// area, or is not a regular file is an IoError that says so. Text files may start
+// with a UTF-8 byte-order mark.
 #pragma once
 
 #include <array>
@@ -15,9 +18,13 @@
 namespace hexrefine::io {
 
 struct TriangleMesh {
-    std::vector<std::array<float, 3>> points;
+    std::vector<std::array<double, 3>> points;
     std::vector<std::array<uint32_t, 3>> triangles;
 };
+
+// The largest coordinate magnitude read: beyond it the checks' products of three
+// coordinate differences could overflow, and no model needs it.
+constexpr double kMaxCoordinate = 1e15;
 
 TriangleMesh readSurfaceMesh(const std::string& path);
 

@@ -91,7 +91,10 @@ void writeAll(const TriangleMesh& m) {
         for (auto& t : m.triangles) {
             float normal[3] = {0, 0, 0};
             o.write(reinterpret_cast<const char*>(normal), 12);
-            for (uint32_t v : t) o.write(reinterpret_cast<const char*>(m.points[v].data()), 12);
+            for (uint32_t v : t) {
+                const float q[3] = {float(m.points[v][0]), float(m.points[v][1]), float(m.points[v][2])};
+                o.write(reinterpret_cast<const char*>(q), 12);
+            }
             const uint16_t attr = 0;
             o.write(reinterpret_cast<const char*>(&attr), 2);
         }
@@ -102,7 +105,10 @@ void writeAll(const TriangleMesh& m) {
           << "\nproperty float x\nproperty float y\nproperty float z\nelement face " << m.triangles.size()
           << "\nproperty list uchar int vertex_indices\nend_header\n";
         for (auto& p : m.points) {
-            if (binary) o.write(reinterpret_cast<const char*>(p.data()), 12);
+            if (binary) {
+                const float q[3] = {float(p[0]), float(p[1]), float(p[2])};
+                o.write(reinterpret_cast<const char*>(q), 12);
+            }
             else o << p[0] << " " << p[1] << " " << p[2] << "\n";
         }
         for (auto& t : m.triangles) {
@@ -221,8 +227,8 @@ TEST(SurfaceMesh, CrossingsExactlyOnTriangleEdgesAreFound) {
 TEST(SurfaceMesh, AreaWithinABoxClipsEachTriangle) {
     // The unit cube's six faces, two triangles each, against boxes that hold all of it,
     // half of it (x <= 0.5: the x = 0 face and half of four others) and none of it.
-    std::vector<std::array<float, 3>> p;
-    for (int c = 0; c < 8; ++c) p.push_back({float(c & 1), float((c >> 1) & 1), float((c >> 2) & 1)});
+    std::vector<std::array<double, 3>> p;
+    for (int c = 0; c < 8; ++c) p.push_back({double(c & 1), double((c >> 1) & 1), double((c >> 2) & 1)});
     std::vector<std::array<uint32_t, 3>> t;
     const uint32_t quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
     for (const auto& q : quads) {

@@ -1,0 +1,6 @@
+// fuzz_obj: the .obj reader and the surface checks (fuzz/surface_fuzz.h).
+#include "fuzz/surface_fuzz.h"
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+    return hexrefine::fuzz::fuzzSurface(data, size, ".obj");
+}
