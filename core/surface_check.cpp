@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <cstdio>
 #include <deque>
 #include <functional>
 
@@ -117,14 +118,15 @@ void findLargestHole(const std::vector<P>& p, const std::vector<std::array<uint3
 //
 // Broad phase: a uniform grid of root cells (twice the median triangle extent, grown
 // until the boxes cover at most ~16 cells per triangle), each crowded cell split into
-// octants while that at least halves its candidate pairs (a small dense part among
-// large triangles; not coincident or fanned triangles, which no split separates). Each
+// octants while that helps (a small dense part among large triangles; not coincident
+// or fanned triangles, which no split separates). Each
 // pair is tested once, in the leaf cell holding the low corner of the overlap of the
 // two triangles' boxes. Coordinates are in root-cell units from the surface's low
 // corner, so a cell at depth d is floor(u * 2^d) exactly at every level.
 
 constexpr size_t kLeafTriangles = 32;  // a cell with more is split, while that helps
-constexpr int kMaxDepth = 8;           // down to 1/256 of a root cell
+constexpr int kMaxDepth = 16;          // down to 1/65536 of a root cell
+constexpr int64_t kCopiesPerTriangle = 16;  // what a root cell's splits may copy, per triangle in it
 
 int64_t cellAt(double u, int depth) { return int64_t(std::floor(std::ldexp(u, depth))); }
 
@@ -137,8 +139,12 @@ struct Leaf {
 
 using UBox = std::array<P, 2>;
 
+// Splits a crowded cell into octants while that does not add pair work and copies each
+// triangle into two octants at most on average (then, or at kMaxDepth, or when the root
+// cell's copies are spent, it is a leaf). A dense cluster in one octant goes down
+// unchanged until it spreads out.
 void subdivide(const std::vector<UBox>& ub, int depth, const std::array<int64_t, 3>& c, std::vector<uint32_t> tris,
-               std::deque<std::vector<uint32_t>>& store, std::vector<Leaf>& out) {
+               int64_t& copiesLeft, std::deque<std::vector<uint32_t>>& store, std::vector<Leaf>& out) {
     const size_t n = tris.size();
     if (n > kLeafTriangles && depth < kMaxDepth) {
         std::array<std::vector<uint32_t>, 8> kids;
@@ -152,13 +158,14 @@ void subdivide(const std::vector<UBox>& ub, int depth, const std::array<int64_t,
                 for (int64_t y = lo[1]; y <= hi[1]; ++y)
                     for (int64_t x = lo[0]; x <= hi[0]; ++x) kids[size_t(z * 4 + y * 2 + x)].push_back(t);
         }
-        int64_t kidPairs = 0;
-        for (const auto& k : kids) kidPairs += pairsOf(k.size());
-        if (2 * kidPairs <= pairsOf(n)) {
+        int64_t kidPairs = 0, copies = 0;
+        for (const auto& k : kids) kidPairs += pairsOf(k.size()), copies += int64_t(k.size());
+        if (kidPairs <= pairsOf(n) && copies <= 2 * int64_t(n) && copies <= copiesLeft) {
+            copiesLeft -= copies;
             for (int k = 0; k < 8; ++k)
                 if (!kids[size_t(k)].empty())
                     subdivide(ub, depth + 1, {2 * c[0] + (k & 1), 2 * c[1] + ((k >> 1) & 1), 2 * c[2] + (k >> 2)},
-                              std::move(kids[size_t(k)]), store, out);
+                              std::move(kids[size_t(k)]), copiesLeft, store, out);
             return;
         }
     }
@@ -272,8 +279,9 @@ void findSelfIntersections(const std::vector<P>& p, const std::vector<std::array
             for (int a = 0; a < 3; ++a) n *= double(cellAt(ub[i][1][size_t(a)], 0) - cellAt(ub[i][0][size_t(a)], 0) + 1);
             entries += n;
         }
-        if (entries <= 16.0 * double(nc) + 64) break;
-        cell *= 2;
+        const double most = 16.0 * double(nc) + 64;
+        if (entries <= most) break;
+        cell *= std::max(2.0, std::cbrt(entries / most));  // a box spans at most 3 axes: no overshoot
     }
     // Root cells: (cell key, triangle) sorted, so each cell's triangles are ascending.
     auto key = [](int64_t x, int64_t y, int64_t z) { return uint64_t(x) | (uint64_t(y) << 21) | (uint64_t(z) << 42); };
@@ -302,8 +310,11 @@ void findSelfIntersections(const std::vector<P>& p, const std::vector<std::array
         const std::array<int64_t, 3> c = {int64_t(kk & 0x1FFFFF), int64_t((kk >> 21) & 0x1FFFFF), int64_t(kk >> 42)};
         const size_t n = starts[k + 1] - starts[k];
         if (n <= kLeafTriangles) rootLeaves[k].push_back({0, c, entryTri.data() + starts[k], n});
-        else subdivide(ub, 0, c, std::vector<uint32_t>(entryTri.begin() + long(starts[k]), entryTri.begin() + long(starts[k + 1])),
-                       store[k], rootLeaves[k]);
+        else {
+            int64_t copiesLeft = kCopiesPerTriangle * int64_t(n);
+            subdivide(ub, 0, c, std::vector<uint32_t>(entryTri.begin() + long(starts[k]), entryTri.begin() + long(starts[k + 1])),
+                      copiesLeft, store[k], rootLeaves[k]);
+        }
     });
     std::vector<Leaf> leaves;
     for (auto& l : rootLeaves) leaves.insert(leaves.end(), l.begin(), l.end());
@@ -331,7 +342,7 @@ void findSelfIntersections(const std::vector<P>& p, const std::vector<std::array
         r.uncheckedPairs += work[l] - take;
     }
     const Crossings found = tbb::parallel_reduce(
-        tbb::blocked_range<size_t>(0, tested.size(), 1), Crossings(),
+        tbb::blocked_range<size_t>(0, tested.size(), 8), Crossings(),
         [&](const tbb::blocked_range<size_t>& range, Crossings acc) {
             for (size_t k = range.begin(); k != range.end(); ++k) {
                 const Crossings c = testLeaf(p, tris, ub, leaves[tested[k].first], tested[k].second);

@@ -24,6 +24,7 @@ function(hexrefine_cli_test name)
 endfunction()
 
 hexrefine_cli_test(test_cli test_cli.cpp)
+hexrefine_cli_test(test_cli_surface test_cli_surface.cpp)
 hexrefine_test(test_shapes test_shapes.cpp)
 hexrefine_test(test_three_template test_three_template.cpp)
 hexrefine_test(test_determinism test_determinism.cpp)

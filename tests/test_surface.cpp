@@ -1,7 +1,10 @@
 // Surface meshes in: every format reads the same surface, broken files are refused
 // with a reason, and the surface checks find holes and self-intersections.
 #include <gtest/gtest.h>
+#include <tbb/global_control.h>
 
+#include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -9,6 +12,8 @@
 #include <map>
 #include <unistd.h>
 
+#include "core/errors.h"
+#include "core/level_set.h"
 #include "core/surface_check.h"
 #include "io/atomic_file.h"
 #include "io/surface_mesh.h"
@@ -260,4 +265,233 @@ TEST(SurfaceMesh, AHugeTriangleAmongSmallOnesIsCheckedAgainstAllItCrosses) {
     EXPECT_GT(straddling, 50);
     EXPECT_EQ(r.selfIntersections, straddling);
     EXPECT_NEAR(r.intersection[2], 0.1, 1e-6);
+}
+
+namespace {
+
+// The pair predicate of the check, written out again as the oracle of a brute-force
+// count: segment pq crosses the closed triangle abc from one side to the other.
+double orient(const std::array<double, 3>& a, const std::array<double, 3>& b, const std::array<double, 3>& c,
+              const std::array<double, 3>& d) {
+    const double m[3][3] = {{a[0] - d[0], a[1] - d[1], a[2] - d[2]},
+                            {b[0] - d[0], b[1] - d[1], b[2] - d[2]},
+                            {c[0] - d[0], c[1] - d[1], c[2] - d[2]}};
+    return m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) +
+           m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+}
+int sgn(double v) { return v > 0 ? 1 : v < 0 ? -1 : 0; }
+bool crosses(const std::array<double, 3>& p, const std::array<double, 3>& q, const std::array<double, 3>& a,
+             const std::array<double, 3>& b, const std::array<double, 3>& c) {
+    const int sp = sgn(orient(a, b, c, p)), sq = sgn(orient(a, b, c, q));
+    if (sp == 0 || sq == 0 || sp == sq) return false;
+    const int s1 = sgn(orient(p, q, a, b)), s2 = sgn(orient(p, q, b, c)), s3 = sgn(orient(p, q, c, a));
+    return (s1 >= 0 && s2 >= 0 && s3 >= 0) || (s1 <= 0 && s2 <= 0 && s3 <= 0);
+}
+int64_t bruteForceCrossings(const TriangleMesh& m) {
+    int64_t n = 0;
+    for (size_t i = 0; i < m.triangles.size(); ++i)
+        for (size_t j = i + 1; j < m.triangles.size(); ++j) {
+            const auto& a = m.triangles[i];
+            const auto& b = m.triangles[j];
+            bool shares = false;
+            for (uint32_t u : a)
+                for (uint32_t v : b) shares = shares || u == v;
+            if (shares) continue;
+            bool x = false;
+            for (int k = 0; k < 3 && !x; ++k)
+                x = crosses(m.points[a[size_t(k)]], m.points[a[size_t((k + 1) % 3)]], m.points[b[0]], m.points[b[1]], m.points[b[2]]) ||
+                    crosses(m.points[b[size_t(k)]], m.points[b[size_t((k + 1) % 3)]], m.points[a[0]], m.points[a[1]], m.points[a[2]]);
+            n += x;
+        }
+    return n;
+}
+
+void append(TriangleMesh& m, const TriangleMesh& b) {
+    const uint32_t base = uint32_t(m.points.size());
+    m.points.insert(m.points.end(), b.points.begin(), b.points.end());
+    for (auto t : b.triangles) m.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
+}
+
+SurfaceReport checkWithThreads(const TriangleMesh& m, int threads) {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, size_t(threads));
+    return checkSurface(m.points, m.triangles);
+}
+
+}  // namespace
+
+TEST(SurfaceMesh, SplitCellsTestEveryPairOnce) {
+    // A dense cluster (two crossing fine spheres, 1,280 + 320 triangles) beside four
+    // huge triangles that force the root cells to grow until the cluster sits in one:
+    // the octant split must find exactly the crossings a test of every pair finds.
+    TriangleMesh m = icosphere(3, 0.01, 0.0);
+    append(m, icosphere(2, 0.009, 0.011));
+    const int64_t clusterOnly = checkSurface(m.points, m.triangles).selfIntersections;
+    const uint32_t b = uint32_t(m.points.size());
+    for (double z : {-1000.0, -999.0, 1000.0, 999.0}) {  // far from the cluster, apart from each other
+        m.points.push_back({-1e4, -1e4, z});
+        m.points.push_back({1e4, -1e4, z});
+        m.points.push_back({0, 1e4, z});
+    }
+    for (uint32_t k = 0; k < 4; ++k) m.triangles.push_back({b + 3 * k, b + 3 * k + 1, b + 3 * k + 2});
+    const SurfaceReport r = checkSurface(m.points, m.triangles);
+    EXPECT_GT(clusterOnly, 50);
+    EXPECT_EQ(r.selfIntersections, clusterOnly);
+    EXPECT_EQ(r.selfIntersections, bruteForceCrossings(m));
+    EXPECT_EQ(r.uncheckedPairs, 0);
+}
+
+TEST(SurfaceMesh, RandomTrianglesMatchABruteForceCount) {
+    // 1,500 random triangles of two sizes in a box: many crossings, cells of several depths.
+    TriangleMesh m;
+    uint64_t s = 12345;
+    auto rnd = [&] {
+        s = s * 6364136223846793005ull + 1442695040888963407ull;
+        return double(s >> 11) / double(1ull << 53);
+    };
+    for (int t = 0; t < 1500; ++t) {
+        const double size = t % 50 == 0 ? 0.6 : 0.08;
+        const std::array<double, 3> c = {rnd(), rnd(), rnd()};
+        for (int k = 0; k < 3; ++k) m.points.push_back({c[0] + size * rnd(), c[1] + size * rnd(), c[2] + size * rnd()});
+        m.triangles.push_back({uint32_t(3 * t), uint32_t(3 * t + 1), uint32_t(3 * t + 2)});
+    }
+    const SurfaceReport r = checkSurface(m.points, m.triangles);
+    EXPECT_GT(r.selfIntersections, 100);
+    EXPECT_EQ(r.selfIntersections, bruteForceCrossings(m));
+}
+
+TEST(SurfaceMesh, RepeatedTrianglesAreFoundInAnyCornerOrder) {
+    TriangleMesh m = icosphere(1);
+    const size_t n = m.triangles.size();
+    m.triangles.push_back({m.triangles[3][2], m.triangles[3][0], m.triangles[3][1]});  // same ids, rotated
+    m.triangles.push_back({m.triangles[5][1], m.triangles[5][0], m.triangles[5][2]});  // flipped
+    // The corners of triangle 7 as new vertices (as STL without welding would give).
+    const uint32_t b = uint32_t(m.points.size());
+    for (uint32_t v : m.triangles[7]) m.points.push_back(m.points[v]);
+    m.triangles.push_back({b + 2, b + 1, b});
+    const std::vector<uint8_t> rep = repeatedTriangles(m.points, m.triangles);
+    EXPECT_EQ(std::count(rep.begin(), rep.end(), 1), 3);
+    EXPECT_EQ(rep[n] + rep[n + 1] + rep[n + 2], 3);  // the later copies, not the originals
+    const SurfaceReport r = checkSurface(m.points, m.triangles);
+    EXPECT_EQ(r.duplicates, 3);
+    EXPECT_EQ(r.selfIntersections, 0);
+    // Counted once in the area.
+    TriangleMesh once = icosphere(1);
+    EXPECT_DOUBLE_EQ(surfaceAreaWithin(m.points, m.triangles, r.lo, r.hi),
+                     surfaceAreaWithin(once.points, once.triangles, r.lo, r.hi));
+}
+
+TEST(SurfaceMesh, CrowdedCrossingsStopAtTheBudgetTheSameForAnyThreadCount) {
+    // 4,000 copies of a tetrahedron, each moved a little: every copy crosses most
+    // others (~10^8 pairs). The test stops at its budget, counts what it left, and
+    // reports the same for one thread and two.
+    TriangleMesh m;
+    uint64_t s = 7;
+    auto rnd = [&] {
+        s = s * 6364136223846793005ull + 1442695040888963407ull;
+        return double(s >> 11) / double(1ull << 53) - 0.5;
+    };
+    for (uint32_t k = 0; k < 4000; ++k) {
+        const std::array<double, 3> d = {1e-3 * rnd(), 1e-3 * rnd(), 1e-3 * rnd()};
+        for (const auto& v : std::vector<std::array<double, 3>>{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}})
+            m.points.push_back({v[0] + d[0], v[1] + d[1], v[2] + d[2]});
+        const uint32_t b = 4 * k;
+        m.triangles.insert(m.triangles.end(), {{b, b + 2, b + 1}, {b, b + 1, b + 3}, {b + 1, b + 2, b + 3}, {b, b + 3, b + 2}});
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    const SurfaceReport one = checkWithThreads(m, 1);
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const SurfaceReport two = checkWithThreads(m, 2);
+    const int64_t nt = int64_t(m.triangles.size()), all = nt * (nt - 1) / 2;
+    EXPECT_GT(one.selfIntersections, 1000000);
+    EXPECT_GT(one.uncheckedPairs, all / 2);
+    EXPECT_LE(all - one.uncheckedPairs, kIntersectionPairBudget + kIntersectionPairsPerTriangle * nt);
+    EXPECT_LT(seconds, 30.0);
+    EXPECT_EQ(two.selfIntersections, one.selfIntersections);
+    EXPECT_EQ(two.uncheckedPairs, one.uncheckedPairs);
+    EXPECT_EQ(two.intersection, one.intersection);
+    EXPECT_EQ(two.unchecked, one.unchecked);
+}
+
+TEST(SurfaceMesh, AFanOfSliversNeedsNoPairLoop) {
+    // One polygon of 100,000 vertices as a fan: every pair of its triangles shares the
+    // apex, so no pair is tested and nothing is left unchecked.
+    TriangleMesh m;
+    const int n = 100000;
+    for (int k = 0; k < n; ++k) m.points.push_back({std::cos(2 * M_PI * k / n), std::sin(2 * M_PI * k / n), 0.0});
+    for (uint32_t k = 1; k + 1 < uint32_t(n); ++k) m.triangles.push_back({0, k, k + 1});
+    const auto t0 = std::chrono::steady_clock::now();
+    const SurfaceReport r = checkSurface(m.points, m.triangles);
+    EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 10.0);
+    EXPECT_EQ(r.selfIntersections, 0);
+    EXPECT_EQ(r.uncheckedPairs, 0);
+    EXPECT_EQ(r.openEdges, n);
+}
+
+TEST(SurfaceMesh, DegenerateMeansZeroArea) {
+    TriangleMesh m = icosphere(1);
+    const uint32_t b = uint32_t(m.points.size());
+    m.points.insert(m.points.end(), {{5, 5, 5}, {6, 5, 5}, {7, 5, 5}, {5, 5, 5}});
+    m.triangles.push_back({b, b + 1, b + 2});  // collinear corners
+    m.triangles.push_back({b, b + 3, b + 1});  // two corners at one place
+    m.triangles.push_back({b, b, b + 1});      // a repeated id
+    EXPECT_EQ(checkSurface(m.points, m.triangles).degenerate, 3);
+}
+
+TEST(SurfaceMesh, LevelSetFarFromTheOriginMatchesTheOneAtIt) {
+    // The same sphere at the origin and at (1e6, 2e6, -3e6) (exact shifts: the voxel is
+    // a power of two): the same voxels, values and transform offset.
+    const TriangleMesh a = icosphere(2);
+    TriangleMesh b = a;
+    for (auto& p : b.points) p = {p[0] + 1e6, p[1] + 2e6, p[2] - 3e6};
+    const double voxel = 1.0 / 16;
+    auto ga = levelSetFromTriangles(a.points, a.triangles, voxel, 3, 3);
+    auto gb = levelSetFromTriangles(b.points, b.triangles, voxel, 3, 3);
+    ASSERT_GT(ga->activeVoxelCount(), 1000u);
+    EXPECT_EQ(ga->activeVoxelCount(), gb->activeVoxelCount());
+    const openvdb::Vec3d shift(1e6, 2e6, -3e6);
+    EXPECT_EQ(gb->transform().indexToWorld(openvdb::Vec3d(0)) - ga->transform().indexToWorld(openvdb::Vec3d(0)), shift);
+    auto acc = gb->getConstAccessor();
+    size_t compared = 0;
+    for (auto it = ga->cbeginValueOn(); it; ++it, ++compared) {
+        const openvdb::Vec3d w = ga->transform().indexToWorld(it.getCoord()) + shift;
+        const openvdb::Coord c = openvdb::Coord::round(gb->transform().worldToIndex(w));
+        ASSERT_EQ(acc.getValue(c), *it) << c;
+    }
+    EXPECT_EQ(compared, ga->activeVoxelCount());
+}
+
+TEST(SurfaceMesh, LevelSetVoxelsOpenVdbCannotHoldAreInputErrors) {
+    const TriangleMesh m = icosphere(1, 1e-4);
+    EXPECT_THROW(levelSetFromTriangles(m.points, m.triangles, 1e-5, 3, 3), InputError);  // under OpenVDB's 1.44e-5
+    EXPECT_NO_THROW(levelSetFromTriangles(m.points, m.triangles, 2e-5, 3, 3));
+    EXPECT_THROW(levelSetFromTriangles(m.points, m.triangles, std::nan(""), 3, 3), InternalError);
+    EXPECT_THROW(levelSetFromTriangles(m.points, m.triangles, 0.0, 3, 3), InternalError);
+    // A sliver 10^9 voxels long: beyond the index range, refused before OpenVDB allocates.
+    TriangleMesh s;
+    s.points = {{0, 0, 0}, {1e9, 0, 0}, {0, 1, 0}};
+    s.triangles = {{0, 1, 2}};
+    EXPECT_THROW(levelSetFromTriangles(s.points, s.triangles, 1.0, 3, 3), InputError);
+}
+
+TEST(SurfaceMesh, ReadersAcceptWhatTheFormatsAllow) {
+    // PLY faces before vertices; STL with several solids, tabs and CRLF; OBJ relative
+    // indices and v/vt/vn; OFF counts on the header line.
+    std::ofstream(tmp("f.ply")) << "ply\nformat ascii 1.0\nelement face 1\nproperty list uchar int vertex_indices\n"
+                                   "element vertex 3\nproperty double x\nproperty double y\nproperty double z\nend_header\n"
+                                   "3 0 1 2\n0 0 0\n1 0 0\n0 1 0\n";
+    std::ofstream(tmp("s.stl"), std::ios::binary)
+        << "solid a\r\n facet normal 0 0 1\r\n  outer loop\r\n\tvertex 0 0 0\r\n\tvertex 1 0 0\r\n\tvertex 0 1 0\r\n"
+           "  endloop\r\n endfacet\r\nendsolid a\r\nsolid b\r\n facet normal 0 0 1\r\n  outer loop\r\n   vertex 0 0 1\r\n"
+           "   vertex 1 0 1\r\n   vertex 0 1 1\r\n  endloop\r\n endfacet\r\nendsolid b\r\n";
+    std::ofstream(tmp("r.obj")) << "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\nf -3/1/1 -2//1 -1/1\n";
+    std::ofstream(tmp("h.off")) << "OFF 3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
+    for (const char* f : {"f.ply", "s.stl", "r.obj", "h.off"}) {
+        SCOPED_TRACE(f);
+        const TriangleMesh m = io::readSurfaceMesh(tmp(f));
+        EXPECT_EQ(m.triangles.size(), std::string(f) == "s.stl" ? 2u : 1u);
+        EXPECT_EQ(m.points[m.triangles[0][1]][0], 1.0);
+    }
+    // Double coordinates stay double: a float would round 1000000.1 to 1000000.125.
+    std::ofstream(tmp("d.obj")) << "v 1000000.1 0 0\nv 1000001 0 0\nv 1000000.1 1 0\nf 1 2 3\n";
+    EXPECT_EQ(io::readSurfaceMesh(tmp("d.obj")).points[0][0], 1000000.1);
 }
