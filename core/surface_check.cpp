@@ -208,39 +208,57 @@ struct Crossings {
     uint64_t first = UINT64_MAX;  // (i << 32) | j of the crossing pair with the smallest ids
 };
 
-// The leaf's first `limit` pairs (a, b), a < b, in order.
+Crossings merge(Crossings a, const Crossings& b) {
+    a.count += b.count;
+    a.first = std::min(a.first, b.first);
+    return a;
+}
+
+// Row a of a leaf: the pairs (a, b), a < b < end.
+void testRow(const std::vector<P>& p, const std::vector<std::array<uint32_t, 3>>& tris, const std::vector<UBox>& ub,
+             const Leaf& leaf, size_t a, size_t end, Crossings& out) {
+    const uint32_t i = leaf.tris[a];
+    const auto& ti = tris[i];
+    for (size_t b = a + 1; b < end; ++b) {
+        const uint32_t j = leaf.tris[b];
+        const auto& tj = tris[j];
+        bool shares = false;
+        for (uint32_t u : ti)
+            for (uint32_t v : tj) shares = shares || u == v;
+        if (shares) continue;
+        bool home = true;
+        for (int k = 0; k < 3 && home; ++k) {
+            const double o = std::max(ub[i][0][size_t(k)], ub[j][0][size_t(k)]);
+            home = o <= std::min(ub[i][1][size_t(k)], ub[j][1][size_t(k)]) && cellAt(o, leaf.depth) == leaf.c[size_t(k)];
+        }
+        if (!home) continue;
+        bool cross = false;
+        for (int k = 0; k < 3 && !cross; ++k) {
+            cross = segmentCrosses(p[ti[size_t(k)]], p[ti[size_t((k + 1) % 3)]], p[tj[0]], p[tj[1]], p[tj[2]]) ||
+                    segmentCrosses(p[tj[size_t(k)]], p[tj[size_t((k + 1) % 3)]], p[ti[0]], p[ti[1]], p[ti[2]]);
+        }
+        if (!cross) continue;
+        ++out.count;
+        out.first = std::min(out.first, (uint64_t(i) << 32) | j);
+    }
+}
+
+// The leaf's first `limit` pairs (a, b), a < b, in row order; a crowded leaf's rows in
+// parallel (row a starts after a * n - a * (a + 1) / 2 pairs).
 Crossings testLeaf(const std::vector<P>& p, const std::vector<std::array<uint32_t, 3>>& tris, const std::vector<UBox>& ub,
                    const Leaf& leaf, int64_t limit) {
-    Crossings out;
-    for (size_t a = 0; a < leaf.n && limit > 0; ++a) {
-        const uint32_t i = leaf.tris[a];
-        const auto& ti = tris[i];
-        const size_t end = a + 1 + size_t(std::min<int64_t>(limit, int64_t(leaf.n - a - 1)));
-        limit -= int64_t(end - a - 1);
-        for (size_t b = a + 1; b < end; ++b) {
-            const uint32_t j = leaf.tris[b];
-            const auto& tj = tris[j];
-            bool shares = false;
-            for (uint32_t u : ti)
-                for (uint32_t v : tj) shares = shares || u == v;
-            if (shares) continue;
-            bool home = true;
-            for (int k = 0; k < 3 && home; ++k) {
-                const double o = std::max(ub[i][0][size_t(k)], ub[j][0][size_t(k)]);
-                home = o <= std::min(ub[i][1][size_t(k)], ub[j][1][size_t(k)]) && cellAt(o, leaf.depth) == leaf.c[size_t(k)];
-            }
-            if (!home) continue;
-            bool cross = false;
-            for (int k = 0; k < 3 && !cross; ++k) {
-                cross = segmentCrosses(p[ti[size_t(k)]], p[ti[size_t((k + 1) % 3)]], p[tj[0]], p[tj[1]], p[tj[2]]) ||
-                        segmentCrosses(p[tj[size_t(k)]], p[tj[size_t((k + 1) % 3)]], p[ti[0]], p[ti[1]], p[ti[2]]);
-            }
-            if (!cross) continue;
-            ++out.count;
-            out.first = std::min(out.first, (uint64_t(i) << 32) | j);
+    const int64_t n = int64_t(leaf.n);
+    auto rows = [&](const tbb::blocked_range<size_t>& range, Crossings acc) {
+        for (size_t a = range.begin(); a != range.end(); ++a) {
+            const int64_t before = int64_t(a) * n - int64_t(a) * (int64_t(a) + 1) / 2;
+            const int64_t len = std::clamp<int64_t>(limit - before, 0, n - int64_t(a) - 1);
+            testRow(p, tris, ub, leaf, a, a + 1 + size_t(len), acc);
         }
-    }
-    return out;
+        return acc;
+    };
+    const tbb::blocked_range<size_t> all(0, leaf.n, 16);
+    if (leaf.n <= 256) return rows(all, Crossings());
+    return tbb::parallel_reduce(all, Crossings(), rows, merge);
 }
 
 void findSelfIntersections(const std::vector<P>& p, const std::vector<std::array<uint32_t, 3>>& tris,
@@ -344,18 +362,11 @@ void findSelfIntersections(const std::vector<P>& p, const std::vector<std::array
     const Crossings found = tbb::parallel_reduce(
         tbb::blocked_range<size_t>(0, tested.size(), 8), Crossings(),
         [&](const tbb::blocked_range<size_t>& range, Crossings acc) {
-            for (size_t k = range.begin(); k != range.end(); ++k) {
-                const Crossings c = testLeaf(p, tris, ub, leaves[tested[k].first], tested[k].second);
-                acc.count += c.count;
-                acc.first = std::min(acc.first, c.first);
-            }
+            for (size_t k = range.begin(); k != range.end(); ++k)
+                acc = merge(acc, testLeaf(p, tris, ub, leaves[tested[k].first], tested[k].second));
             return acc;
         },
-        [](Crossings a, const Crossings& b) {
-            a.count += b.count;
-            a.first = std::min(a.first, b.first);
-            return a;
-        });
+        merge);
     r.selfIntersections = found.count;
     if (found.count) {
         const size_t i = size_t(found.first >> 32), j = size_t(found.first & 0xFFFFFFFFu);
