@@ -47,6 +47,18 @@ openvdb::FloatGrid::Ptr levelSetFromTriangles(const std::vector<std::array<doubl
                 lo[size_t(a)] = std::min(lo[size_t(a)], points[v][size_t(a)]);
                 hi[size_t(a)] = std::max(hi[size_t(a)], points[v][size_t(a)]);
             }
+    // OpenVDB places voxels by origin + index * voxel in double precision: far from the
+    // origin in voxels (2^40 keeps 12 bits below a voxel) neighbours would collide.
+    double farthest = 0;
+    for (int a = 0; a < 3 && !triangles.empty(); ++a)
+        farthest = std::max({farthest, std::abs(lo[size_t(a)]), std::abs(hi[size_t(a)])});
+    if (farthest / voxelSize > std::ldexp(1.0, 40)) {
+        std::ostringstream o;
+        o << "the surface lies " << farthest << " from the origin, " << farthest / voxelSize << " level-set voxels of "
+          << voxelSize << ": too far for double precision to place them (at most 2^40 voxels); move the model nearer "
+          << "the origin, or use a larger --cell-size";
+        throw InputError(o.str());
+    }
     openvdb::Vec3d origin(0.0);
     for (int a = 0; a < 3 && !triangles.empty(); ++a) {
         origin[a] = std::floor(lo[size_t(a)] / voxelSize) * voxelSize;

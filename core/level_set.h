@@ -53,7 +53,8 @@ void forEachZeroCrossing(const Accessor& acc, const openvdb::Coord& c, float v0,
 // space starts at a voxel-lattice point next to the surface (a translated transform),
 // so float index coordinates stay small wherever the surface lies. Repeated triangles
 // (same corners) are made once. Throws InputError when the voxel is below OpenVDB's
-// smallest transform scale (about 1.44e-5) or the surface spans more than 2^28 voxels.
+// smallest transform scale (about 1.44e-5), the surface spans more than 2^28 voxels, or
+// it lies more than 2^40 voxels from the origin (beyond double precision's reach).
 openvdb::FloatGrid::Ptr levelSetFromTriangles(const std::vector<std::array<double, 3>>& points,
                                               const std::vector<std::array<uint32_t, 3>>& triangles,
                                               double voxelSize, double exteriorVoxels, double interiorVoxels);

@@ -123,6 +123,14 @@ TEST_F(Cli, SurfaceFarFromTheOriginGivesTheSameMeshShifted) {
         ++nodes;
     }
     EXPECT_GT(nodes, 1000u);
+    // At 1e14 double precision cannot place voxels of 1/256 (the first fix exited 3 from
+    // inside OpenVDB; before it, the run did not end within a minute).
+    std::vector<Point> pf;
+    std::vector<Tri> tf;
+    cube(1e14, pf, tf);
+    writeFile(path("farther.obj"), obj(pf, tf));
+    expectRefused("refine " + path("farther.obj") + " --cells 8 --levels 2 -o " + path("o.inp"),
+                  "too far for double precision to place them");
 }
 
 // A cube whose 8 corners coincide, and a PLY without x/y/z, were meshed as a surface of

@@ -471,6 +471,13 @@ TEST(SurfaceMesh, LevelSetVoxelsOpenVdbCannotHoldAreInputErrors) {
     s.points = {{0, 0, 0}, {1e9, 0, 0}, {0, 1, 0}};
     s.triangles = {{0, 1, 2}};
     EXPECT_THROW(levelSetFromTriangles(s.points, s.triangles, 1.0, 3, 3), InputError);
+    // 1e14 from the origin at a voxel of 1/256 (2.6e16 voxels): OpenVDB failed inside
+    // mesh-to-volume ("Non-zero scale values required"); 1e6 is fine.
+    TriangleMesh far = icosphere(1, 0.1);
+    for (auto& p : far.points) p[0] += 1e14;
+    EXPECT_THROW(levelSetFromTriangles(far.points, far.triangles, 1.0 / 256, 3, 3), InputError);
+    for (auto& p : far.points) p[0] -= 1e14 - 1e6;
+    EXPECT_GT(levelSetFromTriangles(far.points, far.triangles, 1.0 / 256, 3, 3)->activeVoxelCount(), 1000u);
 }
 
 TEST(SurfaceMesh, ReadersAcceptWhatTheFormatsAllow) {
