@@ -541,6 +541,22 @@ bool hasArea(const TriangleMesh& m, const std::array<uint32_t, 3>& t) {
     return u[1] * v[2] - u[2] * v[1] != 0 || u[2] * v[0] - u[0] * v[2] != 0 || u[0] * v[1] - u[1] * v[0] != 0;
 }
 
+// Every corner on the plane of triangle t (exactly: orientation determinants of zero,
+// as an axis-aligned flat part gives; a solid's farthest corner is far from zero).
+bool flatAlong(const TriangleMesh& m, const std::array<uint32_t, 3>& t) {
+    const auto& a = m.points[t[0]];
+    const auto& b = m.points[t[1]];
+    const auto& c = m.points[t[2]];
+    const double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, v[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+    const double n[3] = {u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]};
+    for (const auto& tri : m.triangles)
+        for (uint32_t i : tri) {
+            const auto& p = m.points[i];
+            if (n[0] * (p[0] - a[0]) + n[1] * (p[1] - a[1]) + n[2] * (p[2] - a[2]) != 0) return false;
+        }
+    return true;
+}
+
 }  // namespace
 
 bool isSurfaceMeshPath(const std::string& path) {
@@ -557,9 +573,12 @@ TriangleMesh readSurfaceMesh(const std::string& path) {
     else if (e == ".ply") m = readPly(path);
     else throw IoError(path + ": unknown surface mesh type (use .stl, .obj, .off or .ply)");
     if (m.triangles.empty()) throw IoError(path + " holds no triangles");
-    if (std::none_of(m.triangles.begin(), m.triangles.end(), [&](const auto& t) { return hasArea(m, t); }))
+    const auto area = std::find_if(m.triangles.begin(), m.triangles.end(), [&](const auto& t) { return hasArea(m, t); });
+    if (area == m.triangles.end())
         throw IoError(path + ": all " + std::to_string(m.triangles.size()) +
                       " triangles have zero area (their corners coincide or lie on one line): there is no surface");
+    if (flatAlong(m, *area))
+        throw IoError(path + ": all its vertices lie in one plane, so the surface encloses no volume");
     return m;
 }
 

@@ -5,7 +5,8 @@
 // position. Coordinates are kept in double precision: georeferenced models sit at
 // 1e6 and beyond, where a float's step is 0.06. A file that ends before its declared
 // content, refers to missing vertices, holds no triangle or only triangles of zero
-// area, or is not a regular file is an IoError that says so. Text files may start
+// area, lies in one plane (encloses no volume), or is not a regular file is an
+// IoError that says so. Text files may start
 // with a UTF-8 byte-order mark.
 #pragma once
 

@@ -134,7 +134,7 @@ TEST_F(Cli, SurfaceFarFromTheOriginGivesTheSameMeshShifted) {
 }
 
 // A cube whose 8 corners coincide, and a PLY without x/y/z, were meshed as a surface of
-// zero area (a grid around the origin with nothing in it).
+// zero area (a grid around the origin with nothing in it); a flat box as a solid.
 TEST_F(Cli, SurfacesOfZeroAreaAreRefused) {
     std::vector<Point> p;
     std::vector<Tri> t;
@@ -142,6 +142,13 @@ TEST_F(Cli, SurfacesOfZeroAreaAreRefused) {
     for (auto& q : p) q = {0.5, 0.5, 0.5};
     writeFile(path("point.obj"), obj(p, t));
     expectRefused("refine " + path("point.obj") + " -o " + path("o.vtu"), "all 12 triangles have zero area");
+    // A closed box squashed flat (z = 0 everywhere) was meshed as if it held a volume.
+    std::vector<Point> f;
+    std::vector<Tri> ft;
+    cube(0, f, ft);
+    for (auto& q : f) q[2] = 0;
+    writeFile(path("flat.obj"), obj(f, ft));
+    expectRefused("refine " + path("flat.obj") + " -o " + path("o.vtu"), "all its vertices lie in one plane");
     std::vector<Point> c;
     std::vector<Tri> ct;
     cube(0, c, ct);

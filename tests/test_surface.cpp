@@ -481,24 +481,43 @@ TEST(SurfaceMesh, LevelSetVoxelsOpenVdbCannotHoldAreInputErrors) {
 }
 
 TEST(SurfaceMesh, ReadersAcceptWhatTheFormatsAllow) {
-    // PLY faces before vertices; STL with several solids, tabs and CRLF; OBJ relative
-    // indices and v/vt/vn; OFF counts on the header line.
-    std::ofstream(tmp("f.ply")) << "ply\nformat ascii 1.0\nelement face 1\nproperty list uchar int vertex_indices\n"
-                                   "element vertex 3\nproperty double x\nproperty double y\nproperty double z\nend_header\n"
-                                   "3 0 1 2\n0 0 0\n1 0 0\n0 1 0\n";
+    // A tetrahedron as PLY faces before vertices; as STL two solids (two faces each),
+    // tabs and CRLF; OBJ relative indices and v/vt/vn; OFF counts on the header line.
+    const char* tet = "0 0 0\n1 0 0\n0 1 0\n0 0 1\n";
+    const char* faces = "3 0 2 1\n3 0 1 3\n3 1 2 3\n3 0 3 2\n";
+    std::ofstream(tmp("f.ply")) << "ply\nformat ascii 1.0\nelement face 4\nproperty list uchar int vertex_indices\n"
+                                   "element vertex 4\nproperty double x\nproperty double y\nproperty double z\nend_header\n"
+                                << faces << tet;
+    auto facet = [](const char* a, const char* b, const char* c) {
+        return std::string(" facet normal 0 0 0\r\n  outer loop\r\n\tvertex ") + a + "\r\n\tvertex " + b + "\r\n\tvertex " + c +
+               "\r\n  endloop\r\n endfacet\r\n";
+    };
     std::ofstream(tmp("s.stl"), std::ios::binary)
-        << "solid a\r\n facet normal 0 0 1\r\n  outer loop\r\n\tvertex 0 0 0\r\n\tvertex 1 0 0\r\n\tvertex 0 1 0\r\n"
-           "  endloop\r\n endfacet\r\nendsolid a\r\nsolid b\r\n facet normal 0 0 1\r\n  outer loop\r\n   vertex 0 0 1\r\n"
-           "   vertex 1 0 1\r\n   vertex 0 1 1\r\n  endloop\r\n endfacet\r\nendsolid b\r\n";
-    std::ofstream(tmp("r.obj")) << "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\nf -3/1/1 -2//1 -1/1\n";
-    std::ofstream(tmp("h.off")) << "OFF 3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
+        << "solid a\r\n" + facet("0 0 0", "0 1 0", "1 0 0") + facet("0 0 0", "1 0 0", "0 0 1") + "endsolid a\r\nsolid b\r\n" +
+               facet("1 0 0", "0 1 0", "0 0 1") + facet("0 0 0", "0 0 1", "0 1 0") + "endsolid b\r\n";
+    std::ofstream(tmp("r.obj")) << "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvt 0 0\nvn 0 0 1\n"
+                                   "f -4/1/1 -2//1 -3/1\nf 1 2 4\nf 2/1 3/1 4/1\nf -4 -1 -2\n";
+    std::ofstream(tmp("h.off")) << "OFF 4 4 0\n" << tet << faces;
     for (const char* f : {"f.ply", "s.stl", "r.obj", "h.off"}) {
         SCOPED_TRACE(f);
         const TriangleMesh m = io::readSurfaceMesh(tmp(f));
-        EXPECT_EQ(m.triangles.size(), std::string(f) == "s.stl" ? 2u : 1u);
-        EXPECT_EQ(m.points[m.triangles[0][1]][0], 1.0);
+        EXPECT_EQ(m.triangles.size(), 4u);
+        EXPECT_EQ(m.points.size(), 4u);
+        const SurfaceReport r = checkSurface(m.points, m.triangles);
+        EXPECT_EQ(r.openEdges, 0);
+        EXPECT_NEAR(surfaceAreaWithin(m.points, m.triangles, r.lo, r.hi), 1.5 + std::sqrt(3.0) / 2, 1e-12);
+    }
+    // A flat closed box (a cube squashed to z = 0) encloses nothing: refused.
+    std::ofstream(tmp("flat.obj")) << "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\n"
+                                      "f 1 3 4 2\nf 5 6 8 7\nf 1 2 6 5\nf 3 7 8 4\nf 1 5 7 3\nf 2 4 8 6\n";
+    try {
+        io::readSurfaceMesh(tmp("flat.obj"));
+        ADD_FAILURE() << "a flat box was accepted";
+    } catch (const io::IoError& e) {
+        EXPECT_NE(std::string(e.what()).find("lie in one plane"), std::string::npos) << e.what();
     }
     // Double coordinates stay double: a float would round 1000000.1 to 1000000.125.
-    std::ofstream(tmp("d.obj")) << "v 1000000.1 0 0\nv 1000001 0 0\nv 1000000.1 1 0\nf 1 2 3\n";
+    std::ofstream(tmp("d.obj")) << "v 1000000.1 0 0\nv 1000001 0 0\nv 1000000.1 1 0\nv 1000000.1 0 1\n"
+                                   "f 1 3 2\nf 1 2 4\nf 2 3 4\nf 1 4 3\n";
     EXPECT_EQ(io::readSurfaceMesh(tmp("d.obj")).points[0][0], 1000000.1);
 }
