@@ -19,6 +19,13 @@
 
 namespace {
 
+// Time limits are for optimised builds; Debug and sanitizer builds run several times slower.
+#if defined(__SANITIZE_ADDRESS__) || !defined(NDEBUG)
+constexpr double kSlow = 10;
+#else
+constexpr double kSlow = 1;
+#endif
+
 using hexrefine::testing::Cli;
 using hexrefine::testing::Result;
 using hexrefine::testing::readFile;
@@ -272,18 +279,18 @@ TEST_F(Cli, ThousandsOfCoincidentTetrahedraFinishQuickly) {
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     EXPECT_EQ(r.status, 0) << r.err;
     EXPECT_NE(r.err.find("repeats 31996 triangles"), std::string::npos) << r.err;
-    EXPECT_LT(seconds, 20.0);
+    EXPECT_LT(seconds, 20.0 * kSlow);
 }
 
-// One polygon of 200,000 vertices (a fan of triangles sharing a corner) was a quadratic
-// pair loop: minutes. Now the fan's shared corner is seen without pairing, and the open
-// polygon is refused as open.
+// One warped polygon of 200,000 vertices (a fan of triangles sharing a corner) was a
+// quadratic pair loop: 100 s. Now the fan's shared corner is seen without pairing, and
+// the open polygon is refused as open.
 TEST_F(Cli, AHugePolygonIsCheckedQuickly) {
     const int n = 200000;
     std::string s;
     for (int k = 0; k < n; ++k) {
         const double a = 2 * M_PI * k / n;
-        s += "v " + num(std::cos(a)) + " " + num(std::sin(a)) + " 0\n";
+        s += "v " + num(std::cos(a)) + " " + num(std::sin(a)) + " " + num(0.1 * std::sin(3 * a)) + "\n";  // not flat
     }
     s += "f";
     for (int k = 1; k <= n; ++k) s += " " + std::to_string(k);
@@ -291,7 +298,7 @@ TEST_F(Cli, AHugePolygonIsCheckedQuickly) {
     writeFile(path("disc.obj"), s);
     const auto t0 = std::chrono::steady_clock::now();
     expectRefused("refine " + path("disc.obj") + " -o " + path("o.vtu"), "disc.obj is open: 200000 edges border one triangle");
-    EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 20.0);
+    EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 20.0 * kSlow);
 }
 
 // The crossing named in the self-intersection warning was whichever thread locked

@@ -24,6 +24,13 @@ using io::TriangleMesh;
 
 namespace {
 
+// Time limits are for optimised builds; Debug and sanitizer builds run several times slower.
+#if defined(__SANITIZE_ADDRESS__) || !defined(NDEBUG)
+constexpr double kSlow = 10;
+#else
+constexpr double kSlow = 1;
+#endif
+
 // An icosphere: a closed, manifold, non-intersecting surface.
 TriangleMesh icosphere(int subdivisions, double r = 1.0, double cx = 0.0) {
     const double t = (1 + std::sqrt(5.0)) / 2;
@@ -405,7 +412,7 @@ TEST(SurfaceMesh, CrowdedCrossingsStopAtTheBudgetTheSameForAnyThreadCount) {
     EXPECT_GT(one.selfIntersections, 1000000);
     EXPECT_GT(one.uncheckedPairs, all / 2);
     EXPECT_LE(all - one.uncheckedPairs, kIntersectionPairBudget + kIntersectionPairsPerTriangle * nt);
-    EXPECT_LT(seconds, 30.0);
+    EXPECT_LT(seconds, 30.0 * kSlow);
     EXPECT_EQ(two.selfIntersections, one.selfIntersections);
     EXPECT_EQ(two.uncheckedPairs, one.uncheckedPairs);
     EXPECT_EQ(two.intersection, one.intersection);
@@ -421,7 +428,7 @@ TEST(SurfaceMesh, AFanOfSliversNeedsNoPairLoop) {
     for (uint32_t k = 1; k + 1 < uint32_t(n); ++k) m.triangles.push_back({0, k, k + 1});
     const auto t0 = std::chrono::steady_clock::now();
     const SurfaceReport r = checkSurface(m.points, m.triangles);
-    EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 10.0);
+    EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 10.0 * kSlow);
     EXPECT_EQ(r.selfIntersections, 0);
     EXPECT_EQ(r.uncheckedPairs, 0);
     EXPECT_EQ(r.openEdges, n);
