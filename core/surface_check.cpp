@@ -1,6 +1,5 @@
 #include "core/surface_check.h"
 
-#include <tbb/combinable.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 #include <tbb/parallel_sort.h>
@@ -8,7 +7,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <cstdio>
 #include <deque>
 #include <functional>
 
@@ -261,12 +259,10 @@ Crossings testLeaf(const std::vector<P>& p, const std::vector<std::array<uint32_
     return tbb::parallel_reduce(all, Crossings(), rows, merge);
 }
 
-void findSelfIntersections(const std::vector<P>& p, const std::vector<std::array<uint32_t, 3>>& tris,
-                           const std::vector<uint8_t>& repeated, SurfaceReport& r) {
-    const size_t nt = tris.size();
-    std::vector<std::array<P, 2>> box(nt);
-    std::vector<double> extents;
-    for (size_t i = 0; i < nt; ++i) {
+// The triangles' bounding boxes (world coordinates).
+std::vector<std::array<P, 2>> triangleBoxes(const std::vector<P>& p, const std::vector<std::array<uint32_t, 3>>& tris) {
+    std::vector<std::array<P, 2>> box(tris.size());
+    for (size_t i = 0; i < tris.size(); ++i) {
         P lo = p[tris[i][0]], hi = lo;
         for (uint32_t v : tris[i])
             for (int a = 0; a < 3; ++a) {
@@ -274,37 +270,55 @@ void findSelfIntersections(const std::vector<P>& p, const std::vector<std::array
                 hi[size_t(a)] = std::max(hi[size_t(a)], p[v][size_t(a)]);
             }
         box[i] = {lo, hi};
-        if (!repeated[i]) extents.push_back(std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]}));
     }
+    return box;
+}
+
+// The root grid: its cell, and every box in its units (from the surface's low corner).
+struct RootGrid {
+    double cell = 0;
+    std::vector<UBox> ub;
+};
+
+RootGrid rootGrid(const std::vector<std::array<P, 2>>& box, const std::vector<uint8_t>& repeated, const SurfaceReport& r) {
+    std::vector<double> extents;
+    for (size_t i = 0; i < box.size(); ++i)
+        if (!repeated[i])
+            extents.push_back(std::max({box[i][1][0] - box[i][0][0], box[i][1][1] - box[i][0][1], box[i][1][2] - box[i][0][2]}));
     const size_t nc = extents.size();
-    if (nc < 2) return;
     std::nth_element(extents.begin(), extents.begin() + long(nc / 2), extents.end());
     double diag = 0;
     for (int a = 0; a < 3; ++a) diag = std::max(diag, r.hi[size_t(a)] - r.lo[size_t(a)]);
-    double cell = std::max({2.0 * extents[nc / 2], diag * 1e-6, 1e-300});
-    std::vector<UBox> ub(nt);
-    auto toUnits = [&] {
-        for (size_t i = 0; i < nt; ++i)
-            for (int s = 0; s < 2; ++s)
-                for (int a = 0; a < 3; ++a) ub[i][size_t(s)][size_t(a)] = (box[i][size_t(s)][size_t(a)] - r.lo[size_t(a)]) / cell;
-    };
+    RootGrid g;
+    g.cell = std::max({2.0 * extents[nc / 2], diag * 1e-6, 1e-300});  // at most 10^6 cells a side: 21-bit keys
+    g.ub.resize(box.size());
     for (;;) {
-        toUnits();
         double entries = 0;
-        for (size_t i = 0; i < nt; ++i) {
+        for (size_t i = 0; i < box.size(); ++i) {
+            for (int s = 0; s < 2; ++s)
+                for (int a = 0; a < 3; ++a) g.ub[i][size_t(s)][size_t(a)] = (box[i][size_t(s)][size_t(a)] - r.lo[size_t(a)]) / g.cell;
             if (repeated[i]) continue;
             double n = 1;
-            for (int a = 0; a < 3; ++a) n *= double(cellAt(ub[i][1][size_t(a)], 0) - cellAt(ub[i][0][size_t(a)], 0) + 1);
+            for (int a = 0; a < 3; ++a) n *= double(cellAt(g.ub[i][1][size_t(a)], 0) - cellAt(g.ub[i][0][size_t(a)], 0) + 1);
             entries += n;
         }
         const double most = 16.0 * double(nc) + 64;
         if (entries <= most) break;
-        cell *= std::max(2.0, std::cbrt(entries / most));  // a box spans at most 3 axes: no overshoot
+        // A box's cell count falls at least as fast as the cell's volume grows.
+        g.cell *= std::max(2.0, std::cbrt(entries / most));
     }
-    // Root cells: (cell key, triangle) sorted, so each cell's triangles are ascending.
+    return g;
+}
+
+// The leaves, root cell by root cell in key order; `entryTri` and `store` hold their
+// triangle lists.
+std::vector<Leaf> makeLeaves(const RootGrid& g, const std::vector<uint8_t>& repeated, std::vector<uint32_t>& entryTri,
+                             std::vector<std::deque<std::vector<uint32_t>>>& store) {
+    // (cell key, triangle) sorted: each root cell's triangles ascending.
     auto key = [](int64_t x, int64_t y, int64_t z) { return uint64_t(x) | (uint64_t(y) << 21) | (uint64_t(z) << 42); };
+    const auto& ub = g.ub;
     std::vector<std::pair<uint64_t, uint32_t>> entries;
-    for (size_t i = 0; i < nt; ++i) {
+    for (size_t i = 0; i < ub.size(); ++i) {
         if (repeated[i]) continue;
         for (int64_t z = cellAt(ub[i][0][2], 0); z <= cellAt(ub[i][1][2], 0); ++z)
             for (int64_t y = cellAt(ub[i][0][1], 0); y <= cellAt(ub[i][1][1], 0); ++y)
@@ -312,40 +326,50 @@ void findSelfIntersections(const std::vector<P>& p, const std::vector<std::array
                     entries.push_back({key(x, y, z), uint32_t(i)});
     }
     tbb::parallel_sort(entries.begin(), entries.end());
-    std::vector<uint32_t> entryTri(entries.size());
+    entryTri.resize(entries.size());
     std::vector<size_t> starts;
     for (size_t e = 0; e < entries.size(); ++e) {
         entryTri[e] = entries[e].second;
         if (e == 0 || entries[e].first != entries[e - 1].first) starts.push_back(e);
     }
     starts.push_back(entries.size());
-    // Leaves, per root cell in key order (crowded ones split in parallel).
     const size_t roots = starts.size() - 1;
     std::vector<std::vector<Leaf>> rootLeaves(roots);
-    std::vector<std::deque<std::vector<uint32_t>>> store(roots);
+    store.resize(roots);
     tbb::parallel_for(size_t(0), roots, [&](size_t k) {
         const uint64_t kk = entries[starts[k]].first;
         const std::array<int64_t, 3> c = {int64_t(kk & 0x1FFFFF), int64_t((kk >> 21) & 0x1FFFFF), int64_t(kk >> 42)};
         const size_t n = starts[k + 1] - starts[k];
-        if (n <= kLeafTriangles) rootLeaves[k].push_back({0, c, entryTri.data() + starts[k], n});
-        else {
-            int64_t copiesLeft = kCopiesPerTriangle * int64_t(n);
-            subdivide(ub, 0, c, std::vector<uint32_t>(entryTri.begin() + long(starts[k]), entryTri.begin() + long(starts[k + 1])),
-                      copiesLeft, store[k], rootLeaves[k]);
+        if (n <= kLeafTriangles) {
+            rootLeaves[k].push_back({0, c, entryTri.data() + starts[k], n});
+            return;
         }
+        int64_t copiesLeft = kCopiesPerTriangle * int64_t(n);
+        subdivide(ub, 0, c, std::vector<uint32_t>(entryTri.begin() + long(starts[k]), entryTri.begin() + long(starts[k + 1])),
+                  copiesLeft, store[k], rootLeaves[k]);
     });
     std::vector<Leaf> leaves;
     for (auto& l : rootLeaves) leaves.insert(leaves.end(), l.begin(), l.end());
-    // The work of each leaf, and which fit in the budget (in leaf order, the same for
-    // any thread count).
+    return leaves;
+}
+
+void findSelfIntersections(const std::vector<P>& p, const std::vector<std::array<uint32_t, 3>>& tris,
+                           const std::vector<uint8_t>& repeated, SurfaceReport& r) {
+    const int64_t nc = int64_t(std::count(repeated.begin(), repeated.end(), 0));
+    if (nc < 2) return;
+    const std::vector<std::array<P, 2>> box = triangleBoxes(p, tris);
+    const RootGrid g = rootGrid(box, repeated, r);
+    std::vector<uint32_t> entryTri;
+    std::vector<std::deque<std::vector<uint32_t>>> store;
+    const std::vector<Leaf> leaves = makeLeaves(g, repeated, entryTri, store);
+    // The work of each leaf, and which fit in the budget, in leaf order (the same for any
+    // thread count); a leaf beyond what is left is tested up to it, the rest counted.
     std::vector<int64_t> work(leaves.size());
     tbb::parallel_for(size_t(0), leaves.size(), [&](size_t l) {
         work[l] = pairsOf(leaves[l].n);
         if (leaves[l].n > kLeafTriangles && pairsSharingNoVertex(tris, leaves[l]) == 0) work[l] = 0;
     });
-    // A leaf beyond what is left is tested up to it, the rest counted as unchecked.
-    const int64_t budget = kIntersectionPairBudget + kIntersectionPairsPerTriangle * int64_t(nc);
-    int64_t left = budget;
+    int64_t left = kIntersectionPairBudget + kIntersectionPairsPerTriangle * nc;
     std::vector<std::pair<size_t, int64_t>> tested;  // leaf, pairs to test
     for (size_t l = 0; l < leaves.size(); ++l) {
         if (work[l] == 0) continue;
@@ -354,7 +378,7 @@ void findSelfIntersections(const std::vector<P>& p, const std::vector<std::array
         left -= take;
         if (take == work[l]) continue;
         if (r.uncheckedPairs == 0) {
-            const double s = cell / double(int64_t(1) << leaves[l].depth);
+            const double s = g.cell / double(int64_t(1) << leaves[l].depth);
             for (int a = 0; a < 3; ++a) r.unchecked[size_t(a)] = r.lo[size_t(a)] + (double(leaves[l].c[size_t(a)]) + 0.5) * s;
         }
         r.uncheckedPairs += work[l] - take;
@@ -363,7 +387,7 @@ void findSelfIntersections(const std::vector<P>& p, const std::vector<std::array
         tbb::blocked_range<size_t>(0, tested.size(), 8), Crossings(),
         [&](const tbb::blocked_range<size_t>& range, Crossings acc) {
             for (size_t k = range.begin(); k != range.end(); ++k)
-                acc = merge(acc, testLeaf(p, tris, ub, leaves[tested[k].first], tested[k].second));
+                acc = merge(acc, testLeaf(p, tris, g.ub, leaves[tested[k].first], tested[k].second));
             return acc;
         },
         merge);
