@@ -25,6 +25,12 @@ if(HEXREFINE_SANITIZE OR HEXREFINE_FUZZ)
   set(HEXREFINE_SANITIZER_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
   add_compile_options(${HEXREFINE_SANITIZER_FLAGS})
   add_link_options(${HEXREFINE_SANITIZER_FLAGS})
+  # oneTBB's concurrent_hash_map casts a bucket marker to a pointer (see the list's comment).
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    add_compile_options(-fsanitize-ignorelist=${PROJECT_SOURCE_DIR}/cmake/ubsan_ignorelist.txt)
+  else()
+    add_compile_options(-fno-sanitize=alignment)
+  endif()
   # -O1, as AddressSanitizer recommends: OpenVDB's accessors at -O0 made the suite an hour
   # long. Still a Debug build: assertions on, no NDEBUG. Tests run a twentieth of their
   # seeds (tests/test_scale.h).

@@ -238,7 +238,21 @@ WorldBox activeBounds(const openvdb::GridBase& g) {
     return out;
 }
 
-void overlaySurface(SliceImage& img, const openvdb::FloatGrid& g) {
+double levelSetWorkingScale(double voxelSize) {
+    if (!(voxelSize > 0) || voxelSize >= std::ldexp(1.0, -13)) return 1.0;
+    int e = 0;
+    std::frexp(voxelSize, &e);  // voxelSize = m * 2^e, m in [0.5, 1)
+    return std::ldexp(1.0, 1 - e);
+}
+
+GridSpec scaledGrid(const GridSpec& grid, double scale) {
+    GridSpec g = grid;
+    g.cellSize *= scale;
+    for (double& o : g.origin) o *= scale;
+    return g;
+}
+
+void overlaySurface(SliceImage& img, const openvdb::FloatGrid& g, double worldScale) {
     const int a = img.axis, ua = a == 0 ? 1 : 0, va = a == 2 ? 1 : 2;
     const size_t w = size_t(img.width), h = size_t(img.height);
     img.sdf.assign(w * h, 0.f);
@@ -251,7 +265,7 @@ void overlaySurface(SliceImage& img, const openvdb::FloatGrid& g) {
             p[a] = img.value;
             p[ua] = img.u0 + (double(x) + 0.5) * img.pixel;
             p[va] = img.v0 + (double(y) + 0.5) * img.pixel;
-            img.sdf[y * w + x] = sampler.wsSample(p);
+            img.sdf[y * w + x] = float(double(sampler.wsSample(p * worldScale)) / worldScale);
         }
     });
     tbb::parallel_for(size_t(0), h, [&](size_t y) {
@@ -264,7 +278,7 @@ void overlaySurface(SliceImage& img, const openvdb::FloatGrid& g) {
     });
 }
 
-std::vector<uint8_t> insideAtCentroids(const HexMesh& m, const openvdb::FloatGrid& g) {
+std::vector<uint8_t> insideAtCentroids(const HexMesh& m, const openvdb::FloatGrid& g, double worldScale) {
     std::vector<uint8_t> inside(m.hexes.size());
     const double s = m.grid.cellSize / double(int64_t(1) << m.unitShift);
     tbb::parallel_for(tbb::blocked_range<size_t>(0, m.hexes.size(), 4096), [&](const auto& r) {
@@ -276,7 +290,7 @@ std::vector<uint8_t> insideAtCentroids(const HexMesh& m, const openvdb::FloatGri
             for (uint32_t n : m.hexes[h]) sum = sum + m.nodes[n];
             const openvdb::Vec3d w(m.grid.origin[0] + double(sum.x) / 8.0 * s, m.grid.origin[1] + double(sum.y) / 8.0 * s,
                                    m.grid.origin[2] + double(sum.z) / 8.0 * s);
-            inside[h] = sampler.wsSample(w) < 0.f;
+            inside[h] = sampler.wsSample(w * worldScale) < 0.f;
         }
     });
     return inside;

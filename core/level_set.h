@@ -83,11 +83,23 @@ ZeroCrossing checkedZeroCrossing(const openvdb::FloatGrid& levelSet, const std::
 // World bounds of a grid's active values (voxels and tiles).
 WorldBox activeBounds(const openvdb::GridBase& grid);
 
-// Samples the level set at a slice image's pixel centres and marks where its zero
-// crosses, so pictures show the surface over the cells.
-void overlaySurface(SliceImage& image, const openvdb::FloatGrid& levelSet);
+// OpenVDB's transforms refuse a voxel under about 1.44e-5 (ScaleMap's determinant
+// tolerance), which a 3 mm part in metres meshed at 10 um needs. Such a level set is made
+// in working units: the world times 2^k, exact in binary floating point, so every position
+// and distance is the user's times 2^k, bit for bit. 1 when the voxel needs no scaling
+// (voxels from 2^-13, about 1.2e-4, up); else 2^k with voxelSize * 2^k in [1, 2).
+double levelSetWorkingScale(double voxelSize);
 
-// Per hex: 1 if the level set is negative at its centroid.
-std::vector<uint8_t> insideAtCentroids(const HexMesh& mesh, const openvdb::FloatGrid& levelSet);
+// The same grid in working units (origin and cell size times the scale).
+GridSpec scaledGrid(const GridSpec& grid, double scale);
+
+// Samples the level set at a slice image's pixel centres and marks where its zero
+// crosses, so pictures show the surface over the cells. worldScale: the level set's
+// working units per unit of the image (its sdf is stored in the image's units).
+void overlaySurface(SliceImage& image, const openvdb::FloatGrid& levelSet, double worldScale = 1.0);
+
+// Per hex: 1 if the level set is negative at its centroid (worldScale as above).
+std::vector<uint8_t> insideAtCentroids(const HexMesh& mesh, const openvdb::FloatGrid& levelSet,
+                                       double worldScale = 1.0);
 
 }  // namespace hexrefine

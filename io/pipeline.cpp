@@ -206,6 +206,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     RefinementTargets targets;
     openvdb::FloatGrid::Ptr levelSet, feature;
     std::string levelSetSource;
+    double lsScale = 1.0;  // the level set's working units per user unit (core/level_set.h)
     CriteriaReport crep;
     auto t0 = Clock::now();
     cpuMark = processCpuSeconds();
@@ -305,7 +306,11 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
             t0 = Clock::now();
             cpuMark = processCpuSeconds();
             progress("level set from the surface", 0.02);
-            levelSet = levelSetFromTriangles(surface.points, surface.triangles, voxel, 3.0, interior);
+            lsScale = levelSetWorkingScale(voxel);
+            if (lsScale != 1.0)
+                for (auto& q : surface.points)
+                    for (double& c : q) c *= lsScale;
+            levelSet = levelSetFromTriangles(surface.points, surface.triangles, voxel * lsScale, 3.0, interior);
             levelSetSource = "from " + s.input + ", voxel " + fmt(voxel);
             if (levelSet->activeVoxelCount() == 0 || zeroCrossing(*levelSet).bounds.empty()) {  // made here: no NaN to fear
                 double across = 0;
@@ -375,11 +380,16 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         co.beforeMarking = [&](const std::vector<double>& split) {
             checkFeasible(grid, int(split.size()), estimateFromSplitCells(grid, split), s.maxMemory);
         };
-        targets = evaluateCriteria(grid, levelSet.get(), co, &crep);
+        // Targets are base-cell indices: the same in any units. Lengths come back in the level set's.
+        if (feature && lsScale != 1.0) feature->transform().postScale(lsScale);
+        targets = evaluateCriteria(scaledGrid(grid, lsScale), levelSet.get(), co, &crep);
+        crep.minCurvatureRadius /= lsScale;
+        crep.minThickness /= lsScale;
         if (levelSet && targets.levels() > 0) {
             const double finest = grid.cellSize / double(int64_t(1) << targets.levels());
-            if (levelSet->voxelSize()[0] > finest * 1.01)
-                warn("the level set's voxel size " + fmt(levelSet->voxelSize()[0]) + " is coarser than the finest cell " +
+            const double lsVoxel = levelSet->voxelSize()[0] / lsScale;
+            if (lsVoxel > finest * 1.01)
+                warn("the level set's voxel size " + fmt(lsVoxel) + " is coarser than the finest cell " +
                      fmt(finest) + ": the surface is sampled more coarsely than it is refined; use fewer levels or a finer "
                      "level set");
         }
@@ -437,7 +447,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     std::vector<uint8_t> inside;
     if (needsLevelSet) {
         if (!levelSet) throw InternalError("inside test without a level set (refused before reading)");
-        inside = insideAtCentroids(out.mesh, *levelSet);
+        inside = insideAtCentroids(out.mesh, *levelSet, lsScale);
         phase("inside test", t0);
         t0 = Clock::now();
     }
@@ -493,7 +503,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
                 if (s.slice) sl = *s.slice;
                 else sl.value = grid.origin[2] + 0.5 * double(grid.dims[2]) * grid.cellSize;
                 slice = sliceMesh(model.mesh, sl);
-                if (levelSet) overlaySurface(*slice, *levelSet);
+                if (levelSet) overlaySurface(*slice, *levelSet, lsScale);
             }
             if (e == ".exr") writeSliceExr(tmp, *slice, model.mesh, model.scaledJacobian);
             else writeSlicePng(tmp, *slice, model.mesh, model.scaledJacobian);

@@ -130,14 +130,62 @@ TEST_F(Cli, SurfaceFarFromTheOriginGivesTheSameMeshShifted) {
         ++nodes;
     }
     EXPECT_GT(nodes, 1000u);
-    // At 1e14 double precision cannot place voxels of 1/256 (the first fix exited 3 from
-    // inside OpenVDB; before it, the run did not end within a minute).
+    // At 1e14 doubles are 0.02 apart, coarser than a thousandth of the finest cell (the first
+    // fix exited 3 from inside OpenVDB; before it, the run did not end within a minute). The
+    // pipeline refuses it before the level set's own check (2^40 voxels) is reached.
     std::vector<Point> pf;
     std::vector<Tri> tf;
     cube(1e14, pf, tf);
     writeFile(path("farther.obj"), obj(pf, tf));
     expectRefused("refine " + path("farther.obj") + " --cells 8 --levels 2 -o " + path("o.inp"),
-                  "too far for double precision to place them");
+                  "coordinates cannot be told apart");
+}
+
+// A 3 mm part modelled in metres exited 3: its level-set voxel (1.2e-5) is below the
+// smallest OpenVDB's transforms take. The level set is now made in working units, the
+// world times 2^17 here (voxel 1.536): the mesh is node for node the mesh of the part made
+// 2^17 times larger, divided by 2^17, and it checks clean. (The comparison is at the
+// working scale itself: OpenVDB's mesh-to-volume fills a cube's interior differently at
+// voxels of 1.5 and 3, so other powers of two can differ where faces lie on cell faces.)
+TEST_F(Cli, AMillimetrePartInMetresIsTheSameMeshAsAtItsWorkingScale) {
+    const double side = 0.003, big = std::ldexp(side, 17);
+    for (double size : {side, big}) {
+        std::vector<Point> p;
+        std::vector<Tri> t;
+        cube(0, p, t);
+        for (auto& q : p)
+            for (double& c : q) c = c * size - size / 3;  // off-centre: the origin is not a corner
+        writeFile(path(size == side ? "small.obj" : "big.obj"), obj(p, t));
+    }
+    const std::string opts = " --cells 8 --levels 2 --voxels-per-cell 8 --keep inside --validate";
+    Result a = run("refine " + path("small.obj") + opts + " -o " + path("small.inp") + " -o " + path("small.vtu"));
+    Result b = run("refine " + path("big.obj") + opts + " -o " + path("big.inp"));
+    ASSERT_EQ(a.status, 0) << a.err;
+    ASSERT_EQ(b.status, 0) << b.err;
+    EXPECT_NE(a.out.find("voxel 1.17188e-05"), std::string::npos) << a.out;  // below OpenVDB's 1.44e-5
+    EXPECT_NE(meshLine(a.out), "");
+    EXPECT_EQ(meshLine(a.out), meshLine(b.out));
+    const std::string na = readFile(path("small.inp")), nb = readFile(path("big.inp"));
+    const size_t ea = na.find("*Element"), eb = nb.find("*Element");
+    ASSERT_NE(ea, std::string::npos);
+    ASSERT_NE(eb, std::string::npos);
+    EXPECT_TRUE(na.compare(ea, std::string::npos, nb, eb, std::string::npos) == 0) << "elements or sets differ";
+    std::istringstream sa(na.substr(na.find("*Node\n") + 6, ea)), sb(nb.substr(nb.find("*Node\n") + 6, eb));
+    std::string la, lb;
+    size_t nodes = 0, differ = 0;
+    while (std::getline(sa, la) && std::getline(sb, lb) && la[0] != '*' && lb[0] != '*') {
+        long ia, ib;
+        double xa[3], xb[3];
+        ASSERT_EQ(std::sscanf(la.c_str(), "%ld, %lf, %lf, %lf", &ia, &xa[0], &xa[1], &xa[2]), 4) << la;
+        ASSERT_EQ(std::sscanf(lb.c_str(), "%ld, %lf, %lf, %lf", &ib, &xb[0], &xb[1], &xb[2]), 4) << lb;
+        ASSERT_EQ(ia, ib);
+        for (int c = 0; c < 3; ++c) differ += std::ldexp(xa[c], 17) != xb[c];
+        ++nodes;
+    }
+    EXPECT_GT(nodes, 1000u);
+    EXPECT_EQ(differ, 0u);
+    Result c = run("check " + path("small.vtu"));
+    EXPECT_EQ(c.status, 0) << c.out << c.err;
 }
 
 // A cube whose 8 corners coincide, and a PLY without x/y/z, were meshed as a surface of
