@@ -429,6 +429,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     bool wantsVdb = false;
     for (const std::string& o : s.outputs) wantsVdb = wantsVdb || extensionOf(o) == ".vdb";
     const bool keepsRefined = wantsVdb || s.validate;
+    if (wantsVdb) checkVdbOutput(grid, targets.levels());  // before the work, not after it
     RefineArtifacts artifacts;
     RefineOutput out = refine(grid, targets, ro, wantsVdb ? &artifacts : nullptr);
     {

@@ -87,12 +87,12 @@ protected:
         return readFile(path(name));
     }
 
-    // The binary under a time limit and, unless this is a sanitizer build (whose shadow
-    // memory needs more address space), a 3 GB memory limit: a reader that loops or
-    // allocates by a corrupt count fails here instead of succeeding slowly.
+    // The binary under a time limit and a 3 GB memory limit: a reader that loops or
+    // allocates by a corrupt count fails here instead of succeeding slowly. ASan's shadow
+    // memory needs terabytes of address space: there the limit is ASan's, per allocation.
     Result runLimited(const std::string& args) {
-#if defined(__SANITIZE_ADDRESS__)
-        const std::string limit;
+#if defined(HEXREFINE_SANITIZED)
+        const std::string limit = "export ASAN_OPTIONS=max_allocation_size_mb=3000:$ASAN_OPTIONS; ";
 #else
         const std::string limit = "ulimit -v 3000000; ";
 #endif

@@ -25,7 +25,7 @@ using io::TriangleMesh;
 namespace {
 
 // Time limits are for optimised builds; Debug and sanitizer builds run several times slower.
-#if defined(__SANITIZE_ADDRESS__) || !defined(NDEBUG)
+#if defined(HEXREFINE_SANITIZED) || !defined(NDEBUG)
 constexpr double kSlow = 10;
 #else
 constexpr double kSlow = 1;
