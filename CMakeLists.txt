@@ -125,21 +125,19 @@ if(HEXREFINE_ODR_CHECK)
   if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
     message(FATAL_ERROR "HEXREFINE_ODR_CHECK needs GCC (-Wodr at link time)")
   endif()
-  find_package(GTest CONFIG REQUIRED)
+  # The library and the command line (the tests' own helpers live in anonymous namespaces;
+  # compiling them again doubled CI's time for this check).
   get_target_property(core_sources hexrefine_core SOURCES)
   get_target_property(io_sources hexrefine_io SOURCES)
-  file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/test_*.cpp)
-  list(FILTER test_sources EXCLUDE REGEX "test_cli")  # they only drive the binary
   list(TRANSFORM core_sources PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
   list(TRANSFORM io_sources PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
-  add_executable(odr_check EXCLUDE_FROM_ALL ${core_sources} ${io_sources} ${test_sources})
+  add_executable(odr_check EXCLUDE_FROM_ALL ${core_sources} ${io_sources} tools/hexrefine.cpp)
   target_include_directories(odr_check PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${EXODUS_INCLUDE_DIR} ${HDF5_C_INCLUDE_DIR}
                              ${BLOSC_INCLUDE_DIR})
   target_compile_options(odr_check PRIVATE -O0 -flto -fno-fat-lto-objects)
   target_link_options(odr_check PRIVATE -O0 -flto -Werror=odr -Werror=lto-type-mismatch)
   target_link_libraries(odr_check PRIVATE TBB::tbb OpenVDB::openvdb Threads::Threads ${EXODUS_LIBRARY}
-                        netCDF::netcdf ${HDF5_C_LIBRARY} OpenEXR::OpenEXR ZLIB::ZLIB ${BLOSC_LIBRARY} GTest::gtest
-                        GTest::gtest_main)
+                        netCDF::netcdf ${HDF5_C_LIBRARY} OpenEXR::OpenEXR ZLIB::ZLIB ${BLOSC_LIBRARY})
 endif()
 if(HEXREFINE_BENCH)
   add_subdirectory(bench)
