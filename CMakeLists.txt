@@ -27,7 +27,11 @@ if(HEXREFINE_SANITIZE OR HEXREFINE_FUZZ)
   add_link_options(${HEXREFINE_SANITIZER_FLAGS})
   # oneTBB's concurrent_hash_map casts a bucket marker to a pointer (see the list's comment).
   if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    # The list's checksum as a definition: a compiler cache told to skip the option (its
+    # absolute path differs between clones, see .ci/run) still sees the list change.
+    file(MD5 ${PROJECT_SOURCE_DIR}/cmake/ubsan_ignorelist.txt ignorelist_md5)
     add_compile_options(-fsanitize-ignorelist=${PROJECT_SOURCE_DIR}/cmake/ubsan_ignorelist.txt)
+    add_compile_definitions(HEXREFINE_UBSAN_IGNORELIST=${ignorelist_md5})
   else()
     add_compile_options(-fno-sanitize=alignment)
   endif()
@@ -91,6 +95,10 @@ add_library(hexrefine_io STATIC
   io/abaqus_writer.cpp
   io/slice_image.cpp
   io/pipeline.cpp
+  io/job_stages.cpp
+  io/job_checks.cpp
+  io/job_input.cpp
+  io/job_criteria.cpp
   io/cli_args.cpp
   io/check_mesh.cpp
 )

@@ -1,0 +1,226 @@
+// job_input.cpp: the input stage. Explicit targets on --dims; or a .vdb level set and/or
+// feature grid; or a surface mesh, checked and made a level set (in working units when
+// its voxel is too small for OpenVDB). The base grid is chosen around the volume, and
+// every size is checked against the machine before the work that needs it.
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "core/errors.h"
+#include "core/surface_check.h"
+#include "io/atomic_file.h"
+#include "io/job_stages.h"
+#include "io/paths.h"
+#include "io/surface_mesh.h"
+
+namespace hexrefine::io::stage {
+
+namespace {
+
+// Base grid around a world box: --cell-size or --cells along the longest axis, a margin
+// of --bbox-expand cells, centred, unless --origin / --dims say otherwise.
+GridSpec baseGridFor(const WorldBox& box, const JobSpec& s) {
+    GridSpec g;
+    std::array<double, 3> ext;
+    double longest = 0;
+    for (int a = 0; a < 3; ++a) {
+        ext[size_t(a)] = box.hi[size_t(a)] - box.lo[size_t(a)];
+        longest = std::max(longest, ext[size_t(a)]);
+    }
+    if (s.cellSize) g.cellSize = *s.cellSize;
+    else {
+        const int64_t n = s.cells.value_or(32);
+        g.cellSize = longest > 0 ? longest / double(n) : 1.0;
+    }
+    for (int a = 0; a < 3; ++a) {
+        const double cells = std::ceil(ext[size_t(a)] / g.cellSize - 1e-9);
+        if (cells > 1e12)
+            throw InputError("--cell-size " + fmt(g.cellSize) + " makes about " + fmt(cells) + " cells along " +
+                             std::string(1, "xyz"[a]) + "; use a larger cell size");
+        g.dims[size_t(a)] = s.dims ? (*s.dims)[size_t(a)] : std::max<int64_t>(1, int64_t(cells) + 2 * s.bboxExpand);
+        const double centre = 0.5 * (box.lo[size_t(a)] + box.hi[size_t(a)]);
+        g.origin[size_t(a)] = s.origin ? (*s.origin)[size_t(a)] : centre - 0.5 * double(g.dims[size_t(a)]) * g.cellSize;
+    }
+    return g;
+}
+
+void readExplicitTargets(const JobSpec& s, JobInput& in, JobLog& log) {
+    GridSpec& grid = in.grid;
+    RunSummary& sum = log.sum();
+    const auto t0 = Clock::now();
+    if (!s.dims) throw InputError("--target-levels and --refine-box need --dims NX,NY,NZ");
+    grid.dims = *s.dims;
+    if (s.cellSize) grid.cellSize = *s.cellSize;
+    if (s.origin) grid.origin = *s.origin;
+    checkFeasible(grid, 0, estimateSize(grid, {}), s.maxMemory);  // bounds the products below
+    for (const RefineBox& b : s.boxes)
+        for (int k = 0; k < 3; ++k)
+            if (b.lo[size_t(k)] < 0 || b.hi[size_t(k)] > grid.dims[size_t(k)])
+                throw InputError("--refine-box reaches outside --dims: cells must lie in 0.." +
+                                 std::to_string(grid.dims[size_t(k)]) + " along " + "xyz"[k]);
+    std::vector<int64_t> perLevel(1, 0);
+    for (const RefineBox& b : s.boxes) {
+        if (int(perLevel.size()) <= b.level) perLevel.resize(size_t(b.level) + 1, 0);
+        perLevel[size_t(b.level)] += (b.hi[0] - b.lo[0]) * (b.hi[1] - b.lo[1]) * (b.hi[2] - b.lo[2]);
+    }
+    checkFeasible(grid, int(perLevel.size()) - 1, estimateSize(grid, perLevel), s.maxMemory);
+    TargetLevels tl = s.targetLevels.empty() ? targetLevelsFromBoxes(s.boxes, grid) : readTargetLevels(s.targetLevels, grid);
+    checkFeasible(grid, tl.maxLevel, estimateSize(grid, tl.cellsPerLevel), s.maxMemory);
+    in.targets = targetsFromBaseLevels(*tl.tree);
+    sum.targetSource = s.targetLevels.empty() ? std::to_string(s.boxes.size()) + " refine box(es)"
+                                              : s.targetLevels + " (grid '" + tl.gridName + "')";
+    sum.targetCellsPerLevel = tl.cellsPerLevel;
+    log.phase("read input", t0);
+}
+
+void readVolume(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log) {
+    GridSpec& grid = in.grid;
+    openvdb::FloatGrid::Ptr& levelSet = in.levelSet;
+    openvdb::FloatGrid::Ptr& feature = in.feature;
+    std::string& levelSetSource = in.levelSetSource;
+    double& lsScale = in.lsScale;
+    RunSummary& sum = log.sum();
+    auto t0 = Clock::now();
+    const std::string ext = extensionOf(s.input);
+    WorldBox box;
+    TriangleMesh surface;
+    const bool fromMesh = isSurfaceMeshPath(s.input);
+    if (fromMesh) {
+        try {
+            surface = readSurfaceMesh(s.input);
+        } catch (const IoError& e) {
+            throw InputError(e.what());
+        }
+        const SurfaceReport sr = checkSurface(surface.points, surface.triangles);
+        box.addPoint(sr.lo);
+        box.addPoint(sr.hi);
+        sum.notes.push_back({"surface", s.input + ": " + std::to_string(surface.points.size()) + " vertices, " +
+                                            std::to_string(sr.triangles) + " triangles"});
+        if (sr.degenerate) log.warn(std::to_string(sr.degenerate) + " degenerate triangles in " + s.input + " (ignored)");
+        if (sr.nonManifoldEdges)
+            log.warn(s.input + " has " + std::to_string(sr.nonManifoldEdges) +
+                 " non-manifold edges (three or more triangles on one edge)");
+        if (sr.duplicates)
+            log.warn(s.input + " repeats " + std::to_string(sr.duplicates) + " triangles (the corners of another, e.g. near " +
+                 fmt3(sr.duplicate) + "); each is used once");
+        if (sr.selfIntersections)
+            log.warn(s.input + " intersects itself (" + (sr.uncheckedPairs ? "at least " : "") +
+                 std::to_string(sr.selfIntersections) + " crossing triangle pairs, e.g. near " + fmt3(sr.intersection) +
+                 "); the level set follows the union of the enclosed volumes");
+        if (sr.uncheckedPairs)
+            log.warn("the self-intersection check left " + std::to_string(sr.uncheckedPairs) + " triangle pairs of " +
+                 s.input + " untested: too many triangles crowd one place (e.g. near " + fmt3(sr.unchecked) + ")");
+        grid = baseGridFor(box, s);
+        checkFeasible(grid, plan.maxLevels, estimateSize(grid, {}), s.maxMemory);
+        const int N = plan.maxLevels;
+        const double voxel = grid.cellSize / double(int64_t(1) << N) / s.voxelsPerCell;
+        if (sr.openEdges) {
+            std::ostringstream o;
+            o << s.input << " is open: " << sr.openEdges << " edges border one triangle only, the largest hole spans "
+              << fmt(sr.largestHole) << " (" << fmt(sr.largestHole / voxel) << " voxels) near " << fmt3(sr.hole);
+            if (!s.allowOpen && sr.largestHole > 2 * voxel)
+                throw InputError(o.str() + "; the inside of an open surface is undefined: close the holes, "
+                                           "or pass --allow-open to let the level set decide");
+            log.warn(o.str() + (sr.largestHole <= 2 * voxel ? "; holes this small close in the level set" : ""));
+        }
+        // Voxels and memory of the level set, before making it (the surface's own
+        // bounds clip nothing: its whole area).
+        const double area = surfaceAreaWithin(surface.points, surface.triangles, sr.lo, sr.hi);
+        const double interior = 3.0;  // the interior's sign is flood-filled: rays need no wider band
+        const double lsVoxels = area / (voxel * voxel) * (3.0 + interior);
+        // Making it peaks at about 37 B per band voxel (measured on the bunny: OpenVDB's
+        // mesh-to-volume keeps index and distance grids side by side); it then holds
+        // about 12 B per voxel while the mesh is made beside it.
+        SizeEstimate lsSize;
+        lsSize.hexes = grid.cellCountDouble() + lsVoxels / 4;
+        lsSize.bytes = lsVoxels * 40.0 + grid.cellCountDouble() * kPeakBytesPerHex;
+        lsSize.lowerBound = false;
+        lsSize.what = "the level set of " + s.input + " (about " + humanCount(lsVoxels) + " voxels of " + fmt(voxel) + ")";
+        checkFeasible(grid, N, lsSize, s.maxMemory);
+        if (plan.surfaceCriterion) {
+            // Only the part of the surface inside the base grid is refined (--origin and
+            // --dims may crop it).
+            const WorldBox g = gridBox(grid);
+            const double inGrid = s.origin || s.dims ? surfaceAreaWithin(surface.points, surface.triangles, g.lo, g.hi)
+                                                     : area;
+            SizeEstimate e = estimateSurfaceRefinement(grid, s.levels, inGrid);
+            e.bytes += lsVoxels * 12.0;
+            checkFeasible(grid, s.levels, e, s.maxMemory);
+        }
+        log.phase("read input", t0);
+        t0 = Clock::now();
+        log.cpuMark = processCpuSeconds();
+        log.progress("level set from the surface", 0.02);
+        lsScale = levelSetWorkingScale(voxel);
+        if (lsScale != 1.0)
+            for (auto& q : surface.points)
+                for (double& c : q) c *= lsScale;
+        levelSet = levelSetFromTriangles(surface.points, surface.triangles, voxel * lsScale, 3.0, interior);
+        levelSetSource = "from " + s.input + ", voxel " + fmt(voxel);
+        if (levelSet->activeVoxelCount() == 0 || zeroCrossing(*levelSet).bounds.empty()) {  // made here: no NaN to fear
+            double across = 0;
+            for (int a = 0; a < 3; ++a) across = std::max(across, sr.hi[size_t(a)] - sr.lo[size_t(a)]);
+            if (across < 4 * voxel)
+                throw InputError("the level set of " + s.input + " is empty: the surface is " + fmt(across) +
+                                 " across, under 4 voxels of " + fmt(voxel) + " (half the finest cell); use a smaller "
+                                 "--cell-size or more --cells");
+            throw InputError("the level set of " + s.input + " is empty: the surface encloses no volume at voxel size " +
+                             fmt(voxel) + " (is it flat or open?)");
+        }
+        log.phase("level set", t0);
+    } else if (ext == ".vdb") {
+        // With a feature grid the level set is optional: used if the file has one.
+        levelSet = readLevelSet(s.input, s.gridName, !s.gridName.empty() || s.featureGrid.empty());
+        double area = 0;
+        if (levelSet) {
+            const ZeroCrossing z = checkedZeroCrossing(*levelSet, "grid '" + levelSet->getName() + "' of " + s.input);
+            box.add(z.bounds);
+            area = z.area;
+            levelSetSource = s.input + " (grid '" + levelSet->getName() + "', voxel " + fmt(levelSet->voxelSize()[0]) + ")";
+        }
+        if (!s.featureGrid.empty()) {
+            feature = readFeatureGrid(s.featureGrid, s.input);
+            if (!levelSet) box.add(activeBounds(*feature));
+            sum.notes.push_back({"feature grid", feature->getName() + ", " + std::to_string(feature->activeVoxelCount()) +
+                                                     " active voxels"});
+        }
+        grid = baseGridFor(box, s);
+        checkFeasible(grid, plan.maxLevels, estimateSize(grid, {}), s.maxMemory);
+        if (levelSet && plan.surfaceCriterion) {  // before the criteria, which would make most of it
+            if (s.origin || s.dims) area = zeroCrossingWithin(*levelSet, gridBox(grid)).area;  // cropped
+            SizeEstimate e = estimateSurfaceRefinement(grid, s.levels, area);
+            e.bytes += double(levelSet->memUsage());
+            checkFeasible(grid, s.levels, e, s.maxMemory);
+        }
+        log.phase("read input", t0);
+    } else {
+        throw InputError("unknown input type '" + s.input + "': give a .vdb level set or feature grid, or a surface "
+                         "mesh (.stl, .obj, .off, .ply)");
+    }
+    if (!s.featureGrid.empty() && !feature) {
+        feature = readFeatureGrid(s.featureGrid, "");
+    }
+    if (levelSet) sum.notes.push_back({"level set", levelSetSource});
+    if (plan.needsLevelSet && !levelSet)
+        throw InputError(plan.levelSetOption + " needs a level set to tell inside from outside, and " + s.input +
+                         " gives only the feature grid: drop it, or add a level set grid (--grid NAME)");
+    if (!levelSet && (s.surface || s.curvature || s.thickness))  // asked for, not the default
+        throw InputError(std::string("--criterion ") + (s.surface ? "surface" : s.curvature ? "curvature" : "thickness") +
+                         " needs a level set, and " + s.input + " gives only the feature grid: drop it, or add a "
+                         "level set grid (--grid NAME)");
+}
+
+}  // namespace
+
+JobInput readJobInput(const JobSpec& s, const JobPlan& plan, JobLog& log) {
+    JobInput in;
+    log.cpuMark = processCpuSeconds();
+    log.progress("reading input", 0.0);
+    if (plan.explicitTargets) readExplicitTargets(s, in, log);
+    else readVolume(s, plan, in, log);
+    return in;
+}
+
+}  // namespace hexrefine::io::stage

@@ -1,0 +1,78 @@
+// job_stages.h: the stages of one run, which io/pipeline.cpp calls in order. Each is a
+// function of the JobSpec and of what the stages before it made:
+//   checkJob       refuse what can be refused before anything is read (io/job_checks)
+//   readJobInput   the input (explicit targets, a .vdb, a surface mesh made a level set)
+//                  and the base grid around it (io/job_input)
+//   criteriaStage  the refinement targets from the level set and feature grid
+//                  (io/job_criteria)
+// then, in io/pipeline.cpp, the refinement, the FE model, the outputs and validation.
+#pragma once
+
+#include <chrono>
+#include <functional>
+#include <string>
+
+#include "core/level_set.h"
+#include "core/limits.h"
+#include "core/mesh.h"
+#include "core/targets.h"
+#include "io/pipeline.h"
+
+namespace hexrefine::io::stage {
+
+using Clock = std::chrono::steady_clock;
+
+// What checkJob decided from the options alone.
+struct JobPlan {
+    bool explicitTargets = false;   // --target-levels / --refine-box on --dims
+    bool needsLevelSet = false;     // --keep inside/outside or --blocks region
+    std::string levelSetOption;     // which of them, for messages
+    int maxLevels = 0;              // levels the run can reach: fixes the finest cell
+    bool surfaceCriterion = false;  // given, or the default
+};
+
+// Progress, warnings and timed phases of one run (the summary's time table).
+struct JobLog {
+    JobResult& result;
+    ProgressFn progressFn;
+    std::function<void(const std::string&)> warnFn;
+    double cpuMark = processCpuSeconds();
+
+    RunSummary& sum() { return result.summary; }
+    void progress(const std::string& stage, double fraction) const {
+        if (progressFn) progressFn(stage, fraction);
+    }
+    void warn(const std::string& w) {
+        result.warnings.push_back(w);
+        if (warnFn) warnFn(w);
+    }
+    // Records a phase that began at t0 (and at the last cpuMark).
+    void phase(const std::string& name, Clock::time_point t0) {
+        const double cpu = processCpuSeconds();
+        result.summary.extraPhases.push_back({name, seconds(t0), cpu - cpuMark});
+        cpuMark = cpu;
+    }
+    static double seconds(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+};
+
+// What the input stage made: the base grid and either the targets (explicit) or the
+// volumes the criteria read.
+struct JobInput {
+    GridSpec grid;
+    RefinementTargets targets;
+    openvdb::FloatGrid::Ptr levelSet, feature;
+    std::string levelSetSource;
+    double lsScale = 1.0;  // the level set's working units per user unit (core/level_set.h)
+};
+
+JobPlan checkJob(const JobSpec& s);
+JobInput readJobInput(const JobSpec& s, const JobPlan& plan, JobLog& log);
+void criteriaStage(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log);
+
+// Shared by the stages' messages and estimates.
+std::string fmt(double v);                          // 6 significant digits
+std::string fmt3(const std::array<double, 3>& v);   // (x, y, z)
+WorldBox gridBox(const GridSpec& g);                // the base grid's extent in world space
+SizeEstimate estimateFromTargets(const GridSpec& g, const RefinementTargets& t);
+
+}  // namespace hexrefine::io::stage
