@@ -82,6 +82,12 @@ add_library(hexrefine_core STATIC
 target_include_directories(hexrefine_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(hexrefine_core PUBLIC TBB::tbb OpenVDB::openvdb Threads::Threads)
 
+# --- dist: the distributed stages (domain decomposition; MPI lands here) ---------------
+add_library(hexrefine_dist STATIC
+  dist/decomposition.cpp
+)
+target_link_libraries(hexrefine_dist PUBLIC hexrefine_core)
+
 # --- io: file formats and run reports ------------------------------------------------
 add_library(hexrefine_io STATIC
   io/atomic_file.cpp
@@ -137,9 +143,11 @@ if(HEXREFINE_ODR_CHECK)
   # compiling them again doubled CI's time for this check).
   get_target_property(core_sources hexrefine_core SOURCES)
   get_target_property(io_sources hexrefine_io SOURCES)
+  get_target_property(dist_sources hexrefine_dist SOURCES)
   list(TRANSFORM core_sources PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
   list(TRANSFORM io_sources PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
-  add_executable(odr_check EXCLUDE_FROM_ALL ${core_sources} ${io_sources} tools/hexrefine.cpp)
+  list(TRANSFORM dist_sources PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
+  add_executable(odr_check EXCLUDE_FROM_ALL ${core_sources} ${io_sources} ${dist_sources} tools/hexrefine.cpp)
   target_include_directories(odr_check PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${EXODUS_INCLUDE_DIR} ${HDF5_C_INCLUDE_DIR}
                              ${BLOSC_INCLUDE_DIR})
   target_compile_options(odr_check PRIVATE -O0 -flto -fno-fat-lto-objects)
