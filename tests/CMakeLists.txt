@@ -13,6 +13,8 @@ hexrefine_test(test_refiner test_refiner.cpp)
 hexrefine_test(test_random test_random.cpp)
 hexrefine_test(test_decomposition test_decomposition.cpp)
 target_link_libraries(test_decomposition PRIVATE hexrefine_dist)
+hexrefine_test(test_ghost_depth test_ghost_depth.cpp)
+target_link_libraries(test_ghost_depth PRIVATE hexrefine_dist)
 
 # Tests that drive the real hexrefine binary (tests/cli_fixture.h).
 function(hexrefine_cli_test name)
