@@ -27,10 +27,14 @@ if(HEXREFINE_SANITIZE OR HEXREFINE_FUZZ)
   add_link_options(${HEXREFINE_SANITIZER_FLAGS})
   # oneTBB's concurrent_hash_map casts a bucket marker to a pointer (see the list's comment).
   if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
-    # The list's checksum as a definition: a compiler cache told to skip the option (its
-    # absolute path differs between clones, see .ci/run) still sees the list change.
+    # Named relative to the compiler's working directory (each directory's build folder
+    # holds a copy), so the command line is the same in any clone and a compiler cache
+    # can hit; the list's checksum as a definition makes a changed list a new command.
+    foreach(dir . tests fuzz examples bench)
+      configure_file(cmake/ubsan_ignorelist.txt ${CMAKE_BINARY_DIR}/${dir}/ubsan_ignorelist.txt COPYONLY)
+    endforeach()
     file(MD5 ${PROJECT_SOURCE_DIR}/cmake/ubsan_ignorelist.txt ignorelist_md5)
-    add_compile_options(-fsanitize-ignorelist=${PROJECT_SOURCE_DIR}/cmake/ubsan_ignorelist.txt)
+    add_compile_options(-fsanitize-ignorelist=ubsan_ignorelist.txt)
     add_compile_definitions(HEXREFINE_UBSAN_IGNORELIST=${ignorelist_md5})
   else()
     add_compile_options(-fno-sanitize=alignment)

@@ -9,6 +9,8 @@
 #include <cstdio>
 #include <cstring>
 #include <map>
+#include <sstream>
+#include <string>
 
 #include "io/atomic_file.h"
 #include "io/paths.h"
@@ -16,6 +18,16 @@
 namespace hexrefine::io {
 
 namespace {
+
+// A count read as a double, for messages: a huge one stays a number (3.2e+65), never
+// converted to an integer it does not fit in.
+std::string wholeNumber(double v) {
+    if (std::abs(v) < 1e15) return std::to_string(int64_t(v));
+    std::ostringstream o;
+    o.precision(6);
+    o << v;
+    return o.str();
+}
 
 // The whole file. Only a regular file: a directory named x.obj would otherwise read as
 // empty or fail deep in the stream library, and a FIFO could block forever.
@@ -504,7 +516,7 @@ TriangleMesh readPly(const std::string& path) {
                                   " entries, not a whole number");
                 if (!(kd >= 0) || double(in.room(pr.type)) < kd)
                     throw IoError(path + " is cut off: " + e.name + " " + std::to_string(i) + " has a list of " +
-                                  std::to_string(int64_t(std::max(kd, -1.0))) + " entries");
+                                  wholeNumber(kd) + " entries");
                 const bool keep = isFace && int(k) == indices;
                 if (keep) faces.push_back(int64_t(kd));
                 for (int64_t j = 0; j < int64_t(kd); ++j) {

@@ -188,6 +188,14 @@ TEST_F(Cli, AMillimetrePartInMetresIsTheSameMeshAsAtItsWorkingScale) {
     EXPECT_EQ(c.status, 0) << c.out << c.err;
 }
 
+// Found by fuzz_ply (long run of 2026-12-15): a face list count of 3.2e65 was converted
+// to an integer for the message (undefined behaviour; the message said
+// -9223372036854775808 entries). Now the count is named as read.
+TEST_F(Cli, AHugePlyListCountIsNamedAsRead) {
+    writeFile(path("huge.ply"), plyHeader(3, 1) + "0 0 0\n1 0 0\n0 1 0\n" + std::string(66, '3') + " 0 1 2\n");
+    expectRefused("refine " + path("huge.ply") + " -o " + path("o.vtu"), "face 0 has a list of 3.33333e+65 entries");
+}
+
 // A cube whose 8 corners coincide, and a PLY without x/y/z, were meshed as a surface of
 // zero area (a grid around the origin with nothing in it); a flat box as a solid.
 TEST_F(Cli, SurfacesOfZeroAreaAreRefused) {
