@@ -41,6 +41,9 @@ SizeEstimate estimateSurfaceRefinement(const GridSpec& grid, int levels, double 
 // (thickness), a torus, the bunny and fog volumes at 2 to 5 levels; tests keep it within
 // a factor 3.
 inline constexpr double kHexesPerSplitCell = 24.0;
+// The same from the targets themselves (T_L, a cell per split): every split adds 7 hexes,
+// transitions about as many again. Also the work weight of a rank's box (dist/).
+inline constexpr int64_t kHexesPerTargetSplit = 14;
 SizeEstimate estimateFromSplitCells(const GridSpec& grid, const std::vector<double>& splitCellsPerLevel);
 
 int64_t availableMemoryBytes();

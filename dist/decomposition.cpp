@@ -5,6 +5,7 @@
 #include <string>
 
 #include "core/errors.h"
+#include "core/limits.h"
 
 namespace hexrefine::dist {
 
@@ -142,7 +143,7 @@ std::vector<BlockWeight> blockWeights(const RefinementTargets& targets) {
             const openvdb::Coord o = leaf->origin();
             const int shift = L + 3;  // log2(kBoxAlignment) + L
             extra[{int64_t(o.z()) >> shift, int64_t(o.y()) >> shift, int64_t(o.x()) >> shift}] +=
-                14 * int64_t(leaf->onVoxelCount());
+                kHexesPerTargetSplit * int64_t(leaf->onVoxelCount());
         }
     std::vector<BlockWeight> out;
     out.reserve(extra.size());

@@ -23,11 +23,10 @@ WorldBox gridBox(const GridSpec& g) {
     return b;
 }
 
-// Every split adds 7 hexes; transitions about as many again.
 SizeEstimate estimateFromTargets(const GridSpec& g, const RefinementTargets& t) {
     SizeEstimate e;
     e.hexes = g.cellCountDouble();
-    for (const auto& s : t.split) e.hexes += 14.0 * double(s->activeVoxelCount());
+    for (const auto& s : t.split) e.hexes += double(kHexesPerTargetSplit) * double(s->activeVoxelCount());
     e.bytes = e.hexes * kPeakBytesPerHex;
     return e;
 }

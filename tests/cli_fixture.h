@@ -35,13 +35,13 @@ protected:
 
     std::string path(const std::string& name) const { return dir_ + "/" + name; }
 
-    Result run(const std::string& args) {
-        const std::string out = path("stdout.txt"), err = path("stderr.txt");
-        const int rc = std::system((std::string(HEXREFINE_BIN) + " " + args + " >" + out + " 2>" + err).c_str());
-        Result r{WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, readFile(out), readFile(err)};
-        std::remove(out.c_str());
-        std::remove(err.c_str());
-        return r;
+    // status: the exit code, or -1 when a signal ended the run.
+    Result run(const std::string& args) { return capture(std::string(HEXREFINE_BIN) + " " + args); }
+
+    // The binary started by bash after `prefix`, which ends with what starts it ("ulimit
+    // -f 40; exec", "ulimit -v 3000000; exec timeout 30").
+    Result runUnder(const std::string& prefix, const std::string& args) {
+        return capture("bash -c '" + prefix + " " + HEXREFINE_BIN + " \"$@\"' x " + args);
     }
 
     // Files in the work directory other than the inputs the test made.
@@ -73,6 +73,18 @@ protected:
     }
 
     hexrefine::testing::TempDir tmp_{"cli"};
+
+private:
+    Result capture(const std::string& command) {
+        const std::string out = path("stdout.txt"), err = path("stderr.txt");
+        const int rc = std::system((command + " >" + out + " 2>" + err).c_str());
+        Result r{WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, readFile(out), readFile(err)};
+        std::remove(out.c_str());
+        std::remove(err.c_str());
+        return r;
+    }
+
+protected:
     const std::string dir_ = tmp_.path();
 };
 

@@ -408,16 +408,12 @@ TEST_F(Cli, AFailedWriteIsReportedAndLeavesNothing) {
         for (const char* threads : {"1", "2"}) {
             std::string outs;
             for (const auto& n : names) outs += " -o " + path(n);
-            const std::string cmd = "bash -c 'ulimit -f 300; exec " + std::string(HEXREFINE_BIN) +
-                                    " refine " + bunny + " --levels 2 --cells " + cells + " -q --threads " + threads + outs +
-                                    "' >" + path("out.txt") + " 2>" + path("err.txt");
-            SCOPED_TRACE(cmd);
-            const int rc = std::system(cmd.c_str());
-            const std::string err = readFile(path("err.txt"));
-            std::remove(path("out.txt").c_str());
-            std::remove(path("err.txt").c_str());
-            ASSERT_TRUE(WIFEXITED(rc)) << "killed by a signal; stderr: " << err;
-            EXPECT_EQ(WEXITSTATUS(rc), 2) << err;
+            const std::string args = "refine " + bunny + " --levels 2 --cells " + cells + " -q --threads " + threads + outs;
+            SCOPED_TRACE(args);
+            const Result r = runUnder("ulimit -f 300; exec", args);
+            const std::string& err = r.err;
+            ASSERT_NE(r.status, -1) << "killed by a signal; stderr: " << err;
+            EXPECT_EQ(r.status, 2) << err;
             // The message names an output as the user wrote it (a temporary is "dir/.m.exo.tmp...").
             bool namesAnOutput = false;
             for (const auto& n : names) namesAnOutput = namesAnOutput || err.find(path(n)) != std::string::npos;

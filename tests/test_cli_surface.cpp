@@ -12,19 +12,16 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "tests/cli_fixture.h"
 #include "tests/test_files.h"
+#include "tests/test_scale.h"
 
 namespace {
 
-// Time limits are for optimised builds; Debug and sanitizer builds run several times slower.
-#if defined(HEXREFINE_SANITIZED) || !defined(NDEBUG)
-constexpr double kSlow = 10;
-#else
-constexpr double kSlow = 1;
-#endif
+using hexrefine::testing::kSlow;
 
 using hexrefine::testing::Cli;
 using hexrefine::testing::Result;
@@ -91,6 +88,31 @@ std::string meshLine(const std::string& out) {
 }
 
 
+// Two Abaqus files of one mesh placed differently: elements and sets must be the same
+// text; the node lines come back side by side (same ids) for the caller to compare.
+std::vector<std::pair<Point, Point>> matchingNodes(const std::string& na, const std::string& nb) {
+    std::vector<std::pair<Point, Point>> out;
+    const size_t ea = na.find("*Element"), eb = nb.find("*Element");
+    if (ea == std::string::npos || eb == std::string::npos) {
+        ADD_FAILURE() << "no *Element section";
+        return out;
+    }
+    EXPECT_TRUE(na.compare(ea, std::string::npos, nb, eb, std::string::npos) == 0) << "elements or sets differ";
+    std::istringstream sa(na.substr(na.find("*Node\n") + 6, ea)), sb(nb.substr(nb.find("*Node\n") + 6, eb));
+    std::string la, lb;
+    while (std::getline(sa, la) && std::getline(sb, lb) && la[0] != '*' && lb[0] != '*') {
+        long ia, ib;
+        Point a, b;
+        if (std::sscanf(la.c_str(), "%ld, %lf, %lf, %lf", &ia, &a[0], &a[1], &a[2]) != 4 ||
+            std::sscanf(lb.c_str(), "%ld, %lf, %lf, %lf", &ib, &b[0], &b[1], &b[2]) != 4 || ia != ib) {
+            ADD_FAILURE() << "node lines differ in form or id: " << la << " / " << lb;
+            return {};
+        }
+        out.push_back({a, b});
+    }
+    return out;
+}
+
 }  // namespace
 
 // A georeferenced model: the unit cube at (1e6, 1e6, 1e6) became a level set in float
@@ -110,26 +132,10 @@ TEST_F(Cli, SurfaceFarFromTheOriginGivesTheSameMeshShifted) {
     EXPECT_NE(meshLine(a.out), "");
     EXPECT_EQ(meshLine(a.out), meshLine(b.out));
     // Nodes: the same count, each shifted by 1e6; elements and sets: the same text.
-    const std::string na = readFile(path("near.inp")), nb = readFile(path("far.inp"));
-    const size_t ea = na.find("*Element"), eb = nb.find("*Element");
-    ASSERT_NE(ea, std::string::npos);
-    ASSERT_NE(eb, std::string::npos);
-    EXPECT_TRUE(na.compare(ea, std::string::npos, nb, eb, std::string::npos) == 0) << "elements or sets differ";
-    std::istringstream sa(na.substr(na.find("*Node\n") + 6, ea)), sb(nb.substr(nb.find("*Node\n") + 6, eb));
-    std::string la, lb;
-    size_t nodes = 0;
-    while (std::getline(sa, la) && std::getline(sb, lb) && la[0] != '*' && lb[0] != '*') {
-        long ia, ib;
-        double xa, ya, za, xb, yb, zb;
-        ASSERT_EQ(std::sscanf(la.c_str(), "%ld, %lf, %lf, %lf", &ia, &xa, &ya, &za), 4) << la;
-        ASSERT_EQ(std::sscanf(lb.c_str(), "%ld, %lf, %lf, %lf", &ib, &xb, &yb, &zb), 4) << lb;
-        ASSERT_EQ(ia, ib);
-        EXPECT_NEAR(xb - xa, 1e6, 1e-6);
-        EXPECT_NEAR(yb - ya, 1e6, 1e-6);
-        EXPECT_NEAR(zb - za, 1e6, 1e-6);
-        ++nodes;
-    }
-    EXPECT_GT(nodes, 1000u);
+    const auto nodes = matchingNodes(readFile(path("near.inp")), readFile(path("far.inp")));
+    for (const auto& [a, b] : nodes)
+        for (int c = 0; c < 3; ++c) EXPECT_NEAR(b[size_t(c)] - a[size_t(c)], 1e6, 1e-6);
+    EXPECT_GT(nodes.size(), 1000u);
     // At 1e14 doubles are 0.02 apart, coarser than a thousandth of the finest cell (the first
     // fix exited 3 from inside OpenVDB; before it, the run did not end within a minute). The
     // pipeline refuses it before the level set's own check (2^40 voxels) is reached.
@@ -165,24 +171,11 @@ TEST_F(Cli, AMillimetrePartInMetresIsTheSameMeshAsAtItsWorkingScale) {
     EXPECT_NE(a.out.find("voxel 1.17188e-05"), std::string::npos) << a.out;  // below OpenVDB's 1.44e-5
     EXPECT_NE(meshLine(a.out), "");
     EXPECT_EQ(meshLine(a.out), meshLine(b.out));
-    const std::string na = readFile(path("small.inp")), nb = readFile(path("big.inp"));
-    const size_t ea = na.find("*Element"), eb = nb.find("*Element");
-    ASSERT_NE(ea, std::string::npos);
-    ASSERT_NE(eb, std::string::npos);
-    EXPECT_TRUE(na.compare(ea, std::string::npos, nb, eb, std::string::npos) == 0) << "elements or sets differ";
-    std::istringstream sa(na.substr(na.find("*Node\n") + 6, ea)), sb(nb.substr(nb.find("*Node\n") + 6, eb));
-    std::string la, lb;
-    size_t nodes = 0, differ = 0;
-    while (std::getline(sa, la) && std::getline(sb, lb) && la[0] != '*' && lb[0] != '*') {
-        long ia, ib;
-        double xa[3], xb[3];
-        ASSERT_EQ(std::sscanf(la.c_str(), "%ld, %lf, %lf, %lf", &ia, &xa[0], &xa[1], &xa[2]), 4) << la;
-        ASSERT_EQ(std::sscanf(lb.c_str(), "%ld, %lf, %lf, %lf", &ib, &xb[0], &xb[1], &xb[2]), 4) << lb;
-        ASSERT_EQ(ia, ib);
-        for (int c = 0; c < 3; ++c) differ += std::ldexp(xa[c], 17) != xb[c];
-        ++nodes;
-    }
-    EXPECT_GT(nodes, 1000u);
+    const auto nodes = matchingNodes(readFile(path("small.inp")), readFile(path("big.inp")));
+    size_t differ = 0;
+    for (const auto& [a, b] : nodes)
+        for (int c = 0; c < 3; ++c) differ += std::ldexp(a[size_t(c)], 17) != b[size_t(c)];
+    EXPECT_GT(nodes.size(), 1000u);
     EXPECT_EQ(differ, 0u);
     Result c = run("check " + path("small.vtu"));
     EXPECT_EQ(c.status, 0) << c.out << c.err;

@@ -96,16 +96,7 @@ protected:
 #else
         const std::string limit = "ulimit -v 3000000; ";
 #endif
-        return run("x " + args, "bash -c '" + limit + "exec timeout 30 " + HEXREFINE_BIN + " \"$@\"'");
-    }
-
-    Result run(const std::string& args, const std::string& launcher = HEXREFINE_BIN) {
-        const std::string out = path("stdout.txt"), err = path("stderr.txt");
-        const int rc = std::system((launcher + " " + args + " >" + out + " 2>" + err).c_str());
-        Result r{WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, readFile(out), readFile(err)};
-        std::remove(out.c_str());
-        std::remove(err.c_str());
-        return r;
+        return runUnder(limit + "exec timeout 30", args);
     }
 
     // Exit 2 and the same message for one and two threads (and nothing left behind);
@@ -316,15 +307,11 @@ TEST_F(CliVdb, VdbOutputOfCellsTooSmallForOpenVdbIsRefused) {
 TEST_F(CliVdb, FullDiskLeavesTheEarlierVdbAsItWas) {
     writeFile(path("m.vdb"), "an earlier file");
     for (const char* t : {"1", "2"}) {
-        const std::string cmd = "bash -c 'ulimit -f 40; exec " + std::string(HEXREFINE_BIN) + " refine --dims 32,32,32 " +
-                                "--target-levels " + kExample + " -q --threads " + t + " -o " + path("m.vdb") + "' >" +
-                                path("out.txt") + " 2>" + path("err.txt");
-        const int rc = std::system(cmd.c_str());
-        const std::string err = readFile(path("err.txt"));
-        std::remove(path("out.txt").c_str());
-        std::remove(path("err.txt").c_str());
-        ASSERT_TRUE(WIFEXITED(rc)) << "killed by a signal; stderr: " << err;
-        EXPECT_EQ(WEXITSTATUS(rc), 2) << err;
+        const Result r = runUnder("ulimit -f 40; exec", "refine --dims 32,32,32 --target-levels " + kExample +
+                                                           " -q --threads " + t + " -o " + path("m.vdb"));
+        const std::string& err = r.err;
+        ASSERT_NE(r.status, -1) << "killed by a signal; stderr: " << err;
+        EXPECT_EQ(r.status, 2) << err;
         EXPECT_NE(err.find("write failed for " + path("m.vdb")), std::string::npos) << err;
         EXPECT_EQ(readFile(path("m.vdb")), "an earlier file");
         EXPECT_EQ(leftovers({"m.vdb"}), std::vector<std::string>{});

@@ -15,6 +15,14 @@ namespace hexrefine::testing {
 inline constexpr int kTestDivisor = HEXREFINE_TEST_DIVISOR;
 inline constexpr bool kReducedTests = kTestDivisor > 1;
 
+// Hang guards (a bound on seconds that only a regression to quadratic time or a loop
+// breaks) are set for optimised builds; Debug and sanitizer builds run several times slower.
+#if defined(HEXREFINE_SANITIZED) || !defined(NDEBUG)
+inline constexpr double kSlow = 10;
+#else
+inline constexpr double kSlow = 1;
+#endif
+
 // n seeds (or cases), divided in the sanitizer build, at least `least`.
 inline int scaled(int n, int least = 1) { return std::max(least, n / kTestDivisor); }
 

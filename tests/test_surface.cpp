@@ -18,18 +18,14 @@
 #include "io/atomic_file.h"
 #include "io/surface_mesh.h"
 #include "tests/test_files.h"
+#include "tests/test_scale.h"
 
 using namespace hexrefine;
 using io::TriangleMesh;
 
 namespace {
 
-// Time limits are for optimised builds; Debug and sanitizer builds run several times slower.
-#if defined(HEXREFINE_SANITIZED) || !defined(NDEBUG)
-constexpr double kSlow = 10;
-#else
-constexpr double kSlow = 1;
-#endif
+using hexrefine::testing::kSlow;
 
 // An icosphere: a closed, manifold, non-intersecting surface.
 TriangleMesh icosphere(int subdivisions, double r = 1.0, double cx = 0.0) {
