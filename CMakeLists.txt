@@ -74,6 +74,7 @@ add_library(hexrefine_core STATIC
   core/regions.cpp
   core/marking.cpp
   core/refiner.cpp
+  core/partition.cpp
   core/limits.cpp
   core/targets.cpp
   core/face_table.cpp
@@ -89,8 +90,11 @@ target_link_libraries(hexrefine_core PUBLIC TBB::tbb OpenVDB::openvdb Threads::T
 # --- dist: the distributed stages (domain decomposition; MPI lands here) ---------------
 add_library(hexrefine_dist STATIC
   dist/decomposition.cpp
+  dist/join.cpp
+  dist/thread_comm.cpp
+  dist/mpi_comm.cpp
 )
-target_link_libraries(hexrefine_dist PUBLIC hexrefine_core)
+target_link_libraries(hexrefine_dist PUBLIC hexrefine_core PRIVATE MPI::MPI_CXX)
 
 # --- io: file formats and run reports ------------------------------------------------
 add_library(hexrefine_io STATIC
@@ -109,10 +113,11 @@ add_library(hexrefine_io STATIC
   io/job_checks.cpp
   io/job_input.cpp
   io/job_criteria.cpp
+  io/job_partition.cpp
   io/cli_args.cpp
   io/check_mesh.cpp
 )
-target_link_libraries(hexrefine_io PUBLIC hexrefine_core)
+target_link_libraries(hexrefine_io PUBLIC hexrefine_core hexrefine_dist)
 # Exodus 6.02 (Debian libexodusii-dev) has no CMake config: found by hand.
 find_path(EXODUS_INCLUDE_DIR exodusII.h REQUIRED)
 find_library(EXODUS_LIBRARY exoIIv2c REQUIRED)
@@ -157,7 +162,7 @@ if(HEXREFINE_ODR_CHECK)
   target_compile_options(odr_check PRIVATE -O0 -flto -fno-fat-lto-objects)
   target_link_options(odr_check PRIVATE -O0 -flto -Werror=odr -Werror=lto-type-mismatch)
   target_link_libraries(odr_check PRIVATE TBB::tbb OpenVDB::openvdb Threads::Threads ${EXODUS_LIBRARY}
-                        netCDF::netcdf ${HDF5_C_LIBRARY} OpenEXR::OpenEXR ZLIB::ZLIB ${BLOSC_LIBRARY})
+                        netCDF::netcdf ${HDF5_C_LIBRARY} OpenEXR::OpenEXR ZLIB::ZLIB ${BLOSC_LIBRARY} MPI::MPI_CXX)
 endif()
 if(HEXREFINE_BENCH)
   add_subdirectory(bench)

@@ -162,7 +162,7 @@ public:
     }
 
     // Marked nodes that previous-level hexes own (on the boundary of this level's cells).
-    int64_t violations(const MaskTree& nodes) const {
+    int64_t violations(const MaskTree& nodes, const CoordBBox* owned) const {
         if (!dom_.parentSplit) return 0;
         openvdb::tree::LeafManager<const MaskTree> lm(nodes);
         tbb::combinable<int64_t> total([] { return int64_t(0); });
@@ -172,6 +172,7 @@ public:
             for (auto leaf = range.begin(); leaf; ++leaf)
                 for (auto it = leaf->cbeginValueOn(); it; ++it) {
                     const Coord k = it.getCoord();
+                    if (owned && !owned->isInside(k)) continue;
                     bool in = false, out = false;
                     for (int dz = -1; dz <= 0; ++dz)
                         for (int dy = -1; dy <= 0; ++dy)
@@ -201,23 +202,39 @@ LevelMarks markLevel(const LevelDomain& domain, const MaskTree& split, const Ref
     LevelMarks out;
     out.region[0] = std::make_shared<MaskTree>(split);
     if (out.region[0]->hasActiveTiles()) out.region[0]->voxelizeActiveTiles();
+    const bool dist = domain.part && domain.part->distributed();
+    const CoordBBox ownedNodes =
+        dist ? ownedNodesAt(domain.part->owned(), domain.level, domain.part->dims) : CoordBBox();
+    auto owned = [&](const MaskTree& nodes) {
+        return dist ? countIn(nodes, ownedNodes) : int64_t(nodes.activeVoxelCount());
+    };
     for (int d = 0; d < 3; ++d) {
         Pass pass(domain, d, options);
         MaskTree::Ptr nodes = pass.initialMarks(*out.region[d]);
-        const int64_t before = int64_t(nodes->activeVoxelCount());
+        std::unique_ptr<MarkSync> sync;
+        if (dist) {
+            sync = std::make_unique<MarkSync>(*domain.part, domain.level);
+            sync->initial(*nodes);
+        }
+        const int64_t before = owned(*nodes);
         MaskTree::Ptr candidates = std::make_shared<MaskTree>(*nodes);
         for (;;) {
             MaskTree::Ptr add = pass.fixRound(*nodes, *candidates);
-            if (add->empty()) break;
-            nodes->topologyUnion(*add);
+            if (sync) {
+                // The owned part of add, and the neighbours' (every rank ends together).
+                if (!sync->round(*nodes, add)) break;
+            } else {
+                if (add->empty()) break;
+                nodes->topologyUnion(*add);
+            }
             // Only faces near the new marks can change: look there next round.
             candidates = add;
             openvdb::tools::dilateActiveValues(*candidates, 1, openvdb::tools::NN_FACE_EDGE_VERTEX,
                                                openvdb::tools::IGNORE_TILES);
             candidates->topologyIntersection(*nodes);
         }
-        out.fixupMarks += int64_t(nodes->activeVoxelCount()) - before;
-        out.retemplateViolations += pass.violations(*nodes);
+        out.fixupMarks += owned(*nodes) - before;
+        out.retemplateViolations += pass.violations(*nodes, dist ? &ownedNodes : nullptr);
         auto next = std::make_shared<MaskTree>(*out.region[d]);
         next->topologyUnion(*pass.touchedCells(*nodes));
         out.region[d + 1] = next;

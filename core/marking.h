@@ -17,6 +17,7 @@
 #include <array>
 
 #include "core/mesh.h"
+#include "core/partition.h"
 #include "core/refine_options.h"
 #include "core/vdb.h"
 
@@ -27,13 +28,17 @@ namespace hexrefine {
 struct LevelDomain {
     std::array<int64_t, 3> cells;  // level-L cells per axis of the whole grid
     const MaskTree* parentSplit = nullptr;  // R_{L-1}; null at level 0
+    int level = 0;
+    // The rank's part of the grid: marks on its owned nodes are computed, the ghost's
+    // are exchanged after every round (core/partition.h). Null: the whole grid.
+    const Partition* part = nullptr;
 };
 
 struct LevelMarks {
     std::array<MaskTree::Ptr, 4> region;  // region of pass d; [3]: every cell templated
     std::array<MaskTree::Ptr, 3> nodes;   // marked lattice nodes of pass d
-    int64_t fixupMarks = 0;
-    int64_t retemplateViolations = 0;
+    int64_t fixupMarks = 0;            // on owned nodes
+    int64_t retemplateViolations = 0;  // on owned nodes
 };
 
 LevelMarks markLevel(const LevelDomain& domain, const MaskTree& split, const RefineOptions& options);

@@ -127,7 +127,8 @@ struct Synthesis {
 };
 
 Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks, const MaskTree& split,
-                          PatternTable& table, const RefineOptions& opt, LevelStats& stats) {
+                          PatternTable& table, const RefineOptions& opt, LevelStats& stats,
+                          const CoordBBox* ownedCells) {
     Synthesis syn;
     // Cells deep inside R_L see only uniform neighbours: they end as 8 cubes without
     // being looked at. Everything else that was touched is synthesized.
@@ -188,6 +189,7 @@ Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks
             for (size_t i = r.begin(); i != r.end(); ++i) {
                 const Coord c = syn.cells[i];
                 if (!regNext.isValueOn(c)) continue;  // not touched yet in this level
+                const bool counted = !ownedCells || ownedCells->isInside(c);  // each cell by one rank
                 const int side = sideOf(c, d);
                 const int sheet = sheetIndex(d, side);
                 const Pattern& P = table[syn.pattern[i]];
@@ -215,7 +217,7 @@ Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks
                                             const int m = P.findNode(kc);
                                             if (m >= 0 && !in.marks.test(size_t(m))) {
                                                 in.marks.set(size_t(m));
-                                                ++nGather;
+                                                nGather += counted;
                                             }
                                         }
                                     }
@@ -259,7 +261,7 @@ Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks
                         }
                     int nm = 0;
                     for (int v = 0; v < 8; ++v) nm += in.marks.test(size_t(v));
-                    if (nm == 3) ++nThree;
+                    if (nm == 3 && counted) ++nThree;
                 }
                 if (!in.marks.any()) continue;
                 next[i] = local.apply(in);
@@ -292,13 +294,19 @@ Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks
 
 // --- assembly ----------------------------------------------------------------------
 
+// A ghost cell's first node id before a neighbour sent it (never a valid id: ids stay
+// below UINT32_MAX).
+constexpr uint32_t kUnsetId = UINT32_MAX;
+
 struct FinalLevel {
     int L = 0;
     std::array<int64_t, 3> cells{};
     CellIndex slots;
     std::vector<uint32_t> pattern;   // per slot
-    std::vector<uint32_t> nodeBase;  // per slot
-    std::vector<int64_t> leafNodeStart, leafHexStart;
+    std::vector<uint32_t> nodeBase;  // per slot, global ids; kUnsetId where not known
+    std::vector<uint8_t> ownedLeaf;  // per leaf: this rank numbers and emits it
+    std::vector<int64_t> leafNodeStart, leafHexStart;  // per owned leaf: global first ids
+    std::vector<int64_t> leafNodeAt, leafHexAt;        // per owned leaf: position in this rank's arrays
     const MaskTree* split = nullptr;  // R_L, null at the last level
 };
 
@@ -313,8 +321,8 @@ int64_t floorDiv(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) 
 
 class Assembler {
 public:
-    Assembler(int N, std::vector<FinalLevel>& levels, const PatternTable& table)
-        : N_(N), shift_(unitShift(N)), levels_(levels) {
+    Assembler(int N, std::vector<FinalLevel>& levels, const PatternTable& table, const Partition& part)
+        : N_(N), shift_(unitShift(N)), levels_(levels), part_(part) {
         // The table is complete once synthesis is done: index it directly.
         for (size_t i = 0; i < table.size(); ++i) byId_.push_back(&table[uint32_t(i)]);
     }
@@ -373,6 +381,15 @@ public:
     // Id of node n of the pattern of (level, cell c, slot).
     int64_t nodeId(const FinalLevel& lv, int32_t slot, const Coord& c, const Pattern& P, int flags, uint16_t n,
                    Accessors& acc) const {
+        const int64_t id = findNodeId(lv, slot, c, P, flags, n, acc);
+        if (id >= int64_t(kUnsetId))  // a ghost cell beyond what the neighbours sent
+            throw InternalError("assembly: node " + std::to_string(n) + " of " + coordStr(lv.L, c) +
+                                " is owned by a cell no rank numbered for this one");
+        return id;
+    }
+
+    int64_t findNodeId(const FinalLevel& lv, int32_t slot, const Coord& c, const Pattern& P, int flags, uint16_t n,
+                       Accessors& acc) const {
         const int32_t ci = P.claimedIndex[flags][n];
         if (ci >= 0) return int64_t(lv.nodeBase[size_t(slot)]) + ci;
         const Key& k = P.nodes[n];
@@ -401,15 +418,26 @@ public:
         return orphanBase_ + int64_t(it - orphans_.begin());
     }
 
-    void run(HexMesh& mesh, BigVector<float>& sj, PhaseClock& clock) {
-        // 1. Claimed nodes and hexes per leaf, prefix sums in (level, leaf) order.
-        int64_t nodeTotal = 0, hexTotal = 0;
+    void run(RefineOutput& out, PhaseClock& clock) {
+        HexMesh& mesh = out.mesh;
+        BigVector<float>& sj = out.scaledJacobian;
+        const bool dist = part_.distributed();
+        // 1. Claimed nodes and hexes per leaf; first ids in (level, leaf) order over every
+        //    rank's leaves (core/partition.h), positions in this rank's arrays.
+        std::vector<LeafCount> counts;
         for (FinalLevel& lv : levels_) {
             openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
             const size_t nl = lm.leafCount();
             std::vector<int64_t> nodes(nl), hexes(nl);
+            lv.ownedLeaf.assign(nl, 1);
             tbb::parallel_for(tbb::blocked_range<size_t>(0, nl), [&](const auto& r) {
                 for (size_t i = r.begin(); i != r.end(); ++i) {
+                    const Coord o = lm.leaf(i).origin();
+                    if (dist && !part_.owned().contains({int64_t(o.x()) >> lv.L, int64_t(o.y()) >> lv.L,
+                                                         int64_t(o.z()) >> lv.L})) {
+                        lv.ownedLeaf[i] = 0;
+                        continue;
+                    }
                     int64_t cn = 0, ch = 0;
                     for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) {
                         const Pattern& P = patternOf(lv, *it);
@@ -420,26 +448,47 @@ public:
                     hexes[i] = ch;
                 }
             });
-            lv.leafNodeStart.resize(nl + 1);
-            lv.leafHexStart.resize(nl + 1);
-            for (size_t i = 0; i < nl; ++i) {
-                lv.leafNodeStart[i] = nodeTotal;
-                lv.leafHexStart[i] = hexTotal;
-                nodeTotal += nodes[i];
-                hexTotal += hexes[i];
-            }
-            lv.leafNodeStart[nl] = nodeTotal;
-            lv.leafHexStart[nl] = hexTotal;
+            for (size_t i = 0; i < nl; ++i)
+                if (lv.ownedLeaf[i]) counts.push_back({int32_t(lv.L), lm.leaf(i).origin(), nodes[i], hexes[i]});
         }
+        const LeafNumbering numbering = numberLeaves(part_, counts);
+        const int64_t nodeTotal = numbering.nodes, hexTotal = numbering.hexes;
         if (nodeTotal >= int64_t(UINT32_MAX) || hexTotal >= int64_t(UINT32_MAX))
             throw InputError("the mesh would have more than 4 billion nodes or hexes; use a coarser cell size");
+        int64_t localNodes = 0, localHexes = 0;
+        {
+            size_t k = 0;
+            for (FinalLevel& lv : levels_) {
+                const size_t nl = lv.ownedLeaf.size();
+                lv.leafNodeStart.assign(nl, 0);
+                lv.leafHexStart.assign(nl, 0);
+                lv.leafNodeAt.assign(nl, 0);
+                lv.leafHexAt.assign(nl, 0);
+                for (size_t i = 0; i < nl; ++i) {
+                    if (!lv.ownedLeaf[i]) continue;
+                    const LeafCount& c = counts[k];
+                    const LeafStart& st = numbering.start[k++];
+                    lv.leafNodeStart[i] = st.node;
+                    lv.leafHexStart[i] = st.hex;
+                    lv.leafNodeAt[i] = localNodes;
+                    lv.leafHexAt[i] = localHexes;
+                    if (dist) {
+                        addRun(out.nodeRuns, st.node, localNodes, c.nodes);
+                        addRun(out.hexRuns, st.hex, localHexes, c.hexes);
+                    }
+                    localNodes += c.nodes;
+                    localHexes += c.hexes;
+                }
+            }
+        }
 
-        // 2. Each cell's first node id.
+        // 2. Each cell's first node id; a ghost cell's from the rank that owns it.
         for (FinalLevel& lv : levels_) {
-            lv.nodeBase.resize(size_t(lv.slots.size));
+            lv.nodeBase.assign(size_t(lv.slots.size), kUnsetId);
             openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
             tbb::parallel_for(tbb::blocked_range<size_t>(0, lm.leafCount()), [&](const auto& r) {
                 for (size_t i = r.begin(); i != r.end(); ++i) {
+                    if (!lv.ownedLeaf[i]) continue;
                     int64_t next = lv.leafNodeStart[i];
                     for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) {
                         lv.nodeBase[size_t(*it)] = uint32_t(next);
@@ -447,6 +496,8 @@ public:
                     }
                 }
             });
+            // A node is owned at most one base cell away from the cells that use it.
+            exchangeCellValues(part_, lv.L, *lv.slots.tree, lv.nodeBase, 1);
         }
 
         // 3. Orphans: nodes whose box owner does not have them (around 3-template
@@ -458,7 +509,8 @@ public:
             tbb::parallel_for(tbb::blocked_range<size_t>(0, lm.leafCount()), [&](const auto& r) {
                 Accessors acc(levels_);
                 auto& out = found.local();
-                for (size_t i = r.begin(); i != r.end(); ++i)
+                for (size_t i = r.begin(); i != r.end(); ++i) {
+                    if (!lv.ownedLeaf[i]) continue;
                     for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) {
                         const Pattern& P = patternOf(lv, *it);
                         // Only a 3-template merge leaves a node without its box owner
@@ -473,23 +525,33 @@ public:
                             if (ownerId(g, acc) < 0) out.push_back(g);
                         }
                     }
+                }
             });
         }
-        for (auto& v : found) orphans_.insert(orphans_.end(), v.begin(), v.end());
-        tbb::parallel_sort(orphans_.begin(), orphans_.end());
-        orphans_.erase(std::unique(orphans_.begin(), orphans_.end()), orphans_.end());
+        {
+            std::vector<Key> mine;
+            for (auto& v : found) mine.insert(mine.end(), v.begin(), v.end());
+            orphans_ = unionOfKeys(part_, std::move(mine));
+        }
         orphanBase_ = nodeTotal;
         if (nodeTotal + int64_t(orphans_.size()) >= int64_t(UINT32_MAX))
             throw InputError("the mesh would have more than 4 billion nodes; use a coarser cell size");
+        out.totalNodes = nodeTotal + int64_t(orphans_.size());
+        out.totalHexes = hexTotal;
 
-        // 4. Node keys, written once in parallel.
-        mesh.nodes.resize(size_t(nodeTotal) + orphans_.size());
-        std::copy(orphans_.begin(), orphans_.end(), mesh.nodes.begin() + nodeTotal);
+        // 4. Node keys, written once in parallel; rank 0 holds the orphans.
+        const bool holdsOrphans = part_.rank == 0;
+        mesh.nodes.resize(size_t(localNodes) + (holdsOrphans ? orphans_.size() : 0));
+        if (holdsOrphans) {
+            std::copy(orphans_.begin(), orphans_.end(), mesh.nodes.begin() + localNodes);
+            if (dist) addRun(out.nodeRuns, orphanBase_, localNodes, int64_t(orphans_.size()));
+        }
         for (FinalLevel& lv : levels_) {
             openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
             tbb::parallel_for(tbb::blocked_range<size_t>(0, lm.leafCount()), [&](const auto& r) {
                 for (size_t i = r.begin(); i != r.end(); ++i) {
-                    int64_t next = lv.leafNodeStart[i];
+                    if (!lv.ownedLeaf[i]) continue;
+                    int64_t next = lv.leafNodeAt[i];
                     for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) {
                         const Coord c = it.getCoord();
                         const Pattern& P = patternOf(lv, *it);
@@ -502,16 +564,17 @@ public:
         clock.lap("assembly: nodes");
 
         // 5. Hexes.
-        mesh.hexes.resize(size_t(hexTotal));
-        mesh.level.resize(size_t(hexTotal));
-        mesh.origin.resize(size_t(hexTotal));
-        sj.resize(size_t(hexTotal));
+        mesh.hexes.resize(size_t(localHexes));
+        mesh.level.resize(size_t(localHexes));
+        mesh.origin.resize(size_t(localHexes));
+        sj.resize(size_t(localHexes));
         for (FinalLevel& lv : levels_) {
             openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
             tbb::parallel_for(tbb::blocked_range<size_t>(0, lm.leafCount()), [&](const auto& r) {
                 Accessors acc(levels_);
                 std::array<int32_t, 9 * 9 * 9> halo;  // slots of the leaf and its upper neighbours
                 for (size_t i = r.begin(); i != r.end(); ++i) {
+                    if (!lv.ownedLeaf[i]) continue;
                     const auto& leaf = lm.leaf(i);
                     const Coord o = leaf.origin();
                     for (int z = 0; z < 9; ++z)
@@ -526,7 +589,7 @@ public:
                                 }
                                 halo[size_t(x + 9 * (y + 9 * z))] = s;
                             }
-                    int64_t h = lv.leafHexStart[i];
+                    int64_t h = lv.leafHexAt[i];
                     for (auto it = leaf.cbeginValueOn(); it; ++it) {
                         const Coord c = it.getCoord();
                         const int32_t slot = *it;
@@ -546,6 +609,9 @@ public:
                                                                         9 * (lc.z() + kCorner[n][2])))];
                                     if (sn >= 0 && patternOf(lv, sn).isCube) {
                                         conn[v] = lv.nodeBase[size_t(sn)];
+                                        if (conn[v] == kUnsetId)
+                                            throw InternalError("assembly: " + coordStr(lv.L, c + Coord(kCorner[n][0], kCorner[n][1], kCorner[n][2])) +
+                                                                " next to this rank has no node id");
                                         continue;
                                     }
                                 }
@@ -563,18 +629,56 @@ public:
     }
 
 private:
+    static void addRun(std::vector<IdRun>& runs, int64_t global, int64_t local, int64_t count) {
+        if (count == 0) return;
+        if (!runs.empty() && runs.back().global + runs.back().count == global &&
+            runs.back().local + runs.back().count == local) {
+            runs.back().count += count;
+            return;
+        }
+        runs.push_back({global, local, count});
+    }
+
     int N_, shift_;
     std::vector<FinalLevel>& levels_;
+    const Partition& part_;
     std::vector<const Pattern*> byId_;
     std::vector<Key> orphans_;
     int64_t orphanBase_ = 0;
 };
 
-RefineOutput refineImpl(const GridSpec& grid, const RefinementTargets& targets, const RefineOptions& opt,
-                        RefineArtifacts* artifacts) {
+// The level stats of every rank added up (each counted its owned cells and nodes).
+void sumStats(Comm& comm, std::vector<LevelStats>& levels) {
+    std::vector<int64_t> v;
+    for (const LevelStats& l : levels) {
+        v.insert(v.end(), {l.regionCells, l.finalCells, l.threeTemplates, l.fixupMarks, l.propagatedMarks,
+                           l.gatheredMarks, l.retemplateViolations});
+        v.insert(v.end(), l.markedNodes.begin(), l.markedNodes.end());
+        v.insert(v.end(), l.templatedCells.begin(), l.templatedCells.end());
+    }
+    comm.sum(v);
+    size_t k = 0;
+    for (LevelStats& l : levels) {
+        for (int64_t* f : {&l.regionCells, &l.finalCells, &l.threeTemplates, &l.fixupMarks, &l.propagatedMarks,
+                           &l.gatheredMarks, &l.retemplateViolations})
+            *f = v[k++];
+        for (auto& x : l.markedNodes) x = v[k++];
+        for (auto& x : l.templatedCells) x = v[k++];
+    }
+}
+
+RefineOutput refineImpl(const GridSpec& grid, const RefinementTargets& targetsIn, const RefineOptions& opt,
+                        RefineArtifacts* artifacts, const Partition& part) {
     RefineOutput out;
     RefineReport& rep = out.report;
     PhaseClock clock(rep);
+    const bool dist = part.distributed();
+    // A rank sees the targets of its ghost box only (core/partition.h).
+    RefinementTargets clipped;
+    if (dist)
+        for (int L = 0; L < targetsIn.levels(); ++L)
+            clipped.split.push_back(clippedTo(*targetsIn.split[size_t(L)], cellBoxAt(part.ghost(), L)));
+    const RefinementTargets& targets = dist ? clipped : targetsIn;
     LevelRegions regions = computeRegions(grid, targets, opt.paddingFineLayers);
     const int N = regions.levels;
     clock.lap("regions");
@@ -582,15 +686,17 @@ RefineOutput refineImpl(const GridSpec& grid, const RefinementTargets& targets, 
     PatternTable table(opt);
     std::vector<FinalLevel> finals(size_t(N + 1));
     std::vector<LevelMarks> allMarks;
-    MaskTree::Ptr domainCells;  // D_L
+    MaskTree::Ptr domainCells;  // D_L, over the rank's owned and ghost cells
     {
         domainCells = std::make_shared<MaskTree>(false);
-        domainCells->fill(CoordBBox(Coord(0), Coord(int(grid.dims[0]) - 1, int(grid.dims[1]) - 1,
-                                                     int(grid.dims[2]) - 1)),
-                          true, true);
+        const CellBox have = dist ? part.ghost() : part.owned();
+        if (!have.empty()) domainCells->fill(cellBoxAt(have, 0), true, true);
     }
     auto progress = [&](const std::string& stage, double f) {
         if (opt.progress) opt.progress(stage, f);
+    };
+    auto ownedCount = [&](const MaskTree& t, int L) {
+        return dist ? countIn(t, cellBoxAt(part.owned(), L)) : activeCount(t);
     };
     for (int L = 0; L <= N; ++L) {
         progress("level " + std::to_string(L) + " of " + std::to_string(N), 0.8 * double(L) / double(N + 1));
@@ -599,6 +705,9 @@ RefineOutput refineImpl(const GridSpec& grid, const RefinementTargets& targets, 
         LevelDomain dom;
         for (int a = 0; a < 3; ++a) dom.cells[a] = grid.dims[a] << L;
         dom.parentSplit = L > 0 ? regions.split[size_t(L - 1)].get() : nullptr;
+        dom.level = L;
+        dom.part = &part;
+        const CoordBBox ownedCells = cellBoxAt(part.owned(), L);
         FinalLevel& fl = finals[size_t(L)];
         fl.L = L;
         fl.cells = dom.cells;
@@ -609,27 +718,28 @@ RefineOutput refineImpl(const GridSpec& grid, const RefinementTargets& targets, 
             const MaskTree& split = *regions.split[size_t(L)];
             fl.split = &split;
             LevelMarks marks = markLevel(dom, split, opt);
-            stats.regionCells = activeCount(split);
+            stats.regionCells = ownedCount(split, L);
             for (int d = 0; d < 3; ++d) {
-                stats.markedNodes[d] = int64_t(marks.nodes[d]->activeVoxelCount());
-                stats.templatedCells[d] = int64_t(marks.region[d + 1]->activeVoxelCount());
+                stats.markedNodes[d] = dist ? countIn(*marks.nodes[d], ownedNodesAt(part.owned(), L, part.dims))
+                                            : int64_t(marks.nodes[d]->activeVoxelCount());
+                stats.templatedCells[d] = ownedCount(*marks.region[d + 1], L);
             }
             stats.fixupMarks = marks.fixupMarks;
             stats.retemplateViolations = marks.retemplateViolations;
             // The padding guarantees a level never touches the previous level's hexes;
             // if it did, the mesh would not be conformal. Never hand such a mesh out.
-            if (marks.retemplateViolations > 0 && opt.paddingFineLayers >= 3)
-                throw InternalError("level " + std::to_string(L) + " marks " +
-                                    std::to_string(marks.retemplateViolations) +
+            const int64_t violations = dist ? part.comm->sum(marks.retemplateViolations) : marks.retemplateViolations;
+            if (violations > 0 && opt.paddingFineLayers >= 3)
+                throw InternalError("level " + std::to_string(L) + " marks " + std::to_string(violations) +
                                     " nodes of the previous level's hexes (its padding failed)");
             clock.lap("marking");
-            syn = synthesizeLevel(L, dom, marks, split, table, opt, stats);
+            syn = synthesizeLevel(L, dom, marks, split, table, opt, stats, dist ? &ownedCells : nullptr);
             clock.lap("synthesis");
             finalCells->topologyDifference(split);
             allMarks.push_back(std::move(marks));
         }
         fl.slots = buildIndex(*finalCells);
-        stats.finalCells = fl.slots.size;
+        stats.finalCells = dist ? ownedCount(*finalCells, L) : fl.slots.size;
         fl.pattern.assign(size_t(fl.slots.size), cube);
         if (!syn.cells.empty()) {
             IAcc slotAcc(*fl.slots.tree);
@@ -648,8 +758,9 @@ RefineOutput refineImpl(const GridSpec& grid, const RefinementTargets& targets, 
     out.mesh.grid = grid;
     out.mesh.unitShift = unitShift(N);
     progress("assembly", 0.8);
-    Assembler(N, finals, table).run(out.mesh, out.scaledJacobian, clock);
+    Assembler(N, finals, table, part).run(out, clock);
     progress("assembly", 1.0);
+    if (dist) sumStats(*part.comm, rep.levels);
     if (artifacts) {
         artifacts->regions = std::move(regions);
         artifacts->marks = std::move(allMarks);
@@ -674,12 +785,15 @@ RefineOutput inArena(int threads, Fn&& fn) {
 
 RefineOutput refine(const GridSpec& grid, const Int32Tree& baseLevels, const RefineOptions& opt,
                     RefineArtifacts* artifacts) {
-    return inArena(opt.threads, [&] { return refineImpl(grid, targetsFromBaseLevels(baseLevels), opt, artifacts); });
+    const Partition whole = Partition::whole(grid.dims);
+    return inArena(opt.threads,
+                   [&] { return refineImpl(grid, targetsFromBaseLevels(baseLevels), opt, artifacts, whole); });
 }
 
 RefineOutput refine(const GridSpec& grid, const RefinementTargets& targets, const RefineOptions& opt,
-                    RefineArtifacts* artifacts) {
-    return inArena(opt.threads, [&] { return refineImpl(grid, targets, opt, artifacts); });
+                    RefineArtifacts* artifacts, const Partition* part) {
+    const Partition whole = Partition::whole(grid.dims);
+    return inArena(opt.threads, [&] { return refineImpl(grid, targets, opt, artifacts, part ? *part : whole); });
 }
 
 double processCpuSeconds() {

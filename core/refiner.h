@@ -16,6 +16,7 @@
 
 #include "core/marking.h"
 #include "core/mesh.h"
+#include "core/partition.h"
 #include "core/refine_options.h"
 #include "core/regions.h"
 #include "core/targets.h"
@@ -29,14 +30,25 @@ struct RefineArtifacts {
     std::vector<LevelMarks> marks;  // per level L < N
 };
 
-struct RefineOutput {
-    HexMesh mesh;
-    BigVector<float> scaledJacobian;  // per hex
-    RefineReport report;
+// A run of consecutive ids: local entries [local, local + count) of a rank's arrays are
+// the whole mesh's [global, global + count).
+struct IdRun {
+    int64_t global = 0, local = 0, count = 0;
 };
 
+struct RefineOutput {
+    HexMesh mesh;  // a rank's part: its owned cells' hexes and nodes, with global node ids
+    BigVector<float> scaledJacobian;  // per hex
+    RefineReport report;              // counts summed over every rank
+    // Where the part sits in the whole mesh; empty when the part is the whole mesh.
+    std::vector<IdRun> nodeRuns, hexRuns;
+    int64_t totalNodes = 0, totalHexes = 0;
+};
+
+// With a distributed partition, every rank calls this together with targets covering at
+// least its ghost box (core/partition.h); each gets its part of the serial mesh.
 RefineOutput refine(const GridSpec& grid, const RefinementTargets& targets, const RefineOptions& options,
-                    RefineArtifacts* artifacts = nullptr);
+                    RefineArtifacts* artifacts = nullptr, const Partition* part = nullptr);
 
 // baseLevels: base-cell index space, active voxels hold levels >= 1.
 RefineOutput refine(const GridSpec& grid, const Int32Tree& baseLevels, const RefineOptions& options,

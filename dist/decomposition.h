@@ -23,19 +23,14 @@
 #include <vector>
 
 #include "core/mesh.h"
+#include "core/partition.h"
 #include "core/targets.h"
 
 namespace hexrefine::dist {
 
 constexpr int64_t kBoxAlignment = 8;  // base cells: one OpenVDB leaf of the base-cell trees
 
-// A box of base cells [lo, hi) in the base grid's index space.
-struct CellBox {
-    std::array<int64_t, 3> lo{0, 0, 0}, hi{0, 0, 0};
-    bool empty() const { return hi[0] <= lo[0] || hi[1] <= lo[1] || hi[2] <= lo[2]; }
-    int64_t cells() const { return empty() ? 0 : (hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]); }
-    bool operator==(const CellBox& o) const { return lo == o.lo && hi == o.hi; }
-};
+using hexrefine::CellBox;  // core/partition.h
 
 // Work beyond a block's base cells: the estimated hexes its split cells add.
 struct BlockWeight {

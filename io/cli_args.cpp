@@ -32,7 +32,9 @@ const char* const kUsage =
     "outputs   by extension, several -o allowed: .exo/.e (Exodus II), .vtu (VTK), .msh (Gmsh 4.1),\n"
     "          .inp (Abaqus), .vdb (levels, regions, marks, quality), .exr/.png (slice image,\n"
     "          --slice x|y|z=VALUE, default the middle z plane)\n"
-    "run       --threads N, --report FILE.json, --validate, --max-memory BYTES, --quiet\n"
+    "run       --threads N (per rank), --report FILE.json, --validate, --max-memory BYTES, --quiet\n"
+    "mpirun    mpirun -np P hexrefine refine ...: the same mesh and files for any P;\n"
+    "          --decomp PX,PY,PZ (rank boxes; default: balanced by estimated hexes)\n"
     "\n"
     "check     validates a .vtu mesh: conformity, Jacobians, scaled Jacobian, coverage of the\n"
     "          recorded targets, volume\n";
@@ -196,6 +198,13 @@ RefineArgs parseRefineArgs(const std::vector<std::string>& args) {
             if (n < 1 || n > 1024)
                 throw UsageError("--threads: " + v + " is not a thread count (a whole number from 1 to 1024)");
             job.refine.threads = int(n);
+        } else if (a == "--decomp") {
+            const std::string v = value();
+            const auto d = parseTriple(v, "--decomp");
+            for (int k = 0; k < 3; ++k)
+                if (d[size_t(k)] < 1 || d[size_t(k)] > 65536)
+                    throw UsageError("--decomp: '" + v + "' needs three part counts from 1 to 65536, e.g. 2,1,1");
+            job.decomp = std::array<int, 3>{int(d[0]), int(d[1]), int(d[2])};
         } else if (a == "-o" || a == "--output") {
             job.outputs.push_back(value());
         } else if (a == "--validate") {

@@ -5,6 +5,7 @@
 //                  and the base grid around it (io/job_input)
 //   criteriaStage  the refinement targets from the level set and feature grid
 //                  (io/job_criteria)
+//   rankBoxes      the box each rank refines (io/job_partition)
 // then, in io/pipeline.cpp, the refinement, the FE model, the outputs and validation.
 #pragma once
 
@@ -15,6 +16,7 @@
 #include "core/level_set.h"
 #include "core/limits.h"
 #include "core/mesh.h"
+#include "core/partition.h"
 #include "core/targets.h"
 #include "io/pipeline.h"
 
@@ -68,6 +70,7 @@ struct JobInput {
 JobPlan checkJob(const JobSpec& s);
 JobInput readJobInput(const JobSpec& s, const JobPlan& plan, JobLog& log);
 void criteriaStage(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log);
+Partition rankBoxes(const JobSpec& s, const GridSpec& grid, const RefinementTargets& targets, Comm* comm);
 
 // Shared by the stages' messages and estimates.
 std::string fmt(double v);                          // 6 significant digits

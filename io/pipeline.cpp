@@ -16,6 +16,7 @@
 #include "core/limits.h"
 #include "core/refiner.h"
 #include "core/targets.h"
+#include "dist/join.h"
 #include "io/atomic_file.h"
 #include "io/fe_writers.h"
 #include "io/job_stages.h"
@@ -41,16 +42,18 @@ void checkOutputPath(const std::string& path) {
 
 namespace {
 
-JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::function<void(const std::string&)>& warnIn);
+JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::function<void(const std::string&)>& warnIn,
+                     Comm* comm);
 
 }  // namespace
 
-JobResult runJob(const JobSpec& s, const ProgressFn& progress, const std::function<void(const std::string&)>& warn) {
+JobResult runJob(const JobSpec& s, const ProgressFn& progress, const std::function<void(const std::string&)>& warn,
+                 Comm* comm) {
     // --threads bounds every stage, not only the refinement.
-    if (s.refine.threads <= 0) return runJobHere(s, progress, warn);
+    if (s.refine.threads <= 0) return runJobHere(s, progress, warn, comm);
     tbb::task_arena arena(s.refine.threads);
     JobResult r;
-    arena.execute([&] { r = runJobHere(s, progress, warn); });
+    arena.execute([&] { r = runJobHere(s, progress, warn, comm); });
     return r;
 }
 
@@ -159,7 +162,8 @@ void writeOutputs(const JobSpec& s, const OutputSources& src, const std::vector<
     }
 }
 
-JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::function<void(const std::string&)>& warnIn) {
+JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::function<void(const std::string&)>& warnIn,
+                     Comm* comm) {
     const auto start = Clock::now();
     JobResult result;
     stage::JobLog log{result, progressIn, warnIn};
@@ -200,7 +204,14 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     const bool keepsRefined = wantsVdb || s.validate;
     if (wantsVdb) checkVdbOutput(grid, targets.levels());  // before the work, not after it
     RefineArtifacts artifacts;
-    RefineOutput out = refine(grid, targets, ro, wantsVdb ? &artifacts : nullptr);
+    // Each rank refines its box; rank 0 gets the whole mesh and does the rest alone.
+    const Partition part = stage::rankBoxes(s, grid, targets, comm);
+    if (comm) comm->inLockstep = true;
+    RefineOutput out = refine(grid, targets, ro, wantsVdb ? &artifacts : nullptr, &part);
+    dist::joinOnRoot(part, out);
+    if (wantsVdb) dist::joinArtifactsOnRoot(part, grid, targets, ro, artifacts);
+    if (comm) comm->inLockstep = false;
+    if (part.rank != 0) return result;
     {
         RunSummary r = summarize(grid, out.mesh, out.report);
         sum.refine = r.refine;

@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "core/comm.h"
 #include "core/criteria.h"
 #include "core/fe_model.h"
 #include "core/refine_options.h"
@@ -56,6 +57,10 @@ struct JobSpec {
     bool validate = false;
     double maxMemory = 0;
     RefineOptions refine;
+
+    // Distributed runs (mpirun): rank boxes PX x PY x PZ, whose product must be the rank
+    // count; none: boxes balanced by estimated output hexes (dist/decomposition.h).
+    std::optional<std::array<int, 3>> decomp;
 };
 
 struct JobResult {
@@ -70,7 +75,9 @@ using ProgressFn = std::function<void(const std::string&, double)>;
 // Output types hexrefine writes, by extension; throws InputError otherwise.
 void checkOutputPath(const std::string& path);
 
+// comm: the ranks of an MPI run (every rank calls runJob; rank 0 writes the files and
+// gets the result; the others get an empty result). Null or one rank: a plain run.
 JobResult runJob(const JobSpec& spec, const ProgressFn& progress = {},
-                 const std::function<void(const std::string&)>& warn = {});
+                 const std::function<void(const std::string&)>& warn = {}, Comm* comm = nullptr);
 
 }  // namespace hexrefine::io

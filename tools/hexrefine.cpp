@@ -11,6 +11,8 @@
 #include <csignal>
 #include <cstdio>
 #include <iostream>
+#include <memory>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -21,6 +23,7 @@
 #include "io/cli_args.h"
 #include "io/pipeline.h"
 #include "io/report.h"
+#include "dist/mpi_comm.h"
 
 using namespace hexrefine;
 using io::UsageError;
@@ -50,19 +53,22 @@ private:
     bool on_, dirty_ = false;
 };
 
-int cmdRefine(const std::vector<std::string>& args) {
+int cmdRefine(const std::vector<std::string>& args, Comm* comm) {
     const io::RefineArgs a = io::parseRefineArgs(args);
     const io::JobSpec& job = a.job;
-    const bool quiet = a.quiet;
+    const bool quiet = a.quiet || (comm && comm->rank() != 0);  // rank 0 speaks for the run
     ProgressBar bar(!quiet);
     std::vector<std::string> warnings;
     io::JobResult r = io::runJob(job, [&](const std::string& st, double f) { bar(st, f); },
                                  [&](const std::string& w) {
+                                     if (comm && comm->rank() != 0) return;
                                      bar.clear();
                                      std::cerr << "hexrefine: warning: " << w << "\n";
-                                 });
+                                 },
+                                 comm);
     bar.clear();
     if (!quiet) std::cout << io::formatSummary(r.summary);
+    if (comm && comm->rank() != 0) return 0;
     if (r.validated) {
         std::cout << formatValidation(r.validation);
         if (!r.validation.ok()) return 1;
@@ -70,9 +76,67 @@ int cmdRefine(const std::vector<std::string>& args) {
     return 0;
 }
 
+struct RankFailed {
+    int status;
+};
+
 int cmdCheck(const std::vector<std::string>& args) {
     const io::CheckArgs a = io::parseCheckArgs(args);
     return io::checkMeshFile(a.path, a.minSJ, std::cout);
+}
+
+// The command's exit status; messages go to stderr from rank 0 only (every rank fails
+// alike outside the lockstep stages), or from the failing rank inside them.
+int run(std::vector<std::string> args, Comm* comm) {
+    const int rank = comm ? comm->rank() : 0;
+    std::ostringstream err;
+    int status = 0;
+    if (args.empty()) {
+        if (rank == 0) std::cerr << kUsage;
+        return 2;
+    }
+    const std::string cmd = args[0];
+    args.erase(args.begin());
+    try {
+        if (cmd == "--help" || cmd == "-h" || cmd == "help") {
+            if (rank == 0) std::cout << kUsage;
+            return 0;
+        }
+        if (cmd == "--version") {
+            if (rank == 0) std::cout << "hexrefine 0.1.0\n";
+            return 0;
+        }
+        if (cmd == "refine") return cmdRefine(args, comm);
+        if (cmd == "check") return rank == 0 ? cmdCheck(args) : 0;
+        throw UsageError("unknown command '" + cmd + "'");
+    } catch (const UsageError& e) {
+        err << "hexrefine: " << e.what() << "\n(run 'hexrefine --help' for usage)\n";
+        status = 2;
+    } catch (const InputError& e) {
+        err << "hexrefine: " << e.what() << "\n";
+        status = 2;
+    } catch (const io::IoError& e) {
+        err << "hexrefine: " << e.what() << "\n";
+        status = 2;
+    } catch (const InternalError& e) {
+        err << "hexrefine: internal error: " << e.what() << "\n(please report this with the command line)\n";
+        status = 3;
+    } catch (const std::bad_alloc&) {
+        err << "hexrefine: out of memory; use a coarser grid, fewer levels or a smaller refined region"
+            << (comm && comm->size() > 1 ? ", or more ranks" : "") << "\n";
+        status = 2;
+    } catch (const std::exception& e) {
+        err << "hexrefine: error: " << e.what() << "\n";
+        status = 3;
+    }
+    if (comm && comm->inLockstep) {
+        // The other ranks wait on this one: say why, with the rank, and end them all.
+        std::cerr << "hexrefine: rank " << rank << " of " << comm->size() << " failed; stopping every rank\n"
+                  << err.str() << std::flush;
+        throw RankFailed{status};
+    }
+    if (rank == 0) std::cerr << err.str();
+    return status;
 }
 
 }  // namespace
@@ -83,42 +147,14 @@ int main(int argc, char** argv) {
     std::signal(SIGXFSZ, SIG_IGN);
     // Interrupted (Ctrl-C, kill, a batch system's time limit): no temporaries left behind.
     io::removeTemporariesOnStopSignals();
+    // Under mpirun, one rank of a distributed run; otherwise a plain run that never
+    // touches MPI (the one-rank case of the same code).
+    std::unique_ptr<dist::MpiSession> mpi;
+    if (dist::MpiSession::launched()) mpi = std::make_unique<dist::MpiSession>(&argc, &argv);
     std::vector<std::string> args(argv + 1, argv + argc);
-    if (args.empty()) {
-        std::cerr << kUsage;
-        return 2;
-    }
-    const std::string cmd = args[0];
-    args.erase(args.begin());
     try {
-        if (cmd == "--help" || cmd == "-h" || cmd == "help") {
-            std::cout << kUsage;
-            return 0;
-        }
-        if (cmd == "--version") {
-            std::cout << "hexrefine 0.1.0\n";
-            return 0;
-        }
-        if (cmd == "refine") return cmdRefine(args);
-        if (cmd == "check") return cmdCheck(args);
-        throw UsageError("unknown command '" + cmd + "'");
-    } catch (const UsageError& e) {
-        std::cerr << "hexrefine: " << e.what() << "\n(run 'hexrefine --help' for usage)\n";
-        return 2;
-    } catch (const InputError& e) {
-        std::cerr << "hexrefine: " << e.what() << "\n";
-        return 2;
-    } catch (const io::IoError& e) {
-        std::cerr << "hexrefine: " << e.what() << "\n";
-        return 2;
-    } catch (const InternalError& e) {
-        std::cerr << "hexrefine: internal error: " << e.what() << "\n(please report this with the command line)\n";
-        return 3;
-    } catch (const std::bad_alloc&) {
-        std::cerr << "hexrefine: out of memory; use a coarser grid, fewer levels or a smaller refined region\n";
-        return 2;
-    } catch (const std::exception& e) {
-        std::cerr << "hexrefine: error: " << e.what() << "\n";
-        return 3;
+        return run(args, mpi ? &mpi->world() : nullptr);
+    } catch (const RankFailed& f) {
+        mpi->abort(f.status);
     }
 }

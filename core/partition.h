@@ -1,0 +1,145 @@
+// partition.h: the box of the grid one rank refines, and the exchanges that make its
+// part of the mesh exactly the serial mesh's.
+//
+// A rank owns a box of base cells (dist/decomposition.h: faces on multiples of 8 base
+// cells, so no OpenVDB leaf of any level is split between ranks) and holds a ghost of
+// kGhostCells base cells around it. Ghost depth, stage by stage (in base cells):
+//   targets    the whole ghost: every rank gets T_L over its ghost box;
+//   regions    R_L is exact 5 cells in from the ghost's outer face: the cascade pads by
+//              3 cells of level L+1 and rounds up to parents, sum over L < 2.5 * 2;
+//   marks      exchanged, not computed, in the ghost: after the sheet marks and after
+//              every Jacobi round of fix-ups, each rank sends the marks it added on its
+//              owned nodes to the ranks whose ghost holds them, and a global "no rank
+//              added a mark" ends the pass. Marks travel along sheets across a cut for
+//              up to 16 base cells (tests/test_ghost_depth), so no fixed ghost would do;
+//              with the exchange, a rank's marks equal the serial marks on its owned and
+//              ghost nodes after every round;
+//   synthesis  a cell's pattern reads its own marks and its neighbours' (1 cell of its
+//              level per pass, 3 passes), exact 4 cells in at level 0;
+//   assembly   a node is owned by the final cell whose half-open box holds it, at most
+//              1 base cell away from any cell that uses it: ranks send the first node id
+//              of their final cells within 1 base cell of a neighbour's box.
+// 8 base cells (one block) covers all of it.
+//
+// Node and hex ids follow the serial order (level, then OpenVDB leaf order, then cell
+// order in the leaf; 3-template orphans last in key order): rank 0 receives every rank's
+// per-leaf counts, merges them in that order and sends back each leaf's first ids (the
+// p4est lnodes idea, with the leaf as the unit since a rank's leaves interleave with
+// others' in the serial order). Costs one record per leaf of final cells (about one per
+// 100 hexes), not per node.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "core/comm.h"
+#include "core/key.h"
+#include "core/mesh.h"
+#include "core/vdb.h"
+
+namespace hexrefine {
+
+constexpr int64_t kGhostCells = 8;
+
+// A box of base cells [lo, hi) in the base grid's index space.
+struct CellBox {
+    std::array<int64_t, 3> lo{0, 0, 0}, hi{0, 0, 0};
+    bool empty() const { return hi[0] <= lo[0] || hi[1] <= lo[1] || hi[2] <= lo[2]; }
+    int64_t cells() const { return empty() ? 0 : (hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]); }
+    bool operator==(const CellBox& o) const { return lo == o.lo && hi == o.hi; }
+    bool contains(const std::array<int64_t, 3>& c) const {
+        for (size_t a = 0; a < 3; ++a)
+            if (c[a] < lo[a] || c[a] >= hi[a]) return false;
+        return true;
+    }
+};
+
+// The box grown by g cells on every side, clipped to a grid of `dims` (empty stays empty).
+CellBox grown(const CellBox& b, int64_t g, const std::array<int64_t, 3>& dims);
+CellBox intersection(const CellBox& a, const CellBox& b);
+
+struct Partition {
+    std::vector<CellBox> boxes;  // every rank's owned box, by rank
+    int rank = 0;
+    Comm* comm = nullptr;  // null: one rank, nothing to exchange
+    std::array<int64_t, 3> dims{0, 0, 0};
+
+    // The one-rank partition of a grid: the serial run.
+    static Partition whole(const std::array<int64_t, 3>& dims);
+    bool distributed() const { return comm != nullptr && boxes.size() > 1; }
+    const CellBox& owned() const { return boxes[size_t(rank)]; }
+    CellBox ghost() const { return grown(owned(), kGhostCells, dims); }
+    // Ranks other than this one whose owned box meets `box` (base cells).
+    std::vector<int> ranksMeeting(const CellBox& box) const;
+};
+
+// Level-L index boxes (inclusive, as OpenVDB's) of a base-cell box: its cells, and its
+// nodes (the upper face included only where the box ends at the grid's face, so that
+// every lattice node has one owner).
+CoordBBox cellBoxAt(const CellBox& b, int L);
+CoordBBox ownedNodesAt(const CellBox& b, int L, const std::array<int64_t, 3>& dims);
+CoordBBox allNodesAt(const CellBox& b, int L);  // every node of the box's cells
+
+// Active voxels of `t` inside `box`, and a copy of `t` with only those.
+int64_t countIn(const MaskTree& t, const CoordBBox& box);
+MaskTree::Ptr clippedTo(const MaskTree& t, const CoordBBox& box);
+
+// The active voxels of a tree inside a box as a message, and back (a voxel outside
+// `allowed` is an InternalError naming rank `from`).
+Bytes packVoxels(const MaskTree& t, const CoordBBox& box);
+void unpackVoxels(const Bytes& b, const CoordBBox& allowed, MaskTree& into, int from);
+
+// The marks' exchange of one level's pass (see the top): marks on nodes a rank does not
+// own are never computed there, only received.
+class MarkSync {
+public:
+    MarkSync(const Partition& part, int L);
+    // After the sheet marks: keep the owned ones, receive the ghost's.
+    void initial(MaskTree& nodes);
+    // After a Jacobi round that found `add` (not yet in nodes): adds the owned part of it
+    // and the neighbours' new marks to nodes, leaves in `add` every node that changed,
+    // and returns whether any rank added a mark.
+    bool round(MaskTree& nodes, MaskTree::Ptr& add);
+
+private:
+    void send(const MaskTree& owned, MaskTree& into);
+    const Partition& part_;
+    CoordBBox ownedNodes_;
+    std::vector<int> peers_;
+    std::vector<CoordBBox> peerGhost_, peerOwned_;  // nodes, at this level
+};
+
+// OpenVDB's leaf order for the trees hexrefine uses (Tree4<., 5, 4, 3>), by leaf origin:
+// the order a LeafManager visits them. Non-negative coordinates.
+bool leafOrderLess(const Coord& a, const Coord& b);
+
+// One leaf of final cells of a rank: its claimed nodes and hexes.
+struct LeafCount {
+    int32_t level = 0;
+    Coord origin;
+    int64_t nodes = 0, hexes = 0;
+};
+struct LeafStart {
+    int64_t node = 0, hex = 0;
+};
+struct LeafNumbering {
+    std::vector<LeafStart> start;  // per leaf given, in the same order
+    int64_t nodes = 0, hexes = 0;  // whole mesh, orphans excluded
+};
+
+// Collective: the serial run's first ids of this rank's leaves (given in its own
+// (level, leaf) order).
+LeafNumbering numberLeaves(const Partition& part, const std::vector<LeafCount>& mine);
+
+// Collective: every rank sends the values (per slot of `slots`, a level-L tree whose
+// voxels hold slot indices) of its owned cells within `depth` base cells of another
+// rank's box, and receives theirs for its ghost cells there. Both sides walk the cells in
+// leaf order, so only the values travel; the cell sets must agree (checked by count).
+void exchangeCellValues(const Partition& part, int L, const Int32Tree& slots, std::vector<uint32_t>& values,
+                        int64_t depth);
+
+// Collective: the sorted, unique union of every rank's keys.
+std::vector<Key> unionOfKeys(const Partition& part, std::vector<Key> mine);
+
+}  // namespace hexrefine

@@ -1,0 +1,183 @@
+#include "dist/join.h"
+
+#include <cstring>
+#include <string>
+
+#include "core/errors.h"
+#include "core/regions.h"
+
+namespace hexrefine::dist {
+
+namespace {
+
+template <typename T>
+void putArray(Bytes& b, const T* p, size_t n) {
+    put(b, uint64_t(n));
+    const char* c = reinterpret_cast<const char*>(p);
+    b.insert(b.end(), c, c + n * sizeof(T));
+}
+
+void putRuns(Bytes& b, const std::vector<IdRun>& runs) {
+    put(b, uint64_t(runs.size()));
+    for (const IdRun& r : runs) put(b, r);
+}
+
+Bytes packPart(const RefineOutput& out) {
+    Bytes b;
+    putRuns(b, out.nodeRuns);
+    putRuns(b, out.hexRuns);
+    putArray(b, out.mesh.nodes.data(), out.mesh.nodes.size());
+    putArray(b, out.mesh.hexes.data(), out.mesh.hexes.size());
+    putArray(b, out.mesh.level.data(), out.mesh.level.size());
+    putArray(b, out.mesh.origin.data(), out.mesh.origin.size());
+    putArray(b, out.scaledJacobian.data(), out.scaledJacobian.size());
+    return b;
+}
+
+// Reads the part's arrays straight into their places in the whole mesh.
+class PartReader {
+public:
+    explicit PartReader(const Bytes& b) : b_(b) {}
+    std::vector<IdRun> runs() {
+        const uint64_t n = value<uint64_t>();
+        std::vector<IdRun> r(n);
+        for (IdRun& x : r) x = value<IdRun>();
+        return r;
+    }
+    template <typename T, typename Dst>
+    void array(const std::vector<IdRun>& runs, Dst& dst, int64_t& filled) {
+        const uint64_t n = value<uint64_t>();
+        need(n * sizeof(T));
+        const T* src = reinterpret_cast<const T*>(b_.data() + at_);
+        for (const IdRun& r : runs) {
+            if (r.local < 0 || r.count < 0 || uint64_t(r.local + r.count) > n || r.global < 0 ||
+                size_t(r.global + r.count) > dst.size())
+                throw InternalError("join: a rank's id run lies outside the mesh");
+            std::memcpy(&dst[size_t(r.global)], src + r.local, size_t(r.count) * sizeof(T));
+            filled += r.count;
+        }
+        at_ += n * sizeof(T);
+    }
+
+private:
+    void need(size_t n) const {
+        if (at_ + n > b_.size()) throw InternalError("join: a rank's part ends early");
+    }
+    template <typename T>
+    T value() {
+        need(sizeof(T));
+        T v;
+        std::memcpy(&v, b_.data() + at_, sizeof(T));
+        at_ += sizeof(T);
+        return v;
+    }
+    const Bytes& b_;
+    size_t at_ = 0;
+};
+
+}  // namespace
+
+void joinOnRoot(const Partition& part, RefineOutput& out) {
+    if (!part.distributed()) return;
+    Comm& comm = *part.comm;
+    const bool root = comm.rank() == 0;
+    RefineOutput whole;
+    if (root) {
+        whole.mesh.grid = out.mesh.grid;
+        whole.mesh.unitShift = out.mesh.unitShift;
+        whole.mesh.nodes.resize(size_t(out.totalNodes));
+        whole.mesh.hexes.resize(size_t(out.totalHexes));
+        whole.mesh.level.resize(size_t(out.totalHexes));
+        whole.mesh.origin.resize(size_t(out.totalHexes));
+        whole.scaledJacobian.resize(size_t(out.totalHexes));
+    }
+    int64_t nodesFilled = 0, hexesFilled = 0;
+    // Rank by rank, so rank 0 holds one part in flight besides the mesh.
+    for (int r = 0; r < comm.size(); ++r) {
+        std::vector<std::pair<int, Bytes>> sends;
+        if (comm.rank() == r) sends.emplace_back(0, packPart(out));
+        std::vector<int> from;
+        if (root) from.push_back(r);
+        const std::vector<Bytes> got = comm.exchange(sends, from);
+        if (!root) continue;
+        PartReader rd(got[0]);
+        const std::vector<IdRun> nodeRuns = rd.runs(), hexRuns = rd.runs();
+        int64_t h1 = 0, h2 = 0, h3 = 0, h4 = 0;
+        rd.array<Key>(nodeRuns, whole.mesh.nodes, nodesFilled);
+        rd.array<std::array<uint32_t, 8>>(hexRuns, whole.mesh.hexes, h1);
+        rd.array<uint8_t>(hexRuns, whole.mesh.level, h2);
+        rd.array<HexOrigin>(hexRuns, whole.mesh.origin, h3);
+        rd.array<float>(hexRuns, whole.scaledJacobian, h4);
+        hexesFilled += h1;
+    }
+    if (root) {
+        if (nodesFilled != out.totalNodes || hexesFilled != out.totalHexes)
+            throw InternalError("join: the ranks' parts hold " + std::to_string(nodesFilled) + " nodes and " +
+                                std::to_string(hexesFilled) + " hexes of " + std::to_string(out.totalNodes) + " and " +
+                                std::to_string(out.totalHexes));
+        whole.report = std::move(out.report);
+        whole.totalNodes = out.totalNodes;
+        whole.totalHexes = out.totalHexes;
+        out = std::move(whole);
+    } else {
+        RefineOutput empty;
+        empty.mesh.grid = out.mesh.grid;
+        empty.mesh.unitShift = out.mesh.unitShift;
+        empty.report = std::move(out.report);
+        empty.totalNodes = out.totalNodes;
+        empty.totalHexes = out.totalHexes;
+        out = std::move(empty);
+    }
+}
+
+void joinArtifactsOnRoot(const Partition& part, const GridSpec& grid, const RefinementTargets& targets,
+                         const RefineOptions& options, RefineArtifacts& artifacts) {
+    if (!part.distributed()) return;
+    Comm& comm = *part.comm;
+    const bool root = comm.rank() == 0;
+    const CellBox& me = part.owned();
+    Bytes b;
+    for (size_t L = 0; L < artifacts.marks.size(); ++L) {
+        const LevelMarks& m = artifacts.marks[L];
+        for (const auto& r : m.region) {
+            const Bytes p = packVoxels(*r, cellBoxAt(me, int(L)));
+            putArray(b, p.data(), p.size());
+        }
+        for (const auto& n : m.nodes) {
+            const Bytes p = packVoxels(*n, ownedNodesAt(me, int(L), part.dims));
+            putArray(b, p.data(), p.size());
+        }
+        put(b, m.fixupMarks);
+        put(b, m.retemplateViolations);
+    }
+    const std::vector<Bytes> all = comm.gather(std::move(b), 0);
+    if (!root) {
+        artifacts = RefineArtifacts{};
+        return;
+    }
+    RefineArtifacts whole;
+    whole.regions = computeRegions(grid, targets, options.paddingFineLayers);
+    whole.marks.resize(artifacts.marks.size());
+    for (LevelMarks& m : whole.marks) {
+        for (auto& r : m.region) r = std::make_shared<MaskTree>(false);
+        for (auto& n : m.nodes) n = std::make_shared<MaskTree>(false);
+    }
+    for (size_t r = 0; r < all.size(); ++r) {
+        Reader rd(all[r]);
+        const CellBox& box = part.boxes[r];
+        auto voxels = [&](const CoordBBox& allowed, MaskTree& into) {
+            const Bytes p = rd.bytes(size_t(rd.get<uint64_t>()));
+            unpackVoxels(p, allowed, into, int(r));
+        };
+        for (size_t L = 0; L < whole.marks.size(); ++L) {
+            LevelMarks& m = whole.marks[L];
+            for (auto& t : m.region) voxels(cellBoxAt(box, int(L)), *t);
+            for (auto& t : m.nodes) voxels(ownedNodesAt(box, int(L), part.dims), *t);
+            m.fixupMarks += rd.get<int64_t>();
+            m.retemplateViolations += rd.get<int64_t>();
+        }
+    }
+    artifacts = std::move(whole);
+}
+
+}  // namespace hexrefine::dist

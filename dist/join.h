@@ -1,0 +1,23 @@
+// join.h: the whole mesh on rank 0, from every rank's part, in the serial order.
+//
+// Each rank's RefineOutput holds its owned cells' hexes and nodes and where they sit in
+// the whole mesh (IdRun, core/refiner.h). Rank 0 receives every part and places it; the
+// result equals the one-rank run's mesh entry for entry (checked: every id is filled
+// exactly once). Other ranks keep an empty mesh. Memory on rank 0: the whole mesh plus
+// one rank's part in flight at a time (parts are received rank by rank).
+#pragma once
+
+#include "core/partition.h"
+#include "core/refiner.h"
+
+namespace hexrefine::dist {
+
+void joinOnRoot(const Partition& part, RefineOutput& out);
+
+// The refinement grids of a .vdb output on rank 0: the regions recomputed from the
+// targets (every rank holds them), each level's marks gathered from the ranks' owned
+// cells and nodes. Collective.
+void joinArtifactsOnRoot(const Partition& part, const GridSpec& grid, const RefinementTargets& targets,
+                         const RefineOptions& options, RefineArtifacts& artifacts);
+
+}  // namespace hexrefine::dist
