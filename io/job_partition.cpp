@@ -1,7 +1,10 @@
 // job_partition.cpp: the rank boxes of a run (stage::rankBoxes), from --decomp or balanced
 // by the targets' estimated hexes; every rank computes the same boxes from the same
 // targets, so nothing is sent.
+#include <sys/resource.h>
+
 #include <string>
+#include <type_traits>
 
 #include "core/errors.h"
 #include "dist/decomposition.h"
@@ -27,6 +30,22 @@ Partition rankBoxes(const JobSpec& s, const GridSpec& grid, const RefinementTarg
     part.rank = comm->rank();
     part.comm = comm;
     return part;
+}
+
+std::vector<RankSummary> gatherRankSummaries(Comm& comm, const RankSummary& mine) {
+    static_assert(std::is_trivially_copyable_v<RankSummary>);
+    Bytes b;
+    put(b, mine);
+    const std::vector<Bytes> all = comm.gather(std::move(b), 0);
+    std::vector<RankSummary> out;
+    for (const Bytes& x : all) out.push_back(Reader(x).get<RankSummary>());
+    return out;
+}
+
+int64_t peakResidentBytes() {
+    rusage u{};
+    getrusage(RUSAGE_SELF, &u);
+    return int64_t(u.ru_maxrss) * 1024;  // Linux reports KiB
 }
 
 }  // namespace hexrefine::io::stage

@@ -19,6 +19,7 @@
 #include "core/partition.h"
 #include "core/targets.h"
 #include "io/pipeline.h"
+#include "io/report.h"
 
 namespace hexrefine::io::stage {
 
@@ -71,6 +72,9 @@ JobPlan checkJob(const JobSpec& s);
 JobInput readJobInput(const JobSpec& s, const JobPlan& plan, JobLog& log);
 void criteriaStage(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log);
 Partition rankBoxes(const JobSpec& s, const GridSpec& grid, const RefinementTargets& targets, Comm* comm);
+// Every rank's summary on rank 0 (by rank; the others get an empty list). Collective.
+std::vector<RankSummary> gatherRankSummaries(Comm& comm, const RankSummary& mine);
+int64_t peakResidentBytes();  // of this process so far
 
 // Shared by the stages' messages and estimates.
 std::string fmt(double v);                          // 6 significant digits

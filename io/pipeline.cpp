@@ -207,9 +207,24 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     // Each rank refines its box; rank 0 gets the whole mesh and does the rest alone.
     const Partition part = stage::rankBoxes(s, grid, targets, comm);
     if (comm) comm->inLockstep = true;
+    RankSummary me;
+    me.lo = part.owned().lo;
+    me.hi = part.owned().hi;
     RefineOutput out = refine(grid, targets, ro, wantsVdb ? &artifacts : nullptr, &part);
+    me.hexes = int64_t(out.mesh.hexCount());
+    me.nodes = int64_t(out.mesh.nodes.size());
+    if (comm) {
+        me.sentRefine = comm->bytesSent;
+        me.receivedRefine = comm->bytesReceived;
+    }
     dist::joinOnRoot(part, out);
     if (wantsVdb) dist::joinArtifactsOnRoot(part, grid, targets, ro, artifacts);
+    if (part.distributed()) {
+        me.sentJoin = comm->bytesSent - me.sentRefine;
+        me.receivedJoin = comm->bytesReceived - me.receivedRefine;
+        me.peakBytes = stage::peakResidentBytes();
+        sum.ranks = stage::gatherRankSummaries(*comm, me);
+    }
     if (comm) comm->inLockstep = false;
     if (part.rank != 0) return result;
     {

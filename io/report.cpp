@@ -127,6 +127,20 @@ std::string formatSummary(const RunSummary& s) {
             total += p.seconds;
         }
     o << "               total                      " << fixed(s.totalSeconds > 0 ? s.totalSeconds : total, 3) << "\n";
+    if (!s.ranks.empty()) {
+        o << "ranks          rank  owned base cells               hexes      peak MB  MB sent (refine, join)\n";
+        for (size_t r = 0; r < s.ranks.size(); ++r) {
+            const RankSummary& k = s.ranks[r];
+            char b[200];
+            std::snprintf(b, sizeof b, "               %4zu  [%lld,%lld)x[%lld,%lld)x[%lld,%lld)", r, (long long)k.lo[0],
+                          (long long)k.hi[0], (long long)k.lo[1], (long long)k.hi[1], (long long)k.lo[2], (long long)k.hi[2]);
+            std::string line = b;
+            line.resize(std::max<size_t>(line.size(), 48), ' ');
+            std::snprintf(b, sizeof b, " %12s %10.1f  %.3f, %.3f\n", thousands(k.hexes).c_str(), double(k.peakBytes) / 1e6,
+                          double(k.sentRefine) / 1e6, double(k.sentJoin) / 1e6);
+            o << line << b;
+        }
+    }
     for (const auto& out : s.outputs) o << "wrote          " << out << "\n";
     for (const auto& w : s.warnings) o << "warning        " << w << "\n";
     return o.str();
@@ -186,6 +200,17 @@ std::string toJson(const RunSummary& s, const ValidationReport* v) {
         for (const Phase& p : *list) seconds[p.name] = {{"wall", p.seconds}, {"cpu", p.cpuSeconds}};
     seconds["total"] = s.totalSeconds;
     j["seconds"] = seconds;
+    if (!s.ranks.empty()) {
+        Json ranks = Json::array();
+        for (const RankSummary& r : s.ranks)
+            ranks.push_back({{"box", {{"lo", r.lo}, {"hi", r.hi}}},
+                             {"hexes", r.hexes},
+                             {"nodes", r.nodes},
+                             {"peak_bytes", r.peakBytes},
+                             {"bytes_sent", {{"refine", r.sentRefine}, {"join", r.sentJoin}}},
+                             {"bytes_received", {{"refine", r.receivedRefine}, {"join", r.receivedJoin}}}});
+        j["ranks"] = ranks;
+    }
     j["outputs"] = s.outputs;
     if (v)
         j["validation"] = {{"ok", v->ok()},

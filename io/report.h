@@ -15,6 +15,15 @@
 
 namespace hexrefine::io {
 
+// One rank of a distributed run: what it owned and what it cost. Measurements of the run
+// (like the timings), not of the mesh: the report's "ranks" section.
+struct RankSummary {
+    std::array<int64_t, 3> lo{}, hi{};  // owned base cells [lo, hi)
+    int64_t hexes = 0, nodes = 0;       // of the refined mesh, owned by the rank
+    int64_t peakBytes = 0;              // peak resident memory of the process
+    int64_t sentRefine = 0, receivedRefine = 0, sentJoin = 0, receivedJoin = 0;  // bytes
+};
+
 struct RunSummary {
     GridSpec grid;
     std::string targetSource;
@@ -34,6 +43,7 @@ struct RunSummary {
     std::vector<std::pair<std::string, int64_t>> blocks, sideSets, nodeSets;
     std::vector<std::pair<std::string, std::string>> notes;  // "level set", "criteria", ...
     std::vector<std::string> warnings;
+    std::vector<RankSummary> ranks;  // distributed runs only, by rank
 };
 
 // Counts of the refined mesh (hexes per level and per template). The quality figures

@@ -1,0 +1,133 @@
+// Whole runs under mpirun against the plain run, byte for byte (issue 9): every output
+// format and the report minus its timings, for P = 1, 2, 3, 4 and 8, several
+// decompositions, threads 1 and 2 inside ranks, on a surface mesh, a .vdb level set, a
+// feature grid and random explicit targets. Real Open MPI processes, not a simulation;
+// each run is under a timeout so that a hang fails instead of stalling the suite.
+#include <nlohmann/json.hpp>
+#include <openvdb/tools/LevelSetSphere.h>
+#include <unistd.h>
+
+#include <random>
+
+#include "tests/cli_fixture.h"
+
+using namespace hexrefine::testing;
+
+namespace {
+
+const char* const kFormats[] = {"exo", "vtu", "msh", "inp", "vdb", "png", "exr"};
+
+class Mpi : public Cli {
+protected:
+    // The launcher; root needs --allow-run-as-root, more ranks than cores --oversubscribe.
+    static std::string mpirun(int np) {
+        std::string m = "mpirun --oversubscribe";
+        if (geteuid() == 0) m += " --allow-run-as-root";
+#if defined(HEXREFINE_SANITIZED)
+        m += " -x ASAN_OPTIONS=detect_leaks=0";  // Open MPI's own allocations outlive the run
+#endif
+        return m + " -np " + std::to_string(np);
+    }
+
+    // Runs `args` in the work directory, with outputs named run.* there.
+    Result runHere(const std::string& launcher, const std::string& args, const std::vector<std::string>& formats) {
+        std::string outs;
+        for (const std::string& f : formats) outs += " -o run." + f;
+        return runUnder("cd " + dir_ + " && exec timeout 300 " + launcher, args + outs + " --report run.json -q");
+    }
+
+    // The report without the run's measurements: timings, and per rank its box, memory
+    // and bytes sent (only distributed runs have "ranks"; checked to be there).
+    static std::string reportOf(const std::string& file, int np) {
+        auto j = nlohmann::json::parse(readFile(file));
+        j.erase("seconds");
+        if (np > 1) {
+            EXPECT_EQ(j["ranks"].size(), size_t(np));
+            int64_t hexes = 0;
+            for (const auto& r : j["ranks"]) hexes += r["hexes"].get<int64_t>();
+            EXPECT_EQ(hexes, j["hexes"].get<int64_t>()) << "the ranks' hexes do not add up to the mesh";
+        }
+        j.erase("ranks");
+        return j.dump(1);
+    }
+
+    // The plain run once, then each distributed variant: every file the same.
+    void expectSameAsSerial(const std::string& args, const std::vector<std::pair<int, std::string>>& variants,
+                            std::vector<std::string> formats = {std::begin(kFormats), std::end(kFormats)}) {
+        Result s = runHere("", args, formats);
+        ASSERT_EQ(s.status, 0) << s.err;
+        std::vector<std::string> serial;
+        for (const std::string& f : formats) serial.push_back(readFile(path("run." + f)));
+        const std::string report = reportOf(path("run.json"), 1);
+        for (const auto& [np, extra] : variants) {
+            SCOPED_TRACE("mpirun -np " + std::to_string(np) + " " + extra);
+            for (const std::string& f : formats) std::remove(path("run." + f).c_str());
+            Result p = runHere(mpirun(np), args + " " + extra, formats);
+            ASSERT_EQ(p.status, 0) << p.err;
+            EXPECT_EQ(p.out, s.out) << "rank 0 prints what the plain run prints, the other ranks nothing";
+            for (size_t k = 0; k < formats.size(); ++k) {
+                const std::string got = readFile(path("run." + formats[k]));
+                EXPECT_GT(got.size(), 0u) << formats[k];
+                EXPECT_TRUE(got == serial[k]) << "run." << formats[k] << " differs from the plain run's ("
+                                              << got.size() << " bytes against " << serial[k].size() << ")";
+            }
+            EXPECT_EQ(reportOf(path("run.json"), np), report);
+        }
+    }
+};
+
+}  // namespace
+
+TEST_F(Mpi, SurfaceMeshEveryFormat) {
+    expectSameAsSerial("refine " + std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj --levels 2 --cells 20 "
+                       "--keep inside --validate",
+                       {{1, ""}, {2, "--threads 1"}, {2, "--threads 2"}, {3, "--threads 1"}, {4, "--decomp 1,2,2"}});
+}
+
+TEST_F(Mpi, LevelSetWithCurvatureAndThickness) {
+    auto ls = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(10.f, openvdb::Vec3f(0.3f, -0.2f, 0.1f), 0.25f);
+    ls->setName("ball");
+    writeGrid("ball.vdb", ls);
+    expectSameAsSerial("refine ball.vdb --levels 3 --cells 20 --criterion surface,curvature,thickness --keep outside "
+                       "--blocks region",
+                       {{2, "--decomp 2,1,1"}, {4, ""}, {8, "--threads 1"}}, {"exo", "vtu", "vdb"});
+}
+
+TEST_F(Mpi, FeatureGrid) {
+    auto fog = openvdb::FloatGrid::create(0.f);
+    fog->setName("density");
+    fog->setTransform(openvdb::math::Transform::createLinearTransform(0.5));
+    for (int x = 0; x < 40; ++x)
+        for (int y = 0; y < 30; ++y)
+            for (int z = 0; z < 20; ++z) {
+                const float d = float(std::exp(-0.01 * ((x - 20) * (x - 20) + (y - 12) * (y - 12) + (z - 9) * (z - 9))));
+                if (d > 0.01f) fog->tree().setValue(openvdb::Coord(x, y, z), d);
+            }
+    writeGrid("fog.vdb", fog);
+    expectSameAsSerial("refine fog.vdb --feature-grid density --feature-levels 0.2,0.6 --cells 24",
+                       {{2, ""}, {3, "--decomp 3,1,1"}}, {"exo", "inp", "vdb"});
+}
+
+// Random target boxes at 1-3 levels on random grids, cut at random: many seeds with one
+// mpirun each (the in-process test, tests/test_distributed.cpp, covers hundreds more).
+TEST_F(Mpi, RandomExplicitTargets) {
+    std::mt19937 rng(2026);
+    auto uni = [&](int lo, int hi) { return std::uniform_int_distribution<int>(lo, hi)(rng); };
+    const int ranks[] = {2, 3, 4, 8};
+    for (int seed = 0; seed < 8; ++seed) {
+        const int nx = uni(9, 30), ny = uni(9, 30), nz = uni(9, 30);
+        std::string args = "refine --dims " + std::to_string(nx) + "," + std::to_string(ny) + "," + std::to_string(nz);
+        const int boxes = uni(1, 4);
+        for (int b = 0; b < boxes; ++b) {
+            const int x = uni(0, nx - 1), y = uni(0, ny - 1), z = uni(0, nz - 1);
+            args += " --refine-box " + std::to_string(x) + "," + std::to_string(y) + "," + std::to_string(z) + ":" +
+                    std::to_string(std::min(nx, x + uni(1, 6))) + "," + std::to_string(std::min(ny, y + uni(1, 6))) + "," +
+                    std::to_string(std::min(nz, z + uni(1, 6))) + "=" + std::to_string(uni(1, 3));
+        }
+        const int np = ranks[seed % 4];
+        const std::string decomp = seed % 2 ? "--decomp 1," + std::to_string(np) + ",1" : "";
+        SCOPED_TRACE(args);
+        expectSameAsSerial(args, {{np, decomp + " --threads " + std::to_string(1 + seed % 2)}}, {"exo", "vtu", "vdb"});
+        if (HasFatalFailure()) return;
+    }
+}
