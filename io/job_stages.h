@@ -72,6 +72,11 @@ JobPlan checkJob(const JobSpec& s);
 JobInput readJobInput(const JobSpec& s, const JobPlan& plan, JobLog& log);
 void criteriaStage(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log);
 Partition rankBoxes(const JobSpec& s, const GridSpec& grid, const RefinementTargets& targets, Comm* comm);
+// Runs a stage every rank runs alike; if any rank fails, every rank throws the first
+// failing rank's error (io/job_together). Plain runs: just runs it.
+void together(Comm* comm, const std::function<void()>& stageFn);
+// The fault tests' hook (HEXREFINE_FAULT=RANK:STAGE:io|oom|kill); nothing when unset.
+void injectFault(Comm* comm, const std::string& stageName);
 // Every rank's summary on rank 0 (by rank; the others get an empty list). Collective.
 std::vector<RankSummary> gatherRankSummaries(Comm& comm, const RankSummary& mine);
 int64_t peakResidentBytes();  // of this process so far

@@ -174,9 +174,14 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     double& cpuMark = log.cpuMark;
 
     // --- the stages before the refinement (io/job_stages.h) -------------------------------
-    const stage::JobPlan plan = stage::checkJob(s);
-    stage::JobInput in = stage::readJobInput(s, plan, log);
-    if (!plan.explicitTargets) stage::criteriaStage(s, plan, in, log);
+    stage::JobPlan plan;
+    stage::JobInput in;
+    stage::together(comm, [&] {
+        plan = stage::checkJob(s);
+        stage::injectFault(comm, "input");
+        in = stage::readJobInput(s, plan, log);
+        if (!plan.explicitTargets) stage::criteriaStage(s, plan, in, log);
+    });
     const GridSpec& grid = in.grid;
     const RefinementTargets& targets = in.targets;
     const openvdb::FloatGrid::Ptr& levelSet = in.levelSet;
@@ -210,6 +215,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     RankSummary me;
     me.lo = part.owned().lo;
     me.hi = part.owned().hi;
+    stage::injectFault(comm, "refine");
     RefineOutput out = refine(grid, targets, ro, wantsVdb ? &artifacts : nullptr, &part);
     me.hexes = int64_t(out.mesh.hexCount());
     me.nodes = int64_t(out.mesh.nodes.size());

@@ -131,3 +131,54 @@ TEST_F(Mpi, RandomExplicitTargets) {
         if (HasFatalFailure()) return;
     }
 }
+
+// More ranks than blocks, and than cells along two axes: the ranks with nothing take
+// part and the files are the plain run's.
+TEST_F(Mpi, MoreRanksThanCellsAlongAnAxis) {
+    expectSameAsSerial("refine --dims 4,5,40 --refine-box 1,1,3:3,4,30=2 --refine-box 0,0,31:4,5,33=1",
+                       {{8, ""}, {5, "--decomp 1,1,5"}}, {"exo", "vtu"});
+}
+
+namespace {
+
+int occurrences(const std::string& text, const std::string& what) {
+    int n = 0;
+    for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+    return n;
+}
+
+}  // namespace
+
+// Failures: every rank stops, one clear message (from rank 0, or from the rank that
+// failed inside the lockstep refinement), a non-zero exit, no hang (the timeout), and no
+// output file at all.
+TEST_F(Mpi, FailuresStopEveryRankWithOneMessageAndNoFiles) {
+    const std::string args = "refine --dims 24,16,16 --refine-box 3,3,3:20,12,12=2";
+    struct Fault {
+        int np;
+        std::string extraArgs, env, message;
+        bool lockstep;  // fails inside the refinement: MPI_Abort, exit non-zero
+    };
+    const Fault faults[] = {
+        {2, "--bogus", "", "unknown option '--bogus'", false},
+        {3, "--decomp 2,1,1", "", "makes 2 boxes, but the run has 3 ranks", false},
+        {2, "-o /nonexistent-dir/m.vtu", "", "/nonexistent-dir", false},
+        {2, "", "1:input:io", "rank 1 of 2: cannot read the input on this rank", false},
+        {3, "", "2:input:oom", "out of memory", false},
+        {2, "", "1:refine:oom", "rank 1 of 2 failed", true},
+        {2, "", "0:refine:io", "rank 0 of 2 failed", true},
+        {4, "", "3:refine:kill", "", true},
+    };
+    for (const Fault& f : faults) {
+        SCOPED_TRACE("np " + std::to_string(f.np) + " " + f.extraArgs + " fault " + f.env);
+        const std::string launcher = mpirun(f.np) + (f.env.empty() ? "" : " -x HEXREFINE_FAULT=" + f.env);
+        const Result r = runUnder("cd " + dir_ + " && exec timeout 120 " + launcher,
+                                  args + " " + f.extraArgs + " -o m.exo -o m.vtu --report m.json -q");
+        EXPECT_NE(r.status, 0) << r.err;
+        EXPECT_NE(r.status, 124) << "timed out: a rank hung";
+        if (!f.lockstep) EXPECT_EQ(r.status, 2) << r.err;
+        if (!f.message.empty()) EXPECT_EQ(occurrences(r.err, f.message), 1) << r.err;
+        EXPECT_EQ(occurrences(r.err, "hexrefine: "), f.lockstep && f.message.empty() ? 0 : 1) << r.err;
+        EXPECT_EQ(leftovers({}), std::vector<std::string>{});
+    }
+}

@@ -110,32 +110,32 @@ int run(std::vector<std::string> args, Comm* comm) {
         if (cmd == "check") return rank == 0 ? cmdCheck(args) : 0;
         throw UsageError("unknown command '" + cmd + "'");
     } catch (const UsageError& e) {
-        err << "hexrefine: " << e.what() << "\n(run 'hexrefine --help' for usage)\n";
+        err << e.what() << "\n(run 'hexrefine --help' for usage)\n";
         status = 2;
     } catch (const InputError& e) {
-        err << "hexrefine: " << e.what() << "\n";
+        err << e.what() << "\n";
         status = 2;
     } catch (const io::IoError& e) {
-        err << "hexrefine: " << e.what() << "\n";
+        err << e.what() << "\n";
         status = 2;
     } catch (const InternalError& e) {
-        err << "hexrefine: internal error: " << e.what() << "\n(please report this with the command line)\n";
+        err << "internal error: " << e.what() << "\n(please report this with the command line)\n";
         status = 3;
     } catch (const std::bad_alloc&) {
-        err << "hexrefine: out of memory; use a coarser grid, fewer levels or a smaller refined region"
+        err << "out of memory; use a coarser grid, fewer levels or a smaller refined region"
             << (comm && comm->size() > 1 ? ", or more ranks" : "") << "\n";
         status = 2;
     } catch (const std::exception& e) {
-        err << "hexrefine: error: " << e.what() << "\n";
+        err << "error: " << e.what() << "\n";
         status = 3;
     }
     if (comm && comm->inLockstep) {
-        // The other ranks wait on this one: say why, with the rank, and end them all.
-        std::cerr << "hexrefine: rank " << rank << " of " << comm->size() << " failed; stopping every rank\n"
+        // The other ranks wait on this one: say which failed and why, and end them all.
+        std::cerr << "hexrefine: rank " << rank << " of " << comm->size() << " failed, stopping every rank: "
                   << err.str() << std::flush;
         throw RankFailed{status};
     }
-    if (rank == 0) std::cerr << err.str();
+    if (rank == 0) std::cerr << "hexrefine: " << err.str();
     return status;
 }
 
