@@ -91,6 +91,7 @@ target_link_libraries(hexrefine_core PUBLIC TBB::tbb OpenVDB::openvdb Threads::T
 add_library(hexrefine_dist STATIC
   dist/decomposition.cpp
   dist/join.cpp
+  dist/piece.cpp
   dist/thread_comm.cpp
   dist/mpi_comm.cpp
 )

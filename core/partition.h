@@ -64,6 +64,9 @@ struct Partition {
     int rank = 0;
     Comm* comm = nullptr;  // null: one rank, nothing to exchange
     std::array<int64_t, 3> dims{0, 0, 0};
+    // Also find the keys of the nodes other ranks own that this rank's hexes use (for
+    // per-rank files: RefineOutput::foreignIds).
+    bool pieceNodes = false;
 
     // The one-rank partition of a grid: the serial run.
     static Partition whole(const std::array<int64_t, 3>& dims);

@@ -626,6 +626,57 @@ public:
             });
         }
         clock.lap("assembly: hexes");
+        if (part_.pieceNodes) findForeignNodes(out);
+    }
+
+    // The nodes of this rank's hexes that another rank numbered, with their keys: from the
+    // ghost cells that claim them (their first ids came from the owners) or the orphans.
+    void findForeignNodes(RefineOutput& out) const {
+        const auto& runs = out.nodeRuns;
+        auto mine = [&](int64_t id) {
+            if (runs.empty()) return true;  // one rank: every node
+            auto it = std::upper_bound(runs.begin(), runs.end(), id,
+                                       [](int64_t v, const IdRun& r) { return v < r.global; });
+            if (it == runs.begin()) return false;
+            --it;
+            return id < it->global + it->count;
+        };
+        std::vector<int64_t> ids;
+        for (const auto& hex : out.mesh.hexes)
+            for (uint32_t n : hex)
+                if (!mine(int64_t(n))) ids.push_back(int64_t(n));
+        std::sort(ids.begin(), ids.end());
+        ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+        std::vector<Key> keys(ids.size());
+        std::vector<uint8_t> found(ids.size(), 0);
+        auto record = [&](int64_t id, const Key& k) {
+            auto it = std::lower_bound(ids.begin(), ids.end(), id);
+            if (it != ids.end() && *it == id) {
+                keys[size_t(it - ids.begin())] = k;
+                found[size_t(it - ids.begin())] = 1;
+            }
+        };
+        for (size_t i = 0; i < orphans_.size(); ++i) record(orphanBase_ + int64_t(i), orphans_[i]);
+        for (const FinalLevel& lv : levels_) {
+            openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
+            for (size_t i = 0; i < lm.leafCount(); ++i) {
+                if (lv.ownedLeaf[i]) continue;
+                for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) {
+                    const uint32_t base = lv.nodeBase[size_t(*it)];
+                    if (base == kUnsetId) continue;
+                    const Coord c = it.getCoord();
+                    const Pattern& P = patternOf(lv, *it);
+                    const auto& claimed = P.claimed[flagsOf(c, lv.cells)];
+                    for (size_t k = 0; k < claimed.size(); ++k)
+                        record(int64_t(base) + int64_t(k), globalKey(lv.L, c, P.nodes[claimed[k]]));
+                }
+            }
+        }
+        for (size_t i = 0; i < ids.size(); ++i)
+            if (!found[i]) throw InternalError("assembly: node " + std::to_string(ids[i]) + " of a hex of rank " +
+                                               std::to_string(part_.rank) + " has no key on this rank");
+        out.foreignIds = std::move(ids);
+        out.foreignKeys = std::move(keys);
     }
 
 private:

@@ -16,4 +16,21 @@ inline std::string extensionOf(const std::string& path) {
     return e;
 }
 
+// The pieces of a .pvtu output written by P ranks: "dir/m.pvtu" has "m_0.vtu" ... (rank
+// zero-padded to the width of P - 1, so that they sort), next to it; names relative to
+// the .pvtu's folder.
+inline std::string pieceName(const std::string& pvtu, int rank, int P) {
+    const auto slash = pvtu.find_last_of('/');
+    const std::string file = slash == std::string::npos ? pvtu : pvtu.substr(slash + 1);
+    const auto dot = file.find_last_of('.');
+    std::string r = std::to_string(rank);
+    const size_t width = std::to_string(P - 1).size();
+    if (r.size() < width) r.insert(0, width - r.size(), '0');
+    return file.substr(0, dot) + "_" + r + ".vtu";
+}
+inline std::string folderOf(const std::string& path) {
+    const auto slash = path.find_last_of('/');
+    return slash == std::string::npos ? "" : path.substr(0, slash + 1);
+}
+
 }  // namespace hexrefine::io

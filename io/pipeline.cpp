@@ -17,6 +17,7 @@
 #include "core/refiner.h"
 #include "core/targets.h"
 #include "dist/join.h"
+#include "dist/piece.h"
 #include "io/atomic_file.h"
 #include "io/fe_writers.h"
 #include "io/job_stages.h"
@@ -32,11 +33,12 @@ using stage::fmt3;
 
 void checkOutputPath(const std::string& path) {
     const std::string e = extensionOf(path);
-    static const char* known[] = {".vtu", ".vdb", ".exo", ".e", ".msh", ".inp", ".exr", ".png"};
+    static const char* known[] = {".vtu", ".pvtu", ".vdb", ".exo", ".e", ".msh", ".inp", ".exr", ".png"};
     for (const char* k : known)
         if (e == k) return;
     throw InputError("unknown output extension '" + (e.empty() ? path : e) + "' for " + path +
-                     "; hexrefine writes .exo/.e (Exodus II), .vtu (VTK), .msh (Gmsh 4.1), .inp (Abaqus), "
+                     "; hexrefine writes .exo/.e (Exodus II), .vtu (VTK), .pvtu (VTK, a piece per rank), "
+                     ".msh (Gmsh 4.1), .inp (Abaqus), "
                      ".vdb (refinement grids), .exr/.png (slice images)");
 }
 
@@ -44,6 +46,9 @@ namespace {
 
 JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::function<void(const std::string&)>& warnIn,
                      Comm* comm);
+void finishOnRoot(const JobSpec& s, const stage::JobPlan& plan, const stage::JobInput& in, const Partition& part,
+                  RefineOutput& out, RefineArtifacts& artifacts, bool keepsRefined, CommitGroup& pieceFiles,
+                  JobResult& result, stage::JobLog& log, Clock::time_point start);
 
 }  // namespace
 
@@ -70,6 +75,7 @@ struct OutputSources {
     const RefineOutput& refined;              // the mesh before --keep, for .vdb
     const openvdb::FloatGrid* levelSet;       // drawn over slice images
     double lsScale;
+    int ranks;                                // pieces of a .pvtu
 };
 
 // Every output into its temporary file (temps[k] for s.outputs[k]).
@@ -93,6 +99,11 @@ void writeOutputs(const JobSpec& s, const OutputSources& src, const std::vector<
         const std::string e = extensionOf(s.outputs[k]);
         const std::string& tmp = temps[k];
         if (e == ".vtu") writeVtu(tmp, model.mesh, model.scaledJacobian, records, {}, s.keep == Keep::All);
+        else if (e == ".pvtu") {
+            std::vector<std::string> pieces;
+            for (int r = 0; r < src.ranks; ++r) pieces.push_back(pieceName(s.outputs[k], r, src.ranks));
+            writePvtu(tmp, pieces);
+        }
         else if (isExodus(k)) writeExodus(tmp, model, info);
         else if (e == ".msh") writeGmsh(tmp, model, info);
         else if (e == ".inp") writeAbaqus(tmp, model, info);
@@ -169,9 +180,6 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     stage::JobLog log{result, progressIn, warnIn};
     RunSummary& sum = result.summary;
     auto progress = [&](const std::string& st, double f) { log.progress(st, f); };
-    auto warn = [&](const std::string& w) { log.warn(w); };
-    auto phase = [&](const std::string& name, Clock::time_point t0) { log.phase(name, t0); };
-    double& cpuMark = log.cpuMark;
 
     // --- the stages before the refinement (io/job_stages.h) -------------------------------
     stage::JobPlan plan;
@@ -186,8 +194,6 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     const RefinementTargets& targets = in.targets;
     const openvdb::FloatGrid::Ptr& levelSet = in.levelSet;
     const double lsScale = in.lsScale;
-    const bool needsLevelSet = plan.needsLevelSet;
-    auto t0 = Clock::now();
 
     sum.grid = grid;
     if (s.slice) {
@@ -210,7 +216,11 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     if (wantsVdb) checkVdbOutput(grid, targets.levels());  // before the work, not after it
     RefineArtifacts artifacts;
     // Each rank refines its box; rank 0 gets the whole mesh and does the rest alone.
-    const Partition part = stage::rankBoxes(s, grid, targets, comm);
+    Partition part = stage::rankBoxes(s, grid, targets, comm);
+    std::vector<std::string> pvtus;
+    for (const std::string& o : s.outputs)
+        if (extensionOf(o) == ".pvtu") pvtus.push_back(o);
+    part.pieceNodes = !pvtus.empty();
     if (comm) comm->inLockstep = true;
     RankSummary me;
     me.lo = part.owned().lo;
@@ -223,6 +233,24 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         me.sentRefine = comm->bytesSent;
         me.receivedRefine = comm->bytesReceived;
     }
+    // Each rank's piece of every .pvtu, into its temporary file now (the part is joined
+    // next); moved into place with rank 0's files, or removed with them.
+    CommitGroup pieceFiles;
+    if (!pvtus.empty()) {
+        dist::MeshPiece piece = dist::pieceOf(out);
+        if (s.keep != Keep::All) {
+            std::vector<uint8_t> keep = insideAtCentroids(piece.mesh, *levelSet, lsScale);
+            if (s.keep == Keep::Outside)
+                for (uint8_t& k : keep) k = !k;
+            piece = dist::keptPiece(piece, keep);
+        }
+        const VtuGlobalIds ids{&piece.nodeIds, &piece.hexIds};
+        const int P = int(part.boxes.size());
+        for (const std::string& o : pvtus) {
+            const std::string name = folderOf(o) + pieceName(o, part.rank, P);
+            writeVtu(pieceFiles.add(name).tempPath(), piece.mesh, piece.scaledJacobian, {}, {}, s.keep == Keep::All, &ids);
+        }
+    }
     dist::joinOnRoot(part, out);
     if (wantsVdb) dist::joinArtifactsOnRoot(part, grid, targets, ro, artifacts);
     if (part.distributed()) {
@@ -232,7 +260,38 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         sum.ranks = stage::gatherRankSummaries(*comm, me);
     }
     if (comm) comm->inLockstep = false;
-    if (part.rank != 0) return result;
+    const bool waitsForRoot = part.distributed() && !pvtus.empty();
+    if (part.rank != 0) {
+        // The pieces go into place only if rank 0 wrote everything else.
+        if (waitsForRoot && comm->broadcast({}, 0).size() == 1) pieceFiles.commitAll();
+        return result;
+    }
+    try {
+        finishOnRoot(s, plan, in, part, out, artifacts, keepsRefined, pieceFiles, result, log, start);
+    } catch (...) {
+        if (waitsForRoot) comm->broadcast({}, 0);  // empty: failed
+        throw;
+    }
+    if (waitsForRoot) comm->broadcast({char(1)}, 0);
+    return result;
+}
+
+// Rank 0 (or the plain run) after the refinement: the FE model, the outputs, validation
+// and the report, all committed together with this rank's pieces.
+void finishOnRoot(const JobSpec& s, const stage::JobPlan& plan, const stage::JobInput& in, const Partition& part,
+                  RefineOutput& out, RefineArtifacts& artifacts, bool keepsRefined, CommitGroup& pieceFiles,
+                  JobResult& result, stage::JobLog& log, Clock::time_point start) {
+    RunSummary& sum = result.summary;
+    auto progress = [&](const std::string& st, double f) { log.progress(st, f); };
+    auto warn = [&](const std::string& w) { log.warn(w); };
+    auto phase = [&](const std::string& name, Clock::time_point t0) { log.phase(name, t0); };
+    double& cpuMark = log.cpuMark;
+    const GridSpec& grid = in.grid;
+    const RefinementTargets& targets = in.targets;
+    const openvdb::FloatGrid::Ptr& levelSet = in.levelSet;
+    const double lsScale = in.lsScale;
+    const bool needsLevelSet = plan.needsLevelSet;
+    auto t0 = Clock::now();
     {
         RunSummary r = summarize(grid, out.mesh, out.report);
         sum.refine = r.refine;
@@ -286,7 +345,10 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     CommitGroup files;  // every output and the report appear together, or none does
     std::vector<std::string> temps;
     for (const std::string& o : s.outputs) temps.push_back(files.add(o).tempPath());
-    writeOutputs(s, OutputSources{model, info, records, grid, targets, artifacts, out, levelSet.get(), lsScale}, temps, log);
+    writeOutputs(s,
+                 OutputSources{model, info, records, grid, targets, artifacts, out, levelSet.get(), lsScale,
+                               int(part.boxes.size())},
+                 temps, log);
     if (s.validate) {
         t0 = Clock::now();
         cpuMark = processCpuSeconds();
@@ -307,9 +369,9 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         r.close();
         if (!r) throw IoError("cannot write " + s.report);
     }
+    pieceFiles.commitAll();  // first: a .pvtu never lists a piece that is not there
     files.commitAll();
     progress("done", 1.0);
-    return result;
 }
 
 }  // namespace

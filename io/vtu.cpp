@@ -47,7 +47,8 @@ void writeConverted(OutputFile& f, size_t n, Get get) {
 }  // namespace
 
 void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>& sj,
-              const std::vector<SplitCell>& targets, const Progress& progress, bool wholeDomain) {
+              const std::vector<SplitCell>& targets, const Progress& progress, bool wholeDomain,
+              const VtuGlobalIds* ids) {
     const size_t nn = m.nodes.size(), nh = m.hexes.size();
     if (sj.size() != nh) throw IoError("internal: scaled Jacobians do not match the hexes");
     const bool wide = nn >= (size_t(1) << 31) || 8 * nh >= (size_t(1) << 31);
@@ -55,7 +56,7 @@ void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>&
     const size_t idSize = wide ? 8 : 4;
     const double scale = m.grid.cellSize / double(int64_t(1) << m.unitShift);
 
-    std::vector<Block> field, pts, cells, cellData;
+    std::vector<Block> field, pts, cells, cellData, pointData;
     field.push_back({"type=\"Int64\" Name=\"hexrefine_dims\" NumberOfTuples=\"3\"", 24, [&](OutputFile& f) {
                          f.write(m.grid.dims.data(), 24);
                      }});
@@ -104,6 +105,14 @@ void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>&
     cellData.push_back({"type=\"UInt8\" Name=\"level\"", nh, [&](OutputFile& f) { f.write(m.level.data(), nh); }});
     cellData.push_back({"type=\"UInt8\" Name=\"template\"", nh, [&](OutputFile& f) { f.write(m.origin.data(), nh); }});
     cellData.push_back({"type=\"Float32\" Name=\"scaled_jacobian\"", nh * 4, [&](OutputFile& f) { f.write(sj.data(), nh * 4); }});
+    if (ids) {
+        if (ids->nodes->size() != nn || ids->hexes->size() != nh)
+            throw IoError("internal: global ids do not match the piece");
+        cellData.push_back({"type=\"Int64\" Name=\"GlobalCellId\"", nh * 8,
+                            [&](OutputFile& f) { f.write(ids->hexes->data(), nh * 8); }});
+        pointData.push_back({"type=\"Int64\" Name=\"GlobalNodeId\"", nn * 8,
+                             [&](OutputFile& f) { f.write(ids->nodes->data(), nn * 8); }});
+    }
 
     uint64_t offset = 0;
     auto describe = [&](std::vector<Block>& blocks, std::ostringstream& x, const char* indent) {
@@ -117,8 +126,13 @@ void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>&
       << "<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n"
       << "  <UnstructuredGrid>\n    <FieldData>\n";
     describe(field, x, "      ");
-    x << "    </FieldData>\n    <Piece NumberOfPoints=\"" << nn << "\" NumberOfCells=\"" << nh << "\">\n"
-      << "      <Points>\n";
+    x << "    </FieldData>\n    <Piece NumberOfPoints=\"" << nn << "\" NumberOfCells=\"" << nh << "\">\n";
+    if (!pointData.empty()) {
+        x << "      <PointData>\n";
+        describe(pointData, x, "        ");
+        x << "      </PointData>\n";
+    }
+    x << "      <Points>\n";
     describe(pts, x, "        ");
     x << "      </Points>\n      <Cells>\n";
     describe(cells, x, "        ");
@@ -128,7 +142,7 @@ void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>&
 
     OutputFile f(path);
     f.text(x.str());
-    for (auto* group : {&field, &pts, &cells, &cellData})
+    for (auto* group : {&field, &pointData, &pts, &cells, &cellData})
         for (Block& b : *group) {
             f.write(&b.bytes, 8);
             b.write(f);
@@ -136,6 +150,26 @@ void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>&
     f.text("\n  </AppendedData>\n</VTKFile>\n");
     f.close();
     if (progress) progress(1.0);
+}
+
+void writePvtu(const std::string& path, const std::vector<std::string>& pieces) {
+    std::ostringstream x;
+    x << "<?xml version=\"1.0\"?>\n"
+      << "<VTKFile type=\"PUnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n"
+      << "  <PUnstructuredGrid GhostLevel=\"0\">\n"
+      << "    <PPointData>\n      <PDataArray type=\"Int64\" Name=\"GlobalNodeId\"/>\n    </PPointData>\n"
+      << "    <PCellData Scalars=\"scaled_jacobian\">\n"
+      << "      <PDataArray type=\"UInt8\" Name=\"level\"/>\n"
+      << "      <PDataArray type=\"UInt8\" Name=\"template\"/>\n"
+      << "      <PDataArray type=\"Float32\" Name=\"scaled_jacobian\"/>\n"
+      << "      <PDataArray type=\"Int64\" Name=\"GlobalCellId\"/>\n"
+      << "    </PCellData>\n"
+      << "    <PPoints>\n      <PDataArray type=\"Float64\" NumberOfComponents=\"3\"/>\n    </PPoints>\n";
+    for (const std::string& p : pieces) x << "    <Piece Source=\"" << p << "\"/>\n";
+    x << "  </PUnstructuredGrid>\n</VTKFile>\n";
+    OutputFile f(path);
+    f.text(x.str());
+    f.close();
 }
 
 // --- reading -----------------------------------------------------------------------

@@ -31,8 +31,19 @@ using SplitCell = std::array<int32_t, 4>;  // (L, i, j, k): level-L cell (i,j,k)
 // Writes exactly `path`; wrap in an AtomicFile (io/atomic_file.h) for all-or-nothing.
 // wholeDomain: the mesh fills its base grid's box (false for the hexes kept inside or
 // outside a surface), recorded so that `check` knows which faces may be open.
+// A piece of a distributed mesh (io/pvtu) also carries each node's and hex's id in the
+// whole mesh, as point data GlobalNodeId and cell data GlobalCellId (Int64).
+struct VtuGlobalIds {
+    const std::vector<int64_t>* nodes = nullptr;
+    const std::vector<int64_t>* hexes = nullptr;
+};
 void writeVtu(const std::string& path, const HexMesh& mesh, const BigVector<float>& scaledJacobian,
-              const std::vector<SplitCell>& targets, const Progress& progress = {}, bool wholeDomain = true);
+              const std::vector<SplitCell>& targets, const Progress& progress = {}, bool wholeDomain = true,
+              const VtuGlobalIds* globalIds = nullptr);
+
+// The .pvtu that lists pieces written by writeVtu with global ids (file names relative
+// to the .pvtu's folder), as ParaView opens it.
+void writePvtu(const std::string& path, const std::vector<std::string>& pieces);
 
 struct VtuContents {
     HexMesh mesh;  // nodes as exact keys: from the recorded lattice, or quantised

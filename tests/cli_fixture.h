@@ -74,7 +74,7 @@ protected:
 
     hexrefine::testing::TempDir tmp_{"cli"};
 
-private:
+    // Any command (a checker script, say), its output captured.
     Result capture(const std::string& command) {
         const std::string out = path("stdout.txt"), err = path("stderr.txt");
         const int rc = std::system((command + " >" + out + " 2>" + err).c_str());

@@ -173,12 +173,36 @@ TEST_F(Mpi, FailuresStopEveryRankWithOneMessageAndNoFiles) {
         SCOPED_TRACE("np " + std::to_string(f.np) + " " + f.extraArgs + " fault " + f.env);
         const std::string launcher = mpirun(f.np) + (f.env.empty() ? "" : " -x HEXREFINE_FAULT=" + f.env);
         const Result r = runUnder("cd " + dir_ + " && exec timeout 120 " + launcher,
-                                  args + " " + f.extraArgs + " -o m.exo -o m.vtu --report m.json -q");
+                                  args + " " + f.extraArgs + " -o m.exo -o m.vtu -o m.pvtu --report m.json -q");
         EXPECT_NE(r.status, 0) << r.err;
         EXPECT_NE(r.status, 124) << "timed out: a rank hung";
-        if (!f.lockstep) EXPECT_EQ(r.status, 2) << r.err;
-        if (!f.message.empty()) EXPECT_EQ(occurrences(r.err, f.message), 1) << r.err;
+        if (!f.lockstep) {
+            EXPECT_EQ(r.status, 2) << r.err;
+        }
+        if (!f.message.empty()) {
+            EXPECT_EQ(occurrences(r.err, f.message), 1) << r.err;
+        }
         EXPECT_EQ(occurrences(r.err, "hexrefine: "), f.lockstep && f.message.empty() ? 0 : 1) << r.err;
         EXPECT_EQ(leftovers({}), std::vector<std::string>{});
+    }
+}
+
+// --keep all and --keep inside: the .pvtu's pieces, read back by VTK and put together by
+// their global ids, are the plain run's .vtu mesh (tests/readers/reassemble_pvtu.py).
+TEST_F(Mpi, PerRankPiecesReassembleToTheSerialMesh) {
+    const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
+    const std::string check = std::string("/usr/bin/python3 ") + HEXREFINE_SOURCE_DIR + "/tests/readers/reassemble_pvtu.py ";
+    for (const auto& [np, keep] : {std::pair<int, std::string>{3, "all"}, {2, "inside"}, {1, "all"}}) {
+        SCOPED_TRACE("np " + std::to_string(np) + " keep " + keep);
+        const std::string args = "refine " + bunny + " --levels 2 --cells 16 --keep " + keep + " -q";
+        Result s = run(args + " -o " + path("whole.vtu"));
+        ASSERT_EQ(s.status, 0) << s.err;
+        Result p = runUnder("exec timeout 300 " + mpirun(np), args + " -o " + path("m.pvtu"));
+        ASSERT_EQ(p.status, 0) << p.err;
+        const std::string pvtu = readFile(path("m.pvtu"));
+        EXPECT_EQ(occurrences(pvtu, "<Piece Source="), np);
+        Result c = capture(check + path("m.pvtu") + " " + path("whole.vtu") + (keep == "all" ? "" : " --kept"));
+        EXPECT_EQ(c.status, 0) << c.out << c.err;
+        EXPECT_NE(c.out.find("ok: "), std::string::npos) << c.out;
     }
 }

@@ -1,0 +1,92 @@
+#include "dist/piece.h"
+
+#include <algorithm>
+#include <numeric>
+#include <string>
+
+#include "core/errors.h"
+
+namespace hexrefine::dist {
+
+MeshPiece pieceOf(const RefineOutput& part) {
+    MeshPiece p;
+    p.mesh.grid = part.mesh.grid;
+    p.mesh.unitShift = part.mesh.unitShift;
+    const size_t own = part.mesh.nodes.size(), nh = part.mesh.hexCount();
+    // Global ids of the owned nodes and hexes (identity for a whole mesh).
+    std::vector<int64_t> ownIds(own);
+    if (part.nodeRuns.empty()) std::iota(ownIds.begin(), ownIds.end(), int64_t(0));
+    for (const IdRun& r : part.nodeRuns)
+        for (int64_t k = 0; k < r.count; ++k) ownIds[size_t(r.local + k)] = r.global + k;
+    p.hexIds.resize(nh);
+    if (part.hexRuns.empty()) std::iota(p.hexIds.begin(), p.hexIds.end(), int64_t(0));
+    for (const IdRun& r : part.hexRuns)
+        for (int64_t k = 0; k < r.count; ++k) p.hexIds[size_t(r.local + k)] = r.global + k;
+    // Every node, in increasing global id.
+    std::vector<std::pair<int64_t, Key>> all;
+    all.reserve(own + part.foreignIds.size());
+    for (size_t i = 0; i < own; ++i) all.emplace_back(ownIds[i], part.mesh.nodes[i]);
+    for (size_t i = 0; i < part.foreignIds.size(); ++i) all.emplace_back(part.foreignIds[i], part.foreignKeys[i]);
+    std::sort(all.begin(), all.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    p.nodeIds.resize(all.size());
+    p.mesh.nodes.resize(all.size());
+    for (size_t i = 0; i < all.size(); ++i) {
+        p.nodeIds[i] = all[i].first;
+        p.mesh.nodes[i] = all[i].second;
+    }
+    p.mesh.hexes.resize(nh);
+    for (size_t h = 0; h < nh; ++h)
+        for (int v = 0; v < 8; ++v) {
+            const int64_t g = int64_t(part.mesh.hexes[h][size_t(v)]);
+            auto it = std::lower_bound(p.nodeIds.begin(), p.nodeIds.end(), g);
+            if (it == p.nodeIds.end() || *it != g)
+                throw InternalError("piece: hex " + std::to_string(p.hexIds[h]) + " uses node " + std::to_string(g) +
+                                    ", which this rank neither owns nor knows");
+            p.mesh.hexes[h][size_t(v)] = uint32_t(it - p.nodeIds.begin());
+        }
+    p.mesh.level.resize(nh);
+    p.mesh.origin.resize(nh);
+    p.scaledJacobian.resize(nh);
+    std::copy(part.mesh.level.begin(), part.mesh.level.end(), p.mesh.level.begin());
+    std::copy(part.mesh.origin.begin(), part.mesh.origin.end(), p.mesh.origin.begin());
+    std::copy(part.scaledJacobian.begin(), part.scaledJacobian.end(), p.scaledJacobian.begin());
+    return p;
+}
+
+MeshPiece keptPiece(const MeshPiece& in, const std::vector<uint8_t>& keep) {
+    MeshPiece p;
+    p.mesh.grid = in.mesh.grid;
+    p.mesh.unitShift = in.mesh.unitShift;
+    std::vector<uint32_t> newId(in.mesh.nodes.size(), UINT32_MAX);
+    size_t nh = 0;
+    for (size_t h = 0; h < in.mesh.hexCount(); ++h)
+        if (keep[h]) {
+            ++nh;
+            for (uint32_t n : in.mesh.hexes[h]) newId[n] = 0;
+        }
+    for (size_t n = 0; n < newId.size(); ++n)
+        if (newId[n] == 0) {
+            newId[n] = uint32_t(p.nodeIds.size());
+            p.nodeIds.push_back(in.nodeIds[n]);
+        }
+    p.mesh.nodes.resize(p.nodeIds.size());
+    for (size_t n = 0; n < newId.size(); ++n)
+        if (newId[n] != UINT32_MAX) p.mesh.nodes[newId[n]] = in.mesh.nodes[n];
+    p.mesh.hexes.resize(nh);
+    p.mesh.level.resize(nh);
+    p.mesh.origin.resize(nh);
+    p.scaledJacobian.resize(nh);
+    size_t k = 0;
+    for (size_t h = 0; h < in.mesh.hexCount(); ++h) {
+        if (!keep[h]) continue;
+        for (int v = 0; v < 8; ++v) p.mesh.hexes[k][size_t(v)] = newId[in.mesh.hexes[h][size_t(v)]];
+        p.mesh.level[k] = in.mesh.level[h];
+        p.mesh.origin[k] = in.mesh.origin[h];
+        p.scaledJacobian[k] = in.scaledJacobian[h];
+        p.hexIds.push_back(in.hexIds[h]);
+        ++k;
+    }
+    return p;
+}
+
+}  // namespace hexrefine::dist

@@ -1,0 +1,28 @@
+// piece.h: one rank's part of the mesh as a mesh of its own, for per-rank files.
+//
+// A rank's hexes reference nodes by global id; some of those nodes belong to other ranks
+// (RefineOutput::foreignIds). A piece holds the rank's hexes and every node they use,
+// renumbered locally in increasing global id, with each node's and hex's global id, so
+// that a solver (or a test) can put the pieces back together by id. No MPI here.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "core/refiner.h"
+
+namespace hexrefine::dist {
+
+struct MeshPiece {
+    HexMesh mesh;  // local connectivity
+    BigVector<float> scaledJacobian;
+    std::vector<int64_t> nodeIds, hexIds;  // global id of each local node and hex
+};
+
+// From a rank's part (or the whole mesh of a one-rank run).
+MeshPiece pieceOf(const RefineOutput& part);
+
+// Only the hexes with keep[h] != 0, and the nodes they use (ids kept).
+MeshPiece keptPiece(const MeshPiece& piece, const std::vector<uint8_t>& keep);
+
+}  // namespace hexrefine::dist
