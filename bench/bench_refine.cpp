@@ -46,6 +46,9 @@ double median(std::vector<double> v) {
 
 struct Row {
     double refineSec, totalSec, hexes, peakBytes;
+    double phase[16];  // median seconds of the refiner's phases, in its order
+    char names[16][24];
+    int phases;
 };
 
 Row measure(int n, int threads, int reps, const std::string& out) {
@@ -55,6 +58,8 @@ Row measure(int n, int threads, int reps, const std::string& out) {
     RefineOptions opt;
     opt.threads = threads;
     std::vector<double> refineT, totalT;
+    std::vector<std::vector<double>> phaseT;
+    std::vector<std::string> names;
     double hexes = 0;
     for (int r = 0; r < reps; ++r) {
         const auto t0 = std::chrono::steady_clock::now();
@@ -65,11 +70,20 @@ Row measure(int n, int threads, int reps, const std::string& out) {
         refineT.push_back(std::chrono::duration<double>(t1 - t0).count());
         totalT.push_back(std::chrono::duration<double>(t2 - t0).count());
         hexes = double(o.mesh.hexCount());
+        for (size_t p = 0; p < o.report.phases.size() && p < 16; ++p) {
+            if (phaseT.size() <= p) phaseT.emplace_back(), names.push_back(o.report.phases[p].name);
+            phaseT[p].push_back(o.report.phases[p].seconds);
+        }
     }
     std::remove(out.c_str());
     struct rusage ru;
     getrusage(RUSAGE_SELF, &ru);
-    return {median(refineT), median(totalT), hexes, double(ru.ru_maxrss) * 1024.0};
+    Row row{median(refineT), median(totalT), hexes, double(ru.ru_maxrss) * 1024.0, {}, {}, int(phaseT.size())};
+    for (size_t p = 0; p < phaseT.size(); ++p) {
+        row.phase[p] = median(phaseT[p]);
+        std::snprintf(row.names[p], sizeof row.names[p], "%s", names[p].c_str());
+    }
+    return row;
 }
 
 }  // namespace
@@ -86,11 +100,16 @@ int main(int argc, char** argv) {
     std::printf("%d^3 base grid, ball at level 1, shell at level 2; median of %d runs\n\n", n, reps);
     std::printf("| threads | hexes | refine + assembly | hexes/s | with .vtu write | hexes/s | peak bytes/hex |\n");
     std::printf("|---:|---:|---:|---:|---:|---:|---:|\n");
+    std::vector<Row> rows;
     for (int threads : {1, 2}) {
         const Row r = inChild<Row>(
             [&] { return measure(n, threads, reps, dir + "/bench_refine_" + std::to_string(getpid()) + ".vtu"); });
         std::printf("| %d | %.0f | %.3f s | %.2f M | %.3f s | %.2f M | %.0f |\n", threads, r.hexes, r.refineSec,
                     r.hexes / r.refineSec / 1e6, r.totalSec, r.hexes / r.totalSec / 1e6, r.peakBytes / r.hexes);
+        rows.push_back(r);
     }
+    std::printf("\n| phase (median s) | 1 thread | 2 threads |\n|---|---:|---:|\n");
+    for (int p = 0; p < rows[0].phases; ++p)
+        std::printf("| %s | %.3f | %.3f |\n", rows[0].names[p], rows[0].phase[p], p < rows[1].phases ? rows[1].phase[p] : 0.0);
     return 0;
 }

@@ -113,6 +113,14 @@ bool isEightCubes(const Pattern& p) {
     return true;
 }
 
+std::string coordStr(int L, const Coord& c);
+
+// Off the hot loops: a ghost cell whose first node id no rank sent.
+[[noreturn, gnu::cold, gnu::noinline]] void throwUnnumbered(int L, const Coord& cell, int node) {
+    throw InternalError("assembly: node " + std::to_string(node) + " of " + coordStr(L, cell) +
+                        " is owned by a cell no rank numbered for this one");
+}
+
 std::string coordStr(int L, const Coord& c) {
     return "level " + std::to_string(L) + " cell (" + std::to_string(c.x()) + "," + std::to_string(c.y()) +
            "," + std::to_string(c.z()) + ")";
@@ -382,9 +390,7 @@ public:
     int64_t nodeId(const FinalLevel& lv, int32_t slot, const Coord& c, const Pattern& P, int flags, uint16_t n,
                    Accessors& acc) const {
         const int64_t id = findNodeId(lv, slot, c, P, flags, n, acc);
-        if (id >= int64_t(kUnsetId))  // a ghost cell beyond what the neighbours sent
-            throw InternalError("assembly: node " + std::to_string(n) + " of " + coordStr(lv.L, c) +
-                                " is owned by a cell no rank numbered for this one");
+        if (id >= int64_t(kUnsetId)) throwUnnumbered(lv.L, c, n);  // a ghost cell beyond what the neighbours sent
         return id;
     }
 
@@ -568,63 +574,69 @@ public:
         mesh.level.resize(size_t(localHexes));
         mesh.origin.resize(size_t(localHexes));
         sj.resize(size_t(localHexes));
-        for (FinalLevel& lv : levels_) {
-            openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
-            tbb::parallel_for(tbb::blocked_range<size_t>(0, lm.leafCount()), [&](const auto& r) {
-                Accessors acc(levels_);
-                std::array<int32_t, 9 * 9 * 9> halo;  // slots of the leaf and its upper neighbours
-                for (size_t i = r.begin(); i != r.end(); ++i) {
-                    if (!lv.ownedLeaf[i]) continue;
-                    const auto& leaf = lm.leaf(i);
-                    const Coord o = leaf.origin();
-                    for (int z = 0; z < 9; ++z)
-                        for (int y = 0; y < 9; ++y)
-                            for (int x = 0; x < 9; ++x) {
-                                int32_t s = -1;
-                                if (x < 8 && y < 8 && z < 8) {
-                                    const auto off = Int32Tree::LeafNodeType::coordToOffset(Coord(x, y, z));
-                                    if (leaf.isValueOn(off)) s = leaf.getValue(off);
-                                } else {
-                                    acc.slots[size_t(lv.L)].probeValue(o + Coord(x, y, z), s);
-                                }
-                                halo[size_t(x + 9 * (y + 9 * z))] = s;
-                            }
-                    int64_t h = lv.leafHexAt[i];
-                    for (auto it = leaf.cbeginValueOn(); it; ++it) {
-                        const Coord c = it.getCoord();
-                        const int32_t slot = *it;
-                        const Pattern& P = patternOf(lv, slot);
-                        const int flags = flagsOf(c, lv.cells);
-                        const Coord lc = c - o;
-                        for (size_t k = 0; k < P.hexes.size(); ++k, ++h) {
-                            auto& conn = mesh.hexes[size_t(h)];
-                            for (int v = 0; v < 8; ++v) {
-                                const uint16_t n = P.hexes[k][v];
-                                if (P.isCube && P.claimedIndex[flags][n] < 0) {
-                                    // A cube's corner is the min corner of the cell beyond it;
-                                    // if that cell is a cube of this level, it owns the node
-                                    // as its first.
-                                    const int32_t sn = halo[size_t(lc.x() + kCorner[n][0] +
-                                                                   9 * (lc.y() + kCorner[n][1] +
-                                                                        9 * (lc.z() + kCorner[n][2])))];
-                                    if (sn >= 0 && patternOf(lv, sn).isCube) {
-                                        conn[v] = lv.nodeBase[size_t(sn)];
-                                        if (conn[v] == kUnsetId)
-                                            throw InternalError("assembly: " + coordStr(lv.L, c + Coord(kCorner[n][0], kCorner[n][1], kCorner[n][2])) +
-                                                                " next to this rank has no node id");
-                                        continue;
+        // Ghost cells (a distributed run) may lack a first node id: checked there only,
+        // so that the serial loop carries no test for what cannot happen in it.
+        auto buildHexes = [&](auto checked) {
+            for (FinalLevel& lv : levels_) {
+                openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
+                tbb::parallel_for(tbb::blocked_range<size_t>(0, lm.leafCount()), [&](const auto& r) {
+                    Accessors acc(levels_);
+                    std::array<int32_t, 9 * 9 * 9> halo;  // slots of the leaf and its upper neighbours
+                    for (size_t i = r.begin(); i != r.end(); ++i) {
+                        if (!lv.ownedLeaf[i]) continue;
+                        const auto& leaf = lm.leaf(i);
+                        const Coord o = leaf.origin();
+                        for (int z = 0; z < 9; ++z)
+                            for (int y = 0; y < 9; ++y)
+                                for (int x = 0; x < 9; ++x) {
+                                    int32_t s = -1;
+                                    if (x < 8 && y < 8 && z < 8) {
+                                        const auto off = Int32Tree::LeafNodeType::coordToOffset(Coord(x, y, z));
+                                        if (leaf.isValueOn(off)) s = leaf.getValue(off);
+                                    } else {
+                                        acc.slots[size_t(lv.L)].probeValue(o + Coord(x, y, z), s);
                                     }
+                                    halo[size_t(x + 9 * (y + 9 * z))] = s;
                                 }
-                                conn[v] = uint32_t(nodeId(lv, slot, c, P, flags, n, acc));
+                        int64_t h = lv.leafHexAt[i];
+                        for (auto it = leaf.cbeginValueOn(); it; ++it) {
+                            const Coord c = it.getCoord();
+                            const int32_t slot = *it;
+                            const Pattern& P = patternOf(lv, slot);
+                            const int flags = flagsOf(c, lv.cells);
+                            const Coord lc = c - o;
+                            for (size_t k = 0; k < P.hexes.size(); ++k, ++h) {
+                                auto& conn = mesh.hexes[size_t(h)];
+                                for (int v = 0; v < 8; ++v) {
+                                    const uint16_t n = P.hexes[k][v];
+                                    if (P.isCube && P.claimedIndex[flags][n] < 0) {
+                                        // A cube's corner is the min corner of the cell beyond it;
+                                        // if that cell is a cube of this level, it owns the node
+                                        // as its first.
+                                        const int32_t sn = halo[size_t(lc.x() + kCorner[n][0] +
+                                                                       9 * (lc.y() + kCorner[n][1] +
+                                                                            9 * (lc.z() + kCorner[n][2])))];
+                                        if (sn >= 0 && patternOf(lv, sn).isCube) {
+                                            conn[v] = lv.nodeBase[size_t(sn)];
+                                            if constexpr (decltype(checked)::value)
+                                                if (conn[v] == kUnsetId) throwUnnumbered(lv.L, c, n);
+                                            continue;
+                                        }
+                                    }
+                                    conn[v] = uint32_t(decltype(checked)::value ? nodeId(lv, slot, c, P, flags, n, acc)
+                                                                                : findNodeId(lv, slot, c, P, flags, n, acc));
+                                }
+                                mesh.level[size_t(h)] = uint8_t(lv.L);
+                                mesh.origin[size_t(h)] = P.origin[k];
+                                sj[size_t(h)] = P.sj[k];
                             }
-                            mesh.level[size_t(h)] = uint8_t(lv.L);
-                            mesh.origin[size_t(h)] = P.origin[k];
-                            sj[size_t(h)] = P.sj[k];
                         }
                     }
-                }
-            });
-        }
+                });
+            }
+        };
+        if (dist) buildHexes(std::true_type{});
+        else buildHexes(std::false_type{});
         clock.lap("assembly: hexes");
         if (part_.pieceNodes) findForeignNodes(out);
     }

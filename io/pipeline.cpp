@@ -248,7 +248,8 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         const int P = int(part.boxes.size());
         for (const std::string& o : pvtus) {
             const std::string name = folderOf(o) + pieceName(o, part.rank, P);
-            writeVtu(pieceFiles.add(name).tempPath(), piece.mesh, piece.scaledJacobian, {}, {}, s.keep == Keep::All, &ids);
+            // A piece never fills the grid's box: its faces on the cut are open.
+            writeVtu(pieceFiles.add(name).tempPath(), piece.mesh, piece.scaledJacobian, {}, {}, false, &ids);
         }
     }
     dist::joinOnRoot(part, out);

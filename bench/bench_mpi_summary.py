@@ -1,0 +1,46 @@
+#!/usr/bin/python3
+"""Summarises bench_mpi.sh's reports: median wall time per stage for each case and
+ranks x threads, peak memory and bytes sent per rank, and the weak-scaling counts."""
+import glob
+import json
+import os
+import statistics
+import sys
+
+out = sys.argv[1]
+
+
+def load(name):
+    with open(os.path.join(out, name + ".json")) as f:
+        return json.load(f)
+
+
+for case in ("shell", "bunny"):
+    print(f"\n{case}: median of 3 runs, wall seconds")
+    rows = {}
+    for cfg in ("1x1", "1x2", "2x1"):
+        reps = [load(f"{case}_{cfg}_{r}") for r in (1, 2, 3)]
+        stages = {}
+        for rep in reps:
+            for k, v in rep["seconds"].items():
+                stages.setdefault(k, []).append(v if isinstance(v, (int, float)) else v["wall"])
+        rows[cfg] = {k: statistics.median(v) for k, v in stages.items()}
+        rows[cfg]["_ranks"] = reps[0].get("ranks", [])
+        rows[cfg]["_hexes"] = reps[0]["hexes"]
+    names = [k for k in rows["1x1"] if not k.startswith("_")]
+    for k in sorted(set(n for r in rows.values() for n in r if not n.startswith("_")), key=lambda n: (n == "total", n)):
+        print(f"  {k:32s}" + "".join(f"{rows[c].get(k, 0):9.3f}" for c in rows) + "   (1x1 1x2 2x1)")
+    t12, t21 = rows["1x2"]["total"], rows["2x1"]["total"]
+    print(f"  hexes {rows['1x1']['_hexes']:,}; 2x1 / 1x2 total = {t21 / t12:.3f}")
+    for r, k in enumerate(rows["2x1"]["_ranks"]):
+        print(f"  2x1 rank {r}: box {k['box']['lo']}-{k['box']['hi']}, hexes {k['hexes']:,}, peak {k['peak_bytes'] / 1e6:.0f} MB, "
+              f"sent refine {k['bytes_sent']['refine'] / 1e6:.2f} MB, join {k['bytes_sent']['join'] / 1e6:.2f} MB")
+
+print("\nweak scaling: 32^3 base cells per rank, a level-2 rod through every box")
+for np in (1, 2, 4, 8):
+    j = load(f"weak_{np}")
+    ranks = j.get("ranks", [])
+    per = [k["hexes"] for k in ranks] or [j["hexes"]]
+    sent = [k["bytes_sent"]["refine"] for k in ranks] or [0]
+    print(f"  P={np}: hexes {j['hexes']:,}, per rank {min(per):,}-{max(per):,}, "
+          f"refine bytes sent per rank {min(sent) / 1e3:.1f}-{max(sent) / 1e3:.1f} kB")
