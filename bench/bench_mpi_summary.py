@@ -30,6 +30,8 @@ for case in ("shell", "bunny"):
     names = [k for k in rows["1x1"] if not k.startswith("_")]
     for k in sorted(set(n for r in rows.values() for n in r if not n.startswith("_")), key=lambda n: (n == "total", n)):
         print(f"  {k:32s}" + "".join(f"{rows[c].get(k, 0):9.3f}" for c in rows) + "   (1x1 1x2 2x1)")
+    rounds = sum(l["fixup_rounds"] for l in load(f"{case}_2x1_1")["levels"])
+    print(f"  fix-up rounds (one mark exchange each): {rounds}")
     t12, t21 = rows["1x2"]["total"], rows["2x1"]["total"]
     print(f"  hexes {rows['1x1']['_hexes']:,}; 2x1 / 1x2 total = {t21 / t12:.3f}")
     for r, k in enumerate(rows["2x1"]["_ranks"]):

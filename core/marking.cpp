@@ -219,6 +219,7 @@ LevelMarks markLevel(const LevelDomain& domain, const MaskTree& split, const Ref
         const int64_t before = owned(*nodes);
         MaskTree::Ptr candidates = std::make_shared<MaskTree>(*nodes);
         for (;;) {
+            ++out.fixupRounds;
             MaskTree::Ptr add = pass.fixRound(*nodes, *candidates);
             if (sync) {
                 // The owned part of add, and the neighbours' (every rank ends together).

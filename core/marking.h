@@ -38,6 +38,7 @@ struct LevelMarks {
     std::array<MaskTree::Ptr, 4> region;  // region of pass d; [3]: every cell templated
     std::array<MaskTree::Ptr, 3> nodes;   // marked lattice nodes of pass d
     int64_t fixupMarks = 0;            // on owned nodes
+    int64_t fixupRounds = 0;           // the same on every rank
     int64_t retemplateViolations = 0;  // on owned nodes
 };
 

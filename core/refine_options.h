@@ -31,6 +31,8 @@ struct LevelStats {
     std::array<int64_t, 3> templatedCells{0, 0, 0};
     int64_t threeTemplates = 0;
     int64_t fixupMarks = 0;
+    int64_t fixupRounds = 0;       // Jacobi rounds of fix-ups, over the three passes (each one
+                                   // exchange of new marks in a distributed run)
     int64_t propagatedMarks = 0;  // reference refiner: marks added by propagation
     int64_t gatheredMarks = 0;    // production refiner: propagation marks from a neighbour cell
     int64_t retemplateViolations = 0;  // marks that would touch the previous level's hexes

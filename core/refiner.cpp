@@ -788,6 +788,7 @@ RefineOutput refineImpl(const GridSpec& grid, const RefinementTargets& targetsIn
                 stats.templatedCells[d] = ownedCount(*marks.region[d + 1], L);
             }
             stats.fixupMarks = marks.fixupMarks;
+            stats.fixupRounds = marks.fixupRounds;
             stats.retemplateViolations = marks.retemplateViolations;
             // The padding guarantees a level never touches the previous level's hexes;
             // if it did, the mesh would not be conformal. Never hand such a mesh out.

@@ -162,6 +162,7 @@ std::string toJson(const RunSummary& s, const ValidationReport* v) {
                           {"final_cells", l.finalCells},
                           {"marked_nodes", l.markedNodes},
                           {"three_templates", l.threeTemplates},
+                          {"fixup_rounds", l.fixupRounds},
                           {"hexes", L < s.hexesPerLevel.size() ? s.hexesPerLevel[L] : 0}});
     }
     j["levels"] = levels;

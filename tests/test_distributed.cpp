@@ -127,6 +127,7 @@ void expectSame(const RefineOutput& serial, const RefineOutput& d, const std::st
         EXPECT_EQ(b.templatedCells, a.templatedCells) << "level " << L;
         EXPECT_EQ(b.threeTemplates, a.threeTemplates) << "level " << L;
         EXPECT_EQ(b.fixupMarks, a.fixupMarks) << "level " << L;
+        EXPECT_EQ(b.fixupRounds, a.fixupRounds) << "level " << L;
         EXPECT_EQ(b.gatheredMarks, a.gatheredMarks) << "level " << L;
     }
 }

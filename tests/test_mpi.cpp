@@ -10,6 +10,7 @@
 #include <random>
 
 #include "tests/cli_fixture.h"
+#include "tests/test_scale.h"
 
 using namespace hexrefine::testing;
 
@@ -59,7 +60,11 @@ protected:
         std::vector<std::string> serial;
         for (const std::string& f : formats) serial.push_back(readFile(path("run." + f)));
         const std::string report = reportOf(path("run.json"), 1);
-        for (const auto& [np, extra] : variants) {
+        // The sanitizer build runs the first two variants: its job is memory errors and
+        // undefined behaviour on every path, which the Release run's full list then covers.
+        const size_t count = kReducedTests ? std::min<size_t>(2, variants.size()) : variants.size();
+        for (size_t v = 0; v < count; ++v) {
+            const auto& [np, extra] = variants[v];
             SCOPED_TRACE("mpirun -np " + std::to_string(np) + " " + extra);
             for (const std::string& f : formats) std::remove(path("run." + f).c_str());
             Result p = runHere(mpirun(np), args + " " + extra, formats);
@@ -114,7 +119,7 @@ TEST_F(Mpi, RandomExplicitTargets) {
     std::mt19937 rng(2026);
     auto uni = [&](int lo, int hi) { return std::uniform_int_distribution<int>(lo, hi)(rng); };
     const int ranks[] = {2, 3, 4, 8};
-    for (int seed = 0; seed < 8; ++seed) {
+    for (int seed = 0; seed < scaled(8, 2); ++seed) {
         const int nx = uni(9, 30), ny = uni(9, 30), nz = uni(9, 30);
         std::string args = "refine --dims " + std::to_string(nx) + "," + std::to_string(ny) + "," + std::to_string(nz);
         const int boxes = uni(1, 4);
