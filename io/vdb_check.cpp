@@ -206,7 +206,9 @@ VdbLeafIndex leafIndex(const uint8_t* p, uint32_t n, const std::string& what, in
 // type reads (typed values read their own size whatever the count says), names must
 // be non-empty and of one type, bools 0 or 1. `leafIndexOut`: where the grid's index of
 // leaf buffers goes.
-void metaMap(Cursor& c, const std::string& what, VdbLeafIndex* leafIndexOut) {
+// savedAsHalfOut: the grid's is_saved_as_half_float, which OpenVDB's Grid reads its
+// internal nodes' values by (its leaves go by the "_HalfFloat" type suffix instead).
+void metaMap(Cursor& c, const std::string& what, VdbLeafIndex* leafIndexOut, bool* savedAsHalfOut = nullptr) {
     const uint32_t count = c.get<uint32_t>(what);
     c.fits(count, 12, what, "items");
     std::map<std::string, std::string> types;
@@ -237,6 +239,8 @@ void metaMap(Cursor& c, const std::string& what, VdbLeafIndex* leafIndexOut) {
             throw corrupt(item + " is of type " + printable(type) + " but holds " + num(n) + " bytes, not " +
                           num(size->second));
         if (type == "bool" && p[0] > 1) throw corrupt(item + " is a bool of value " + num(p[0]));
+        if (savedAsHalfOut && type == "bool" && name == openvdb::GridBase::META_SAVE_HALF_FLOAT)
+            *savedAsHalfOut = p[0] == 1;
     }
 }
 
@@ -585,7 +589,14 @@ void gridHead(Cursor& c, VdbGridEntry& g, const VdbLayout& layout) {
     g.compression = c.get<uint32_t>("the header of " + what);
     if (g.compression & ~(kZip | kActiveMask | kBlosc))
         throw corrupt(what + " has unknown compression flags " + num(g.compression));
-    metaMap(c, "the metadata of " + what, &g.leafIndex);
+    bool savedAsHalf = false;
+    metaMap(c, "the metadata of " + what, &g.leafIndex, &savedAsHalf);
+    // OpenVDB writes both from one setting; read with different ones, a tree's internal
+    // and leaf values would be read at different widths and the reads go astray (found
+    // by fuzz_vdb_level_set: a 112 GB allocation).
+    if (savedAsHalf != g.half)
+        throw corrupt(what + (g.half ? " is of a half-float type, but its metadata does not say is_saved_as_half_float"
+                                     : " says is_saved_as_half_float in its metadata, but its type is not a half-float type"));
     // OpenVDB drops the index of files older than 6.2 (it may be stale there).
     const bool recent = layout.libraryMajor > 6 || (layout.libraryMajor == 6 && layout.libraryMinor >= 2);
     g.leafIndex.used = g.leafIndex.used && recent;

@@ -319,3 +319,23 @@ TEST_F(CliVdb, FullDiskLeavesTheEarlierVdbAsItWas) {
 }
 
 }  // namespace
+
+// A half-float grid whose metadata no longer says is_saved_as_half_float: OpenVDB would
+// read its internal nodes' values as floats and its leaves as halves, and its reads went
+// astray into a 112 GB allocation (fuzz_vdb_level_set). Refused before OpenVDB reads it.
+TEST_F(CliVdb, AHalfFloatTypeWithoutItsMetadataFlagIsRefused) {
+    auto ls = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(6.f, openvdb::Vec3f(0), 0.5f);
+    ls->setName("ball");
+    ls->setSaveFloatAsHalf(true);
+    writeGrid("half.vdb", ls);
+    const Result ok = run("refine " + path("half.vdb") + " --cells 8" + out_);
+    ASSERT_EQ(ok.status, 0) << ok.err;
+    std::string bytes = readFile(path("half.vdb"));
+    const std::string key = "is_saved_as_half_float";
+    const size_t at = bytes.find(key);
+    ASSERT_NE(at, std::string::npos);
+    bytes.replace(at, key.size(), "is_saved_as_half_floaX");  // same length: the layout stays valid
+    writeFile(path("bad.vdb"), bytes);
+    std::remove(path("o.vtu").c_str());
+    expectRefused("refine " + path("bad.vdb") + " --cells 8" + out_, "but its metadata does not say is_saved_as_half_float");
+}
