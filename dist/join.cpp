@@ -24,6 +24,10 @@ void putRuns(Bytes& b, const std::vector<IdRun>& runs) {
 
 Bytes packPart(const RefineOutput& out) {
     Bytes b;
+    // One allocation: growing a vector of this size copies it and touches its pages twice.
+    const size_t nh = out.mesh.hexes.size();
+    b.reserve(64 + (out.nodeRuns.size() + out.hexRuns.size()) * sizeof(IdRun) + out.mesh.nodes.size() * sizeof(Key) +
+              nh * (sizeof(std::array<uint32_t, 8>) + 2 + sizeof(float)) + 5 * 8);
     putRuns(b, out.nodeRuns);
     putRuns(b, out.hexRuns);
     putArray(b, out.mesh.nodes.data(), out.mesh.nodes.size());
@@ -93,7 +97,21 @@ void joinOnRoot(const Partition& part, RefineOutput& out) {
     }
     int64_t nodesFilled = 0, hexesFilled = 0;
     // Rank by rank, so rank 0 holds one part in flight besides the mesh.
-    for (int r = 0; r < comm.size(); ++r) {
+    if (root) {  // its own part, without packing it
+        auto place = [&](const auto& src, auto& dst, const std::vector<IdRun>& runs, int64_t& filled) {
+            for (const IdRun& r : runs) {
+                std::memcpy(&dst[size_t(r.global)], &src[size_t(r.local)], size_t(r.count) * sizeof(src[0]));
+                filled += r.count;
+            }
+        };
+        int64_t unused = 0;
+        place(out.mesh.nodes, whole.mesh.nodes, out.nodeRuns, nodesFilled);
+        place(out.mesh.hexes, whole.mesh.hexes, out.hexRuns, hexesFilled);
+        place(out.mesh.level, whole.mesh.level, out.hexRuns, unused);
+        place(out.mesh.origin, whole.mesh.origin, out.hexRuns, unused);
+        place(out.scaledJacobian, whole.scaledJacobian, out.hexRuns, unused);
+    }
+    for (int r = 1; r < comm.size(); ++r) {
         std::vector<std::pair<int, Bytes>> sends;
         if (comm.rank() == r) sends.emplace_back(0, packPart(out));
         std::vector<int> from;

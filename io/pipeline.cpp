@@ -252,8 +252,11 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
             writeVtu(pieceFiles.add(name).tempPath(), piece.mesh, piece.scaledJacobian, {}, {}, false, &ids);
         }
     }
+    auto tJoin = Clock::now();
+    log.cpuMark = processCpuSeconds();
     dist::joinOnRoot(part, out);
     if (wantsVdb) dist::joinArtifactsOnRoot(part, grid, targets, ro, artifacts);
+    if (part.distributed()) log.phase("join on rank 0", tJoin);
     if (part.distributed()) {
         me.sentJoin = comm->bytesSent - me.sentRefine;
         me.receivedJoin = comm->bytesReceived - me.receivedRefine;
