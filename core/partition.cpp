@@ -78,13 +78,14 @@ int64_t countIn(const MaskTree& t, const CoordBBox& box) {
         }
         for (auto it = leaf->cbeginValueOn(); it; ++it) n += box.isInside(it.getCoord());
     }
-    for (auto it = t.cbeginValueOn(); it; ++it)  // tiles, if any (the engine voxelizes)
-        if (!it.isVoxelValue()) {
-            CoordBBox tb;
-            it.getBoundingBox(tb);
-            tb.intersect(box);
-            if (!tb.empty()) n += int64_t(tb.volume());
-        }
+    if (t.hasActiveTiles())  // rare: the engine voxelizes; the walk below visits every voxel
+        for (auto it = t.cbeginValueOn(); it; ++it)
+            if (!it.isVoxelValue()) {
+                CoordBBox tb;
+                it.getBoundingBox(tb);
+                tb.intersect(box);
+                if (!tb.empty()) n += int64_t(tb.volume());
+            }
     return n;
 }
 
@@ -153,7 +154,7 @@ MarkSync::MarkSync(const Partition& part, int L) : part_(part) {
     peers_ = part.ranksMeeting(grown(ghost, 1, part.dims));
     for (int r : peers_) {
         const CellBox& b = part.boxes[size_t(r)];
-        peerGhost_.push_back(allNodesAt(grown(b, kGhostCells, part.dims), L));
+        peerGhost_.push_back(allNodesAt(part.ghostOf(r), L));
         peerOwned_.push_back(ownedNodesAt(b, L, part.dims));
     }
 }
@@ -230,6 +231,7 @@ LeafNumbering numberLeaves(const Partition& part, const std::vector<LeafCount>& 
             size_t index;
         };
         std::vector<Entry> entries;
+        std::vector<std::vector<LeafStart>> starts(all.size());  // per rank, in its order
         for (size_t r = 0; r < all.size(); ++r) {
             Reader rd(all[r]);
             size_t i = 0;
@@ -244,6 +246,7 @@ LeafNumbering numberLeaves(const Partition& part, const std::vector<LeafCount>& 
                 e.index = i++;
                 entries.push_back(e);
             }
+            starts[r].resize(i);
         }
         std::sort(entries.begin(), entries.end(), [](const Entry& p, const Entry& q) {
             if (p.c.level != q.c.level) return p.c.level < q.c.level;
@@ -251,8 +254,6 @@ LeafNumbering numberLeaves(const Partition& part, const std::vector<LeafCount>& 
             if (leafOrderLess(q.c.origin, p.c.origin)) return false;
             return p.rank < q.rank;
         });
-        std::vector<std::vector<LeafStart>> starts(all.size());
-        for (size_t r = 0; r < all.size(); ++r) starts[r].resize(all[r].size() / 32);
         int64_t n = 0, h = 0;
         for (size_t i = 0; i < entries.size(); ++i) {
             const Entry& e = entries[i];

@@ -72,7 +72,8 @@ struct Partition {
     static Partition whole(const std::array<int64_t, 3>& dims);
     bool distributed() const { return comm != nullptr && boxes.size() > 1; }
     const CellBox& owned() const { return boxes[size_t(rank)]; }
-    CellBox ghost() const { return grown(owned(), kGhostCells, dims); }
+    CellBox ghostOf(int r) const { return grown(boxes[size_t(r)], kGhostCells, dims); }
+    CellBox ghost() const { return ghostOf(rank); }
     // Ranks other than this one whose owned box meets `box` (base cells).
     std::vector<int> ranksMeeting(const CellBox& box) const;
 };

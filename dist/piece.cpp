@@ -50,8 +50,7 @@ MeshPiece pieceOf(const RefineOutput& part) {
     std::copy(part.mesh.level.begin(), part.mesh.level.end(), p.mesh.level.begin());
     std::copy(part.mesh.origin.begin(), part.mesh.origin.end(), p.mesh.origin.begin());
     std::copy(part.scaledJacobian.begin(), part.scaledJacobian.end(), p.scaledJacobian.begin());
-    // Without the nodes it owns that only other ranks' hexes use (they have them too).
-    return keptPiece(p, std::vector<uint8_t>(nh, 1));
+    return p;
 }
 
 MeshPiece keptPiece(const MeshPiece& in, const std::vector<uint8_t>& keep) {

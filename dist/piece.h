@@ -19,7 +19,8 @@ struct MeshPiece {
     std::vector<int64_t> nodeIds, hexIds;  // global id of each local node and hex
 };
 
-// From a rank's part (or the whole mesh of a one-rank run).
+// From a rank's part (or the whole mesh of a one-rank run); it may hold nodes that only
+// other ranks' hexes use: keptPiece drops them.
 MeshPiece pieceOf(const RefineOutput& part);
 
 // Only the hexes with keep[h] != 0, and the nodes they use (ids kept).

@@ -67,7 +67,7 @@ void together(Comm* comm, const std::function<void()>& stageFn) {
     first = comm->broadcast(std::move(first), 0);
     Reader rd(first);
     const int64_t rank = rd.get<int64_t>(), k = rd.get<int64_t>();
-    const std::string text(first.begin() + 16, first.end());
+    const std::string text(first.begin() + 2 * sizeof(int64_t), first.end());
     if (rank == comm->rank()) std::rethrow_exception(mine);  // the message a plain run gives
     throwAs(k, "rank " + std::to_string(rank) + " of " + std::to_string(comm->size()) + ": " + text);
 }

@@ -238,12 +238,15 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     CommitGroup pieceFiles;
     if (!pvtus.empty()) {
         dist::MeshPiece piece = dist::pieceOf(out);
+        // One compaction: the kept hexes, and only the nodes they use (a rank owns some
+        // nodes that only its neighbours' hexes use).
+        std::vector<uint8_t> keep(piece.mesh.hexCount(), 1);
         if (s.keep != Keep::All) {
-            std::vector<uint8_t> keep = insideAtCentroids(piece.mesh, *levelSet, lsScale);
+            keep = insideAtCentroids(piece.mesh, *levelSet, lsScale);
             if (s.keep == Keep::Outside)
                 for (uint8_t& k : keep) k = !k;
-            piece = dist::keptPiece(piece, keep);
         }
+        piece = dist::keptPiece(piece, keep);
         const VtuGlobalIds ids{&piece.nodeIds, &piece.hexIds};
         const int P = int(part.boxes.size());
         for (const std::string& o : pvtus) {
