@@ -92,6 +92,7 @@ add_library(hexrefine_dist STATIC
   dist/decomposition.cpp
   dist/join.cpp
   dist/piece.cpp
+  dist/fe_piece.cpp
   dist/thread_comm.cpp
   dist/mpi_comm.cpp
 )

@@ -86,7 +86,7 @@ struct Refined {
     BigVector<float>* ownSj = nullptr;
 };
 
-FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMode mode) {
+FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMode mode, FePieceContext* piece) {
     const HexMesh& in = r.in;
     const size_t nh = in.hexes.size(), nn = in.nodes.size();
     if (keep != Keep::All && inside.size() != nh)
@@ -97,7 +97,9 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
     // Block of each hex; -1 drops it.
     int maxLevel = 0;
     for (uint8_t L : in.level) maxLevel = std::max(maxLevel, int(L));
-    const int nBlocks = mode == BlockMode::Level ? maxLevel + 1 : 2;
+    const int nBlocks = piece ? int(piece->blocks.size()) : mode == BlockMode::Level ? maxLevel + 1 : 2;
+    if (piece && mode == BlockMode::Level && maxLevel >= nBlocks)
+        throw InternalError("a rank's piece has a level the whole model's blocks do not");
     auto blockOf = [&](size_t h) -> int {
         const bool in_ = !inside.empty() && inside[h];
         if (keep != Keep::All && (keep == Keep::Inside) != in_) return -1;
@@ -106,7 +108,7 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
     BigVector<uint32_t> order;  // kept hexes by block: new hex i is old hex order[i]
     const std::vector<uint64_t> start = stableGroups(nh, nBlocks, blockOf, order);
     const uint64_t kept = order.size();
-    if (kept == 0)
+    if (kept == 0 && !piece)
         throw InputError(std::string("--keep ") + keepName(keep) + " keeps no hex: the object is not in the grid "
                          "(check --origin/--dims, or the level set's sign)");
 
@@ -119,7 +121,7 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
         eb.name = mode == BlockMode::Level ? "level_" + std::to_string(b) : (b == 0 ? "inside" : "outside");
         eb.begin = start[size_t(b)];
         eb.count = start[size_t(b) + 1] - start[size_t(b)];
-        if (eb.count) m.blocks.push_back(eb);
+        if (piece ? piece->blocks[size_t(b)] != 0 : eb.count != 0) m.blocks.push_back(eb);
     }
 
     // Side sets, in new hex numbering (new hex i is old hex order[i]). The refined mesh
@@ -213,6 +215,15 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
             for (int k = 0; k < 7; ++k)
                 sides[size_t(k)].sides.insert(sides[size_t(k)].sides.end(), arr[size_t(k)].begin(), arr[size_t(k)].end());
     }
+    if (piece)  // the kept faces whose partner across the cut is dropped, in model numbering
+        for (const auto& [hex, f] : piece->cutSurface) {
+            const uint32_t h = hex;
+            const int b = blockOf(h);
+            if (b < 0) throw InternalError("a cut face of the kept surface belongs to a dropped hex");
+            const uint32_t* lo = order.data() + start[size_t(b)];
+            const uint32_t* at = std::lower_bound(lo, static_cast<const uint32_t*>(order.data() + start[size_t(b) + 1]), h);
+            sides[6].sides.emplace_back(uint32_t(at - order.data()), f);
+        }
     for (int k = 0; k < 7; ++k) {
         tbb::parallel_sort(sides[size_t(k)].sides.begin(), sides[size_t(k)].sides.end());
         sides[7].sides.insert(sides[7].sides.end(), sides[size_t(k)].sides.begin(), sides[size_t(k)].sides.end());
@@ -235,6 +246,7 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
     BigVector<uint32_t> keptNodes;
     stableGroups(nn, 1, [&](size_t n) { return used[n].load(std::memory_order_relaxed) ? 0 : -1; }, keptNodes);
     release(&used);
+    if (piece) piece->nodeOrder = keptNodes;
     BigVector<uint32_t> renumber(nn);  // written for kept nodes, read only for them
     m.mesh.nodes.resize(keptNodes.size());
     tbb::parallel_for(size_t(0), keptNodes.size(), [&](size_t i) {
@@ -250,6 +262,7 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
     });
     if (r.own) release(&r.own->hexes);
     release(&renumber);
+    if (piece) piece->hexOrder = std::move(order);
     release(&order);
 
     // Node sets: each kept node carries one bit per set it belongs to.
@@ -278,7 +291,12 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
 
 FeModel buildFeModel(const HexMesh& in, const BigVector<float>& sj, const std::vector<uint8_t>& inside, Keep keep,
                      BlockMode mode) {
-    return build({in, sj}, inside, keep, mode);
+    return build({in, sj}, inside, keep, mode, nullptr);
+}
+
+FeModel buildFeModelPiece(const HexMesh& in, const BigVector<float>& sj, const std::vector<uint8_t>& inside, Keep keep,
+                          BlockMode mode, FePieceContext& piece) {
+    return build({in, sj}, inside, keep, mode, &piece);
 }
 
 NonManifoldEdges nonManifoldEdges(const FeModel& m) {
@@ -313,7 +331,7 @@ NonManifoldEdges nonManifoldEdges(const FeModel& m) {
 
 FeModel buildFeModel(HexMesh&& in, BigVector<float>&& sj, const std::vector<uint8_t>& inside, Keep keep,
                      BlockMode mode) {
-    FeModel m = build({in, sj, &in, &sj}, inside, keep, mode);
+    FeModel m = build({in, sj, &in, &sj}, inside, keep, mode, nullptr);
     in = HexMesh{};  // what was left of it (the grid)
     return m;
 }

@@ -57,6 +57,19 @@ FeModel buildFeModel(const HexMesh& mesh, const BigVector<float>& sj, const std:
 FeModel buildFeModel(HexMesh&& mesh, BigVector<float>&& sj, const std::vector<uint8_t>& inside, Keep keep,
                      BlockMode blocks);
 
+// One rank's part of the model (dist/fe_piece.h) differs from a whole mesh's in what the
+// other ranks know: which blocks the whole model has (each piece lists them all, empty or
+// not, so that block ids agree across files) and which kept faces on the rank's cut are
+// on the kept region's surface because the hex across, on another rank, is dropped. A
+// piece may keep no hex. The model's order is returned for the caller's id maps.
+struct FePieceContext {
+    std::vector<uint8_t> blocks;                            // per block (id - 1): 1 if the whole model has it
+    std::vector<std::pair<uint32_t, uint8_t>> cutSurface;  // (mesh hex, local face)
+    BigVector<uint32_t> hexOrder, nodeOrder;                // out: model hex/node i is mesh hex/node [i]
+};
+FeModel buildFeModelPiece(const HexMesh& mesh, const BigVector<float>& sj, const std::vector<uint8_t>& inside,
+                          Keep keep, BlockMode blocks, FePieceContext& piece);
+
 const char* keepName(Keep k);
 
 // Edges of the kept region's boundary where kept hexes meet along the edge only (four

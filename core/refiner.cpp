@@ -543,6 +543,7 @@ public:
         if (nodeTotal + int64_t(orphans_.size()) >= int64_t(UINT32_MAX))
             throw InputError("the mesh would have more than 4 billion nodes; use a coarser cell size");
         out.totalNodes = nodeTotal + int64_t(orphans_.size());
+        out.orphanBase = orphanBase_;
         out.totalHexes = hexTotal;
 
         // 4. Node keys, written once in parallel; rank 0 holds the orphans.

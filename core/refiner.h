@@ -43,6 +43,9 @@ struct RefineOutput {
     // Where the part sits in the whole mesh; empty when the part is the whole mesh.
     std::vector<IdRun> nodeRuns, hexRuns;
     int64_t totalNodes = 0, totalHexes = 0;
+    // Node ids from orphanBase up are the 3-template orphans (numbered last), which rank 0
+    // holds wherever they are.
+    int64_t orphanBase = 0;
     // With Partition::pieceNodes: the other ranks' nodes that this rank's hexes use
     // (global ids, sorted) and their keys, so that the part can stand alone as a file.
     std::vector<int64_t> foreignIds;

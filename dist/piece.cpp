@@ -12,6 +12,7 @@ MeshPiece pieceOf(const RefineOutput& part) {
     MeshPiece p;
     p.mesh.grid = part.mesh.grid;
     p.mesh.unitShift = part.mesh.unitShift;
+    p.orphanBase = part.orphanBase;
     const size_t own = part.mesh.nodes.size(), nh = part.mesh.hexCount();
     // Global ids of the owned nodes and hexes (identity for a whole mesh).
     std::vector<int64_t> ownIds(own);
@@ -57,6 +58,7 @@ MeshPiece keptPiece(const MeshPiece& in, const std::vector<uint8_t>& keep) {
     MeshPiece p;
     p.mesh.grid = in.mesh.grid;
     p.mesh.unitShift = in.mesh.unitShift;
+    p.orphanBase = in.orphanBase;
     std::vector<uint32_t> newId(in.mesh.nodes.size(), UINT32_MAX);
     size_t nh = 0;
     for (size_t h = 0; h < in.mesh.hexCount(); ++h)

@@ -17,6 +17,7 @@ struct MeshPiece {
     HexMesh mesh;  // local connectivity
     BigVector<float> scaledJacobian;
     std::vector<int64_t> nodeIds, hexIds;  // global id of each local node and hex
+    int64_t orphanBase = 0;                // RefineOutput::orphanBase
 };
 
 // From a rank's part (or the whole mesh of a one-rank run); it may hold nodes that only

@@ -8,10 +8,15 @@
 #include <openvdb/tree/LeafManager.h>
 
 #include <algorithm>
+#include <map>
 #include <random>
+#include <set>
 
+#include "core/fe_model.h"
+#include "core/hex_topology.h"
 #include "core/refiner.h"
 #include "dist/decomposition.h"
+#include "dist/fe_piece.h"
 #include "dist/join.h"
 #include "dist/thread_comm.h"
 #include "tests/test_scale.h"
@@ -203,4 +208,202 @@ TEST(Distributed, DisagreeingNeighboursAreAnInternalError) {
                                     exchangeCellValues(part, 0, slots, values, 1);
                                 }),
                  InternalError);
+}
+
+// --- the FE model's per-rank pieces (dist/fe_piece.h) --------------------------------------
+
+namespace {
+
+// A sphere decided at each hex's centroid from its exact keys: the same for a hex
+// whichever rank holds it.
+std::vector<uint8_t> insideSphere(const HexMesh& mesh, const std::array<int64_t, 3>& centre8, int64_t r8) {
+    std::vector<uint8_t> in(mesh.hexCount());
+    for (size_t h = 0; h < mesh.hexCount(); ++h) {
+        int64_t d2 = 0;
+        for (int a = 0; a < 3; ++a) {
+            int64_t s = 0;
+            for (uint32_t n : mesh.hexes[h]) s += mesh.nodes[n][a];
+            d2 += (s - centre8[size_t(a)]) * (s - centre8[size_t(a)]);
+        }
+        in[h] = d2 < r8 * r8;
+    }
+    return in;
+}
+
+using Quad = std::array<int64_t, 4>;
+Quad faceQuad(const FeModel& m, const std::vector<int64_t>& nodeIds, uint32_t h, int f) {
+    Quad q;
+    for (int v = 0; v < 4; ++v) q[size_t(v)] = nodeIds[m.mesh.hexes[h][size_t(kFace[f][v])]];
+    std::sort(q.begin(), q.end());
+    return q;
+}
+
+int blockAt(const FeModel& m, uint64_t h) {
+    for (const ElementBlock& b : m.blocks)
+        if (h >= b.begin && h < b.begin + b.count) return b.id;
+    return -1;
+}
+
+// The pieces put back together by their ids must be the serial model, and what they say
+// they share must be what they share.
+void expectPiecesMakeTheModel(const FeModel& M, const std::vector<dist::FePiece>& pieces, const std::string& what) {
+    SCOPED_TRACE(what);
+    const int P = int(pieces.size());
+    std::vector<int> seen(M.mesh.hexCount(), 0);
+    std::vector<std::set<std::pair<int64_t, uint8_t>>> sides(M.sideSets.size());
+    std::vector<std::set<int64_t>> nodeSets(M.nodeSets.size());
+    std::vector<std::set<int64_t>> nodesOf(static_cast<size_t>(P));
+    for (const dist::FePiece& p : pieces) {
+        const FeModel& m = p.model;
+        const dist::FeShare& s = p.share;
+        ASSERT_EQ(s.globalHexes, int64_t(M.mesh.hexCount()));
+        ASSERT_EQ(s.globalNodes, int64_t(M.mesh.nodes.size()));
+        ASSERT_EQ(m.blocks.size(), M.blocks.size());
+        for (size_t b = 0; b < M.blocks.size(); ++b) {
+            EXPECT_EQ(m.blocks[b].id, M.blocks[b].id);
+            EXPECT_EQ(m.blocks[b].name, M.blocks[b].name);
+            EXPECT_EQ(s.blockCounts[b], int64_t(M.blocks[b].count));
+        }
+        ASSERT_EQ(s.nodeIds.size(), m.mesh.nodes.size());
+        for (size_t n = 0; n < m.mesh.nodes.size(); ++n) {
+            ASSERT_GE(s.nodeIds[n], 0);
+            ASSERT_LT(s.nodeIds[n], int64_t(M.mesh.nodes.size()));
+            ASSERT_EQ(m.mesh.nodes[n], M.mesh.nodes[size_t(s.nodeIds[n])]) << "node " << s.nodeIds[n];
+            if (n > 0) ASSERT_LT(s.nodeIds[n - 1], s.nodeIds[n]) << "nodes out of the whole model's order";
+            nodesOf[size_t(s.rank)].insert(s.nodeIds[n]);
+        }
+        for (size_t h = 0; h < m.mesh.hexCount(); ++h) {
+            const int64_t g = s.hexIds[h];
+            ASSERT_GE(g, 0);
+            ASSERT_LT(g, int64_t(M.mesh.hexCount()));
+            ++seen[size_t(g)];
+            for (int v = 0; v < 8; ++v)
+                ASSERT_EQ(s.nodeIds[m.mesh.hexes[h][size_t(v)]], int64_t(M.mesh.hexes[size_t(g)][size_t(v)])) << "hex " << g;
+            ASSERT_EQ(m.mesh.level[h], M.mesh.level[size_t(g)]);
+            ASSERT_EQ(m.mesh.origin[h], M.mesh.origin[size_t(g)]);
+            ASSERT_EQ(m.scaledJacobian[h], M.scaledJacobian[size_t(g)]);
+            ASSERT_EQ(blockAt(m, h), blockAt(M, uint64_t(g))) << "hex " << g;
+        }
+        ASSERT_EQ(m.sideSets.size(), M.sideSets.size());
+        for (size_t k = 0; k < M.sideSets.size(); ++k) {
+            EXPECT_EQ(m.sideSets[k].name, M.sideSets[k].name);
+            EXPECT_EQ(s.sideSetCounts[k], int64_t(M.sideSets[k].sides.size()));
+            for (const auto& [h, f] : m.sideSets[k].sides) sides[k].insert({s.hexIds[h], f});
+        }
+        ASSERT_EQ(m.nodeSets.size(), M.nodeSets.size());
+        for (size_t k = 0; k < M.nodeSets.size(); ++k) {
+            EXPECT_EQ(s.nodeSetCounts[k], int64_t(M.nodeSets[k].nodes.size()));
+            for (uint32_t n : m.nodeSets[k].nodes) nodeSets[k].insert(s.nodeIds[n]);
+        }
+    }
+    for (size_t g = 0; g < seen.size(); ++g) ASSERT_EQ(seen[g], 1) << "hex " << g << " in " << seen[g] << " pieces";
+    for (size_t k = 0; k < M.sideSets.size(); ++k) {
+        std::set<std::pair<int64_t, uint8_t>> want;
+        for (const auto& [h, f] : M.sideSets[k].sides) want.insert({int64_t(h), f});
+        std::vector<std::pair<int64_t, uint8_t>> extra, missing;
+        std::set_difference(sides[k].begin(), sides[k].end(), want.begin(), want.end(), std::back_inserter(extra));
+        std::set_difference(want.begin(), want.end(), sides[k].begin(), sides[k].end(), std::back_inserter(missing));
+        EXPECT_TRUE(extra.empty() && missing.empty())
+            << "side set " << M.sideSets[k].name << ": " << extra.size() << " extra sides (first: hex "
+            << (extra.empty() ? -1 : extra[0].first) << "), " << missing.size() << " missing (first: hex "
+            << (missing.empty() ? -1 : missing[0].first) << " face " << (missing.empty() ? -1 : int(missing[0].second)) << ")";
+    }
+    for (size_t k = 0; k < M.nodeSets.size(); ++k) {
+        const std::set<int64_t> want(M.nodeSets[k].nodes.begin(), M.nodeSets[k].nodes.end());
+        EXPECT_EQ(nodeSets[k], want) << "node set " << M.nodeSets[k].name;
+    }
+    // Communication maps: a node in both pieces is in both maps, each naming the other;
+    // a face in r's map to s is in s's map to r.
+    for (const dist::FePiece& p : pieces) {
+        const int r = p.share.rank;
+        std::map<int, std::set<int64_t>> listed;
+        for (const auto& nm : p.share.nodeMaps)
+            for (uint32_t n : nm.nodes) listed[nm.rank].insert(p.share.nodeIds[n]);
+        for (int s = 0; s < P; ++s) {
+            if (s == r) continue;
+            std::set<int64_t> both;
+            std::set_intersection(nodesOf[size_t(r)].begin(), nodesOf[size_t(r)].end(), nodesOf[size_t(s)].begin(),
+                                  nodesOf[size_t(s)].end(), std::inserter(both, both.end()));
+            EXPECT_EQ(listed[s], both) << "node map of rank " << r << " to " << s;
+        }
+        for (size_t n = 0; n < p.model.mesh.nodes.size(); ++n) {
+            bool shared = false;
+            for (const auto& nm : p.share.nodeMaps)
+                shared = shared || std::binary_search(nm.nodes.begin(), nm.nodes.end(), uint32_t(n));
+            ASSERT_EQ(bool(p.share.borderNode[n]), shared);
+        }
+        for (const auto& fm : p.share.faceMaps) {
+            std::set<Quad> mine, theirs;
+            for (const auto& [h, f] : fm.faces) mine.insert(faceQuad(p.model, p.share.nodeIds, h, f));
+            for (const auto& fm2 : pieces[size_t(fm.rank)].share.faceMaps)
+                if (fm2.rank == r)
+                    for (const auto& [h, f] : fm2.faces)
+                        theirs.insert(faceQuad(pieces[size_t(fm.rank)].model, pieces[size_t(fm.rank)].share.nodeIds, h, f));
+            EXPECT_EQ(mine, theirs) << "face maps of ranks " << r << " and " << fm.rank;
+            EXPECT_FALSE(mine.empty());
+        }
+    }
+}
+
+}  // namespace
+
+// Random grids, targets, decompositions, --keep and --blocks: each rank's FE piece, put
+// back together by its ids, is the serial FE model, sets and blocks included; the
+// one-rank piece is the serial model itself.
+TEST(Distributed, FePiecesMakeTheSerialFeModel) {
+    int shared = 0;
+    for (uint64_t seed = 0; seed < uint64_t(scaled(120, 8)); ++seed) {
+        const Case c = randomCase(seed + 1000);
+        std::mt19937_64 rng(seed);
+        const Keep keep = Keep(int(rng() % 3));
+        const BlockMode mode = rng() % 2 ? BlockMode::Level : BlockMode::Region;
+        int unitShift = 0;
+        RefineOptions ro;
+        const RefineOutput serial = refine(c.grid, c.targets, ro);
+        unitShift = serial.mesh.unitShift;
+        std::array<int64_t, 3> centre8;
+        for (size_t a = 0; a < 3; ++a) centre8[a] = int64_t(rng() % uint64_t(c.grid.dims[a])) * (8 << unitShift);
+        const int64_t r8 = int64_t(2 + rng() % 10) * (8 << unitShift);
+        const std::vector<uint8_t> inside = insideSphere(serial.mesh, centre8, r8);
+        const std::string what = "seed " + std::to_string(seed) + ": " + c.what + " keep " + keepName(keep) +
+                                 (mode == BlockMode::Level ? " blocks level" : " blocks region");
+        FeModel M;
+        try {
+            M = buildFeModel(serial.mesh, serial.scaledJacobian, inside, keep, mode);
+        } catch (const InputError&) {  // keeps nothing: so must every rank say
+            EXPECT_THROW(dist::runRanks(int(c.boxes.size()),
+                                        [&](Comm& comm) {
+                                            Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
+                                            const RefineOutput out = refine(c.grid, c.targets, ro, nullptr, &part);
+                                            const dist::MeshPiece piece = dist::pieceOf(out);
+                                            dist::buildFePiece(part, piece, out.foreignIds,
+                                                               insideSphere(piece.mesh, centre8, r8), keep, mode);
+                                        }),
+                         InputError)
+                << what;
+            continue;
+        }
+        {
+            const Partition whole = Partition::whole(c.grid.dims);
+            const dist::MeshPiece piece = dist::pieceOf(serial);
+            std::vector<dist::FePiece> one(1);
+            one[0] = dist::buildFePiece(whole, piece, {}, inside, keep, mode);
+            expectPiecesMakeTheModel(M, one, what + " (one rank)");
+            if (::testing::Test::HasFatalFailure()) return;
+        }
+        std::vector<dist::FePiece> pieces(c.boxes.size());
+        dist::runRanks(int(c.boxes.size()), [&](Comm& comm) {
+            Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
+            RefineOptions rr;
+            rr.threads = c.threads;
+            const RefineOutput out = refine(c.grid, c.targets, rr, nullptr, &part);
+            const dist::MeshPiece piece = dist::pieceOf(out);
+            pieces[size_t(comm.rank())] =
+                dist::buildFePiece(part, piece, out.foreignIds, insideSphere(piece.mesh, centre8, r8), keep, mode);
+        });
+        expectPiecesMakeTheModel(M, pieces, what);
+        if (::testing::Test::HasFatalFailure()) return;
+        for (const dist::FePiece& p : pieces) shared += !p.share.nodeMaps.empty();
+    }
+    EXPECT_GT(shared, 0) << "no piece shared a node: the maps were never exercised";
 }

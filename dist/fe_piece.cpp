@@ -1,0 +1,443 @@
+#include "dist/fe_piece.h"
+
+#include <algorithm>
+#include <map>
+#include <string>
+
+#include "core/errors.h"
+#include "core/hex_topology.h"
+
+namespace hexrefine::dist {
+
+namespace {
+
+// Collective: every rank's records (key, W counts), keys distinct over all ranks. Returns,
+// per record of this rank, the sums of the counts of every record with a smaller key
+// (W values each), and sets `totals` to the sums over all records. Rank 0 does the merge.
+std::vector<int64_t> orderedScan(const Partition& part, const std::vector<int64_t>& keys,
+                                 const std::vector<int64_t>& counts, size_t W, std::vector<int64_t>& totals) {
+    struct Entry {
+        int64_t key;
+        int rank;
+        size_t index;
+    };
+    auto scan = [W](std::vector<Entry>& entries, const std::vector<const int64_t*>& countsOf,
+                    std::vector<std::vector<int64_t>>& starts, std::vector<int64_t>& sum) {
+        std::sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) { return a.key < b.key; });
+        sum.assign(W, 0);
+        for (const Entry& e : entries)
+            for (size_t w = 0; w < W; ++w) {
+                starts[size_t(e.rank)][e.index * W + w] = sum[w];
+                sum[w] += countsOf[size_t(e.rank)][e.index * W + w];
+            }
+    };
+    const size_t n = keys.size();
+    if (!part.distributed()) {
+        std::vector<Entry> entries;
+        for (size_t i = 0; i < n; ++i) entries.push_back({keys[i], 0, i});
+        std::vector<std::vector<int64_t>> starts(1, std::vector<int64_t>(n * W));
+        scan(entries, {counts.data()}, starts, totals);
+        return starts[0];
+    }
+    Comm& comm = *part.comm;
+    Bytes b;
+    for (size_t i = 0; i < n; ++i) {
+        put(b, keys[i]);
+        for (size_t w = 0; w < W; ++w) put(b, counts[i * W + w]);
+    }
+    const std::vector<Bytes> all = comm.gather(std::move(b), 0);
+    std::vector<std::pair<int, Bytes>> replies;
+    totals.assign(W, 0);
+    if (comm.rank() == 0) {
+        std::vector<Entry> entries;
+        std::vector<std::vector<int64_t>> countsOf(all.size()), starts(all.size());
+        for (size_t r = 0; r < all.size(); ++r) {
+            Reader rd(all[r]);
+            for (size_t i = 0; !rd.done(); ++i) {
+                entries.push_back({rd.get<int64_t>(), int(r), i});
+                for (size_t w = 0; w < W; ++w) countsOf[r].push_back(rd.get<int64_t>());
+            }
+            starts[r].resize(countsOf[r].size());
+        }
+        std::vector<const int64_t*> ptrs;
+        for (const auto& c : countsOf) ptrs.push_back(c.data());
+        scan(entries, ptrs, starts, totals);
+        for (size_t r = 0; r < all.size(); ++r) {
+            Bytes rb;
+            for (int64_t s : starts[r]) put(rb, s);
+            replies.emplace_back(int(r), std::move(rb));
+        }
+    }
+    const Bytes reply = comm.exchange(replies, {0})[0];
+    Reader rd(reply);
+    std::vector<int64_t> out(n * W);
+    for (int64_t& s : out) s = rd.get<int64_t>();
+    comm.sum(totals);  // only rank 0's are non-zero
+    return out;
+}
+
+// The rank whose box holds base cell c (every cell of the grid has one).
+int ownerOfCell(const Partition& part, const std::array<int64_t, 3>& c) {
+    for (size_t r = 0; r < part.boxes.size(); ++r)
+        if (part.boxes[r].contains(c)) return int(r);
+    throw InternalError("no rank's box holds base cell " + std::to_string(c[0]) + "," + std::to_string(c[1]) + "," +
+                        std::to_string(c[2]));
+}
+
+// The owner of a node: the rank of the base cell whose half-open box holds it (the
+// refiner's rule; the grid's upper faces belong to the last cells).
+int ownerOfNode(const Partition& part, const Key& k, int unitShift) {
+    std::array<int64_t, 3> c;
+    for (int a = 0; a < 3; ++a) c[size_t(a)] = std::min(k[a] >> unitShift, part.dims[size_t(a)] - 1);
+    return ownerOfCell(part, c);
+}
+
+using Quad = std::array<int64_t, 4>;  // a face's global node ids, sorted
+
+}  // namespace
+
+FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::vector<int64_t>& foreign,
+                     const std::vector<uint8_t>& inside, Keep keep, BlockMode mode) {
+    const HexMesh& mesh = piece.mesh;
+    const size_t nh = mesh.hexCount(), nn = mesh.nodes.size();
+    const int me = part.rank, u = mesh.unitShift;
+    Comm* comm = part.distributed() ? part.comm : nullptr;
+    if (keep != Keep::All && inside.size() != nh)
+        throw InputError(std::string("--keep ") + keepName(keep) + " needs a level set to tell inside from outside");
+    if (mode == BlockMode::Region && inside.size() != nh)
+        throw InputError("--blocks region needs a level set to tell inside from outside");
+    auto isKept = [&](size_t h) { return keep == Keep::All || (keep == Keep::Inside) == (inside[h] != 0); };
+    // The ranks within the ghost (a hex and its nodes are within 1 base cell of the
+    // cell that makes it; the ghost leaves room), and rank 0, which holds the orphans (and so talks to all).
+    std::vector<int> peers;
+    if (comm) {
+        peers = part.ranksMeeting(grown(part.owned(), kGhostCells, part.dims));
+        for (int r = 0; r < int(part.boxes.size()); ++r)
+            if (r != me && (me == 0 || r == 0)) peers.push_back(r);
+        std::sort(peers.begin(), peers.end());
+        peers.erase(std::unique(peers.begin(), peers.end()), peers.end());
+    }
+    auto exchange = [&](std::map<int, Bytes>& out) {
+        std::vector<std::pair<int, Bytes>> sends;
+        for (int r : peers) sends.emplace_back(r, std::move(out[r]));
+        return comm ? comm->exchange(sends, peers) : std::vector<Bytes>{};
+    };
+
+    // --- the whole model's blocks ---------------------------------------------------------
+    int64_t maxLevel = 0;
+    for (uint8_t L : mesh.level) maxLevel = std::max<int64_t>(maxLevel, L);
+    if (comm) maxLevel = comm->max(maxLevel);
+    const size_t nBlocks = mode == BlockMode::Level ? size_t(maxLevel) + 1 : 2;
+    auto blockOf = [&](size_t h) { return mode == BlockMode::Level ? size_t(mesh.level[h]) : (inside[h] ? 0 : 1); };
+    std::vector<int64_t> blockTotals(nBlocks, 0);
+    for (size_t h = 0; h < nh; ++h)
+        if (isKept(h)) ++blockTotals[blockOf(h)];
+    if (comm) comm->sum(blockTotals);
+    int64_t keptTotal = 0;
+    for (int64_t c : blockTotals) keptTotal += c;
+    if (keptTotal == 0)  // every rank reaches this together
+        throw InputError(std::string("--keep ") + keepName(keep) + " keeps no hex: the object is not in the grid "
+                         "(check --origin/--dims, or the level set's sign)");
+
+    // --- 1. faces on the cut --------------------------------------------------------------
+    // A hex lies within one base cell of the final cell that makes it (3-templates merge
+    // nodes across cell faces), so the faces two ranks share are not all on the boxes'
+    // planes: they are the faces with no partner here, off the grid's faces, all of whose
+    // nodes lie within 2 base cells of the box's faces towards other ranks. Each goes to
+    // every rank whose box meets its nodes' cells grown by 2, which includes the rank of
+    // the hex across and, by the same rule, makes that rank send its copy back.
+    const CellBox& box = part.owned();
+    const int64_t near = int64_t(2) << u;
+    auto nearCut = [&](const Key& k) {
+        for (int a = 0; a < 3; ++a) {
+            if (box.lo[size_t(a)] > 0 && k[a] - (box.lo[size_t(a)] << u) <= near) return true;
+            if (box.hi[size_t(a)] < part.dims[size_t(a)] && (box.hi[size_t(a)] << u) - k[a] <= near) return true;
+        }
+        return false;
+    };
+    struct CutFace {
+        Quad q;
+        uint32_t hex;
+        uint8_t face;
+        std::vector<int> ranks;  // where it is sent
+    };
+    std::vector<CutFace> cut;
+    if (comm && !box.empty()) {
+        std::vector<uint8_t> nearNode(nn);
+        for (size_t n = 0; n < nn; ++n) nearNode[n] = nearCut(mesh.nodes[n]);
+        std::vector<std::pair<Quad, std::pair<uint32_t, uint8_t>>> faces;  // local ids, sorted
+        for (size_t h = 0; h < nh; ++h)
+            for (int f = 0; f < 6; ++f) {
+                Quad q;
+                bool all = true;
+                for (int v = 0; v < 4; ++v) {
+                    q[size_t(v)] = mesh.hexes[h][size_t(kFace[f][v])];
+                    all = all && nearNode[size_t(q[size_t(v)])];
+                }
+                if (!all) continue;
+                std::sort(q.begin(), q.end());
+                faces.push_back({q, {uint32_t(h), uint8_t(f)}});
+            }
+        std::sort(faces.begin(), faces.end());
+        for (size_t i = 0; i < faces.size();) {
+            size_t j = i;
+            while (j < faces.size() && faces[j].first == faces[i].first) ++j;
+            if (j - i > 2) throw InternalError("a face of rank " + std::to_string(me) + " is shared by more than two hexes");
+            if (j - i == 1) {
+                const Quad& q = faces[i].first;
+                bool onGrid = false;
+                for (int a = 0; a < 3 && !onGrid; ++a)
+                    for (int64_t plane : {int64_t(0), part.dims[size_t(a)] << u}) {
+                        bool on = true;
+                        for (int64_t n : q) on = on && mesh.nodes[size_t(n)][a] == plane;
+                        onGrid = onGrid || on;
+                    }
+                if (!onGrid) {
+                    CellBox around;
+                    for (int a = 0; a < 3; ++a) {
+                        around.lo[size_t(a)] = INT64_MAX;
+                        around.hi[size_t(a)] = INT64_MIN;
+                    }
+                    for (int64_t n : q)
+                        for (int a = 0; a < 3; ++a) {
+                            const int64_t c = std::min(mesh.nodes[size_t(n)][a] >> u, part.dims[size_t(a)] - 1);
+                            around.lo[size_t(a)] = std::min(around.lo[size_t(a)], c);
+                            around.hi[size_t(a)] = std::max(around.hi[size_t(a)], c + 1);
+                        }
+                    CutFace c;
+                    for (int v = 0; v < 4; ++v) c.q[size_t(v)] = piece.nodeIds[size_t(q[size_t(v)])];
+                    std::sort(c.q.begin(), c.q.end());
+                    c.hex = faces[i].second.first;
+                    c.face = faces[i].second.second;
+                    c.ranks = part.ranksMeeting(grown(around, 2, part.dims));
+                    for (int r : c.ranks)
+                        if (!std::binary_search(peers.begin(), peers.end(), r))
+                            throw InternalError("a face of rank " + std::to_string(me) + " may be shared with rank " +
+                                                std::to_string(r) + ", beyond the ranks it talks to");
+                    cut.push_back(std::move(c));
+                }
+            }
+            i = j;
+        }
+    }
+    if (!cut.empty() && !comm) throw InternalError("a one-rank piece has faces on a cut");
+    FePieceContext ctx;
+    ctx.blocks.resize(nBlocks);
+    for (size_t b = 0; b < nBlocks; ++b) ctx.blocks[b] = blockTotals[b] > 0;
+    std::vector<CutFace> keptAcross;  // kept faces whose partner is kept: the element map
+    if (comm) {
+        std::map<int, Bytes> out;
+        for (const CutFace& c : cut)
+            for (int r : c.ranks) {
+                Bytes& b = out[r];
+                for (int64_t id : c.q) put(b, id);
+                put(b, uint8_t(isKept(c.hex)));
+            }
+        const std::vector<Bytes> in = exchange(out);
+        // The copies sent here of faces this rank also has: (face) -> (rank, kept). Faces
+        // sent here that this rank does not have were for another rank near them.
+        std::map<Quad, size_t> mine;
+        for (size_t i = 0; i < cut.size(); ++i) mine[cut[i].q] = i;
+        std::vector<int> across(cut.size(), -1);
+        std::vector<uint8_t> keptThere(cut.size(), 0);
+        for (size_t i = 0; i < peers.size(); ++i) {
+            Reader rd(in[i]);
+            while (!rd.done()) {
+                Quad q;
+                for (int64_t& id : q) id = rd.get<int64_t>();
+                const uint8_t k = rd.get<uint8_t>();
+                auto it = mine.find(q);
+                if (it == mine.end()) continue;
+                if (across[it->second] >= 0)
+                    throw InternalError("a face of rank " + std::to_string(me) + " is also a face of ranks " +
+                                        std::to_string(across[it->second]) + " and " + std::to_string(peers[i]));
+                across[it->second] = peers[i];
+                keptThere[it->second] = k;
+            }
+        }
+        for (size_t i = 0; i < cut.size(); ++i) {
+            const CutFace& c = cut[i];
+            if (across[i] < 0)
+                throw InternalError("the mesh is not conformal at rank " + std::to_string(me) + "'s cut: a face of hex " +
+                                    std::to_string(piece.hexIds[c.hex]) + " has no partner on any rank");
+            if (!isKept(c.hex)) continue;
+            if (keptThere[i]) keptAcross.push_back({c.q, c.hex, c.face, {across[i]}});
+            else ctx.cutSurface.push_back({c.hex, c.face});
+        }
+    }
+    std::sort(ctx.cutSurface.begin(), ctx.cutSurface.end());
+
+    FePiece out;
+    FeModel& m = out.model;
+    m = buildFeModelPiece(mesh, piece.scaledJacobian, inside, keep, mode, ctx);
+    FeShare& sh = out.share;
+    sh.rank = me;
+    sh.ranks = int(part.boxes.size());
+    const size_t mn = m.mesh.nodes.size(), mh = m.mesh.hexCount();
+
+    // --- hex ids in the whole model: block start + kept hexes of that block before it -----
+    {
+        std::vector<int64_t> keys, counts;  // per run of consecutive original ids
+        std::vector<size_t> runOf(nh);
+        for (size_t h = 0; h < nh; ++h) {
+            if (h == 0 || piece.hexIds[h] != piece.hexIds[h - 1] + 1) {
+                keys.push_back(piece.hexIds[h]);
+                counts.resize(counts.size() + nBlocks, 0);
+            }
+            runOf[h] = keys.size() - 1;
+            if (isKept(h)) ++counts[runOf[h] * nBlocks + blockOf(h)];
+        }
+        std::vector<int64_t> totals;
+        const std::vector<int64_t> start = orderedScan(part, keys, counts, nBlocks, totals);
+        std::vector<int64_t> blockBegin(nBlocks, 0);
+        for (size_t b = 1; b < nBlocks; ++b) blockBegin[b] = blockBegin[b - 1] + totals[b - 1];
+        std::vector<int64_t> next = start;  // per run and block: the next hex's offset
+        std::vector<int64_t> idOf(nh, -1);
+        for (size_t h = 0; h < nh; ++h)
+            if (isKept(h)) {
+                const size_t b = blockOf(h);
+                idOf[h] = blockBegin[b] + next[runOf[h] * nBlocks + b]++;
+            }
+        sh.hexIds.resize(mh);
+        for (size_t i = 0; i < mh; ++i) sh.hexIds[i] = idOf[ctx.hexOrder[i]];
+        sh.globalHexes = keptTotal;
+        for (const ElementBlock& b : m.blocks) sh.blockCounts.push_back(blockTotals[size_t(b.id - 1)]);
+    }
+
+    // --- 2. kept nodes to their owners, with their node-set bits --------------------------
+    std::vector<uint8_t> bits(mn, 0);  // per model node
+    for (size_t k = 0; k < m.nodeSets.size() && k < 8; ++k)
+        for (uint32_t n : m.nodeSets[k].nodes) bits[n] |= uint8_t(1u << k);
+    const size_t nSets = m.nodeSets.size();
+    if (nSets > 8) throw InternalError("more node sets than a byte of bits");
+    auto isForeign = [&](size_t pn) { return std::binary_search(foreign.begin(), foreign.end(), piece.nodeIds[pn]); };
+    // Owned piece nodes: every rank that keeps them, and their bits over all ranks.
+    std::vector<std::vector<int32_t>> users(nn);
+    std::vector<uint8_t> allBits(nn, 0);
+    std::vector<int> ownerOfModel(mn, me);
+    std::map<int, std::vector<uint32_t>> asked;  // owner -> model nodes asked, in order
+    {
+        std::map<int, Bytes> req;
+        for (size_t i = 0; i < mn; ++i) {
+            const uint32_t pn = ctx.nodeOrder[i];
+            if (!isForeign(pn)) {
+                users[pn].push_back(me);
+                allBits[pn] |= bits[i];
+                continue;
+            }
+            const int o = piece.nodeIds[pn] >= piece.orphanBase ? 0 : ownerOfNode(part, mesh.nodes[pn], u);
+            if (o == me) throw InternalError("a node this rank owns is listed as another rank's");
+            ownerOfModel[i] = o;
+            asked[o].push_back(uint32_t(i));
+            put(req[o], piece.nodeIds[pn]);
+            put(req[o], bits[i]);
+        }
+        if (!asked.empty() && !comm) throw InternalError("a one-rank piece uses another rank's nodes");
+        const std::vector<Bytes> in = exchange(req);
+        std::vector<std::vector<uint32_t>> requests(peers.size());  // piece nodes asked by each peer
+        for (size_t i = 0; i < in.size(); ++i) {
+            Reader rd(in[i]);
+            while (!rd.done()) {
+                const int64_t g = rd.get<int64_t>();
+                const uint8_t b = rd.get<uint8_t>();
+                auto it = std::lower_bound(piece.nodeIds.begin(), piece.nodeIds.end(), g);
+                if (it == piece.nodeIds.end() || *it != g || isForeign(size_t(it - piece.nodeIds.begin())))
+                    throw InternalError("rank " + std::to_string(peers[i]) + " takes rank " + std::to_string(me) +
+                                        " for the owner of node " + std::to_string(g) + ", which it does not own");
+                const size_t pn = size_t(it - piece.nodeIds.begin());
+                users[pn].push_back(peers[i]);
+                allBits[pn] |= b;
+                requests[i].push_back(uint32_t(pn));
+            }
+        }
+        for (auto& us : users) std::sort(us.begin(), us.end());
+
+        // Owned nodes some rank keeps, numbered by runs of consecutive original ids.
+        std::vector<int64_t> keys, counts;
+        std::vector<size_t> runOf(nn, 0);
+        int64_t last = -2;
+        for (size_t pn = 0; pn < nn; ++pn) {
+            if (isForeign(pn)) continue;
+            if (piece.nodeIds[pn] != last + 1) {
+                keys.push_back(piece.nodeIds[pn]);
+                counts.push_back(0);
+            }
+            last = piece.nodeIds[pn];
+            runOf[pn] = keys.size() - 1;
+            if (!users[pn].empty()) ++counts.back();
+        }
+        std::vector<int64_t> totals;
+        std::vector<int64_t> next = orderedScan(part, keys, counts, 1, totals);
+        sh.globalNodes = totals[0];
+        std::vector<int64_t> idOf(nn, -1);
+        for (size_t pn = 0; pn < nn; ++pn)
+            if (!isForeign(pn) && !users[pn].empty()) idOf[pn] = next[runOf[pn]]++;
+        // Node sets' sizes in the whole model: counted by the owners.
+        std::vector<int64_t> setCounts(nSets, 0);
+        for (size_t pn = 0; pn < nn; ++pn)
+            if (!isForeign(pn))
+                for (size_t k = 0; k < nSets; ++k) setCounts[k] += (allBits[pn] >> k) & 1;
+        std::vector<int64_t> sideCounts;
+        for (const SideSet& s : m.sideSets) sideCounts.push_back(int64_t(s.sides.size()));
+        if (comm) {
+            comm->sum(setCounts);
+            comm->sum(sideCounts);
+        }
+        sh.nodeSetCounts = setCounts;
+        sh.sideSetCounts = sideCounts;
+
+        // --- 3. the owners' replies: each asked node's id and the ranks that keep it ------
+        std::map<int, Bytes> rep;
+        for (size_t i = 0; i < peers.size(); ++i) {
+            Bytes& b = rep[peers[i]];
+            for (uint32_t pn : requests[i]) {
+                put(b, idOf[pn]);
+                put(b, uint32_t(users[pn].size()));
+                for (int32_t r : users[pn]) put(b, r);
+            }
+        }
+        const std::vector<Bytes> back = exchange(rep);
+        sh.nodeIds.resize(mn);
+        std::vector<std::vector<int32_t>> sharers(mn);
+        for (size_t i = 0; i < mn; ++i) {
+            const uint32_t pn = ctx.nodeOrder[i];
+            if (ownerOfModel[i] != me) continue;
+            sh.nodeIds[i] = idOf[pn];
+            sharers[i] = users[pn];
+        }
+        for (size_t i = 0; i < peers.size(); ++i) {
+            Reader rd(back[i]);
+            for (uint32_t mnode : asked[peers[i]]) {
+                sh.nodeIds[mnode] = rd.get<int64_t>();
+                const uint32_t count = rd.get<uint32_t>();
+                for (uint32_t k = 0; k < count; ++k) sharers[mnode].push_back(rd.get<int32_t>());
+            }
+            if (!rd.done()) throw InternalError("rank " + std::to_string(peers[i]) + " answered more nodes than asked");
+        }
+        // Node communication maps: every other rank that keeps the node.
+        std::map<int, std::vector<uint32_t>> shared;
+        sh.borderNode.assign(mn, 0);
+        for (size_t i = 0; i < mn; ++i)
+            for (int32_t r : sharers[i])
+                if (r != me) {
+                    shared[r].push_back(uint32_t(i));
+                    sh.borderNode[i] = 1;
+                }
+        for (auto& [r, nodes] : shared) sh.nodeMaps.push_back({r, std::move(nodes)});
+    }
+
+    // Element communication maps, in model numbering.
+    {
+        std::vector<uint32_t> modelOf(nh, UINT32_MAX);
+        for (size_t i = 0; i < mh; ++i) modelOf[ctx.hexOrder[i]] = uint32_t(i);
+        std::map<int, std::vector<std::pair<uint32_t, uint8_t>>> faces;
+        for (const CutFace& c : keptAcross) faces[c.ranks[0]].push_back({modelOf[c.hex], c.face});
+        for (auto& [r, f] : faces) {
+            std::sort(f.begin(), f.end());
+            sh.faceMaps.push_back({r, std::move(f)});
+        }
+    }
+    return out;
+}
+
+}  // namespace hexrefine::dist
