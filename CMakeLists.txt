@@ -117,6 +117,7 @@ add_library(hexrefine_io STATIC
   io/job_criteria.cpp
   io/job_partition.cpp
   io/job_together.cpp
+  io/job_pieces.cpp
   io/cli_args.cpp
   io/check_mesh.cpp
 )

@@ -35,6 +35,9 @@ const char* const kUsage =
     "run       --threads N (per rank), --report FILE.json, --validate, --max-memory BYTES, --quiet\n"
     "mpirun    mpirun -np P hexrefine refine ...: the same mesh and files for any P;\n"
     "          --decomp PX,PY,PZ (rank boxes; default: balanced by estimated hexes)\n"
+    "          --per-rank: each .exo/.e output becomes one file per rank, FILE.P.r, with the\n"
+    "          global id maps and communication maps parallel solvers read (Nemesis I);\n"
+    "          -o FILE.pvtu writes a .vtu piece per rank\n"
     "\n"
     "check     validates a .vtu mesh: conformity, Jacobians, scaled Jacobian, coverage of the\n"
     "          recorded targets, volume\n";
@@ -207,6 +210,8 @@ RefineArgs parseRefineArgs(const std::vector<std::string>& args) {
             job.decomp = std::array<int, 3>{int(d[0]), int(d[1]), int(d[2])};
         } else if (a == "-o" || a == "--output") {
             job.outputs.push_back(value());
+        } else if (a == "--per-rank") {
+            job.perRank = true;
         } else if (a == "--validate") {
             job.validate = true;
         } else if (a == "--report") {

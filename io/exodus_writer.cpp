@@ -11,6 +11,7 @@
 #include <ctime>
 
 #include "core/hex_topology.h"
+#include "dist/fe_piece.h"
 #include "io/atomic_file.h"
 #include "io/fe_writers.h"
 
@@ -88,9 +89,83 @@ int exodusSide(int face) {
     return map[face];
 }
 
-void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& info) {
+namespace {
+
+// The Nemesis I part of a rank's file: where its nodes and elements sit in the whole
+// model and what it shares with which rank (ids and local numbers 1-based).
+void writeNemesis(int exo, const FeModel& m, const dist::FeShare& sh, const std::string& path) {
+    const int me = sh.rank;
+    auto ints = [](auto&& v) { return std::vector<int>(v.begin(), v.end()); };
+    auto ptr = [](std::vector<int>& v) { return v.empty() ? nullptr : v.data(); };
+    char parallel[] = "p";
+    check(ex_put_init_info(exo, sh.ranks, 1, parallel), "the Nemesis header", path);
+    check(ex_put_init_global(exo, sh.globalNodes, sh.globalHexes, int64_t(m.blocks.size()), int64_t(m.nodeSets.size()),
+                             int64_t(m.sideSets.size())),
+          "the whole model's sizes", path);
+    {
+        std::vector<int> ids, counts = ints(sh.blockCounts);
+        for (const ElementBlock& b : m.blocks) ids.push_back(b.id);
+        if (!ids.empty()) check(ex_put_eb_info_global(exo, ids.data(), counts.data()), "the whole model's blocks", path);
+        ids.clear();
+        for (const NodeSet& s : m.nodeSets) ids.push_back(s.id);
+        std::vector<int> n = ints(sh.nodeSetCounts), df(ids.size(), 0);
+        if (!ids.empty()) check(ex_put_ns_param_global(exo, ids.data(), n.data(), df.data()), "the whole model's node sets", path);
+        ids.clear();
+        for (const SideSet& s : m.sideSets) ids.push_back(s.id);
+        std::vector<int> sd = ints(sh.sideSetCounts);
+        df.assign(ids.size(), 0);
+        if (!ids.empty()) check(ex_put_ss_param_global(exo, ids.data(), sd.data(), df.data()), "the whole model's side sets", path);
+    }
+    const size_t nn = m.mesh.nodes.size(), nh = m.mesh.hexCount();
+    std::vector<int> nodeI, nodeB, nodeE, elemI, elemB;
+    for (size_t n = 0; n < nn; ++n) (sh.borderNode[n] ? nodeB : nodeI).push_back(int(n) + 1);
+    for (size_t h = 0; h < nh; ++h) {
+        bool border = false;
+        for (uint32_t n : m.mesh.hexes[h]) border = border || sh.borderNode[n];
+        (border ? elemB : elemI).push_back(int(h) + 1);
+    }
+    check(ex_put_loadbal_param(exo, int64_t(nodeI.size()), int64_t(nodeB.size()), 0, int64_t(elemI.size()),
+                               int64_t(elemB.size()), int64_t(sh.nodeMaps.size()), int64_t(sh.faceMaps.size()), me),
+          "the load balance parameters", path);
+    std::vector<int> nIds, nCounts, eIds, eCounts;
+    for (const auto& nm : sh.nodeMaps) {
+        nIds.push_back(nm.rank);
+        nCounts.push_back(int(nm.nodes.size()));
+    }
+    for (const auto& fm : sh.faceMaps) {
+        eIds.push_back(fm.rank);
+        eCounts.push_back(int(fm.faces.size()));
+    }
+    check(ex_put_cmap_params(exo, ptr(nIds), ptr(nCounts), ptr(eIds), ptr(eCounts), me), "the communication maps", path);
+    check(ex_put_processor_node_maps(exo, ptr(nodeI), ptr(nodeB), ptr(nodeE), me), "the internal and border nodes", path);
+    check(ex_put_processor_elem_maps(exo, ptr(elemI), ptr(elemB), me), "the internal and border elements", path);
+    for (const auto& nm : sh.nodeMaps) {
+        std::vector<int> nodes, procs(nm.nodes.size(), nm.rank);
+        for (uint32_t n : nm.nodes) nodes.push_back(int(n) + 1);
+        check(ex_put_node_cmap(exo, nm.rank, nodes.data(), procs.data(), me), "a node communication map", path);
+    }
+    for (const auto& fm : sh.faceMaps) {
+        std::vector<int> elems, sides, procs(fm.faces.size(), fm.rank);
+        for (const auto& [h, f] : fm.faces) {
+            elems.push_back(int(h) + 1);
+            sides.push_back(exodusSide(f));
+        }
+        check(ex_put_elem_cmap(exo, fm.rank, elems.data(), sides.data(), procs.data(), me), "an element communication map",
+              path);
+    }
+    std::vector<int> nodeMap, elemMap;
+    for (int64_t g : sh.nodeIds) nodeMap.push_back(int(g + 1));
+    for (int64_t g : sh.hexIds) elemMap.push_back(int(g + 1));
+    if (!nodeMap.empty()) check(ex_put_id_map(exo, EX_NODE_MAP, nodeMap.data()), "the node id map", path);
+    if (!elemMap.empty()) check(ex_put_id_map(exo, EX_ELEM_MAP, elemMap.data()), "the element id map", path);
+}
+
+}  // namespace
+
+void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& info, const dist::FeShare* share) {
     const HexMesh& mesh = m.mesh;
-    if (mesh.nodes.size() >= (size_t(1) << 31) || mesh.hexes.size() >= (size_t(1) << 31))
+    if (mesh.nodes.size() >= (size_t(1) << 31) || mesh.hexes.size() >= (size_t(1) << 31) ||
+        (share && (share->globalNodes >= (int64_t(1) << 31) || share->globalHexes >= (int64_t(1) << 31))))
         throw IoError("Exodus: more than 2^31 nodes or hexes; write .vtu instead");
     int cpuWs = 8, ioWs = 8;
     keepHdf5OutOfExit();
@@ -140,6 +215,7 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
         check(ex_put_elem_var_tab(exo, int(m.blocks.size()), 3, truth.data()), "truth table", path);
     }
     writeRecords(exo, info, path);
+    if (share) writeNemesis(exo, m, *share, path);
 
     // The arrays go out in chunks through Exodus' partial writes, as a pipeline: while
     // HDF5 writes one chunk (on this thread), the next is converted in parallel on the

@@ -2,7 +2,8 @@
 //
 // - Exodus II (.exo, .e) through the Exodus library, netCDF-4 storage: coordinates, one HEX8 block per
 //   element block, node sets and side sets with their names, element variables `level`,
-//   `template` and `scaled_jacobian`, QA and info records.
+//   `template` and `scaled_jacobian`, QA and info records; for a per-rank set, the
+//   Nemesis I maps too.
 // - Gmsh .msh 4.1 (binary): one volume entity and physical group per block, one physical
 //   group per side set; each boundary quad (type 3) written once, in the surface entity of
 //   exactly the side sets it belongs to, which is in each of their groups.
@@ -17,6 +18,10 @@
 
 #include "core/fe_model.h"
 
+namespace hexrefine::dist {
+struct FeShare;
+}
+
 namespace hexrefine::io {
 
 struct FeWriteInfo {
@@ -25,7 +30,12 @@ struct FeWriteInfo {
     uint64_t exodusChunk = uint64_t(1) << 18;  // items per partial Exodus write (tests make it small)
 };
 
-void writeExodus(const std::string& path, const FeModel& model, const FeWriteInfo& info);
+// With `share`, the file is one rank's of a per-rank set (Nemesis I, as SEACAS writes
+// base.e.P.r): it adds the node and element id maps into the whole model, the whole
+// model's sizes, the rank's internal and border nodes and elements, and its node and
+// element communication maps.
+void writeExodus(const std::string& path, const FeModel& model, const FeWriteInfo& info,
+                 const dist::FeShare* share = nullptr);
 void writeGmsh(const std::string& path, const FeModel& model, const FeWriteInfo& info);
 void writeAbaqus(const std::string& path, const FeModel& model, const FeWriteInfo& info);
 

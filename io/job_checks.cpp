@@ -12,6 +12,9 @@ namespace hexrefine::io::stage {
 
 JobPlan checkJob(const JobSpec& s) {
     if (s.outputs.empty()) throw InputError("no output given: add -o OUT.exo (or .vtu, .msh, .inp, .vdb, .exr)");
+    if (s.perRank && std::none_of(s.outputs.begin(), s.outputs.end(), isExodusPath))
+        throw InputError("--per-rank writes each .exo/.e output as one file per rank, and no -o is one: add "
+                         "-o FILE.exo (for VTK pieces, -o FILE.pvtu needs no --per-rank)");
     std::vector<std::string> destinations;  // outputs and report, as the files they name
     for (size_t i = 0; i < s.outputs.size(); ++i) {
         checkOutputPath(s.outputs[i]);

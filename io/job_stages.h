@@ -6,6 +6,8 @@
 //   criteriaStage  the refinement targets from the level set and feature grid
 //                  (io/job_criteria)
 //   rankBoxes      the box each rank refines (io/job_partition)
+//   writeRankFiles after the refinement, each rank's own files from its part alone
+//                  (io/job_pieces)
 // then, in io/pipeline.cpp, the refinement, the FE model, the outputs and validation.
 #pragma once
 
@@ -18,6 +20,8 @@
 #include "core/mesh.h"
 #include "core/partition.h"
 #include "core/targets.h"
+#include "io/atomic_file.h"
+#include "io/fe_writers.h"
 #include "io/pipeline.h"
 #include "io/report.h"
 
@@ -72,6 +76,14 @@ JobPlan checkJob(const JobSpec& s);
 JobInput readJobInput(const JobSpec& s, const JobPlan& plan, JobLog& log);
 void criteriaStage(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log);
 Partition rankBoxes(const JobSpec& s, const GridSpec& grid, const RefinementTargets& targets, Comm* comm);
+// Each rank's piece of every .pvtu output, and with --per-rank its file of every Exodus
+// output (dist/fe_piece.h), into temporaries of `files`. Collective when there is an
+// Exodus set.
+void writeRankFiles(const JobSpec& s, const JobInput& in, const Partition& part, const RefineOutput& out,
+                    const RunSummary& sum, CommitGroup& files);
+FeWriteInfo feWriteInfo(const JobSpec& s, const RunSummary& sum, const GridSpec& grid);  // title and info records
+bool isExodusPath(const std::string& path);  // .exo or .e
+
 // Runs a stage every rank runs alike; if any rank fails, every rank throws the first
 // failing rank's error (io/job_together). Plain runs: just runs it.
 void together(Comm* comm, const std::function<void()>& stageFn);

@@ -28,6 +28,14 @@ inline std::string pieceName(const std::string& pvtu, int rank, int P) {
     if (r.size() < width) r.insert(0, width - r.size(), '0');
     return file.substr(0, dot) + "_" + r + ".vtu";
 }
+// A rank's file of a per-rank Exodus set, as SEACAS names them: FILE.P.r, r zero-padded
+// to the width of P (mesh.exo.4.0 ... mesh.exo.4.3; mesh.exo.12.00 ... mesh.exo.12.11).
+inline std::string rankFileName(const std::string& path, int rank, int P) {
+    std::string r = std::to_string(rank);
+    const size_t width = std::to_string(P).size();
+    if (r.size() < width) r.insert(0, width - r.size(), '0');
+    return path + "." + std::to_string(P) + "." + r;
+}
 inline std::string folderOf(const std::string& path) {
     const auto slash = path.find_last_of('/');
     return slash == std::string::npos ? "" : path.substr(0, slash + 1);

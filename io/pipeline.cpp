@@ -192,8 +192,6 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     });
     const GridSpec& grid = in.grid;
     const RefinementTargets& targets = in.targets;
-    const openvdb::FloatGrid::Ptr& levelSet = in.levelSet;
-    const double lsScale = in.lsScale;
 
     sum.grid = grid;
     if (s.slice) {
@@ -217,10 +215,10 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     RefineArtifacts artifacts;
     // Each rank refines its box; rank 0 gets the whole mesh and does the rest alone.
     Partition part = stage::rankBoxes(s, grid, targets, comm);
-    std::vector<std::string> pvtus;
+    bool ownFiles = false;  // .pvtu pieces or per-rank Exodus files: written by each rank
     for (const std::string& o : s.outputs)
-        if (extensionOf(o) == ".pvtu") pvtus.push_back(o);
-    part.pieceNodes = !pvtus.empty();
+        ownFiles = ownFiles || extensionOf(o) == ".pvtu" || (s.perRank && stage::isExodusPath(o));
+    part.pieceNodes = ownFiles;
     if (comm) comm->inLockstep = true;
     RankSummary me;
     me.lo = part.owned().lo;
@@ -233,28 +231,10 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         me.sentRefine = comm->bytesSent;
         me.receivedRefine = comm->bytesReceived;
     }
-    // Each rank's piece of every .pvtu, into its temporary file now (the part is joined
-    // next); moved into place with rank 0's files, or removed with them.
+    // Each rank's own files, into their temporaries now (the part is joined next); moved
+    // into place with rank 0's files, or removed with them.
     CommitGroup pieceFiles;
-    if (!pvtus.empty()) {
-        dist::MeshPiece piece = dist::pieceOf(out);
-        // One compaction: the kept hexes, and only the nodes they use (a rank owns some
-        // nodes that only its neighbours' hexes use).
-        std::vector<uint8_t> keep(piece.mesh.hexCount(), 1);
-        if (s.keep != Keep::All) {
-            keep = insideAtCentroids(piece.mesh, *levelSet, lsScale);
-            if (s.keep == Keep::Outside)
-                for (uint8_t& k : keep) k = !k;
-        }
-        piece = dist::keptPiece(piece, keep);
-        const VtuGlobalIds ids{&piece.nodeIds, &piece.hexIds};
-        const int P = int(part.boxes.size());
-        for (const std::string& o : pvtus) {
-            const std::string name = folderOf(o) + pieceName(o, part.rank, P);
-            // A piece never fills the grid's box: its faces on the cut are open.
-            writeVtu(pieceFiles.add(name).tempPath(), piece.mesh, piece.scaledJacobian, {}, {}, false, &ids);
-        }
-    }
+    stage::writeRankFiles(s, in, part, out, sum, pieceFiles);
     auto tJoin = Clock::now();
     log.cpuMark = processCpuSeconds();
     dist::joinOnRoot(part, out);
@@ -267,7 +247,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         sum.ranks = stage::gatherRankSummaries(*comm, me);
     }
     if (comm) comm->inLockstep = false;
-    const bool waitsForRoot = part.distributed() && !pvtus.empty();
+    const bool waitsForRoot = part.distributed() && ownFiles;
     if (part.rank != 0) {
         // The pieces go into place only if rank 0 wrote everything else.
         if (waitsForRoot && comm->broadcast({}, 0).size() == 1) pieceFiles.commitAll();
@@ -342,17 +322,18 @@ void finishOnRoot(const JobSpec& s, const stage::JobPlan& plan, const stage::Job
     phase("blocks and sets", t0);
 
     // --- outputs -------------------------------------------------------------------------
-    FeWriteInfo info;
-    info.title = "hexrefine mesh of " + (s.input.empty() ? sum.targetSource : s.input);
-    for (const auto& [k, v] : sum.notes) info.info.push_back(k + ": " + v);
-    info.info.push_back("base grid " + std::to_string(grid.dims[0]) + "x" + std::to_string(grid.dims[1]) + "x" +
-                        std::to_string(grid.dims[2]) + ", cell " + fmt(grid.cellSize) + ", origin " + fmt3(grid.origin) +
-                        ", keep " + keepName(s.keep));
+    const FeWriteInfo info = stage::feWriteInfo(s, sum, grid);
     const std::vector<SplitCell> records = splitRecords(targets);
     CommitGroup files;  // every output and the report appear together, or none does
     std::vector<std::string> temps;
-    for (const std::string& o : s.outputs) temps.push_back(files.add(o).tempPath());
-    writeOutputs(s,
+    JobSpec joined = s;  // what rank 0 writes: all but the per-rank Exodus sets
+    joined.outputs.clear();
+    for (const std::string& o : s.outputs)
+        if (!(s.perRank && stage::isExodusPath(o))) {
+            joined.outputs.push_back(o);
+            temps.push_back(files.add(o).tempPath());
+        }
+    writeOutputs(joined,
                  OutputSources{model, info, records, grid, targets, artifacts, out, levelSet.get(), lsScale,
                                int(part.boxes.size())},
                  temps, log);

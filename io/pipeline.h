@@ -61,6 +61,9 @@ struct JobSpec {
     // Distributed runs (mpirun): rank boxes PX x PY x PZ, whose product must be the rank
     // count; none: boxes balanced by estimated output hexes (dist/decomposition.h).
     std::optional<std::array<int, 3>> decomp;
+    // Each Exodus output as one file per rank, FILE.P.r (io/paths.h: rankFileName), in
+    // place of the joined file.
+    bool perRank = false;
 };
 
 struct JobResult {

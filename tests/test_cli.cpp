@@ -422,3 +422,13 @@ TEST_F(Cli, AFailedWriteIsReportedAndLeavesNothing) {
             EXPECT_EQ(leftovers({}), std::vector<std::string>{});
         }
 }
+
+// --per-rank turns Exodus outputs into per-rank sets; without one it would do nothing.
+TEST_F(Cli, PerRankWithoutAnExodusOutputIsRefused) {
+    expectRefused("refine --dims 8,8,8 --refine-box 2,2,2:5,5,5=1 --per-rank -o " + path("m.vtu"),
+                  "--per-rank writes each .exo/.e output as one file per rank");
+    // A plain run is the one-rank case: FILE.1.0, and no joined file.
+    Result r = run("refine --dims 8,8,8 --refine-box 2,2,2:5,5,5=1 --per-rank -q -o " + path("m.exo"));
+    ASSERT_EQ(r.status, 0) << r.err;
+    EXPECT_EQ(leftovers({}), std::vector<std::string>{"m.exo.1.0"});
+}

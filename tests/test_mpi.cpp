@@ -178,7 +178,8 @@ TEST_F(Mpi, FailuresStopEveryRankWithOneMessageAndNoFiles) {
         SCOPED_TRACE("np " + std::to_string(f.np) + " " + f.extraArgs + " fault " + f.env);
         const std::string launcher = mpirun(f.np) + (f.env.empty() ? "" : " -x HEXREFINE_FAULT=" + f.env);
         const Result r = runUnder("cd " + dir_ + " && exec timeout 120 " + launcher,
-                                  args + " " + f.extraArgs + " -o m.exo -o m.vtu -o m.pvtu --report m.json -q");
+                                  args + " " + f.extraArgs + " -o m.exo -o m.vtu -o m.pvtu -o set.exo --per-rank " +
+                                      "--report m.json -q");
         EXPECT_NE(r.status, 0) << r.err;
         EXPECT_NE(r.status, 124) << "timed out: a rank hung";
         if (!f.lockstep) {
@@ -209,5 +210,45 @@ TEST_F(Mpi, PerRankPiecesReassembleToTheSerialMesh) {
         Result c = capture(check + path("m.pvtu") + " " + path("whole.vtu") + (keep == "all" ? "" : " --kept"));
         EXPECT_EQ(c.status, 0) << c.out << c.err;
         EXPECT_NE(c.out.find("ok: "), std::string::npos) << c.out;
+    }
+}
+
+// --per-rank: each rank's Nemesis file of the set (FILE.P.r), read back by VTK and
+// netCDF and put together by its global ids, is the plain run's joined .exo: elements,
+// blocks, nodes, side and node sets, the whole model's sizes and communication maps
+// that agree pairwise (tests/readers/reassemble_exodus.py). The files do not depend on
+// the threads, and no joined FILE is written beside them.
+TEST_F(Mpi, PerRankExodusSetsReassembleToTheSerialMesh) {
+    const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
+    const std::string check = std::string("/usr/bin/python3 ") + HEXREFINE_SOURCE_DIR + "/tests/readers/reassemble_exodus.py ";
+    struct Variant {
+        int np;
+        std::string options, ranks;  // for both runs, for the distributed one
+    };
+    const Variant variants[] = {{3, "--keep inside", ""}, {2, "--keep all --blocks region", "--decomp 1,2,1"},
+                                {4, "--keep outside", "--threads 2"}, {1, "--keep inside", ""}};
+    for (const Variant& v : variants) {
+        SCOPED_TRACE("np " + std::to_string(v.np) + " " + v.options + " " + v.ranks);
+        const std::string args = "refine " + bunny + " --levels 2 --cells 16 " + v.options + " -q";
+        Result s = run(args + " -o " + path("whole.exo"));
+        ASSERT_EQ(s.status, 0) << s.err;
+        Result p = runUnder("exec timeout 300 " + mpirun(v.np), args + " " + v.ranks + " --per-rank -o " + path("m.exo"));
+        ASSERT_EQ(p.status, 0) << p.err;
+        EXPECT_NE(access(path("m.exo").c_str(), F_OK), 0) << "the joined file was written too";
+        Result c = capture(check + path("m.exo") + " " + std::to_string(v.np) + " " + path("whole.exo"));
+        EXPECT_EQ(c.status, 0) << c.out << c.err;
+        EXPECT_NE(c.out.find("ok: "), std::string::npos) << c.out;
+        if (v.np > 1) {
+            EXPECT_EQ(c.out.find(" 0 node map entries"), std::string::npos) << "no rank shares a node: " << c.out;
+        }
+        if (v.np == 3) {  // the same bytes with other threads
+            std::vector<std::string> before;
+            for (int r = 0; r < 3; ++r) before.push_back(readFile(path("m.exo.3." + std::to_string(r))));
+            Result t = runUnder("exec timeout 300 " + mpirun(3), args + " --threads 1 --per-rank -o " + path("m.exo"));
+            ASSERT_EQ(t.status, 0) << t.err;
+            for (int r = 0; r < 3; ++r)
+                EXPECT_EQ(readFile(path("m.exo.3." + std::to_string(r))), before[size_t(r)]) << "rank " << r;
+        }
+        for (int r = 0; r < v.np; ++r) std::remove(path("m.exo." + std::to_string(v.np) + "." + std::to_string(r)).c_str());
     }
 }
