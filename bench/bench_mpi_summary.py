@@ -36,7 +36,7 @@ for case in ("shell", "bunny"):
     print(f"  hexes {rows['1x1']['_hexes']:,}; 2x1 / 1x2 total = {t21 / t12:.3f}")
     for r, k in enumerate(rows["2x1"]["_ranks"]):
         print(f"  2x1 rank {r}: box {k['box']['lo']}-{k['box']['hi']}, hexes {k['hexes']:,}, peak {k['peak_bytes'] / 1e6:.0f} MB, "
-              f"sent refine {k['bytes_sent']['refine'] / 1e6:.2f} MB, join {k['bytes_sent']['join'] / 1e6:.2f} MB")
+              f"sent refine {k['bytes_sent']['refine'] / 1e6:.2f} MB, output {k['bytes_sent']['output'] / 1e6:.2f} MB")
 
 print("\nweak scaling: 32^3 base cells per rank, a level-2 rod through every box")
 for np in (1, 2, 4, 8):

@@ -191,49 +191,55 @@ BigVector<float> scaledJacobians(const HexMesh& m) {
     return sj;
 }
 
-QualityStats qualityStats(const BigVector<float>& sj) {
+void QualitySums::add(const QualitySums& o) {
+    minSJ = std::min(minSJ, o.minSJ);
+    maxSJ = std::max(maxSJ, o.maxSJ);
+    for (size_t b = 0; b < histogram.size(); ++b) histogram[b] += o.histogram[b];
+    below02 += o.below02;
+    below04 += o.below04;
+    nonPositive += o.nonPositive;
+    count += o.count;
+    sum += o.sum;
+}
+
+QualityStats QualitySums::stats() const {
     QualityStats q;
-    if (sj.empty()) return q;
-    // Fixed chunks, combined in order: the same figures (to the last bit of the mean)
-    // for any thread count.
+    if (count == 0) return q;
+    q.minSJ = minSJ;
+    q.maxSJ = maxSJ;
+    q.histogram = histogram;
+    q.below02 = below02;
+    q.below04 = below04;
+    q.nonPositive = nonPositive;
+    q.meanSJ = std::ldexp(double(sum), -60) / double(count);
+    return q;
+}
+
+QualitySums qualitySums(const BigVector<float>& sj) {
     constexpr size_t kChunk = size_t(1) << 16;
     const size_t chunks = (sj.size() + kChunk - 1) / kChunk;
-    std::vector<QualityStats> part(chunks);
-    std::vector<double> sums(chunks, 0.0);
+    std::vector<QualitySums> part(chunks);
     tbb::parallel_for(size_t(0), chunks, [&](size_t c) {
-        QualityStats& p = part[c];
-        p.minSJ = 2;
-        p.maxSJ = -2;
-        double sum = 0;
+        QualitySums& p = part[c];
         for (size_t i = c * kChunk; i < std::min(sj.size(), (c + 1) * kChunk); ++i) {
             const float v = sj[i];
             p.minSJ = std::min(p.minSJ, double(v));
             p.maxSJ = std::max(p.maxSJ, double(v));
-            sum += v;
+            p.sum += std::llround(std::ldexp(double(v), 60));
+            ++p.count;
             const int b = int(std::floor(double(v) * 10.0));
             p.histogram[size_t(std::clamp(b, 0, 9))]++;
             if (v < 0.2f) ++p.below02;
             if (v < 0.4f) ++p.below04;
             if (v <= 0.0f) ++p.nonPositive;
         }
-        sums[c] = sum;
     });
-    q.minSJ = 2;
-    q.maxSJ = -2;
-    double sum = 0;
-    for (size_t c = 0; c < chunks; ++c) {
-        const QualityStats& p = part[c];
-        q.minSJ = std::min(q.minSJ, p.minSJ);
-        q.maxSJ = std::max(q.maxSJ, p.maxSJ);
-        sum += sums[c];
-        for (size_t b = 0; b < q.histogram.size(); ++b) q.histogram[b] += p.histogram[b];
-        q.below02 += p.below02;
-        q.below04 += p.below04;
-        q.nonPositive += p.nonPositive;
-    }
-    q.meanSJ = sum / double(sj.size());
+    QualitySums q;
+    for (const QualitySums& p : part) q.add(p);
     return q;
 }
+
+QualityStats qualityStats(const BigVector<float>& sj) { return qualitySums(sj).stats(); }
 
 CoverageFn coverageFromBaseLevels(const GridSpec& grid, int unitShift, const std::vector<uint8_t>& levels) {
     if (int64_t(levels.size()) != grid.cellCount()) return {};

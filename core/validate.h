@@ -36,6 +36,19 @@ struct QualityStats {
 
 QualityStats qualityStats(const BigVector<float>& sj);
 
+// The figures' sums, which merge exactly in any order, so that a rank's part can be
+// reduced into the serial figures to the last bit: the mean's sum is in fixed point,
+// each value rounded to a multiple of 2^-60 on its own (exact for every value >= 2^-36).
+struct QualitySums {
+    double minSJ = 2, maxSJ = -2;
+    std::array<int64_t, 10> histogram{};
+    int64_t below02 = 0, below04 = 0, nonPositive = 0, count = 0;
+    __int128 sum = 0;  // of llround(v * 2^60)
+    void add(const QualitySums& o);
+    QualityStats stats() const;
+};
+QualitySums qualitySums(const BigVector<float>& sj);
+
 // Scaled Jacobian of every hex.
 BigVector<float> scaledJacobians(const HexMesh& mesh);
 

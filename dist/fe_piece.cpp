@@ -94,6 +94,21 @@ int ownerOfNode(const Partition& part, const Key& k, int unitShift) {
 
 using Quad = std::array<int64_t, 4>;  // a face's global node ids, sorted
 
+// The ranks a piece talks to: those within the ghost (a hex and its nodes are within 1
+// base cell of the cell that makes it; the ghost leaves room), and rank 0, which holds
+// the orphans (and so talks to all). Symmetric.
+std::vector<int> piecePeers(const Partition& part) {
+    std::vector<int> peers;
+    if (!part.distributed()) return peers;
+    const int me = part.rank;
+    peers = part.ranksMeeting(grown(part.owned(), kGhostCells, part.dims));
+    for (int r = 0; r < int(part.boxes.size()); ++r)
+        if (r != me && (me == 0 || r == 0)) peers.push_back(r);
+    std::sort(peers.begin(), peers.end());
+    peers.erase(std::unique(peers.begin(), peers.end()), peers.end());
+    return peers;
+}
+
 }  // namespace
 
 FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::vector<int64_t>& foreign,
@@ -107,16 +122,7 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
     if (mode == BlockMode::Region && inside.size() != nh)
         throw InputError("--blocks region needs a level set to tell inside from outside");
     auto isKept = [&](size_t h) { return keep == Keep::All || (keep == Keep::Inside) == (inside[h] != 0); };
-    // The ranks within the ghost (a hex and its nodes are within 1 base cell of the
-    // cell that makes it; the ghost leaves room), and rank 0, which holds the orphans (and so talks to all).
-    std::vector<int> peers;
-    if (comm) {
-        peers = part.ranksMeeting(grown(part.owned(), kGhostCells, part.dims));
-        for (int r = 0; r < int(part.boxes.size()); ++r)
-            if (r != me && (me == 0 || r == 0)) peers.push_back(r);
-        std::sort(peers.begin(), peers.end());
-        peers.erase(std::unique(peers.begin(), peers.end()), peers.end());
-    }
+    const std::vector<int> peers = piecePeers(part);
     auto exchange = [&](std::map<int, Bytes>& out) {
         std::vector<std::pair<int, Bytes>> sends;
         for (int r : peers) sends.emplace_back(r, std::move(out[r]));
@@ -143,11 +149,12 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
     // A hex lies within one base cell of the final cell that makes it (3-templates merge
     // nodes across cell faces), so the faces two ranks share are not all on the boxes'
     // planes: they are the faces with no partner here, off the grid's faces, all of whose
-    // nodes lie within 2 base cells of the box's faces towards other ranks. Each goes to
-    // every rank whose box meets its nodes' cells grown by 2, which includes the rank of
-    // the hex across and, by the same rule, makes that rank send its copy back.
+    // nodes lie within 1 base cell of the box's faces towards other ranks (a node is at
+    // most 1 base cell from every cell that uses it, core/partition.h). Each goes to every
+    // rank whose box meets its nodes' cells grown by 2, which includes the rank of the hex
+    // across and, by the same rule, makes that rank send its copy back.
     const CellBox& box = part.owned();
-    const int64_t near = int64_t(2) << u;
+    const int64_t near = int64_t(1) << u;
     auto nearCut = [&](const Key& k) {
         for (int a = 0; a < 3; ++a) {
             if (box.lo[size_t(a)] > 0 && k[a] - (box.lo[size_t(a)] << u) <= near) return true;
@@ -165,10 +172,15 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
     if (comm && !box.empty()) {
         std::vector<uint8_t> nearNode(nn);
         for (size_t n = 0; n < nn; ++n) nearNode[n] = nearCut(mesh.nodes[n]);
-        std::vector<std::pair<Quad, std::pair<uint32_t, uint8_t>>> faces;  // local ids, sorted
+        struct LocalFace {
+            std::array<uint32_t, 4> first;  // local ids, sorted
+            std::pair<uint32_t, uint8_t> second;
+            bool operator<(const LocalFace& o) const { return first < o.first; }
+        };
+        std::vector<LocalFace> faces;
         for (size_t h = 0; h < nh; ++h)
             for (int f = 0; f < 6; ++f) {
-                Quad q;
+                std::array<uint32_t, 4> q;
                 bool all = true;
                 for (int v = 0; v < 4; ++v) {
                     q[size_t(v)] = mesh.hexes[h][size_t(kFace[f][v])];
@@ -184,7 +196,7 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
             while (j < faces.size() && faces[j].first == faces[i].first) ++j;
             if (j - i > 2) throw InternalError("a face of rank " + std::to_string(me) + " is shared by more than two hexes");
             if (j - i == 1) {
-                const Quad& q = faces[i].first;
+                const std::array<uint32_t, 4>& q = faces[i].first;
                 bool onGrid = false;
                 for (int a = 0; a < 3 && !onGrid; ++a)
                     for (int64_t plane : {int64_t(0), part.dims[size_t(a)] << u}) {
@@ -311,9 +323,10 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
     const size_t nSets = m.nodeSets.size();
     if (nSets > 8) throw InternalError("more node sets than a byte of bits");
     auto isForeign = [&](size_t pn) { return std::binary_search(foreign.begin(), foreign.end(), piece.nodeIds[pn]); };
-    // Owned piece nodes: every rank that keeps them, and their bits over all ranks.
-    std::vector<std::vector<int32_t>> users(nn);
-    std::vector<uint8_t> allBits(nn, 0);
+    // Owned piece nodes: whether this rank keeps them, the other ranks that do (sorted
+    // (node, rank) pairs: few), and their bits over all ranks.
+    std::vector<uint8_t> usedHere(nn, 0), allBits(nn, 0);
+    std::vector<std::pair<uint32_t, int32_t>> remote;
     std::vector<int> ownerOfModel(mn, me);
     std::map<int, std::vector<uint32_t>> asked;  // owner -> model nodes asked, in order
     {
@@ -321,7 +334,7 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
         for (size_t i = 0; i < mn; ++i) {
             const uint32_t pn = ctx.nodeOrder[i];
             if (!isForeign(pn)) {
-                users[pn].push_back(me);
+                usedHere[pn] = 1;
                 allBits[pn] |= bits[i];
                 continue;
             }
@@ -345,12 +358,25 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
                     throw InternalError("rank " + std::to_string(peers[i]) + " takes rank " + std::to_string(me) +
                                         " for the owner of node " + std::to_string(g) + ", which it does not own");
                 const size_t pn = size_t(it - piece.nodeIds.begin());
-                users[pn].push_back(peers[i]);
+                remote.push_back({uint32_t(pn), peers[i]});
                 allBits[pn] |= b;
                 requests[i].push_back(uint32_t(pn));
             }
         }
-        for (auto& us : users) std::sort(us.begin(), us.end());
+        std::sort(remote.begin(), remote.end());
+        // Every rank that keeps owned node pn, ascending.
+        auto usersOf = [&](uint32_t pn) {
+            std::vector<int32_t> us;
+            auto it = std::lower_bound(remote.begin(), remote.end(), std::make_pair(pn, INT32_MIN));
+            for (; it != remote.end() && it->first == pn; ++it) us.push_back(it->second);
+            if (usedHere[pn]) us.insert(std::lower_bound(us.begin(), us.end(), me), me);
+            return us;
+        };
+        auto keptAnywhere = [&](uint32_t pn) {
+            if (usedHere[pn]) return true;
+            auto it = std::lower_bound(remote.begin(), remote.end(), std::make_pair(pn, INT32_MIN));
+            return it != remote.end() && it->first == pn;
+        };
 
         // Owned nodes some rank keeps, numbered by runs of consecutive original ids.
         std::vector<int64_t> keys, counts;
@@ -364,14 +390,14 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
             }
             last = piece.nodeIds[pn];
             runOf[pn] = keys.size() - 1;
-            if (!users[pn].empty()) ++counts.back();
+            if (keptAnywhere(uint32_t(pn))) ++counts.back();
         }
         std::vector<int64_t> totals;
         std::vector<int64_t> next = orderedScan(part, keys, counts, 1, totals);
         sh.globalNodes = totals[0];
         std::vector<int64_t> idOf(nn, -1);
         for (size_t pn = 0; pn < nn; ++pn)
-            if (!isForeign(pn) && !users[pn].empty()) idOf[pn] = next[runOf[pn]]++;
+            if (!isForeign(pn) && keptAnywhere(uint32_t(pn))) idOf[pn] = next[runOf[pn]]++;
         // Node sets' sizes in the whole model: counted by the owners.
         std::vector<int64_t> setCounts(nSets, 0);
         for (size_t pn = 0; pn < nn; ++pn)
@@ -391,39 +417,43 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
         for (size_t i = 0; i < peers.size(); ++i) {
             Bytes& b = rep[peers[i]];
             for (uint32_t pn : requests[i]) {
+                const std::vector<int32_t> us = usersOf(pn);
                 put(b, idOf[pn]);
-                put(b, uint32_t(users[pn].size()));
-                for (int32_t r : users[pn]) put(b, r);
+                put(b, uint32_t(us.size()));
+                for (int32_t r : us) put(b, r);
             }
         }
         const std::vector<Bytes> back = exchange(rep);
+        // Node communication maps: every other rank that keeps the node.
         sh.nodeIds.resize(mn);
-        std::vector<std::vector<int32_t>> sharers(mn);
+        sh.borderNode.assign(mn, 0);
+        std::map<int, std::vector<uint32_t>> shared;
+        auto share = [&](uint32_t mnode, int32_t r) {
+            if (r == me) return;
+            shared[r].push_back(mnode);
+            sh.borderNode[mnode] = 1;
+        };
         for (size_t i = 0; i < mn; ++i) {
             const uint32_t pn = ctx.nodeOrder[i];
             if (ownerOfModel[i] != me) continue;
             sh.nodeIds[i] = idOf[pn];
-            sharers[i] = users[pn];
+            if (remote.empty()) continue;
+            for (int32_t r : usersOf(pn)) share(uint32_t(i), r);
         }
         for (size_t i = 0; i < peers.size(); ++i) {
             Reader rd(back[i]);
             for (uint32_t mnode : asked[peers[i]]) {
                 sh.nodeIds[mnode] = rd.get<int64_t>();
                 const uint32_t count = rd.get<uint32_t>();
-                for (uint32_t k = 0; k < count; ++k) sharers[mnode].push_back(rd.get<int32_t>());
+                for (uint32_t k = 0; k < count; ++k) share(mnode, rd.get<int32_t>());
             }
             if (!rd.done()) throw InternalError("rank " + std::to_string(peers[i]) + " answered more nodes than asked");
         }
-        // Node communication maps: every other rank that keeps the node.
-        std::map<int, std::vector<uint32_t>> shared;
-        sh.borderNode.assign(mn, 0);
-        for (size_t i = 0; i < mn; ++i)
-            for (int32_t r : sharers[i])
-                if (r != me) {
-                    shared[r].push_back(uint32_t(i));
-                    sh.borderNode[i] = 1;
-                }
-        for (auto& [r, nodes] : shared) sh.nodeMaps.push_back({r, std::move(nodes)});
+        sh.nodeOwner.assign(ownerOfModel.begin(), ownerOfModel.end());
+        for (auto& [r, nodes] : shared) {
+            std::sort(nodes.begin(), nodes.end());
+            sh.nodeMaps.push_back({r, std::move(nodes)});
+        }
     }
 
     // Element communication maps, in model numbering.
@@ -438,6 +468,89 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
         }
     }
     return out;
+}
+
+NonManifoldAll nonManifoldEdges(const Partition& part, const FePiece& p) {
+    const FeModel& m = p.model;
+    const FeShare& sh = p.share;
+    const SideSet* boundary = nullptr;
+    for (const SideSet& s : m.sideSets)
+        if (s.name == "boundary") boundary = &s;
+    // Each boundary face's four edges, to the owner of the edge's lower node (by global id).
+    struct Edge {
+        int64_t a, b;
+        Key ka, kb;
+    };
+    std::map<int, std::vector<Edge>> byOwner;
+    if (boundary)
+        for (const auto& [h, f] : boundary->sides)
+            for (int k = 0; k < 4; ++k) {
+                uint32_t la = m.mesh.hexes[h][size_t(kFace[f][k])], lb = m.mesh.hexes[h][size_t(kFace[f][(k + 1) % 4])];
+                if (sh.nodeIds[la] > sh.nodeIds[lb]) std::swap(la, lb);
+                byOwner[sh.nodeOwner[la]].push_back({sh.nodeIds[la], sh.nodeIds[lb], m.mesh.nodes[la], m.mesh.nodes[lb]});
+            }
+    std::vector<Edge> mine = std::move(byOwner[part.rank]);
+    const std::vector<int> peers = piecePeers(part);
+    for (const auto& [r, edges] : byOwner)
+        if (r != part.rank && !edges.empty() && !std::binary_search(peers.begin(), peers.end(), r))
+            throw InternalError("an edge of rank " + std::to_string(part.rank) + " belongs to rank " + std::to_string(r) +
+                                ", which it does not talk to");
+    if (part.distributed()) {
+        std::vector<std::pair<int, Bytes>> sends;
+        for (int r : peers) {
+            Bytes b;
+            for (const Edge& e : byOwner[r]) put(b, e);
+            sends.emplace_back(r, std::move(b));
+        }
+        for (const Bytes& b : part.comm->exchange(sends, peers)) {
+            Reader rd(b);
+            while (!rd.done()) mine.push_back(rd.get<Edge>());
+        }
+    } else if (byOwner.size() > 1) {
+        throw InternalError("a one-rank piece has edges another rank owns");
+    }
+    std::sort(mine.begin(), mine.end(), [](const Edge& x, const Edge& y) { return x.a != y.a ? x.a < y.a : x.b < y.b; });
+    // A manifold edge is seen twice, one where kept hexes touch along it only four times.
+    int64_t count = 0;
+    const Edge* first = nullptr;
+    for (size_t i = 0; i < mine.size();) {
+        size_t j = i;
+        while (j < mine.size() && mine[j].a == mine[i].a && mine[j].b == mine[i].b) ++j;
+        if (j - i > 2 && count++ == 0) first = &mine[i];
+        i = j;
+    }
+    const HexMesh& mesh = m.mesh;
+    const double s = mesh.grid.cellSize / double(int64_t(1) << mesh.unitShift);
+    auto position = [&](const Key& k) {  // as HexMesh::position
+        return std::array<double, 3>{mesh.grid.origin[0] + double(k.x) * s, mesh.grid.origin[1] + double(k.y) * s,
+                                     mesh.grid.origin[2] + double(k.z) * s};
+    };
+    NonManifoldAll out;
+    out.count = count;
+    if (first) {
+        out.where[0] = first->a;
+        out.where[1] = first->b;
+        out.at[0] = position(first->ka);
+        out.at[1] = position(first->kb);
+    }
+    if (!part.distributed()) return out;
+    Bytes b;
+    put(b, out);
+    const std::vector<Bytes> all = part.comm->gather(std::move(b), 0);
+    NonManifoldAll total;
+    for (const Bytes& x : all) {  // rank 0 only
+        Reader rd(x);
+        const NonManifoldAll r = rd.get<NonManifoldAll>();
+        total.count += r.count;
+        if (r.count && (total.where[0] < 0 || std::make_pair(r.where[0], r.where[1]) <
+                                                  std::make_pair(total.where[0], total.where[1]))) {
+            total.where[0] = r.where[0];
+            total.where[1] = r.where[1];
+            total.at[0] = r.at[0];
+            total.at[1] = r.at[1];
+        }
+    }
+    return total;
 }
 
 }  // namespace hexrefine::dist

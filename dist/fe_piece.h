@@ -45,12 +45,24 @@ struct FeShare {
     std::vector<NodeMap> nodeMaps;  // by rank
     std::vector<FaceMap> faceMaps;  // by rank
     std::vector<uint8_t> borderNode;  // per model node: shared with another rank
+    std::vector<int32_t> nodeOwner;   // per model node: the rank that numbers it
 };
 
 struct FePiece {
     FeModel model;
     FeShare share;
 };
+
+// Collective: the kept region's non-manifold boundary edges over all ranks
+// (core/fe_model.h: nonManifoldEdges), counted by the owner of each edge's lower node.
+// On rank 0: the count and the first edge in the whole model's order (global ids and
+// positions), as the serial count gives them.
+struct NonManifoldAll {
+    int64_t count = 0;
+    int64_t where[2] = {-1, -1};
+    std::array<double, 3> at[2]{};
+};
+NonManifoldAll nonManifoldEdges(const Partition& part, const FePiece& piece);
 
 // `piece` is dist::pieceOf a rank's part (Partition::pieceNodes set for the refinement),
 // `inside` per piece hex as for buildFeModel; `foreign` are the part's foreignIds.

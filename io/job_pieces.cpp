@@ -1,8 +1,11 @@
 // job_pieces.cpp: every rank's own files, written from its part of the mesh alone (no
-// gather): its piece of each .pvtu, and with --per-rank its file of each Exodus set.
+// gather): its piece of each .pvtu, and with --per-rank its file of each Exodus set; and
+// when those are all the outputs, the run's summary from the parts by reductions.
+#include <fstream>
 #include <string>
 
 #include "core/errors.h"
+#include "core/validate.h"
 #include "dist/fe_piece.h"
 #include "dist/piece.h"
 #include "io/fe_writers.h"
@@ -27,25 +30,40 @@ bool isExodusPath(const std::string& path) {
     return e == ".exo" || e == ".e";
 }
 
-void writeRankFiles(const JobSpec& s, const JobInput& in, const Partition& part, const RefineOutput& out,
-                    const RunSummary& sum, CommitGroup& files) {
+bool needsJoinedMesh(const JobSpec& s) {
+    if (s.validate) return true;
+    for (const std::string& o : s.outputs)
+        if (extensionOf(o) != ".pvtu" && !(s.perRank && isExodusPath(o))) return true;
+    return false;
+}
+
+std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in, const Partition& part,
+                                            RefineOutput& out, const RunSummary& sum, CommitGroup& files,
+                                            bool wantFe) {
     std::vector<std::string> pvtus, sets;
     for (const std::string& o : s.outputs) {
         if (extensionOf(o) == ".pvtu") pvtus.push_back(o);
         if (s.perRank && isExodusPath(o)) sets.push_back(o);
     }
-    if (pvtus.empty() && sets.empty()) return;
+    std::optional<dist::FePiece> fe;
+    if (pvtus.empty() && sets.empty() && !wantFe) return fe;
     const int P = int(part.boxes.size());
     dist::MeshPiece piece = dist::pieceOf(out);
+    if (wantFe) {  // nothing joins the part: only its levels and templates are still read (summarizeParts)
+        out.mesh.nodes = {};
+        out.mesh.hexes = {};
+        out.scaledJacobian = {};
+    }
     std::vector<uint8_t> inside;
     if (s.keep != Keep::All || s.blocks == BlockMode::Region) {
         if (!in.levelSet) throw InternalError("inside test without a level set (refused before reading)");
         inside = insideAtCentroids(piece.mesh, *in.levelSet, in.lsScale);
     }
-    if (!sets.empty()) {  // collective
-        const dist::FePiece fe = dist::buildFePiece(part, piece, out.foreignIds, inside, s.keep, s.blocks);
+    if (!sets.empty() || wantFe) {  // collective
+        fe = dist::buildFePiece(part, piece, out.foreignIds, inside, s.keep, s.blocks);
         const FeWriteInfo info = feWriteInfo(s, sum, in.grid);
-        for (const std::string& o : sets) writeExodus(files.add(rankFileName(o, part.rank, P)).tempPath(), fe.model, info, &fe.share);
+        for (const std::string& o : sets)
+            writeExodus(files.add(rankFileName(o, part.rank, P)).tempPath(), fe->model, info, &fe->share);
     }
     if (!pvtus.empty()) {
         // One compaction: the kept hexes, and only the nodes they use (a rank owns some
@@ -61,6 +79,88 @@ void writeRankFiles(const JobSpec& s, const JobInput& in, const Partition& part,
             writeVtu(files.add(name).tempPath(), piece.mesh, piece.scaledJacobian, {}, {}, false, &ids);
         }
     }
+    return fe;
+}
+
+std::string nonManifoldWarning(int64_t count, const std::array<double, 3>& a, const std::array<double, 3>& b) {
+    return "the kept region has " + std::to_string(count) + " non-manifold edges, where kept hexes meet along an "
+           "edge only (e.g. " + fmt3(a) + " to " + fmt3(b) + "); solvers accept them, contact searches and remeshers may not";
+}
+
+void summarizeParts(const JobSpec& s, const Partition& part, const RefineOutput& out, const dist::FePiece& fe,
+                    JobLog& log) {
+    RunSummary& sum = log.sum();
+    Comm* comm = part.distributed() ? part.comm : nullptr;
+    const auto t0 = Clock::now();
+    log.cpuMark = processCpuSeconds();
+    sum.refine = out.report;  // already summed over the ranks
+    sum.hexes = out.totalHexes;
+    sum.nodes = out.totalNodes;
+    std::vector<int64_t> counts(256 + kHexOriginCount, 0);  // hexes per level, then per template
+    for (size_t h = 0; h < out.mesh.level.size(); ++h) {  // (its hexes may be freed: writeRankFiles)
+        ++counts[out.mesh.level[h]];
+        ++counts[256 + size_t(out.mesh.origin[h])];
+    }
+    if (comm) comm->sum(counts);
+    sum.hexesPerLevel.clear();
+    for (size_t L = 0; L < 256; ++L)
+        if (counts[L]) sum.hexesPerLevel.resize(L + 1, 0);
+    for (size_t L = 0; L < sum.hexesPerLevel.size(); ++L) sum.hexesPerLevel[L] = counts[L];
+    for (size_t o = 0; o < size_t(kHexOriginCount); ++o) sum.hexesPerOrigin[o] = counts[256 + o];
+
+    const dist::FeShare& sh = fe.share;
+    sum.keep = keepName(s.keep);
+    sum.keptHexes = sh.globalHexes;
+    sum.keptNodes = sh.globalNodes;
+    sum.blocks.clear();
+    sum.sideSets.clear();
+    sum.nodeSets.clear();
+    for (size_t b = 0; b < fe.model.blocks.size(); ++b) sum.blocks.push_back({fe.model.blocks[b].name, sh.blockCounts[b]});
+    for (size_t k = 0; k < fe.model.sideSets.size(); ++k) sum.sideSets.push_back({fe.model.sideSets[k].name, sh.sideSetCounts[k]});
+    for (size_t k = 0; k < fe.model.nodeSets.size(); ++k) sum.nodeSets.push_back({fe.model.nodeSets[k].name, sh.nodeSetCounts[k]});
+    QualitySums q = qualitySums(fe.model.scaledJacobian);
+    if (comm) {
+        Bytes b;
+        put(b, q);
+        const std::vector<Bytes> all = comm->gather(std::move(b), 0);
+        q = QualitySums{};
+        for (const Bytes& x : all) {  // rank 0 only
+            Reader rd(x);
+            q.add(rd.get<QualitySums>());
+        }
+    }
+    sum.quality = q.stats();  // of what the user gets
+    const dist::NonManifoldAll nm = dist::nonManifoldEdges(part, fe);
+    sum.nonManifoldEdges = nm.count;
+    if (nm.count && part.rank == 0) log.warn(nonManifoldWarning(nm.count, nm.at[0], nm.at[1]));
+    log.phase("blocks and sets", t0);
+}
+
+void writePvtuIndex(const std::string& tmp, const std::string& output, int ranks) {
+    std::vector<std::string> pieces;
+    for (int r = 0; r < ranks; ++r) pieces.push_back(pieceName(output, r, ranks));
+    writePvtu(tmp, pieces);
+}
+
+void writePvtuIndexes(const JobSpec& s, int ranks, CommitGroup& files) {
+    for (const std::string& o : s.outputs)
+        if (extensionOf(o) == ".pvtu") writePvtuIndex(files.add(o).tempPath(), o, ranks);
+}
+
+void commitWithReport(const JobSpec& s, CommitGroup& files, CommitGroup& pieceFiles, JobResult& result,
+                      Clock::time_point start) {
+    RunSummary& sum = result.summary;
+    sum.outputs = s.outputs;
+    sum.warnings = result.warnings;
+    sum.totalSeconds = JobLog::seconds(start);
+    if (!s.report.empty()) {
+        std::ofstream r(files.add(s.report).tempPath());
+        r << toJson(sum, result.validated ? &result.validation : nullptr);
+        r.close();
+        if (!r) throw IoError("cannot write " + s.report);
+    }
+    pieceFiles.commitAll();  // first: a .pvtu never lists a piece that is not there
+    files.commitAll();
 }
 
 }  // namespace hexrefine::io::stage

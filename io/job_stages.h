@@ -13,6 +13,7 @@
 
 #include <chrono>
 #include <functional>
+#include <optional>
 #include <string>
 
 #include "core/level_set.h"
@@ -20,6 +21,7 @@
 #include "core/mesh.h"
 #include "core/partition.h"
 #include "core/targets.h"
+#include "dist/fe_piece.h"
 #include "io/atomic_file.h"
 #include "io/fe_writers.h"
 #include "io/pipeline.h"
@@ -79,8 +81,25 @@ Partition rankBoxes(const JobSpec& s, const GridSpec& grid, const RefinementTarg
 // Each rank's piece of every .pvtu output, and with --per-rank its file of every Exodus
 // output (dist/fe_piece.h), into temporaries of `files`. Collective when there is an
 // Exodus set.
-void writeRankFiles(const JobSpec& s, const JobInput& in, const Partition& part, const RefineOutput& out,
-                    const RunSummary& sum, CommitGroup& files);
+// With `wantFe` (no join follows), the rank's FE piece is returned even when no file
+// needs it, and the part's nodes, hexes and scaled Jacobians are freed once copied.
+std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in, const Partition& part,
+                                            RefineOutput& out, const RunSummary& sum, CommitGroup& files,
+                                            bool wantFe);
+// Whether some output or --validate needs the whole mesh on rank 0 (dist/join).
+bool needsJoinedMesh(const JobSpec& s);
+// Without a join: the summary's mesh, FE model and quality figures from every rank's part
+// and FE piece, by reductions that give the serial figures exactly. Collective; complete
+// on rank 0, which alone warns.
+void summarizeParts(const JobSpec& s, const Partition& part, const RefineOutput& out, const dist::FePiece& fe,
+                    JobLog& log);
+std::string nonManifoldWarning(int64_t count, const std::array<double, 3>& a, const std::array<double, 3>& b);
+// A .pvtu's index of its P pieces (rank 0).
+void writePvtuIndex(const std::string& tmp, const std::string& output, int ranks);
+void writePvtuIndexes(const JobSpec& s, int ranks, CommitGroup& files);
+// The report, then the ranks' own files, then every other output: all or none.
+void commitWithReport(const JobSpec& s, CommitGroup& files, CommitGroup& pieceFiles, JobResult& result,
+                      Clock::time_point start);
 FeWriteInfo feWriteInfo(const JobSpec& s, const RunSummary& sum, const GridSpec& grid);  // title and info records
 bool isExodusPath(const std::string& path);  // .exo or .e
 

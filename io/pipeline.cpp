@@ -17,6 +17,7 @@
 #include "core/refiner.h"
 #include "core/targets.h"
 #include "dist/join.h"
+#include "dist/fe_piece.h"
 #include "dist/piece.h"
 #include "io/atomic_file.h"
 #include "io/fe_writers.h"
@@ -99,11 +100,7 @@ void writeOutputs(const JobSpec& s, const OutputSources& src, const std::vector<
         const std::string e = extensionOf(s.outputs[k]);
         const std::string& tmp = temps[k];
         if (e == ".vtu") writeVtu(tmp, model.mesh, model.scaledJacobian, records, {}, s.keep == Keep::All);
-        else if (e == ".pvtu") {
-            std::vector<std::string> pieces;
-            for (int r = 0; r < src.ranks; ++r) pieces.push_back(pieceName(s.outputs[k], r, src.ranks));
-            writePvtu(tmp, pieces);
-        }
+        else if (e == ".pvtu") stage::writePvtuIndex(tmp, s.outputs[k], src.ranks);
         else if (isExodus(k)) writeExodus(tmp, model, info);
         else if (e == ".msh") writeGmsh(tmp, model, info);
         else if (e == ".inp") writeAbaqus(tmp, model, info);
@@ -233,16 +230,23 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     }
     // Each rank's own files, into their temporaries now (the part is joined next); moved
     // into place with rank 0's files, or removed with them.
+    // When every output is a rank's own file (and no --validate), nothing is joined: the
+    // report's figures come from the ranks' parts by exact reductions.
+    const bool joins = stage::needsJoinedMesh(s);
     CommitGroup pieceFiles;
-    stage::writeRankFiles(s, in, part, out, sum, pieceFiles);
-    auto tJoin = Clock::now();
-    log.cpuMark = processCpuSeconds();
-    dist::joinOnRoot(part, out);
-    if (wantsVdb) dist::joinArtifactsOnRoot(part, grid, targets, ro, artifacts);
-    if (part.distributed()) log.phase("join on rank 0", tJoin);
+    const std::optional<dist::FePiece> fe = stage::writeRankFiles(s, in, part, out, sum, pieceFiles, !joins);
+    if (joins) {
+        auto tJoin = Clock::now();
+        log.cpuMark = processCpuSeconds();
+        dist::joinOnRoot(part, out);
+        if (wantsVdb) dist::joinArtifactsOnRoot(part, grid, targets, ro, artifacts);
+        if (part.distributed()) log.phase("join on rank 0", tJoin);
+    } else {
+        stage::summarizeParts(s, part, out, *fe, log);
+    }
     if (part.distributed()) {
-        me.sentJoin = comm->bytesSent - me.sentRefine;
-        me.receivedJoin = comm->bytesReceived - me.receivedRefine;
+        me.sentOutput = comm->bytesSent - me.sentRefine;
+        me.receivedOutput = comm->bytesReceived - me.receivedRefine;
         me.peakBytes = stage::peakResidentBytes();
         sum.ranks = stage::gatherRankSummaries(*comm, me);
     }
@@ -254,7 +258,13 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         return result;
     }
     try {
-        finishOnRoot(s, plan, in, part, out, artifacts, keepsRefined, pieceFiles, result, log, start);
+        if (joins) finishOnRoot(s, plan, in, part, out, artifacts, keepsRefined, pieceFiles, result, log, start);
+        else {
+            CommitGroup files;
+            stage::writePvtuIndexes(s, int(part.boxes.size()), files);
+            stage::commitWithReport(s, files, pieceFiles, result, start);
+            log.progress("done", 1.0);
+        }
     } catch (...) {
         if (waitsForRoot) comm->broadcast({}, 0);  // empty: failed
         throw;
@@ -315,9 +325,8 @@ void finishOnRoot(const JobSpec& s, const stage::JobPlan& plan, const stage::Job
         const NonManifoldEdges nm = nonManifoldEdges(model);
         sum.nonManifoldEdges = int64_t(nm.count);
         if (nm.count)
-            warn("the kept region has " + std::to_string(nm.count) + " non-manifold edges, where kept hexes meet along an "
-                 "edge only (e.g. " + fmt3(model.mesh.position(nm.where[0])) + " to " +
-                 fmt3(model.mesh.position(nm.where[1])) + "); solvers accept them, contact searches and remeshers may not");
+            warn(stage::nonManifoldWarning(int64_t(nm.count), model.mesh.position(nm.where[0]),
+                                           model.mesh.position(nm.where[1])));
     }
     phase("blocks and sets", t0);
 
@@ -348,17 +357,7 @@ void finishOnRoot(const JobSpec& s, const stage::JobPlan& plan, const stage::Job
         result.validated = true;
         phase("validation", t0);
     }
-    sum.outputs = s.outputs;
-    sum.warnings = result.warnings;
-    sum.totalSeconds = stage::JobLog::seconds(start);
-    if (!s.report.empty()) {
-        std::ofstream r(files.add(s.report).tempPath());
-        r << toJson(sum, result.validated ? &result.validation : nullptr);
-        r.close();
-        if (!r) throw IoError("cannot write " + s.report);
-    }
-    pieceFiles.commitAll();  // first: a .pvtu never lists a piece that is not there
-    files.commitAll();
+    stage::commitWithReport(s, files, pieceFiles, result, start);
     progress("done", 1.0);
 }
 

@@ -128,7 +128,7 @@ std::string formatSummary(const RunSummary& s) {
         }
     o << "               total                      " << fixed(s.totalSeconds > 0 ? s.totalSeconds : total, 3) << "\n";
     if (!s.ranks.empty()) {
-        o << "ranks          rank  owned base cells               hexes      peak MB  MB sent (refine, join)\n";
+        o << "ranks          rank  owned base cells               hexes      peak MB  MB sent (refine, output)\n";
         for (size_t r = 0; r < s.ranks.size(); ++r) {
             const RankSummary& k = s.ranks[r];
             char b[200];
@@ -137,7 +137,7 @@ std::string formatSummary(const RunSummary& s) {
             std::string line = b;
             line.resize(std::max<size_t>(line.size(), 48), ' ');
             std::snprintf(b, sizeof b, " %12s %10.1f  %.3f, %.3f\n", thousands(k.hexes).c_str(), double(k.peakBytes) / 1e6,
-                          double(k.sentRefine) / 1e6, double(k.sentJoin) / 1e6);
+                          double(k.sentRefine) / 1e6, double(k.sentOutput) / 1e6);
             o << line << b;
         }
     }
@@ -208,8 +208,8 @@ std::string toJson(const RunSummary& s, const ValidationReport* v) {
                              {"hexes", r.hexes},
                              {"nodes", r.nodes},
                              {"peak_bytes", r.peakBytes},
-                             {"bytes_sent", {{"refine", r.sentRefine}, {"join", r.sentJoin}}},
-                             {"bytes_received", {{"refine", r.receivedRefine}, {"join", r.receivedJoin}}}});
+                             {"bytes_sent", {{"refine", r.sentRefine}, {"output", r.sentOutput}}},
+                             {"bytes_received", {{"refine", r.receivedRefine}, {"output", r.receivedOutput}}}});
         j["ranks"] = ranks;
     }
     j["outputs"] = s.outputs;

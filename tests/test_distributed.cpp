@@ -15,6 +15,7 @@
 #include "core/fe_model.h"
 #include "core/hex_topology.h"
 #include "core/refiner.h"
+#include "core/validate.h"
 #include "dist/decomposition.h"
 #include "dist/fe_piece.h"
 #include "dist/join.h"
@@ -351,7 +352,7 @@ void expectPiecesMakeTheModel(const FeModel& M, const std::vector<dist::FePiece>
 // back together by its ids, is the serial FE model, sets and blocks included; the
 // one-rank piece is the serial model itself.
 TEST(Distributed, FePiecesMakeTheSerialFeModel) {
-    int shared = 0;
+    int shared = 0, nonManifold = 0;
     for (uint64_t seed = 0; seed < uint64_t(scaled(120, 8)); ++seed) {
         const Case c = randomCase(seed + 1000);
         std::mt19937_64 rng(seed);
@@ -392,6 +393,7 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
             if (::testing::Test::HasFatalFailure()) return;
         }
         std::vector<dist::FePiece> pieces(c.boxes.size());
+        dist::NonManifoldAll edges;
         dist::runRanks(int(c.boxes.size()), [&](Comm& comm) {
             Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
             RefineOptions rr;
@@ -400,10 +402,30 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
             const dist::MeshPiece piece = dist::pieceOf(out);
             pieces[size_t(comm.rank())] =
                 dist::buildFePiece(part, piece, out.foreignIds, insideSphere(piece.mesh, centre8, r8), keep, mode);
+            const dist::NonManifoldAll e = dist::nonManifoldEdges(part, pieces[size_t(comm.rank())]);
+            if (comm.rank() == 0) edges = e;
         });
         expectPiecesMakeTheModel(M, pieces, what);
         if (::testing::Test::HasFatalFailure()) return;
+        // The figures a run reports without joining: the same to the last bit.
+        const NonManifoldEdges nm = nonManifoldEdges(M);
+        EXPECT_EQ(edges.count, int64_t(nm.count)) << what;
+        if (nm.count) {
+            EXPECT_EQ(edges.where[0], int64_t(nm.where[0])) << what;
+            EXPECT_EQ(edges.where[1], int64_t(nm.where[1])) << what;
+            EXPECT_EQ(edges.at[0], M.mesh.position(nm.where[0])) << what;
+            EXPECT_EQ(edges.at[1], M.mesh.position(nm.where[1])) << what;
+            ++nonManifold;
+        }
+        QualitySums q;
+        for (const dist::FePiece& p : pieces) q.add(qualitySums(p.model.scaledJacobian));
+        const QualityStats a = q.stats(), b = qualityStats(M.scaledJacobian);
+        EXPECT_EQ(a.meanSJ, b.meanSJ) << what;
+        EXPECT_EQ(a.minSJ, b.minSJ) << what;
+        EXPECT_EQ(a.maxSJ, b.maxSJ) << what;
+        EXPECT_EQ(a.histogram, b.histogram) << what;
         for (const dist::FePiece& p : pieces) shared += !p.share.nodeMaps.empty();
     }
     EXPECT_GT(shared, 0) << "no piece shared a node: the maps were never exercised";
+    EXPECT_GT(nonManifold, 0) << "no case had a non-manifold edge: their count was never checked";
 }

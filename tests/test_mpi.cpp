@@ -252,3 +252,38 @@ TEST_F(Mpi, PerRankExodusSetsReassembleToTheSerialMesh) {
         for (int r = 0; r < v.np; ++r) std::remove(path("m.exo." + std::to_string(v.np) + "." + std::to_string(r)).c_str());
     }
 }
+
+// When every output is a rank's own file, nothing is joined on rank 0: the report's
+// figures (hexes per level and template, kept counts, blocks, sets, quality to the last
+// bit of the mean, non-manifold edges) come from exact reductions over the ranks, and
+// equal the plain run's, which joins nothing and builds the whole model.
+TEST_F(Mpi, PerRankOnlyRunsReportTheSerialFiguresWithoutAJoin) {
+    const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
+    for (const std::string keep : {"inside", "outside"}) {
+        SCOPED_TRACE("keep " + keep);
+        const std::string args = "refine " + bunny + " --levels 2 --cells 16 --keep " + keep + " -q";
+        Result s = run(args + " -o " + path("j.exo") + " --report " + path("j.json"));
+        ASSERT_EQ(s.status, 0) << s.err;
+        for (int np : {1, 3}) {
+            Result p = runUnder("exec timeout 300 " + mpirun(np),
+                                args + " --per-rank -o " + path("p.exo") + " -o " + path("p.pvtu") + " --report " +
+                                    path("p.json"));
+            ASSERT_EQ(p.status, 0) << p.err;
+            auto a = nlohmann::json::parse(readFile(path("j.json"))), b = nlohmann::json::parse(readFile(path("p.json")));
+            for (auto* j : {&a, &b}) {
+                j->erase("seconds");
+                j->erase("outputs");
+            }
+            if (np > 1) {
+                ASSERT_EQ(b["ranks"].size(), size_t(np));
+                int64_t received = 0;
+                for (const auto& r : b["ranks"]) received += r["bytes_received"]["output"].get<int64_t>();
+                // The pieces' exchanges only: far less than the mesh a join would send.
+                EXPECT_LT(received, int64_t(b["hexes"].get<int64_t>()) * 8) << b["ranks"].dump();
+                b.erase("ranks");
+            }
+            EXPECT_EQ(b.dump(1), a.dump(1)) << "np " << np;
+            EXPECT_EQ(occurrences(p.err, "non-manifold"), occurrences(s.err, "non-manifold")) << p.err;
+        }
+    }
+}
