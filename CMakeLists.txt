@@ -93,6 +93,7 @@ add_library(hexrefine_dist STATIC
   dist/join.cpp
   dist/piece.cpp
   dist/fe_piece.cpp
+  dist/cut_faces.cpp
   dist/thread_comm.cpp
   dist/mpi_comm.cpp
 )

@@ -1,11 +1,14 @@
 #include "dist/fe_piece.h"
 
+#include <functional>
+
 #include <algorithm>
 #include <map>
 #include <string>
 
 #include "core/errors.h"
 #include "core/hex_topology.h"
+#include "dist/cut_faces.h"
 
 namespace hexrefine::dist {
 
@@ -76,39 +79,6 @@ std::vector<int64_t> orderedScan(const Partition& part, const std::vector<int64_
     return out;
 }
 
-// The rank whose box holds base cell c (every cell of the grid has one).
-int ownerOfCell(const Partition& part, const std::array<int64_t, 3>& c) {
-    for (size_t r = 0; r < part.boxes.size(); ++r)
-        if (part.boxes[r].contains(c)) return int(r);
-    throw InternalError("no rank's box holds base cell " + std::to_string(c[0]) + "," + std::to_string(c[1]) + "," +
-                        std::to_string(c[2]));
-}
-
-// The owner of a node: the rank of the base cell whose half-open box holds it (the
-// refiner's rule; the grid's upper faces belong to the last cells).
-int ownerOfNode(const Partition& part, const Key& k, int unitShift) {
-    std::array<int64_t, 3> c;
-    for (int a = 0; a < 3; ++a) c[size_t(a)] = std::min(k[a] >> unitShift, part.dims[size_t(a)] - 1);
-    return ownerOfCell(part, c);
-}
-
-using Quad = std::array<int64_t, 4>;  // a face's global node ids, sorted
-
-// The ranks a piece talks to: those within the ghost (a hex and its nodes are within 1
-// base cell of the cell that makes it; the ghost leaves room), and rank 0, which holds
-// the orphans (and so talks to all). Symmetric.
-std::vector<int> piecePeers(const Partition& part) {
-    std::vector<int> peers;
-    if (!part.distributed()) return peers;
-    const int me = part.rank;
-    peers = part.ranksMeeting(grown(part.owned(), kGhostCells, part.dims));
-    for (int r = 0; r < int(part.boxes.size()); ++r)
-        if (r != me && (me == 0 || r == 0)) peers.push_back(r);
-    std::sort(peers.begin(), peers.end());
-    peers.erase(std::unique(peers.begin(), peers.end()), peers.end());
-    return peers;
-}
-
 }  // namespace
 
 FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::vector<int64_t>& foreign,
@@ -145,137 +115,19 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
         throw InputError(std::string("--keep ") + keepName(keep) + " keeps no hex: the object is not in the grid "
                          "(check --origin/--dims, or the level set's sign)");
 
-    // --- 1. faces on the cut --------------------------------------------------------------
-    // A hex lies within one base cell of the final cell that makes it (3-templates merge
-    // nodes across cell faces), so the faces two ranks share are not all on the boxes'
-    // planes: they are the faces with no partner here, off the grid's faces, all of whose
-    // nodes lie within 1 base cell of the box's faces towards other ranks (a node is at
-    // most 1 base cell from every cell that uses it, core/partition.h). Each goes to every
-    // rank whose box meets its nodes' cells grown by 2, which includes the rank of the hex
-    // across and, by the same rule, makes that rank send its copy back.
-    const CellBox& box = part.owned();
-    const int64_t near = int64_t(1) << u;
-    auto nearCut = [&](const Key& k) {
-        for (int a = 0; a < 3; ++a) {
-            if (box.lo[size_t(a)] > 0 && k[a] - (box.lo[size_t(a)] << u) <= near) return true;
-            if (box.hi[size_t(a)] < part.dims[size_t(a)] && (box.hi[size_t(a)] << u) - k[a] <= near) return true;
-        }
-        return false;
-    };
-    struct CutFace {
-        Quad q;
-        uint32_t hex;
-        uint8_t face;
-        std::vector<int> ranks;  // where it is sent
-    };
-    std::vector<CutFace> cut;
-    if (comm && !box.empty()) {
-        std::vector<uint8_t> nearNode(nn);
-        for (size_t n = 0; n < nn; ++n) nearNode[n] = nearCut(mesh.nodes[n]);
-        struct LocalFace {
-            std::array<uint32_t, 4> first;  // local ids, sorted
-            std::pair<uint32_t, uint8_t> second;
-            bool operator<(const LocalFace& o) const { return first < o.first; }
-        };
-        std::vector<LocalFace> faces;
-        for (size_t h = 0; h < nh; ++h)
-            for (int f = 0; f < 6; ++f) {
-                std::array<uint32_t, 4> q;
-                bool all = true;
-                for (int v = 0; v < 4; ++v) {
-                    q[size_t(v)] = mesh.hexes[h][size_t(kFace[f][v])];
-                    all = all && nearNode[size_t(q[size_t(v)])];
-                }
-                if (!all) continue;
-                std::sort(q.begin(), q.end());
-                faces.push_back({q, {uint32_t(h), uint8_t(f)}});
-            }
-        std::sort(faces.begin(), faces.end());
-        for (size_t i = 0; i < faces.size();) {
-            size_t j = i;
-            while (j < faces.size() && faces[j].first == faces[i].first) ++j;
-            if (j - i > 2) throw InternalError("a face of rank " + std::to_string(me) + " is shared by more than two hexes");
-            if (j - i == 1) {
-                const std::array<uint32_t, 4>& q = faces[i].first;
-                bool onGrid = false;
-                for (int a = 0; a < 3 && !onGrid; ++a)
-                    for (int64_t plane : {int64_t(0), part.dims[size_t(a)] << u}) {
-                        bool on = true;
-                        for (int64_t n : q) on = on && mesh.nodes[size_t(n)][a] == plane;
-                        onGrid = onGrid || on;
-                    }
-                if (!onGrid) {
-                    CellBox around;
-                    for (int a = 0; a < 3; ++a) {
-                        around.lo[size_t(a)] = INT64_MAX;
-                        around.hi[size_t(a)] = INT64_MIN;
-                    }
-                    for (int64_t n : q)
-                        for (int a = 0; a < 3; ++a) {
-                            const int64_t c = std::min(mesh.nodes[size_t(n)][a] >> u, part.dims[size_t(a)] - 1);
-                            around.lo[size_t(a)] = std::min(around.lo[size_t(a)], c);
-                            around.hi[size_t(a)] = std::max(around.hi[size_t(a)], c + 1);
-                        }
-                    CutFace c;
-                    for (int v = 0; v < 4; ++v) c.q[size_t(v)] = piece.nodeIds[size_t(q[size_t(v)])];
-                    std::sort(c.q.begin(), c.q.end());
-                    c.hex = faces[i].second.first;
-                    c.face = faces[i].second.second;
-                    c.ranks = part.ranksMeeting(grown(around, 2, part.dims));
-                    for (int r : c.ranks)
-                        if (!std::binary_search(peers.begin(), peers.end(), r))
-                            throw InternalError("a face of rank " + std::to_string(me) + " may be shared with rank " +
-                                                std::to_string(r) + ", beyond the ranks it talks to");
-                    cut.push_back(std::move(c));
-                }
-            }
-            i = j;
-        }
-    }
-    if (!cut.empty() && !comm) throw InternalError("a one-rank piece has faces on a cut");
+    // --- 1. faces on the cut (dist/cut_faces.h) ------------------------------------------
+    const std::vector<CutFace> cut = matchCutFaces(part, piece, [&](size_t h) { return isKept(h); });
     FePieceContext ctx;
     ctx.blocks.resize(nBlocks);
     for (size_t b = 0; b < nBlocks; ++b) ctx.blocks[b] = blockTotals[b] > 0;
-    std::vector<CutFace> keptAcross;  // kept faces whose partner is kept: the element map
-    if (comm) {
-        std::map<int, Bytes> out;
-        for (const CutFace& c : cut)
-            for (int r : c.ranks) {
-                Bytes& b = out[r];
-                for (int64_t id : c.q) put(b, id);
-                put(b, uint8_t(isKept(c.hex)));
-            }
-        const std::vector<Bytes> in = exchange(out);
-        // The copies sent here of faces this rank also has: (face) -> (rank, kept). Faces
-        // sent here that this rank does not have were for another rank near them.
-        std::map<Quad, size_t> mine;
-        for (size_t i = 0; i < cut.size(); ++i) mine[cut[i].q] = i;
-        std::vector<int> across(cut.size(), -1);
-        std::vector<uint8_t> keptThere(cut.size(), 0);
-        for (size_t i = 0; i < peers.size(); ++i) {
-            Reader rd(in[i]);
-            while (!rd.done()) {
-                Quad q;
-                for (int64_t& id : q) id = rd.get<int64_t>();
-                const uint8_t k = rd.get<uint8_t>();
-                auto it = mine.find(q);
-                if (it == mine.end()) continue;
-                if (across[it->second] >= 0)
-                    throw InternalError("a face of rank " + std::to_string(me) + " is also a face of ranks " +
-                                        std::to_string(across[it->second]) + " and " + std::to_string(peers[i]));
-                across[it->second] = peers[i];
-                keptThere[it->second] = k;
-            }
-        }
-        for (size_t i = 0; i < cut.size(); ++i) {
-            const CutFace& c = cut[i];
-            if (across[i] < 0)
-                throw InternalError("the mesh is not conformal at rank " + std::to_string(me) + "'s cut: a face of hex " +
-                                    std::to_string(piece.hexIds[c.hex]) + " has no partner on any rank");
-            if (!isKept(c.hex)) continue;
-            if (keptThere[i]) keptAcross.push_back({c.q, c.hex, c.face, {across[i]}});
-            else ctx.cutSurface.push_back({c.hex, c.face});
-        }
+    std::vector<const CutFace*> keptAcross;  // kept faces whose partner is kept: the element map
+    for (const CutFace& c : cut) {
+        if (c.across < 0)
+            throw InternalError("the mesh is not conformal at rank " + std::to_string(me) + "'s cut: a face of hex " +
+                                std::to_string(piece.hexIds[c.hex]) + " has no partner on any rank");
+        if (!isKept(c.hex)) continue;
+        if (c.keptThere) keptAcross.push_back(&c);
+        else ctx.cutSurface.push_back({c.hex, c.face});
     }
     std::sort(ctx.cutSurface.begin(), ctx.cutSurface.end());
 
@@ -338,7 +190,7 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
                 allBits[pn] |= bits[i];
                 continue;
             }
-            const int o = piece.nodeIds[pn] >= piece.orphanBase ? 0 : ownerOfNode(part, mesh.nodes[pn], u);
+            const int o = ownerOfNode(part, mesh.nodes[pn], u, piece.nodeIds[pn], piece.orphanBase);
             if (o == me) throw InternalError("a node this rank owns is listed as another rank's");
             ownerOfModel[i] = o;
             asked[o].push_back(uint32_t(i));
@@ -461,7 +313,7 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
         std::vector<uint32_t> modelOf(nh, UINT32_MAX);
         for (size_t i = 0; i < mh; ++i) modelOf[ctx.hexOrder[i]] = uint32_t(i);
         std::map<int, std::vector<std::pair<uint32_t, uint8_t>>> faces;
-        for (const CutFace& c : keptAcross) faces[c.ranks[0]].push_back({modelOf[c.hex], c.face});
+        for (const CutFace* c : keptAcross) faces[c->across].push_back({modelOf[c->hex], c->face});
         for (auto& [r, f] : faces) {
             std::sort(f.begin(), f.end());
             sh.faceMaps.push_back({r, std::move(f)});

@@ -1,0 +1,164 @@
+#include "dist/cut_faces.h"
+
+#include <algorithm>
+#include <map>
+#include <string>
+
+#include "core/errors.h"
+#include "core/hex_topology.h"
+
+namespace hexrefine::dist {
+
+// The rank whose box holds base cell c (every cell of the grid has one).
+int ownerOfCell(const Partition& part, const std::array<int64_t, 3>& c) {
+    for (size_t r = 0; r < part.boxes.size(); ++r)
+        if (part.boxes[r].contains(c)) return int(r);
+    throw InternalError("no rank's box holds base cell " + std::to_string(c[0]) + "," + std::to_string(c[1]) + "," +
+                        std::to_string(c[2]));
+}
+
+// The owner of a node: the rank of the base cell whose half-open box holds it (the
+// refiner's rule; the grid's upper faces belong to the last cells).
+int ownerOfNode(const Partition& part, const Key& k, int unitShift, int64_t id, int64_t orphanBase) {
+    if (id >= orphanBase) return 0;
+    std::array<int64_t, 3> c;
+    for (int a = 0; a < 3; ++a) c[size_t(a)] = std::min(k[a] >> unitShift, part.dims[size_t(a)] - 1);
+    return ownerOfCell(part, c);
+}
+
+// The ranks a piece talks to: those within the ghost (a hex and its nodes are within 1
+// base cell of the cell that makes it; the ghost leaves room), and rank 0, which holds
+// the orphans (and so talks to all). Symmetric.
+std::vector<int> piecePeers(const Partition& part) {
+    std::vector<int> peers;
+    if (!part.distributed()) return peers;
+    const int me = part.rank;
+    peers = part.ranksMeeting(grown(part.owned(), kGhostCells, part.dims));
+    for (int r = 0; r < int(part.boxes.size()); ++r)
+        if (r != me && (me == 0 || r == 0)) peers.push_back(r);
+    std::sort(peers.begin(), peers.end());
+    peers.erase(std::unique(peers.begin(), peers.end()), peers.end());
+    return peers;
+}
+
+std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece, const std::function<bool(size_t)>& kept) {
+    const HexMesh& mesh = piece.mesh;
+    const size_t nh = mesh.hexCount(), nn = mesh.nodes.size();
+    const int me = part.rank, u = mesh.unitShift;
+    Comm* comm = part.distributed() ? part.comm : nullptr;
+    const std::vector<int> peers = piecePeers(part);
+    // A hex lies within one base cell of the final cell that makes it (3-templates merge
+    // nodes across cell faces), so the faces two ranks share are not all on the boxes'
+    // planes: they are the faces with no partner here, off the grid's faces, all of whose
+    // nodes lie within 1 base cell of the box's faces towards other ranks (a node is at
+    // most 1 base cell from every cell that uses it, core/partition.h). Each goes to every
+    // rank whose box meets its nodes' cells grown by 2, which includes the rank of the hex
+    // across and, by the same rule, makes that rank send its copy back.
+    const CellBox& box = part.owned();
+    const int64_t near = int64_t(1) << u;
+    auto nearCut = [&](const Key& k) {
+        for (int a = 0; a < 3; ++a) {
+            if (box.lo[size_t(a)] > 0 && k[a] - (box.lo[size_t(a)] << u) <= near) return true;
+            if (box.hi[size_t(a)] < part.dims[size_t(a)] && (box.hi[size_t(a)] << u) - k[a] <= near) return true;
+        }
+        return false;
+    };
+    std::vector<CutFace> cut;
+    if (comm && !box.empty()) {
+        std::vector<uint8_t> nearNode(nn);
+        for (size_t n = 0; n < nn; ++n) nearNode[n] = nearCut(mesh.nodes[n]);
+        struct LocalFace {
+            std::array<uint32_t, 4> first;  // local ids, sorted
+            std::pair<uint32_t, uint8_t> second;
+            bool operator<(const LocalFace& o) const { return first < o.first; }
+        };
+        std::vector<LocalFace> faces;
+        for (size_t h = 0; h < nh; ++h)
+            for (int f = 0; f < 6; ++f) {
+                std::array<uint32_t, 4> q;
+                bool all = true;
+                for (int v = 0; v < 4; ++v) {
+                    q[size_t(v)] = mesh.hexes[h][size_t(kFace[f][v])];
+                    all = all && nearNode[size_t(q[size_t(v)])];
+                }
+                if (!all) continue;
+                std::sort(q.begin(), q.end());
+                faces.push_back({q, {uint32_t(h), uint8_t(f)}});
+            }
+        std::sort(faces.begin(), faces.end());
+        for (size_t i = 0; i < faces.size();) {
+            size_t j = i;
+            while (j < faces.size() && faces[j].first == faces[i].first) ++j;
+            if (j - i > 2) throw InternalError("a face of rank " + std::to_string(me) + " is shared by more than two hexes");
+            if (j - i == 1) {
+                const std::array<uint32_t, 4>& q = faces[i].first;
+                bool onGrid = false;
+                for (int a = 0; a < 3 && !onGrid; ++a)
+                    for (int64_t plane : {int64_t(0), part.dims[size_t(a)] << u}) {
+                        bool on = true;
+                        for (int64_t n : q) on = on && mesh.nodes[size_t(n)][a] == plane;
+                        onGrid = onGrid || on;
+                    }
+                if (!onGrid) {
+                    CellBox around;
+                    for (int a = 0; a < 3; ++a) {
+                        around.lo[size_t(a)] = INT64_MAX;
+                        around.hi[size_t(a)] = INT64_MIN;
+                    }
+                    for (int64_t n : q)
+                        for (int a = 0; a < 3; ++a) {
+                            const int64_t c = std::min(mesh.nodes[size_t(n)][a] >> u, part.dims[size_t(a)] - 1);
+                            around.lo[size_t(a)] = std::min(around.lo[size_t(a)], c);
+                            around.hi[size_t(a)] = std::max(around.hi[size_t(a)], c + 1);
+                        }
+                    CutFace c;
+                    for (int v = 0; v < 4; ++v) c.q[size_t(v)] = piece.nodeIds[size_t(q[size_t(v)])];
+                    std::sort(c.q.begin(), c.q.end());
+                    c.hex = faces[i].second.first;
+                    c.face = faces[i].second.second;
+                    c.ranks = part.ranksMeeting(grown(around, 2, part.dims));
+                    for (int r : c.ranks)
+                        if (!std::binary_search(peers.begin(), peers.end(), r))
+                            throw InternalError("a face of rank " + std::to_string(me) + " may be shared with rank " +
+                                                std::to_string(r) + ", beyond the ranks it talks to");
+                    cut.push_back(std::move(c));
+                }
+            }
+            i = j;
+        }
+    }
+    if (!comm) return cut;
+    std::map<int, Bytes> out;
+    for (const CutFace& c : cut)
+        for (int r : c.ranks) {
+            Bytes& b = out[r];
+            for (int64_t id : c.q) put(b, id);
+            put(b, uint8_t(kept(c.hex)));
+        }
+    std::vector<std::pair<int, Bytes>> sends;
+    for (int r : peers) sends.emplace_back(r, std::move(out[r]));
+    const std::vector<Bytes> in = comm->exchange(sends, peers);
+    // The copies sent here of faces this rank also has. Faces sent here that this rank
+    // does not have were for another rank near them.
+    std::map<Quad, size_t> mine;
+    for (size_t i = 0; i < cut.size(); ++i) mine[cut[i].q] = i;
+    for (size_t i = 0; i < peers.size(); ++i) {
+        Reader rd(in[i]);
+        while (!rd.done()) {
+            Quad q;
+            for (int64_t& id : q) id = rd.get<int64_t>();
+            const uint8_t k = rd.get<uint8_t>();
+            auto it = mine.find(q);
+            if (it == mine.end()) continue;
+            CutFace& c = cut[it->second];
+            if (c.across >= 0)
+                throw InternalError("a face of rank " + std::to_string(me) + " is also a face of ranks " +
+                                    std::to_string(c.across) + " and " + std::to_string(peers[i]));
+            c.across = peers[i];
+            c.keptThere = k;
+        }
+    }
+    return cut;
+}
+
+}  // namespace hexrefine::dist

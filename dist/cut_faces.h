@@ -1,0 +1,50 @@
+// cut_faces.h: the faces two ranks' parts share, matched across the cut, and who owns
+// what near it.
+//
+// A hex lies within one base cell of the final cell that makes it (3-templates merge
+// nodes across cell faces), so the faces two ranks share are not all on the boxes'
+// planes. They are the faces with no partner on the rank, off the grid's faces, all of
+// whose nodes lie within 1 base cell of the box's faces towards other ranks (a node is at
+// most 1 base cell from every cell that uses it, core/partition.h). Each goes to every
+// rank whose box meets its nodes' cells grown by 2, which includes the rank of the hex
+// across and, by the same rule, makes that rank send its copy back: one exchange with the
+// ranks nearby, 33 bytes per face. Used by the FE pieces (dist/fe_piece.h: the kept
+// region's surface across a cut, element maps) and by validation (conformity across the
+// cut, dist/validate_parts.h).
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+#include "core/partition.h"
+#include "dist/piece.h"
+
+namespace hexrefine::dist {
+
+using Quad = std::array<int64_t, 4>;  // a face's global node ids, sorted
+
+// The ranks a piece talks to: those within the ghost, and rank 0, which holds the
+// orphans (and so talks to all). Symmetric; empty for a one-rank partition.
+std::vector<int> piecePeers(const Partition& part);
+
+// The rank whose box holds base cell c, and the owner of a node: the rank of the base
+// cell whose half-open box holds it (the refiner's rule), or rank 0 for the orphans.
+int ownerOfCell(const Partition& part, const std::array<int64_t, 3>& c);
+int ownerOfNode(const Partition& part, const Key& k, int unitShift, int64_t id, int64_t orphanBase);
+
+struct CutFace {
+    Quad q;
+    uint32_t hex;  // piece hex
+    uint8_t face;  // local face
+    std::vector<int> ranks;  // where it was sent
+    int across = -1;         // the rank holding its partner; -1: none (not conformal)
+    uint8_t keptThere = 0;   // that rank's kept(partner)
+};
+
+// Collective: the piece's faces that may be shared with another rank, each with its
+// partner's rank and kept flag. `kept` tells the partner rank about this rank's hex.
+std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece, const std::function<bool(size_t)>& kept);
+
+}  // namespace hexrefine::dist
