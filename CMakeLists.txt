@@ -94,6 +94,7 @@ add_library(hexrefine_dist STATIC
   dist/piece.cpp
   dist/fe_piece.cpp
   dist/cut_faces.cpp
+  dist/validate_parts.cpp
   dist/thread_comm.cpp
   dist/mpi_comm.cpp
 )

@@ -77,44 +77,15 @@ private:
     std::array<std::atomic<uint64_t>, kKinds> threshold_;
 };
 
-// An exact sum of 128-bit integers: the high and low 64-bit halves summed apart, so
-// 2^32 terms of up to 2^126 add up without overflow, in any order.
-struct ExactSum {
-    I128 high = 0;
-    unsigned __int128 low = 0;
-    void add(I128 v) {
-        high += v >> 64;  // arithmetic shift: v = high * 2^64 + low
-        low += uint64_t(v);
-    }
-    void add(const ExactSum& o) {
-        high += o.high;
-        low += o.low;
-    }
-    ExactSum normalised() const {
-        ExactSum n;
-        n.high = high + I128(low >> 64);
-        n.low = uint64_t(low);
-        return n;
-    }
-    friend bool operator==(const ExactSum& a, const ExactSum& b) {
-        const ExactSum x = a.normalised(), y = b.normalised();
-        return x.high == y.high && x.low == y.low;
-    }
-    double toDouble() const {
-        const ExactSum n = normalised();
-        return std::ldexp(double(n.high), 64) + double(uint64_t(n.low));
-    }
-};
-
 // 12 x the domain's volume in units^3, exactly, when it fits in an ExactSum.
-bool domainVolume12(const HexMesh& m, ExactSum& out) {
+bool domainVolume12(const GridSpec& grid, int unitShift, ExactSum& out) {
     I128 p = 12;
     for (int a = 0; a < 3; ++a) {
-        const int64_t d = m.grid.dims[size_t(a)];
+        const int64_t d = grid.dims[size_t(a)];
         if (d < 0 || d >= (int64_t(1) << 30)) return false;
         p *= d;
     }
-    const int s = 3 * m.unitShift;  // p < 2^94
+    const int s = 3 * unitShift;  // p < 2^94
     if (s < 0 || s > 3 * 40) return false;
     if (s >= 64) {
         out.high = p << (s - 64);
@@ -287,7 +258,9 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
           << m.grid.origin[2] + double(k.z) * s << ")";
         return o.str();
     };
-    auto hexStr = [&](size_t h) { return "hex " + std::to_string(h); };
+    // Hexes by their id in the whole mesh (a rank's part: options.hexIds).
+    auto gid = [&](size_t h) { return options.hexIds ? uint64_t((*options.hexIds)[h]) : uint64_t(h); };
+    auto hexStr = [&](size_t h) { return "hex " + std::to_string(gid(h)); };
     std::array<int64_t, 3> extent;
     for (int a = 0; a < 3; ++a) extent[a] = m.grid.dims[a] << m.unitShift;
 
@@ -330,10 +303,12 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
             std::vector<std::pair<uint32_t, uint8_t>> boundary;
         };
         tbb::enumerable_thread_specific<Tally> tallies;
-        auto faceKey = [](const FaceEntry& e) { return uint64_t(e.hex) << 3 | e.face; };
+        auto faceKey = [&](const FaceEntry& e) { return gid(e.hex) << 3 | e.face; };
+        const auto* across = options.acrossCut;
         faces.forEachGroup([&](uint32_t n, const FaceEntry* g, size_t k) {
             Tally& t = tallies.local();
             if (k == 1) {
+                if (across && std::binary_search(across->begin(), across->end(), std::make_pair(g->hex, g->face))) return;
                 t.boundary.push_back({g->hex, g->face});
                 if (!boxDomain) return;
                 // Must lie on the domain boundary.
@@ -355,7 +330,7 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
                 if (g[0].succ == g[1].pred && g[0].pred == g[1].succ) return;
                 ++t.misoriented;
                 log.add(ProblemLog::Misoriented, faceKey(g[0]), [&] {
-                    return "hexes " + std::to_string(g[0].hex) + " and " + std::to_string(g[1].hex) +
+                    return "hexes " + std::to_string(gid(g[0].hex)) + " and " + std::to_string(gid(g[1].hex)) +
                            " share a face with the same orientation";
                 });
             } else {
@@ -418,7 +393,7 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
             const Key& k0 = m.nodes[m.hexes[h][0]];
             if (r.sjChecked && !(std::abs((*stored)[h] - (*sj)[h]) <= options.sjTolerance)) {
                 ++acc.sj;
-                log.add(ProblemLog::StoredSJ, h, [&] {
+                log.add(ProblemLog::StoredSJ, gid(h), [&] {
                     std::ostringstream o;
                     o << hexStr(h) << " at " << keyStr(k0) << " has a stored scaled Jacobian of " << (*stored)[h]
                       << ", but its shape gives " << (*sj)[h];
@@ -428,7 +403,7 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
             HexKeys rel;
             if (!relativeKeys(m, h, rel)) {
                 ++acc.oversized;
-                log.add(ProblemLog::Oversized, h, [&] {
+                log.add(ProblemLog::Oversized, gid(h), [&] {
                     return hexStr(h) + " at " + keyStr(k0) + " spans more than 2^37 lattice units: too large to be a cell";
                 });
                 if (minCornerJacobian(localPoints(m, h)) <= 0) ++acc.inverted;
@@ -439,7 +414,7 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
             const bool valid = box ? boxVolume > 0 : cornerJacobiansPositive(rel);
             if (!valid) {
                 ++acc.inverted;
-                log.add(ProblemLog::Inverted, h, [&] {
+                log.add(ProblemLog::Inverted, gid(h), [&] {
                     return hexStr(h) + " is inverted (corner Jacobian <= 0) at " + keyStr(k0);
                 });
             }
@@ -460,7 +435,7 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
             if (r.levelsChecked)
                 if (const char* why = levelMismatch(m, h, lo, hi, centroid, box)) {
                     ++acc.level;
-                    log.add(ProblemLog::Level, h, [&] {
+                    log.add(ProblemLog::Level, gid(h), [&] {
                         return hexStr(h) + " at " + keyStr(centroid) + " has level " + std::to_string(m.level[h]) +
                                " and template " + std::to_string(int(m.origin[h])) + ", but " + why;
                     });
@@ -472,7 +447,7 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
             for (int a = 0; a < 3; ++a) ok = ok && (hi[a] - lo[a]) * 4 <= size * 5;
             if (!ok) {
                 ++acc.coverage;
-                log.add(ProblemLog::Coverage, h, [&] {
+                log.add(ProblemLog::Coverage, gid(h), [&] {
                     return hexStr(h) + " at " + keyStr(centroid) + " is coarser than its target level " +
                            std::to_string(t);
                 });
@@ -496,15 +471,20 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
                 for (int j = i + 1; j < 8; ++j) repeats = repeats || c[i] == c[j];
             if (!repeats) continue;
             ++shown;
-            log.add(ProblemLog::Degenerate, h, [&] { return hexStr(h) + " repeats a node"; });
+            log.add(ProblemLog::Degenerate, gid(h), [&] { return hexStr(h) + " repeats a node"; });
         }
-    const double h3 = std::pow(m.grid.cellSize, 3);
-    r.volume = volume.toDouble() / 12 * std::ldexp(h3, -3 * m.unitShift);
-    r.domainVolume = double(m.grid.dims[0]) * double(m.grid.dims[1]) * double(m.grid.dims[2]) * h3;
-    ExactSum domain;
-    r.volumeEqual = r.oversizedHexes == 0 && domainVolume12(m, domain) && volume == domain;
+    r.volume12 = volume;
+    setVolumes(r, m.grid, m.unitShift);
     r.problems = log.list();
     return r;
+}
+
+void setVolumes(ValidationReport& r, const GridSpec& grid, int unitShift) {
+    const double h3 = std::pow(grid.cellSize, 3);
+    r.volume = r.volume12.toDouble() / 12 * std::ldexp(h3, -3 * unitShift);
+    r.domainVolume = double(grid.dims[0]) * double(grid.dims[1]) * double(grid.dims[2]) * h3;
+    ExactSum domain;
+    r.volumeEqual = r.oversizedHexes == 0 && domainVolume12(grid, unitShift, domain) && r.volume12 == domain;
 }
 
 std::string formatValidation(const ValidationReport& r) {

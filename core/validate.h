@@ -18,6 +18,7 @@
 #pragma once
 
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -52,6 +53,35 @@ QualitySums qualitySums(const BigVector<float>& sj);
 // Scaled Jacobian of every hex.
 BigVector<float> scaledJacobians(const HexMesh& mesh);
 
+// An exact sum of 128-bit integers: the high and low 64-bit halves summed apart, so
+// 2^32 terms of up to 2^126 add up without overflow, in any order (and over ranks).
+struct ExactSum {
+    __int128 high = 0;
+    unsigned __int128 low = 0;
+    void add(__int128 v) {
+        high += v >> 64;  // arithmetic shift: v = high * 2^64 + low
+        low += uint64_t(v);
+    }
+    void add(const ExactSum& o) {
+        high += o.high;
+        low += o.low;
+    }
+    ExactSum normalised() const {
+        ExactSum n;
+        n.high = high + __int128(low >> 64);
+        n.low = uint64_t(low);
+        return n;
+    }
+    friend bool operator==(const ExactSum& a, const ExactSum& b) {
+        const ExactSum x = a.normalised(), y = b.normalised();
+        return x.high == y.high && x.low == y.low;
+    }
+    double toDouble() const {
+        const ExactSum n = normalised();
+        return std::ldexp(double(n.high), 64) + double(uint64_t(n.low));
+    }
+};
+
 struct ValidationReport {
     int64_t hexes = 0, nodes = 0;
     int64_t duplicateNodes = 0, unusedNodes = 0, degenerateHexes = 0;
@@ -71,6 +101,7 @@ struct ValidationReport {
     int64_t coverageViolations = 0;
     double volume = 0, domainVolume = 0;
     bool volumeEqual = false;  // exactly (the sums of exact volumes)
+    ExactSum volume12;         // 12 x the volume in units^3, exactly
     std::vector<std::string> problems;  // the first few of each kind, with locations
 
     bool conforming() const {
@@ -107,6 +138,11 @@ struct ValidateOptions {
     // Distance in units within which a node counts as on another face: 0 for exact
     // lattice keys, more for keys snapped from a foreign file's floating-point points.
     double tolerance = 0;
+    // A rank's part (dist/validate_parts.h): its faces with one hex here whose partner is
+    // on another rank (sorted (hex, face)), neither open nor on the boundary; and each
+    // hex's id in the whole mesh, for the messages and their order.
+    const std::vector<std::pair<uint32_t, uint8_t>>* acrossCut = nullptr;
+    const std::vector<int64_t>* hexIds = nullptr;
 };
 
 ValidationReport validate(const HexMesh& mesh, const ValidateOptions& options);
@@ -114,6 +150,9 @@ ValidationReport validate(const HexMesh& mesh, const ValidateOptions& options);
 // Shorthand with per-base-cell targets.
 ValidationReport validateMesh(const HexMesh& mesh, const std::vector<uint8_t>* baseLevels = nullptr,
                               const BigVector<float>* sj = nullptr);
+
+// volume, domainVolume and volumeEqual from volume12 and oversizedHexes.
+void setVolumes(ValidationReport& r, const GridSpec& grid, int unitShift);
 
 // Multi-line human-readable summary.
 std::string formatValidation(const ValidationReport& r);

@@ -31,7 +31,6 @@ bool isExodusPath(const std::string& path) {
 }
 
 bool needsJoinedMesh(const JobSpec& s) {
-    if (s.validate) return true;
     for (const std::string& o : s.outputs)
         if (extensionOf(o) != ".pvtu" && !(s.perRank && isExodusPath(o))) return true;
     return false;

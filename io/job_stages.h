@@ -86,7 +86,7 @@ Partition rankBoxes(const JobSpec& s, const GridSpec& grid, const RefinementTarg
 std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in, const Partition& part,
                                             RefineOutput& out, const RunSummary& sum, CommitGroup& files,
                                             bool wantFe);
-// Whether some output or --validate needs the whole mesh on rank 0 (dist/join).
+// Whether some output needs the whole mesh on rank 0 (dist/join).
 bool needsJoinedMesh(const JobSpec& s);
 // Without a join: the summary's mesh, FE model and quality figures from every rank's part
 // and FE piece, by reductions that give the serial figures exactly. Collective; complete

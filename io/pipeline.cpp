@@ -19,6 +19,7 @@
 #include "dist/join.h"
 #include "dist/fe_piece.h"
 #include "dist/piece.h"
+#include "dist/validate_parts.h"
 #include "io/atomic_file.h"
 #include "io/fe_writers.h"
 #include "io/job_stages.h"
@@ -204,10 +205,10 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     RefineOptions ro = s.refine;
     ro.progress = [&](const std::string& st, double f) { progress(st, 0.1 + 0.6 * f); };
     // The refined mesh and the passes' marks are kept past the FE model only for what
-    // still reads them: a .vdb output and --validate.
+    // still reads them: a .vdb output (--validate runs before the FE model).
     bool wantsVdb = false;
     for (const std::string& o : s.outputs) wantsVdb = wantsVdb || extensionOf(o) == ".vdb";
-    const bool keepsRefined = wantsVdb || s.validate;
+    const bool keepsRefined = wantsVdb;
     if (wantsVdb) checkVdbOutput(grid, targets.levels());  // before the work, not after it
     RefineArtifacts artifacts;
     // Each rank refines its box; rank 0 gets the whole mesh and does the rest alone.
@@ -215,7 +216,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     bool ownFiles = false;  // .pvtu pieces or per-rank Exodus files: written by each rank
     for (const std::string& o : s.outputs)
         ownFiles = ownFiles || extensionOf(o) == ".pvtu" || (s.perRank && stage::isExodusPath(o));
-    part.pieceNodes = ownFiles;
+    part.pieceNodes = ownFiles || s.validate;
     if (comm) comm->inLockstep = true;
     RankSummary me;
     me.lo = part.owned().lo;
@@ -230,8 +231,21 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     }
     // Each rank's own files, into their temporaries now (the part is joined next); moved
     // into place with rank 0's files, or removed with them.
-    // When every output is a rank's own file (and no --validate), nothing is joined: the
-    // report's figures come from the ranks' parts by exact reductions.
+    // --validate: every rank checks its part and the faces across its cut, and rank 0
+    // gets the whole mesh's figures (dist/validate_parts.h).
+    if (s.validate) {
+        const auto t0 = Clock::now();
+        log.cpuMark = processCpuSeconds();
+        progress("validating", 0.71);
+        ValidateOptions vo;
+        vo.coverage = coverageFromSplitCells(out.mesh.unitShift, splitRecords(targets));
+        vo.sj = &out.scaledJacobian;
+        result.validation = dist::validateParts(part, out, vo);
+        result.validated = true;
+        log.phase("validation", t0);
+    }
+    // When every output is a rank's own file, nothing is joined: the report's figures
+    // come from the ranks' parts by exact reductions.
     const bool joins = stage::needsJoinedMesh(s);
     CommitGroup pieceFiles;
     const std::optional<dist::FePiece> fe = stage::writeRankFiles(s, in, part, out, sum, pieceFiles, !joins);
@@ -346,17 +360,6 @@ void finishOnRoot(const JobSpec& s, const stage::JobPlan& plan, const stage::Job
                  OutputSources{model, info, records, grid, targets, artifacts, out, levelSet.get(), lsScale,
                                int(part.boxes.size())},
                  temps, log);
-    if (s.validate) {
-        t0 = Clock::now();
-        cpuMark = processCpuSeconds();
-        progress("validating", 0.97);
-        ValidateOptions vo;
-        vo.coverage = coverageFromSplitCells(out.mesh.unitShift, records);
-        vo.sj = &out.scaledJacobian;
-        result.validation = validate(out.mesh, vo);
-        result.validated = true;
-        phase("validation", t0);
-    }
     stage::commitWithReport(s, files, pieceFiles, result, start);
     progress("done", 1.0);
 }

@@ -15,9 +15,11 @@
 #include "core/fe_model.h"
 #include "core/hex_topology.h"
 #include "core/refiner.h"
+#include "core/targets.h"
 #include "core/validate.h"
 #include "dist/decomposition.h"
 #include "dist/fe_piece.h"
+#include "dist/validate_parts.h"
 #include "dist/join.h"
 #include "dist/thread_comm.h"
 #include "tests/test_scale.h"
@@ -270,7 +272,9 @@ void expectPiecesMakeTheModel(const FeModel& M, const std::vector<dist::FePiece>
             ASSERT_GE(s.nodeIds[n], 0);
             ASSERT_LT(s.nodeIds[n], int64_t(M.mesh.nodes.size()));
             ASSERT_EQ(m.mesh.nodes[n], M.mesh.nodes[size_t(s.nodeIds[n])]) << "node " << s.nodeIds[n];
-            if (n > 0) ASSERT_LT(s.nodeIds[n - 1], s.nodeIds[n]) << "nodes out of the whole model's order";
+            if (n > 0) {
+                ASSERT_LT(s.nodeIds[n - 1], s.nodeIds[n]) << "nodes out of the whole model's order";
+            }
             nodesOf[size_t(s.rank)].insert(s.nodeIds[n]);
         }
         for (size_t h = 0; h < m.mesh.hexCount(); ++h) {
@@ -428,4 +432,93 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
     }
     EXPECT_GT(shared, 0) << "no piece shared a node: the maps were never exercised";
     EXPECT_GT(nonManifold, 0) << "no case had a non-manifold edge: their count was never checked";
+}
+
+// --- --validate over the parts (dist/validate_parts.h) -------------------------------------
+
+namespace {
+
+// Every rank validates its part; rank 0's report, the whole mesh's serial one. With
+// `breakHex`, each run first swaps two corners of the first hex of rank 1 that uses
+// another rank's node (so that the damage reaches across the cut), and the serial mesh
+// gets the same swap.
+void expectValidationOfParts(const Case& c, bool breakHex, const std::string& what, bool* broke = nullptr) {
+    SCOPED_TRACE(what);
+    RefineOptions ro;
+    RefineOutput serial = refine(c.grid, c.targets, ro);
+    const auto coverage = coverageFromSplitCells(serial.mesh.unitShift, splitRecords(c.targets));
+    int64_t brokenHex = -1;  // global id
+    ValidationReport d;
+    dist::runRanks(int(c.boxes.size()), [&](Comm& comm) {
+        Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
+        RefineOutput out = refine(c.grid, c.targets, ro, nullptr, &part);
+        if (breakHex && comm.rank() == 1) {
+            const dist::MeshPiece piece = dist::pieceOf(out);
+            for (size_t h = 0; h < out.mesh.hexCount() && brokenHex < 0; ++h)
+                if (std::binary_search(out.foreignIds.begin(), out.foreignIds.end(), int64_t(out.mesh.hexes[h][0]))) {
+                    std::swap(out.mesh.hexes[h][0], out.mesh.hexes[h][6]);
+                    brokenHex = piece.hexIds[h];
+                }
+        }
+        ValidateOptions vo;
+        vo.coverage = coverage;
+        vo.sj = &out.scaledJacobian;
+        const ValidationReport r = dist::validateParts(part, out, vo);
+        if (comm.rank() == 0) d = r;
+    });
+    if (broke) *broke = brokenHex >= 0;
+    if (brokenHex >= 0) std::swap(serial.mesh.hexes[size_t(brokenHex)][0], serial.mesh.hexes[size_t(brokenHex)][6]);
+    ValidateOptions vo;
+    vo.coverage = coverage;
+    vo.sj = &serial.scaledJacobian;
+    const ValidationReport s = validate(serial.mesh, vo);
+    EXPECT_EQ(d.hexes, s.hexes);
+    EXPECT_EQ(d.nodes, s.nodes);
+    EXPECT_EQ(d.duplicateNodes, s.duplicateNodes);
+    EXPECT_EQ(d.unusedNodes, s.unusedNodes);
+    EXPECT_EQ(d.boundaryFaces, s.boundaryFaces);
+    EXPECT_EQ(d.unmatchedInteriorFaces, s.unmatchedInteriorFaces);
+    EXPECT_EQ(d.overSharedFaces, s.overSharedFaces);
+    EXPECT_EQ(d.misorientedFaces, s.misorientedFaces);
+    EXPECT_EQ(d.invertedHexes, s.invertedHexes);
+    EXPECT_EQ(d.coverageViolations, s.coverageViolations);
+    EXPECT_EQ(d.levelMismatches, s.levelMismatches);
+    EXPECT_TRUE(d.volume12 == s.volume12);
+    EXPECT_EQ(d.volume, s.volume);
+    EXPECT_EQ(d.volumeEqual, s.volumeEqual);
+    EXPECT_EQ(d.quality.meanSJ, s.quality.meanSJ);
+    EXPECT_EQ(d.quality.minSJ, s.quality.minSJ);
+    EXPECT_EQ(d.quality.histogram, s.quality.histogram);
+    if (!breakHex) {
+        EXPECT_EQ(d.hangingFaces, s.hangingFaces);
+        EXPECT_TRUE(d.ok()) << formatValidation(d);
+        EXPECT_EQ(d.problems, s.problems);
+    } else if (brokenHex >= 0) {
+        EXPECT_FALSE(d.ok());
+        EXPECT_GT(d.unmatchedInteriorFaces, 0);
+    }
+}
+
+}  // namespace
+
+TEST(Distributed, ValidatingThePartsGivesTheSerialFigures) {
+    for (uint64_t seed = 0; seed < uint64_t(scaled(60, 5)); ++seed) {
+        const Case c = randomCase(seed + 2000);
+        expectValidationOfParts(c, false, "seed " + std::to_string(seed) + ": " + c.what);
+        if (::testing::Test::HasFailure()) return;
+    }
+}
+
+// A mesh broken on purpose across a cut: the parts' validation finds what the serial
+// validation of the same broken mesh finds.
+TEST(Distributed, ValidatingThePartsFindsAMeshBrokenAcrossACut) {
+    int broken = 0;
+    for (uint64_t seed = 0; seed < uint64_t(scaled(30, 5)); ++seed) {
+        const Case c = randomCase(seed + 3000);
+        bool broke = false;
+        expectValidationOfParts(c, true, "seed " + std::to_string(seed) + ": " + c.what, &broke);
+        if (::testing::Test::HasFailure()) return;
+        broken += broke;
+    }
+    EXPECT_GT(broken, 0) << "no case had a hex to break";
 }

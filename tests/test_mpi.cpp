@@ -255,13 +255,14 @@ TEST_F(Mpi, PerRankExodusSetsReassembleToTheSerialMesh) {
 
 // When every output is a rank's own file, nothing is joined on rank 0: the report's
 // figures (hexes per level and template, kept counts, blocks, sets, quality to the last
-// bit of the mean, non-manifold edges) come from exact reductions over the ranks, and
-// equal the plain run's, which joins nothing and builds the whole model.
+// bit of the mean, non-manifold edges, and --validate's verdict and figures) come from
+// exact reductions over the ranks, and equal the plain run's, which builds the whole
+// model.
 TEST_F(Mpi, PerRankOnlyRunsReportTheSerialFiguresWithoutAJoin) {
     const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
     for (const std::string keep : {"inside", "outside"}) {
         SCOPED_TRACE("keep " + keep);
-        const std::string args = "refine " + bunny + " --levels 2 --cells 16 --keep " + keep + " -q";
+        const std::string args = "refine " + bunny + " --levels 2 --cells 16 --keep " + keep + " --validate -q";
         Result s = run(args + " -o " + path("j.exo") + " --report " + path("j.json"));
         ASSERT_EQ(s.status, 0) << s.err;
         for (int np : {1, 3}) {

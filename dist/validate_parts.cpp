@@ -1,0 +1,99 @@
+#include "dist/validate_parts.h"
+
+#include <algorithm>
+#include <map>
+
+#include "core/errors.h"
+#include "dist/cut_faces.h"
+#include "dist/piece.h"
+
+namespace hexrefine::dist {
+
+ValidationReport validateParts(const Partition& part, const RefineOutput& out, ValidateOptions options) {
+    if (!part.distributed()) return validate(out.mesh, options);
+    Comm& comm = *part.comm;
+    const MeshPiece piece = pieceOf(out);
+    const std::vector<CutFace> cut = matchCutFaces(part, piece, [](size_t) { return true; });
+    std::vector<std::pair<uint32_t, uint8_t>> across;
+    for (const CutFace& c : cut)
+        if (c.across >= 0) across.push_back({c.hex, c.face});
+    std::sort(across.begin(), across.end());
+    options.acrossCut = &across;
+    options.hexIds = &piece.hexIds;
+    if (options.sj) options.sj = &piece.scaledJacobian;
+    ValidationReport r = validate(piece.mesh, options);
+
+    // Unused nodes: an owned node no hex here uses may be used by another rank's.
+    const HexMesh& m = piece.mesh;
+    std::vector<uint8_t> used(m.nodes.size(), 0);
+    for (const auto& hex : m.hexes)
+        for (uint32_t n : hex) used[n] = 1;
+    const std::vector<int> peers = piecePeers(part);
+    std::map<int, Bytes> ask;
+    for (int64_t g : out.foreignIds) {
+        const size_t n = size_t(std::lower_bound(piece.nodeIds.begin(), piece.nodeIds.end(), g) - piece.nodeIds.begin());
+        const int o = ownerOfNode(part, m.nodes[n], m.unitShift, g, piece.orphanBase);
+        if (!std::binary_search(peers.begin(), peers.end(), o))
+            throw InternalError("validation: a node of rank " + std::to_string(part.rank) + " is owned by rank " +
+                                std::to_string(o) + ", which it does not talk to");
+        put(ask[o], g);
+    }
+    std::vector<std::pair<int, Bytes>> sends;
+    for (int p : peers) sends.emplace_back(p, std::move(ask[p]));
+    int64_t usedElsewhere = 0;
+    for (const Bytes& b : comm.exchange(sends, peers)) {
+        Reader rd(b);
+        while (!rd.done()) {
+            const int64_t g = rd.get<int64_t>();
+            auto it = std::lower_bound(piece.nodeIds.begin(), piece.nodeIds.end(), g);
+            if (it == piece.nodeIds.end() || *it != g)
+                throw InternalError("validation: rank " + std::to_string(part.rank) + " is asked about node " +
+                                    std::to_string(g) + ", which it does not hold");
+            uint8_t& u = used[size_t(it - piece.nodeIds.begin())];
+            usedElsewhere += u == 0;
+            u = 1;
+        }
+    }
+
+    // Counts summed; quality and volume exactly; problems gathered by rank.
+    std::vector<int64_t> c = {int64_t(m.hexCount()), int64_t(out.mesh.nodes.size()), r.duplicateNodes,
+                              r.unusedNodes - usedElsewhere, r.degenerateHexes, r.boundaryFaces, r.unmatchedInteriorFaces,
+                              r.overSharedFaces, r.misorientedFaces, r.hangingFaces, r.invertedHexes, r.oversizedHexes,
+                              r.sjMismatches, r.levelMismatches, r.coverageViolations};
+    comm.sum(c);
+    size_t k = 0;
+    for (int64_t* f : {&r.hexes, &r.nodes, &r.duplicateNodes, &r.unusedNodes, &r.degenerateHexes, &r.boundaryFaces,
+                       &r.unmatchedInteriorFaces, &r.overSharedFaces, &r.misorientedFaces, &r.hangingFaces,
+                       &r.invertedHexes, &r.oversizedHexes, &r.sjMismatches, &r.levelMismatches, &r.coverageViolations})
+        *f = c[k++];
+    const BigVector<float> sj = options.sj ? piece.scaledJacobian : scaledJacobians(m);
+    Bytes mine;
+    put(mine, qualitySums(sj));
+    put(mine, r.volume12);
+    for (const std::string& p : r.problems) {
+        put(mine, uint32_t(p.size()));
+        mine.insert(mine.end(), p.begin(), p.end());
+    }
+    const std::vector<Bytes> all = comm.gather(std::move(mine), 0);
+    if (part.rank != 0) return r;  // incomplete: rank 0 has the figures
+    QualitySums q;
+    ExactSum volume;
+    std::vector<std::string> problems;
+    for (const Bytes& b : all) {
+        Reader rd(b);
+        q.add(rd.get<QualitySums>());
+        volume.add(rd.get<ExactSum>());
+        while (!rd.done()) {
+            const uint32_t n = rd.get<uint32_t>();
+            const Bytes text = rd.bytes(n);
+            if (problems.size() < 20) problems.emplace_back(text.begin(), text.end());
+        }
+    }
+    r.quality = q.stats();
+    r.volume12 = volume;
+    setVolumes(r, out.mesh.grid, out.mesh.unitShift);
+    r.problems = problems;
+    return r;
+}
+
+}  // namespace hexrefine::dist
