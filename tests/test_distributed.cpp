@@ -454,8 +454,11 @@ void expectValidationOfParts(const Case& c, bool breakHex, const std::string& wh
         RefineOutput out = refine(c.grid, c.targets, ro, nullptr, &part);
         if (breakHex && comm.rank() == 1) {
             const dist::MeshPiece piece = dist::pieceOf(out);
+            auto foreign = [&](uint32_t n) {
+                return std::binary_search(out.foreignIds.begin(), out.foreignIds.end(), int64_t(n));
+            };
             for (size_t h = 0; h < out.mesh.hexCount() && brokenHex < 0; ++h)
-                if (std::binary_search(out.foreignIds.begin(), out.foreignIds.end(), int64_t(out.mesh.hexes[h][0]))) {
+                if (std::any_of(out.mesh.hexes[h].begin(), out.mesh.hexes[h].end(), foreign)) {
                     std::swap(out.mesh.hexes[h][0], out.mesh.hexes[h][6]);
                     brokenHex = piece.hexIds[h];
                 }
@@ -513,7 +516,7 @@ TEST(Distributed, ValidatingThePartsGivesTheSerialFigures) {
 // validation of the same broken mesh finds.
 TEST(Distributed, ValidatingThePartsFindsAMeshBrokenAcrossACut) {
     int broken = 0;
-    for (uint64_t seed = 0; seed < uint64_t(scaled(30, 5)); ++seed) {
+    for (uint64_t seed = 0; broken < scaled(30, 5) && seed < 400; ++seed) {
         const Case c = randomCase(seed + 3000);
         bool broke = false;
         expectValidationOfParts(c, true, "seed " + std::to_string(seed) + ": " + c.what, &broke);
