@@ -8,14 +8,18 @@
 
 namespace hexrefine::dist {
 
-MeshPiece pieceOf(const RefineOutput& part) {
+namespace {
+
+// From a part's arrays; with `own`, the part's node keys, hexes and scaled Jacobians are
+// taken over (the hexes renumbered in place) instead of copied.
+MeshPiece makePiece(const RefineOutput& part, RefineOutput* own) {
     MeshPiece p;
     p.mesh.grid = part.mesh.grid;
     p.mesh.unitShift = part.mesh.unitShift;
     p.orphanBase = part.orphanBase;
-    const size_t own = part.mesh.nodes.size(), nh = part.mesh.hexCount();
+    const size_t own_ = part.mesh.nodes.size(), nh = part.mesh.hexCount(), nf = part.foreignIds.size();
     // Global ids of the owned nodes and hexes (identity for a whole mesh).
-    std::vector<int64_t> ownIds(own);
+    std::vector<int64_t> ownIds(own_);
     if (part.nodeRuns.empty()) std::iota(ownIds.begin(), ownIds.end(), int64_t(0));
     for (const IdRun& r : part.nodeRuns)
         for (int64_t k = 0; k < r.count; ++k) ownIds[size_t(r.local + k)] = r.global + k;
@@ -23,36 +27,56 @@ MeshPiece pieceOf(const RefineOutput& part) {
     if (part.hexRuns.empty()) std::iota(p.hexIds.begin(), p.hexIds.end(), int64_t(0));
     for (const IdRun& r : part.hexRuns)
         for (int64_t k = 0; k < r.count; ++k) p.hexIds[size_t(r.local + k)] = r.global + k;
-    // Every node, in increasing global id.
-    std::vector<std::pair<int64_t, Key>> all;
-    all.reserve(own + part.foreignIds.size());
-    for (size_t i = 0; i < own; ++i) all.emplace_back(ownIds[i], part.mesh.nodes[i]);
-    for (size_t i = 0; i < part.foreignIds.size(); ++i) all.emplace_back(part.foreignIds[i], part.foreignKeys[i]);
-    std::sort(all.begin(), all.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-    p.nodeIds.resize(all.size());
-    p.mesh.nodes.resize(all.size());
-    for (size_t i = 0; i < all.size(); ++i) {
-        p.nodeIds[i] = all[i].first;
-        p.mesh.nodes[i] = all[i].second;
+    // Every node, in increasing global id: owned ones are i < own_, foreign ones own_ + j.
+    std::vector<uint32_t> order(own_ + nf);
+    std::iota(order.begin(), order.end(), uint32_t(0));
+    auto idOf = [&](uint32_t i) { return i < own_ ? ownIds[i] : part.foreignIds[i - own_]; };
+    if (!std::is_sorted(ownIds.begin(), ownIds.end()) || nf)
+        std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return idOf(a) < idOf(b); });
+    p.nodeIds.resize(order.size());
+    p.mesh.nodes.resize(order.size());
+    for (size_t i = 0; i < order.size(); ++i) {
+        const uint32_t k = order[i];
+        p.nodeIds[i] = idOf(k);
+        p.mesh.nodes[i] = k < own_ ? part.mesh.nodes[k] : part.foreignKeys[k - own_];
     }
-    p.mesh.hexes.resize(nh);
-    for (size_t h = 0; h < nh; ++h)
-        for (int v = 0; v < 8; ++v) {
-            const int64_t g = int64_t(part.mesh.hexes[h][size_t(v)]);
-            auto it = std::lower_bound(p.nodeIds.begin(), p.nodeIds.end(), g);
-            if (it == p.nodeIds.end() || *it != g)
-                throw InternalError("piece: hex " + std::to_string(p.hexIds[h]) + " uses node " + std::to_string(g) +
-                                    ", which this rank neither owns nor knows");
-            p.mesh.hexes[h][size_t(v)] = uint32_t(it - p.nodeIds.begin());
-        }
+    order = {};
+    ownIds = {};
+    if (own) own->mesh.nodes = {};
+    auto local = [&](size_t h, uint32_t gid) {
+        const int64_t g = int64_t(gid);
+        auto it = std::lower_bound(p.nodeIds.begin(), p.nodeIds.end(), g);
+        if (it == p.nodeIds.end() || *it != g)
+            throw InternalError("piece: hex " + std::to_string(p.hexIds[h]) + " uses node " + std::to_string(g) +
+                                ", which this rank neither owns nor knows");
+        return uint32_t(it - p.nodeIds.begin());
+    };
+    if (own) {
+        p.mesh.hexes = std::move(own->mesh.hexes);
+        p.scaledJacobian = std::move(own->scaledJacobian);
+        own->mesh.hexes = {};
+        own->scaledJacobian = {};
+        for (size_t h = 0; h < nh; ++h)
+            for (uint32_t& n : p.mesh.hexes[h]) n = local(h, n);
+    } else {
+        p.mesh.hexes.resize(nh);
+        for (size_t h = 0; h < nh; ++h)
+            for (int v = 0; v < 8; ++v) p.mesh.hexes[h][size_t(v)] = local(h, part.mesh.hexes[h][size_t(v)]);
+        p.scaledJacobian.resize(nh);
+        std::copy(part.scaledJacobian.begin(), part.scaledJacobian.end(), p.scaledJacobian.begin());
+    }
     p.mesh.level.resize(nh);
     p.mesh.origin.resize(nh);
-    p.scaledJacobian.resize(nh);
     std::copy(part.mesh.level.begin(), part.mesh.level.end(), p.mesh.level.begin());
     std::copy(part.mesh.origin.begin(), part.mesh.origin.end(), p.mesh.origin.begin());
-    std::copy(part.scaledJacobian.begin(), part.scaledJacobian.end(), p.scaledJacobian.begin());
     return p;
 }
+
+}  // namespace
+
+MeshPiece pieceOf(const RefineOutput& part) { return makePiece(part, nullptr); }
+
+MeshPiece pieceOf(RefineOutput&& part) { return makePiece(part, &part); }
 
 MeshPiece keptPiece(const MeshPiece& in, const std::vector<uint8_t>& keep) {
     MeshPiece p;

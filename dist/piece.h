@@ -23,6 +23,10 @@ struct MeshPiece {
 // From a rank's part (or the whole mesh of a one-rank run); it may hold nodes that only
 // other ranks' hexes use: keptPiece drops them.
 MeshPiece pieceOf(const RefineOutput& part);
+// The same, taking over the part's node keys, hexes and scaled Jacobians (freed from it;
+// its levels, templates and ids stay), so that the piece costs about 16 bytes per node
+// and hex more than the part instead of a second copy.
+MeshPiece pieceOf(RefineOutput&& part);
 
 // Only the hexes with keep[h] != 0, and the nodes they use (ids kept).
 MeshPiece keptPiece(const MeshPiece& piece, const std::vector<uint8_t>& keep);

@@ -47,12 +47,9 @@ std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in
     std::optional<dist::FePiece> fe;
     if (pvtus.empty() && sets.empty() && !wantFe) return fe;
     const int P = int(part.boxes.size());
-    dist::MeshPiece piece = dist::pieceOf(out);
-    if (wantFe) {  // nothing joins the part: only its levels and templates are still read (summarizeParts)
-        out.mesh.nodes = {};
-        out.mesh.hexes = {};
-        out.scaledJacobian = {};
-    }
+    // With no join to follow, the piece takes the part's arrays over: only its levels and
+    // templates are read after this (summarizeParts).
+    dist::MeshPiece piece = wantFe ? dist::pieceOf(std::move(out)) : dist::pieceOf(out);
     std::vector<uint8_t> inside;
     if (s.keep != Keep::All || s.blocks == BlockMode::Region) {
         if (!in.levelSet) throw InternalError("inside test without a level set (refused before reading)");

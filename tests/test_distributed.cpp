@@ -404,6 +404,15 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
             rr.threads = c.threads;
             const RefineOutput out = refine(c.grid, c.targets, rr, nullptr, &part);
             const dist::MeshPiece piece = dist::pieceOf(out);
+            {  // the piece that takes the part's arrays over is the same
+                RefineOutput copy = out;
+                const dist::MeshPiece moved = dist::pieceOf(std::move(copy));
+                EXPECT_TRUE(moved.nodeIds == piece.nodeIds && moved.hexIds == piece.hexIds &&
+                            moved.mesh.nodes == piece.mesh.nodes && moved.mesh.hexes == piece.mesh.hexes &&
+                            moved.mesh.level == piece.mesh.level && moved.mesh.origin == piece.mesh.origin &&
+                            moved.scaledJacobian == piece.scaledJacobian && copy.mesh.hexes.empty())
+                    << what << " rank " << comm.rank();
+            }
             pieces[size_t(comm.rank())] =
                 dist::buildFePiece(part, piece, out.foreignIds, insideSphere(piece.mesh, centre8, r8), keep, mode);
             const dist::NonManifoldAll e = dist::nonManifoldEdges(part, pieces[size_t(comm.rank())]);
