@@ -92,87 +92,92 @@ int exodusSide(int face) {
 namespace {
 
 // The Nemesis I part of a rank's file: where its nodes and elements sit in the whole
-// model and what it shares with which rank (ids and local numbers 1-based).
+// model and what it shares with which rank (ids and local numbers 1-based). Written
+// through the 64-bit API, so that ids past 2^31 go through when the file stores 64 bits.
 void writeNemesis(int exo, const FeModel& m, const dist::FeShare& sh, const std::string& path) {
+    using I = int64_t;
     const int me = sh.rank;
-    auto ints = [](auto&& v) { return std::vector<int>(v.begin(), v.end()); };
-    auto ptr = [](std::vector<int>& v) { return v.empty() ? nullptr : v.data(); };
+    auto ptr = [](std::vector<I>& v) { return v.empty() ? nullptr : v.data(); };
+    check(ex_set_int64_status(exo, EX_ALL_INT64_API), "the 64-bit API", path);
     char parallel[] = "p";
     check(ex_put_init_info(exo, sh.ranks, 1, parallel), "the Nemesis header", path);
-    check(ex_put_init_global(exo, sh.globalNodes, sh.globalHexes, int64_t(m.blocks.size()), int64_t(m.nodeSets.size()),
-                             int64_t(m.sideSets.size())),
+    check(ex_put_init_global(exo, sh.globalNodes, sh.globalHexes, I(m.blocks.size()), I(m.nodeSets.size()),
+                             I(m.sideSets.size())),
           "the whole model's sizes", path);
     {
-        std::vector<int> ids, counts = ints(sh.blockCounts);
+        std::vector<I> ids, counts(sh.blockCounts.begin(), sh.blockCounts.end());
         for (const ElementBlock& b : m.blocks) ids.push_back(b.id);
         if (!ids.empty()) check(ex_put_eb_info_global(exo, ids.data(), counts.data()), "the whole model's blocks", path);
         ids.clear();
         for (const NodeSet& s : m.nodeSets) ids.push_back(s.id);
-        std::vector<int> n = ints(sh.nodeSetCounts), df(ids.size(), 0);
+        std::vector<I> n(sh.nodeSetCounts.begin(), sh.nodeSetCounts.end()), df(ids.size(), 0);
         if (!ids.empty()) check(ex_put_ns_param_global(exo, ids.data(), n.data(), df.data()), "the whole model's node sets", path);
         ids.clear();
         for (const SideSet& s : m.sideSets) ids.push_back(s.id);
-        std::vector<int> sd = ints(sh.sideSetCounts);
+        std::vector<I> sd(sh.sideSetCounts.begin(), sh.sideSetCounts.end());
         df.assign(ids.size(), 0);
         if (!ids.empty()) check(ex_put_ss_param_global(exo, ids.data(), sd.data(), df.data()), "the whole model's side sets", path);
     }
     const size_t nn = m.mesh.nodes.size(), nh = m.mesh.hexCount();
-    std::vector<int> nodeI, nodeB, nodeE, elemI, elemB;
-    for (size_t n = 0; n < nn; ++n) (sh.borderNode[n] ? nodeB : nodeI).push_back(int(n) + 1);
+    std::vector<I> nodeI, nodeB, nodeE, elemI, elemB;
+    for (size_t n = 0; n < nn; ++n) (sh.borderNode[n] ? nodeB : nodeI).push_back(I(n) + 1);
     for (size_t h = 0; h < nh; ++h) {
         bool border = false;
         for (uint32_t n : m.mesh.hexes[h]) border = border || sh.borderNode[n];
-        (border ? elemB : elemI).push_back(int(h) + 1);
+        (border ? elemB : elemI).push_back(I(h) + 1);
     }
-    check(ex_put_loadbal_param(exo, int64_t(nodeI.size()), int64_t(nodeB.size()), 0, int64_t(elemI.size()),
-                               int64_t(elemB.size()), int64_t(sh.nodeMaps.size()), int64_t(sh.faceMaps.size()), me),
+    check(ex_put_loadbal_param(exo, I(nodeI.size()), I(nodeB.size()), 0, I(elemI.size()), I(elemB.size()),
+                               I(sh.nodeMaps.size()), I(sh.faceMaps.size()), me),
           "the load balance parameters", path);
-    std::vector<int> nIds, nCounts, eIds, eCounts;
+    std::vector<I> nIds, nCounts, eIds, eCounts;
     for (const auto& nm : sh.nodeMaps) {
         nIds.push_back(nm.rank);
-        nCounts.push_back(int(nm.nodes.size()));
+        nCounts.push_back(I(nm.nodes.size()));
     }
     for (const auto& fm : sh.faceMaps) {
         eIds.push_back(fm.rank);
-        eCounts.push_back(int(fm.faces.size()));
+        eCounts.push_back(I(fm.faces.size()));
     }
     check(ex_put_cmap_params(exo, ptr(nIds), ptr(nCounts), ptr(eIds), ptr(eCounts), me), "the communication maps", path);
     check(ex_put_processor_node_maps(exo, ptr(nodeI), ptr(nodeB), ptr(nodeE), me), "the internal and border nodes", path);
     check(ex_put_processor_elem_maps(exo, ptr(elemI), ptr(elemB), me), "the internal and border elements", path);
     for (const auto& nm : sh.nodeMaps) {
-        std::vector<int> nodes, procs(nm.nodes.size(), nm.rank);
-        for (uint32_t n : nm.nodes) nodes.push_back(int(n) + 1);
+        std::vector<I> nodes, procs(nm.nodes.size(), nm.rank);
+        for (uint32_t n : nm.nodes) nodes.push_back(I(n) + 1);
         check(ex_put_node_cmap(exo, nm.rank, nodes.data(), procs.data(), me), "a node communication map", path);
     }
     for (const auto& fm : sh.faceMaps) {
-        std::vector<int> elems, sides, procs(fm.faces.size(), fm.rank);
+        std::vector<I> elems, sides, procs(fm.faces.size(), fm.rank);
         for (const auto& [h, f] : fm.faces) {
-            elems.push_back(int(h) + 1);
+            elems.push_back(I(h) + 1);
             sides.push_back(exodusSide(f));
         }
         check(ex_put_elem_cmap(exo, fm.rank, elems.data(), sides.data(), procs.data(), me), "an element communication map",
               path);
     }
-    std::vector<int> nodeMap, elemMap;
-    for (int64_t g : sh.nodeIds) nodeMap.push_back(int(g + 1));
-    for (int64_t g : sh.hexIds) elemMap.push_back(int(g + 1));
+    std::vector<I> nodeMap, elemMap;
+    for (int64_t g : sh.nodeIds) nodeMap.push_back(g + 1);
+    for (int64_t g : sh.hexIds) elemMap.push_back(g + 1);
     if (!nodeMap.empty()) check(ex_put_id_map(exo, EX_NODE_MAP, nodeMap.data()), "the node id map", path);
     if (!elemMap.empty()) check(ex_put_id_map(exo, EX_ELEM_MAP, elemMap.data()), "the element id map", path);
+    check(ex_set_int64_status(exo, 0), "the 32-bit API", path);  // the arrays that follow are 32-bit
 }
 
 }  // namespace
 
 void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& info, const dist::FeShare* share) {
     const HexMesh& mesh = m.mesh;
-    if (mesh.nodes.size() >= (size_t(1) << 31) || mesh.hexes.size() >= (size_t(1) << 31) ||
-        (share && (share->globalNodes >= (int64_t(1) << 31) || share->globalHexes >= (int64_t(1) << 31))))
-        throw IoError("Exodus: more than 2^31 nodes or hexes; write .vtu instead");
+    if (mesh.nodes.size() >= (size_t(1) << 31) || mesh.hexes.size() >= (size_t(1) << 31))
+        throw IoError("Exodus: more than 2^31 nodes or hexes in one file; write .vtu, or per-rank files (--per-rank)");
+    // A rank's file of a whole model past 2^31 nodes or elements stores 64-bit integers
+    // (its own connectivity and sets are written as 32-bit values, converted by Exodus).
+    const bool wide = share && (share->globalNodes >= (int64_t(1) << 31) || share->globalHexes >= (int64_t(1) << 31));
     int cpuWs = 8, ioWs = 8;
     keepHdf5OutOfExit();
     // netCDF-4 (HDF5) storage: the classic format's posix layer writes in file-system
     // blocks (a million 1 KB writes and seeks for a million hexes); HDF5 writes each array
     // in a few large pieces. Every current Exodus reader (SEACAS, VTK/ParaView) reads it.
-    const int exo = ex_create(path.c_str(), EX_CLOBBER | EX_NETCDF4 | EX_NOCLASSIC, &cpuWs, &ioWs);
+    const int exo = ex_create(path.c_str(), EX_CLOBBER | EX_NETCDF4 | EX_NOCLASSIC | (wide ? EX_ALL_INT64_DB : 0), &cpuWs, &ioWs);
     if (exo < 0) throw IoError("Exodus: cannot create " + path);
     int oldFill;
     nc_set_fill(exo, NC_NOFILL, &oldFill);  // every array is written in full: no fill pass

@@ -9,7 +9,9 @@
 
 #include "core/fe_model.h"
 #include "core/hex_topology.h"
+#include "core/partition.h"
 #include "core/refiner.h"
+#include "dist/fe_piece.h"
 #include "io/fe_writers.h"
 #include "tests/random_targets.h"
 #include "tests/test_files.h"
@@ -103,5 +105,46 @@ TEST(Exodus, ReadsBackEveryArrayOfRandomModels) {
             expectFileHolds(path, m);
             if (::testing::Test::HasFatalFailure()) return;
         }
+    }
+}
+
+// A rank's file of a per-rank set whose whole model is past 2^32 nodes and elements (a
+// synthetic id offset: no such mesh is built): the id maps and the whole model's sizes
+// go through the 64-bit path and read back exactly, and the file's own arrays are as
+// before.
+TEST(Exodus, PerRankFileCarriesIdsPast32Bits) {
+    hexrefine::testing::TempDir dir("exodus");
+    const hexrefine::testing::Targets t = hexrefine::testing::randomTargets(4471, 2);
+    const RefineOutput out = refine(t.grid, *targetsFromDense(t.grid, t.level), {});
+    const Partition whole = Partition::whole(t.grid.dims);
+    for (const int64_t offset : {int64_t(0), int64_t(5) << 32}) {
+        SCOPED_TRACE("offset " + std::to_string(offset));
+        dist::FePiece p = dist::buildFePiece(whole, dist::pieceOf(out), {}, {}, Keep::All, BlockMode::Level);
+        for (int64_t& g : p.share.nodeIds) g += offset;
+        for (int64_t& g : p.share.hexIds) g += offset;
+        p.share.globalNodes += offset;
+        p.share.globalHexes += offset;
+        const std::string path = dir.path() + "/m.exo.1.0";
+        io::writeExodus(path, p.model, io::FeWriteInfo{}, &p.share);
+        expectFileHolds(path, p.model);
+        if (::testing::Test::HasFatalFailure()) return;
+        int cpuWs = 8, ioWs = 0;
+        float version = 0;
+        const int exo = ex_open(path.c_str(), EX_READ, &cpuWs, &ioWs, &version);
+        ASSERT_GE(exo, 0);
+        ASSERT_GE(ex_set_int64_status(exo, EX_ALL_INT64_API), 0);
+        int64_t nodesG = 0, elemsG = 0, blocksG = 0, nsG = 0, ssG = 0;
+        ASSERT_GE(ex_get_init_global(exo, &nodesG, &elemsG, &blocksG, &nsG, &ssG), 0);
+        EXPECT_EQ(nodesG, p.share.globalNodes);
+        EXPECT_EQ(elemsG, p.share.globalHexes);
+        std::vector<int64_t> nodeMap(p.model.mesh.nodes.size()), elemMap(p.model.mesh.hexCount());
+        ASSERT_GE(ex_get_id_map(exo, EX_NODE_MAP, nodeMap.data()), 0);
+        ASSERT_GE(ex_get_id_map(exo, EX_ELEM_MAP, elemMap.data()), 0);
+        for (size_t n = 0; n < nodeMap.size(); ++n) ASSERT_EQ(nodeMap[n], p.share.nodeIds[n] + 1) << "node " << n;
+        for (size_t h = 0; h < elemMap.size(); ++h) ASSERT_EQ(elemMap[h], p.share.hexIds[h] + 1) << "hex " << h;
+        if (offset) {
+            EXPECT_GT(nodeMap.back(), int64_t(1) << 32);
+        }
+        ex_close(exo);
     }
 }
