@@ -5,7 +5,8 @@
 #
 # Strong scaling on this machine: 1 rank x 1 thread, 1 x 2 and 2 x 1 on the 96^3 shell
 # case (examples/make_target_levels) and on the bunny at 3 levels: wall time per stage,
-# peak memory and bytes sent per rank (from --report). Weak scaling: P = 1, 2, 4, 8 ranks
+# peak memory and bytes sent per rank (from --report); 1 x 2 and 2 x 1 again with
+# --per-rank (no join). Weak scaling: P = 1, 2, 4, 8 ranks
 # (oversubscribed, so counts and per-rank work, not times) on a grid that grows with P.
 set -euo pipefail
 build=$(cd "$1" && pwd)
@@ -17,11 +18,13 @@ mpi=(mpirun --oversubscribe)
 [ "$(id -u)" = 0 ] && mpi+=(--allow-run-as-root)
 "$build/examples/make_target_levels" "$out/shell.vdb" 96 >/dev/null
 
-run() {  # name ranks threads args...
+run() {  # name ranks threads args...  (PER_RANK=1: a --per-rank set, no join)
   local name=$1 np=$2 t=$3
   shift 3
-  if [ "$np" = 1 ]; then "$hx" "$@" --threads "$t" -q --report "$out/$name.json" -o "$out/$name.exo"
-  else "${mpi[@]}" -np "$np" "$hx" "$@" --threads "$t" -q --report "$out/$name.json" -o "$out/$name.exo"; fi
+  local extra=()
+  [ "${PER_RANK:-0}" = 1 ] && extra=(--per-rank)
+  if [ "$np" = 1 ]; then "$hx" "$@" "${extra[@]}" --threads "$t" -q --report "$out/$name.json" -o "$out/$name.exo"
+  else "${mpi[@]}" -np "$np" "$hx" "$@" "${extra[@]}" --threads "$t" -q --report "$out/$name.json" -o "$out/$name.exo"; fi
 }
 
 shell=(refine --dims 96,96,96 --target-levels "$out/shell.vdb")
@@ -31,6 +34,11 @@ for c in shell bunny; do
   for cfg in "1 1" "1 2" "2 1"; do
     set -- $cfg
     for rep in 1 2 3; do run "${c}_${1}x${2}_$rep" "$1" "$2" "${args[@]}"; done
+  done
+  # The same with only per-rank files: nothing is joined on rank 0.
+  for cfg in "1 2" "2 1"; do
+    set -- $cfg
+    for rep in 1 2 3; do PER_RANK=1 run "${c}_${1}x${2}_pr_$rep" "$1" "$2" "${args[@]}"; done
   done
 done
 # Weak scaling: 32 x 32 x 32 base cells per rank, a rod at level 2 through every box.

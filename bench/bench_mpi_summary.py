@@ -34,6 +34,14 @@ for case in ("shell", "bunny"):
     print(f"  fix-up rounds (one mark exchange each): {rounds}")
     t12, t21 = rows["1x2"]["total"], rows["2x1"]["total"]
     print(f"  hexes {rows['1x1']['_hexes']:,}; 2x1 / 1x2 total = {t21 / t12:.3f}")
+    pr = {}
+    for cfg in ("1x2", "2x1"):
+        reps = [load(f"{case}_{cfg}_pr_{r}") for r in (1, 2, 3)]
+        pr[cfg] = statistics.median(rep["seconds"]["total"] if not isinstance(rep["seconds"]["total"], dict)
+                                    else rep["seconds"]["total"]["wall"] for rep in reps)
+        pr[cfg + "_peak"] = [k["peak_bytes"] / 1e6 for k in reps[0].get("ranks", [])]
+    print(f"  --per-rank (no join): total 1x2 {pr['1x2']:.3f} s, 2x1 {pr['2x1']:.3f} s, 2x1 / 1x2 = "
+          f"{pr['2x1'] / pr['1x2']:.3f}; 2x1 peak MB per rank {[round(x) for x in pr['2x1_peak']]}")
     for r, k in enumerate(rows["2x1"]["_ranks"]):
         print(f"  2x1 rank {r}: box {k['box']['lo']}-{k['box']['hi']}, hexes {k['hexes']:,}, peak {k['peak_bytes'] / 1e6:.0f} MB, "
               f"sent refine {k['bytes_sent']['refine'] / 1e6:.2f} MB, output {k['bytes_sent']['output'] / 1e6:.2f} MB")

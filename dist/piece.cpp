@@ -1,5 +1,7 @@
 #include "dist/piece.h"
 
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <numeric>
 #include <string>
@@ -40,28 +42,41 @@ MeshPiece makePiece(const RefineOutput& part, RefineOutput* own) {
         p.nodeIds[i] = idOf(k);
         p.mesh.nodes[i] = k < own_ ? part.mesh.nodes[k] : part.foreignKeys[k - own_];
     }
+    // Where each node went: owned local index k -> pos[k], foreign j -> pos[own_ + j].
+    std::vector<uint32_t> pos(order.size());
+    for (size_t i = 0; i < order.size(); ++i) pos[order[i]] = uint32_t(i);
     order = {};
     ownIds = {};
     if (own) own->mesh.nodes = {};
+    const auto& runs = part.nodeRuns;
     auto local = [&](size_t h, uint32_t gid) {
         const int64_t g = int64_t(gid);
-        auto it = std::lower_bound(p.nodeIds.begin(), p.nodeIds.end(), g);
-        if (it == p.nodeIds.end() || *it != g)
+        if (runs.empty()) {  // a whole mesh: its ids are its local indices
+            if (g < int64_t(own_)) return pos[size_t(g)];
+        } else {
+            auto r = std::upper_bound(runs.begin(), runs.end(), g, [](int64_t v, const IdRun& x) { return v < x.global; });
+            if (r != runs.begin() && g < (r - 1)->global + (r - 1)->count)
+                return pos[size_t((r - 1)->local + (g - (r - 1)->global))];
+        }
+        auto it = std::lower_bound(part.foreignIds.begin(), part.foreignIds.end(), g);
+        if (it == part.foreignIds.end() || *it != g)
             throw InternalError("piece: hex " + std::to_string(p.hexIds[h]) + " uses node " + std::to_string(g) +
                                 ", which this rank neither owns nor knows");
-        return uint32_t(it - p.nodeIds.begin());
+        return pos[own_ + size_t(it - part.foreignIds.begin())];
     };
     if (own) {
         p.mesh.hexes = std::move(own->mesh.hexes);
         p.scaledJacobian = std::move(own->scaledJacobian);
         own->mesh.hexes = {};
         own->scaledJacobian = {};
-        for (size_t h = 0; h < nh; ++h)
+        tbb::parallel_for(size_t(0), nh, [&](size_t h) {
             for (uint32_t& n : p.mesh.hexes[h]) n = local(h, n);
+        });
     } else {
         p.mesh.hexes.resize(nh);
-        for (size_t h = 0; h < nh; ++h)
+        tbb::parallel_for(size_t(0), nh, [&](size_t h) {
             for (int v = 0; v < 8; ++v) p.mesh.hexes[h][size_t(v)] = local(h, part.mesh.hexes[h][size_t(v)]);
+        });
         p.scaledJacobian.resize(nh);
         std::copy(part.scaledJacobian.begin(), part.scaledJacobian.end(), p.scaledJacobian.begin());
     }

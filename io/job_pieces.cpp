@@ -38,7 +38,7 @@ bool needsJoinedMesh(const JobSpec& s) {
 
 std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in, const Partition& part,
                                             RefineOutput& out, const RunSummary& sum, CommitGroup& files,
-                                            bool wantFe) {
+                                            bool wantFe, JobLog& log) {
     std::vector<std::string> pvtus, sets;
     for (const std::string& o : s.outputs) {
         if (extensionOf(o) == ".pvtu") pvtus.push_back(o);
@@ -47,6 +47,8 @@ std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in
     std::optional<dist::FePiece> fe;
     if (pvtus.empty() && sets.empty() && !wantFe) return fe;
     const int P = int(part.boxes.size());
+    auto t0 = Clock::now();
+    log.cpuMark = processCpuSeconds();
     // With no join to follow, the piece takes the part's arrays over: only its levels and
     // templates are read after this (summarizeParts).
     dist::MeshPiece piece = wantFe ? dist::pieceOf(std::move(out)) : dist::pieceOf(out);
@@ -55,11 +57,17 @@ std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in
         if (!in.levelSet) throw InternalError("inside test without a level set (refused before reading)");
         inside = insideAtCentroids(piece.mesh, *in.levelSet, in.lsScale);
     }
+    log.phase("rank's piece", t0);
     if (!sets.empty() || wantFe) {  // collective
+        t0 = Clock::now();
         fe = dist::buildFePiece(part, piece, out.foreignIds, inside, s.keep, s.blocks);
+        log.phase("rank's FE piece", t0);
         const FeWriteInfo info = feWriteInfo(s, sum, in.grid);
-        for (const std::string& o : sets)
+        for (const std::string& o : sets) {
+            t0 = Clock::now();
             writeExodus(files.add(rankFileName(o, part.rank, P)).tempPath(), fe->model, info, &fe->share);
+            log.phase("write the rank's " + o, t0);
+        }
     }
     if (!pvtus.empty()) {
         // One compaction: the kept hexes, and only the nodes they use (a rank owns some
@@ -69,11 +77,13 @@ std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in
             for (size_t h = 0; h < keep.size(); ++h) keep[h] = (s.keep == Keep::Inside) == (inside[h] != 0);
         piece = dist::keptPiece(piece, keep);
         const VtuGlobalIds ids{&piece.nodeIds, &piece.hexIds};
+        t0 = Clock::now();
         for (const std::string& o : pvtus) {
             const std::string name = folderOf(o) + pieceName(o, part.rank, P);
             // A piece never fills the grid's box: its faces on the cut are open.
             writeVtu(files.add(name).tempPath(), piece.mesh, piece.scaledJacobian, {}, {}, false, &ids);
         }
+        log.phase("write the rank's .pvtu pieces", t0);
     }
     return fe;
 }

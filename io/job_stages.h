@@ -85,7 +85,7 @@ Partition rankBoxes(const JobSpec& s, const GridSpec& grid, const RefinementTarg
 // needs it, and the part's nodes, hexes and scaled Jacobians are freed once copied.
 std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in, const Partition& part,
                                             RefineOutput& out, const RunSummary& sum, CommitGroup& files,
-                                            bool wantFe);
+                                            bool wantFe, JobLog& log);
 // Whether some output needs the whole mesh on rank 0 (dist/join).
 bool needsJoinedMesh(const JobSpec& s);
 // Without a join: the summary's mesh, FE model and quality figures from every rank's part

@@ -248,7 +248,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     // come from the ranks' parts by exact reductions.
     const bool joins = stage::needsJoinedMesh(s);
     CommitGroup pieceFiles;
-    const std::optional<dist::FePiece> fe = stage::writeRankFiles(s, in, part, out, sum, pieceFiles, !joins);
+    const std::optional<dist::FePiece> fe = stage::writeRankFiles(s, in, part, out, sum, pieceFiles, !joins, log);
     if (joins) {
         auto tJoin = Clock::now();
         log.cpuMark = processCpuSeconds();

@@ -66,6 +66,8 @@ struct JobSpec {
     bool perRank = false;
 };
 
+// In a distributed run, the summary and the validation are complete on rank 0 only (the
+// other ranks hold their own part's figures).
 struct JobResult {
     RunSummary summary;
     bool validated = false;
