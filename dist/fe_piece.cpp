@@ -111,9 +111,13 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
     if (comm) comm->sum(blockTotals);
     int64_t keptTotal = 0;
     for (int64_t c : blockTotals) keptTotal += c;
-    if (keptTotal == 0)  // every rank reaches this together
+    if (keptTotal == 0) {
+        // Every rank reaches this together, after the same reduction: a failure alike on
+        // all, which rank 0 reports alone, not one rank's that the others wait on.
+        if (comm) comm->inLockstep = false;
         throw InputError(std::string("--keep ") + keepName(keep) + " keeps no hex: the object is not in the grid "
                          "(check --origin/--dims, or the level set's sign)");
+    }
 
     // --- 1. faces on the cut (dist/cut_faces.h) ------------------------------------------
     const std::vector<CutFace> cut = matchCutFaces(part, piece, [&](size_t h) { return isKept(h); });

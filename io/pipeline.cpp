@@ -92,10 +92,7 @@ void writeOutputs(const JobSpec& s, const OutputSources& src, const std::vector<
     const openvdb::FloatGrid* levelSet = src.levelSet;
     const double lsScale = src.lsScale;
     Clock::time_point t0;
-    auto isExodus = [&](size_t k) {
-        const std::string e = extensionOf(s.outputs[k]);
-        return e == ".exo" || e == ".e";
-    };
+    auto isExodus = [&](size_t k) { return stage::isExodusPath(s.outputs[k]); };
     std::optional<SliceImage> slice;  // made once for .png and .exr alike (never on the Exodus task)
     auto writeOutput = [&](size_t k) {
         const std::string e = extensionOf(s.outputs[k]);

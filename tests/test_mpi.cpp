@@ -288,3 +288,16 @@ TEST_F(Mpi, PerRankOnlyRunsReportTheSerialFiguresWithoutAJoin) {
         }
     }
 }
+
+// A --keep that keeps nothing, found by every rank together after the FE pieces'
+// reduction: one message from rank 0, exit status 2, no MPI_Abort and no files.
+TEST_F(Mpi, PerRankKeepOfNothingIsOneClearRefusal) {
+    const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
+    const Result r = runUnder("cd " + dir_ + " && exec timeout 120 " + mpirun(2),
+                              "refine " + bunny + " --levels 1 --cells 16 --keep inside --origin 100,100,100 "
+                              "--dims 8,8,8 --per-rank -o m.exo -q");
+    EXPECT_EQ(r.status, 2) << r.err;
+    EXPECT_EQ(occurrences(r.err, "keeps no hex"), 1) << r.err;
+    EXPECT_EQ(occurrences(r.err, "MPI_ABORT"), 0) << r.err;
+    EXPECT_EQ(leftovers({}), std::vector<std::string>{});
+}
