@@ -33,9 +33,9 @@ struct HexMesh {
     BigVector<HexOrigin> origin;               // per hex: the template that made it
 
     size_t hexCount() const { return hexes.size(); }
-    std::array<double, 3> position(uint32_t n) const {
+    std::array<double, 3> position(uint32_t n) const { return positionOf(nodes[n]); }
+    std::array<double, 3> positionOf(const Key& k) const {
         const double s = grid.cellSize / double(int64_t(1) << unitShift);
-        const Key& k = nodes[n];
         return {grid.origin[0] + double(k.x) * s, grid.origin[1] + double(k.y) * s,
                 grid.origin[2] + double(k.z) * s};
     }

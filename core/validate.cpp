@@ -46,7 +46,7 @@ class ProblemLog {
 public:
     enum Kind { Duplicate, Degenerate, Open, OverShared, Misoriented, Hanging, Inverted, Oversized, Coverage,
                 StoredSJ, Level, kKinds };
-    static constexpr size_t kPerKind = 3, kTotal = 20;
+    static constexpr size_t kPerKind = 3, kTotal = kProblemsListed;
 
     ProblemLog() {
         for (auto& t : threshold_) t.store(UINT64_MAX, std::memory_order_relaxed);
@@ -373,7 +373,8 @@ ValidationReport validate(const HexMesh& m, const ValidateOptions& options) {
         own = scaledJacobians(m);
         sj = &own;
     }
-    r.quality = qualityStats(*sj);
+    r.qualitySums = qualitySums(*sj);
+    r.quality = r.qualitySums.stats();
     const BigVector<float>* stored = options.storedSJ;
     r.sjChecked = stored && stored->size() == m.hexes.size();
     r.levelsChecked = options.checkLevels && m.level.size() == m.hexes.size() &&

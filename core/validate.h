@@ -82,6 +82,9 @@ struct ExactSum {
     }
 };
 
+// The problems a report lists at most (the first few of each kind).
+inline constexpr size_t kProblemsListed = 20;
+
 struct ValidationReport {
     int64_t hexes = 0, nodes = 0;
     int64_t duplicateNodes = 0, unusedNodes = 0, degenerateHexes = 0;
@@ -102,6 +105,7 @@ struct ValidationReport {
     double volume = 0, domainVolume = 0;
     bool volumeEqual = false;  // exactly (the sums of exact volumes)
     ExactSum volume12;         // 12 x the volume in units^3, exactly
+    QualitySums qualitySums;   // what `quality` is made from, for reductions over ranks
     std::vector<std::string> problems;  // the first few of each kind, with locations
 
     bool conforming() const {

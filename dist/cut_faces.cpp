@@ -41,6 +41,17 @@ std::vector<int> piecePeers(const Partition& part) {
     return peers;
 }
 
+std::vector<Bytes> exchangeWithPeers(Comm& comm, const std::vector<int>& peers, std::map<int, Bytes>& out,
+                                     const std::string& what) {
+    for (const auto& [r, b] : out)
+        if (!b.empty() && !std::binary_search(peers.begin(), peers.end(), r))
+            throw InternalError(what + ": rank " + std::to_string(comm.rank()) + " has data for rank " + std::to_string(r) +
+                                ", which it does not talk to");
+    std::vector<std::pair<int, Bytes>> sends;
+    for (int r : peers) sends.emplace_back(r, std::move(out[r]));
+    return comm.exchange(sends, peers);
+}
+
 std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece, const std::function<bool(size_t)>& kept) {
     const HexMesh& mesh = piece.mesh;
     const size_t nh = mesh.hexCount(), nn = mesh.nodes.size();
@@ -117,10 +128,6 @@ std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece
                     c.hex = faces[i].second.first;
                     c.face = faces[i].second.second;
                     c.ranks = part.ranksMeeting(grown(around, 2, part.dims));
-                    for (int r : c.ranks)
-                        if (!std::binary_search(peers.begin(), peers.end(), r))
-                            throw InternalError("a face of rank " + std::to_string(me) + " may be shared with rank " +
-                                                std::to_string(r) + ", beyond the ranks it talks to");
                     cut.push_back(std::move(c));
                 }
             }
@@ -135,9 +142,7 @@ std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece
             for (int64_t id : c.q) put(b, id);
             put(b, uint8_t(kept(c.hex)));
         }
-    std::vector<std::pair<int, Bytes>> sends;
-    for (int r : peers) sends.emplace_back(r, std::move(out[r]));
-    const std::vector<Bytes> in = comm->exchange(sends, peers);
+    const std::vector<Bytes> in = exchangeWithPeers(*comm, peers, out, "the faces on the cut");
     // The copies sent here of faces this rank also has. Faces sent here that this rank
     // does not have were for another rank near them.
     std::map<Quad, size_t> mine;

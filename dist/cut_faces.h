@@ -16,6 +16,8 @@
 #include <array>
 #include <cstdint>
 #include <functional>
+#include <map>
+#include <string>
 #include <vector>
 
 #include "core/partition.h"
@@ -28,6 +30,12 @@ using Quad = std::array<int64_t, 4>;  // a face's global node ids, sorted
 // The ranks a piece talks to: those within the ghost, and rank 0, which holds the
 // orphans (and so talks to all). Symmetric; empty for a one-rank partition.
 std::vector<int> piecePeers(const Partition& part);
+
+// Collective among peers (piecePeers): sends each peer its bytes of `out` (an empty
+// message if it has none) and returns what each peer sent, in the order of `peers`.
+// Bytes meant for a rank that is not a peer are an InternalError naming `what`.
+std::vector<Bytes> exchangeWithPeers(Comm& comm, const std::vector<int>& peers, std::map<int, Bytes>& out,
+                                     const std::string& what);
 
 // The rank whose box holds base cell c, and the owner of a node: the rank of the base
 // cell whose half-open box holds it (the refiner's rule), or rank 0 for the orphans.

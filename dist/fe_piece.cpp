@@ -93,10 +93,8 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
         throw InputError("--blocks region needs a level set to tell inside from outside");
     auto isKept = [&](size_t h) { return keep == Keep::All || (keep == Keep::Inside) == (inside[h] != 0); };
     const std::vector<int> peers = piecePeers(part);
-    auto exchange = [&](std::map<int, Bytes>& out) {
-        std::vector<std::pair<int, Bytes>> sends;
-        for (int r : peers) sends.emplace_back(r, std::move(out[r]));
-        return comm ? comm->exchange(sends, peers) : std::vector<Bytes>{};
+    auto exchange = [&](std::map<int, Bytes>& out, const char* what) {
+        return comm ? exchangeWithPeers(*comm, peers, out, what) : std::vector<Bytes>{};
     };
 
     // --- the whole model's blocks ---------------------------------------------------------
@@ -202,7 +200,7 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
             put(req[o], bits[i]);
         }
         if (!asked.empty() && !comm) throw InternalError("a one-rank piece uses another rank's nodes");
-        const std::vector<Bytes> in = exchange(req);
+        const std::vector<Bytes> in = exchange(req, "the kept nodes to their owners");
         std::vector<std::vector<uint32_t>> requests(peers.size());  // piece nodes asked by each peer
         for (size_t i = 0; i < in.size(); ++i) {
             Reader rd(in[i]);
@@ -279,7 +277,7 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
                 for (int32_t r : us) put(b, r);
             }
         }
-        const std::vector<Bytes> back = exchange(rep);
+        const std::vector<Bytes> back = exchange(rep, "the owners' replies");
         // Node communication maps: every other rank that keeps the node.
         sh.nodeIds.resize(mn);
         sh.borderNode.assign(mn, 0);
@@ -347,18 +345,11 @@ NonManifoldAll nonManifoldEdges(const Partition& part, const FePiece& p) {
             }
     std::vector<Edge> mine = std::move(byOwner[part.rank]);
     const std::vector<int> peers = piecePeers(part);
-    for (const auto& [r, edges] : byOwner)
-        if (r != part.rank && !edges.empty() && !std::binary_search(peers.begin(), peers.end(), r))
-            throw InternalError("an edge of rank " + std::to_string(part.rank) + " belongs to rank " + std::to_string(r) +
-                                ", which it does not talk to");
     if (part.distributed()) {
-        std::vector<std::pair<int, Bytes>> sends;
-        for (int r : peers) {
-            Bytes b;
-            for (const Edge& e : byOwner[r]) put(b, e);
-            sends.emplace_back(r, std::move(b));
-        }
-        for (const Bytes& b : part.comm->exchange(sends, peers)) {
+        std::map<int, Bytes> out;
+        for (const auto& [r, edges] : byOwner)
+            for (const Edge& e : edges) put(out[r], e);
+        for (const Bytes& b : exchangeWithPeers(*part.comm, peers, out, "the boundary edges to their owners")) {
             Reader rd(b);
             while (!rd.done()) mine.push_back(rd.get<Edge>());
         }
@@ -375,19 +366,13 @@ NonManifoldAll nonManifoldEdges(const Partition& part, const FePiece& p) {
         if (j - i > 2 && count++ == 0) first = &mine[i];
         i = j;
     }
-    const HexMesh& mesh = m.mesh;
-    const double s = mesh.grid.cellSize / double(int64_t(1) << mesh.unitShift);
-    auto position = [&](const Key& k) {  // as HexMesh::position
-        return std::array<double, 3>{mesh.grid.origin[0] + double(k.x) * s, mesh.grid.origin[1] + double(k.y) * s,
-                                     mesh.grid.origin[2] + double(k.z) * s};
-    };
     NonManifoldAll out;
     out.count = count;
     if (first) {
         out.where[0] = first->a;
         out.where[1] = first->b;
-        out.at[0] = position(first->ka);
-        out.at[1] = position(first->kb);
+        out.at[0] = m.mesh.positionOf(first->ka);
+        out.at[1] = m.mesh.positionOf(first->kb);
     }
     if (!part.distributed()) return out;
     Bytes b;

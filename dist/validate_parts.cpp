@@ -33,15 +33,10 @@ ValidationReport validateParts(const Partition& part, const RefineOutput& out, V
     for (int64_t g : out.foreignIds) {
         const size_t n = size_t(std::lower_bound(piece.nodeIds.begin(), piece.nodeIds.end(), g) - piece.nodeIds.begin());
         const int o = ownerOfNode(part, m.nodes[n], m.unitShift, g, piece.orphanBase);
-        if (!std::binary_search(peers.begin(), peers.end(), o))
-            throw InternalError("validation: a node of rank " + std::to_string(part.rank) + " is owned by rank " +
-                                std::to_string(o) + ", which it does not talk to");
         put(ask[o], g);
     }
-    std::vector<std::pair<int, Bytes>> sends;
-    for (int p : peers) sends.emplace_back(p, std::move(ask[p]));
     int64_t usedElsewhere = 0;
-    for (const Bytes& b : comm.exchange(sends, peers)) {
+    for (const Bytes& b : exchangeWithPeers(comm, peers, ask, "validation: the used nodes to their owners")) {
         Reader rd(b);
         while (!rd.done()) {
             const int64_t g = rd.get<int64_t>();
@@ -66,9 +61,8 @@ ValidationReport validateParts(const Partition& part, const RefineOutput& out, V
                        &r.unmatchedInteriorFaces, &r.overSharedFaces, &r.misorientedFaces, &r.hangingFaces,
                        &r.invertedHexes, &r.oversizedHexes, &r.sjMismatches, &r.levelMismatches, &r.coverageViolations})
         *f = c[k++];
-    const BigVector<float> sj = options.sj ? piece.scaledJacobian : scaledJacobians(m);
     Bytes mine;
-    put(mine, qualitySums(sj));
+    put(mine, r.qualitySums);
     put(mine, r.volume12);
     for (const std::string& p : r.problems) {
         put(mine, uint32_t(p.size()));
@@ -86,9 +80,10 @@ ValidationReport validateParts(const Partition& part, const RefineOutput& out, V
         while (!rd.done()) {
             const uint32_t n = rd.get<uint32_t>();
             const Bytes text = rd.bytes(n);
-            if (problems.size() < 20) problems.emplace_back(text.begin(), text.end());
+            if (problems.size() < kProblemsListed) problems.emplace_back(text.begin(), text.end());
         }
     }
+    r.qualitySums = q;
     r.quality = q.stats();
     r.volume12 = volume;
     setVolumes(r, out.mesh.grid, out.mesh.unitShift);

@@ -102,11 +102,12 @@ void summarizeParts(const JobSpec& s, const Partition& part, const RefineOutput&
     sum.refine = out.report;  // already summed over the ranks
     sum.hexes = out.totalHexes;
     sum.nodes = out.totalNodes;
-    std::vector<int64_t> counts(256 + kHexOriginCount, 0);  // hexes per level, then per template
-    for (size_t h = 0; h < out.mesh.level.size(); ++h) {  // (its hexes may be freed: writeRankFiles)
-        ++counts[out.mesh.level[h]];
-        ++counts[256 + size_t(out.mesh.origin[h])];
-    }
+    // This rank's hexes per level and per template (summarize reads only their levels and
+    // templates, which writeRankFiles leaves), summed over the ranks.
+    const RunSummary mine = summarize(out.mesh.grid, out.mesh, out.report);
+    std::vector<int64_t> counts(256 + kHexOriginCount, 0);
+    std::copy(mine.hexesPerLevel.begin(), mine.hexesPerLevel.end(), counts.begin());
+    std::copy(mine.hexesPerOrigin.begin(), mine.hexesPerOrigin.end(), counts.begin() + 256);
     if (comm) comm->sum(counts);
     sum.hexesPerLevel.clear();
     for (size_t L = 0; L < 256; ++L)

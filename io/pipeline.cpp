@@ -226,8 +226,6 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         me.sentRefine = comm->bytesSent;
         me.receivedRefine = comm->bytesReceived;
     }
-    // Each rank's own files, into their temporaries now (the part is joined next); moved
-    // into place with rank 0's files, or removed with them.
     // --validate: every rank checks its part and the faces across its cut, and rank 0
     // gets the whole mesh's figures (dist/validate_parts.h).
     if (s.validate) {
@@ -244,6 +242,8 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     // When every output is a rank's own file, nothing is joined: the report's figures
     // come from the ranks' parts by exact reductions.
     const bool joins = stage::needsJoinedMesh(s);
+    // Each rank's own files, into their temporaries now (before any join); moved into
+    // place with rank 0's files, or removed with them.
     CommitGroup pieceFiles;
     const std::optional<dist::FePiece> fe = stage::writeRankFiles(s, in, part, out, sum, pieceFiles, !joins, log);
     if (joins) {
