@@ -95,6 +95,7 @@ add_library(hexrefine_dist STATIC
   dist/fe_piece.cpp
   dist/cut_faces.cpp
   dist/validate_parts.cpp
+  dist/volume_share.cpp
   dist/thread_comm.cpp
   dist/mpi_comm.cpp
 )

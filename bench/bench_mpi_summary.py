@@ -44,7 +44,8 @@ for case in ("shell", "bunny"):
           f"{pr['2x1'] / pr['1x2']:.3f}; 2x1 peak MB per rank {[round(x) for x in pr['2x1_peak']]}")
     for r, k in enumerate(rows["2x1"]["_ranks"]):
         print(f"  2x1 rank {r}: box {k['box']['lo']}-{k['box']['hi']}, hexes {k['hexes']:,}, peak {k['peak_bytes'] / 1e6:.0f} MB, "
-              f"sent refine {k['bytes_sent']['refine'] / 1e6:.2f} MB, output {k['bytes_sent']['output'] / 1e6:.2f} MB")
+              f"input held {k.get('input_bytes', 0) / 1e6:.0f} MB, sent input {k['bytes_sent'].get('input', 0) / 1e6:.2f} MB, "
+              f"refine {k['bytes_sent']['refine'] / 1e6:.2f} MB, output {k['bytes_sent']['output'] / 1e6:.2f} MB")
 
 print("\nweak scaling: 32^3 base cells per rank, a level-2 rod through every box")
 for np in (1, 2, 4, 8):

@@ -80,7 +80,7 @@ int levelFor(double cellsNeeded, double baseSize, double length, int N) {
 // leaves, so a visitor can hold its own accessors and stencils.
 template <typename MakeVisitor>
 void forEachSample(const openvdb::FloatGrid& ls, const openvdb::tree::LeafManager<const openvdb::FloatTree>& lm,
-                   MakeVisitor&& makeVisitor) {
+                   const CoordBBox* owned, MakeVisitor&& makeVisitor) {
     const double v = ls.voxelSize()[0];
     const auto& xf = ls.transform();
     tbb::parallel_for(lm.leafRange(), [&](const auto& range) {
@@ -92,6 +92,7 @@ void forEachSample(const openvdb::FloatGrid& ls, const openvdb::tree::LeafManage
                 const float v0 = *it;
                 if (std::abs(v0) > 2 * v) continue;
                 const Coord c = it.getCoord();
+                if (owned && !owned->isInside(c)) continue;
                 forEachZeroCrossing(acc, c, v0, [&](const Coord& n, float v1, const openvdb::Vec3d& ip) {
                     visit(leaf.pos(), k++, std::abs(v0) <= std::abs(v1) ? c : n, xf.indexToWorld(ip));
                 });
@@ -103,7 +104,8 @@ void forEachSample(const openvdb::FloatGrid& ls, const openvdb::tree::LeafManage
 // The feature grid's active voxels and tiles with the level their value asks for (> 0),
 // as index boxes: visit(r, box). Voxels in parallel over leaves, then tiles.
 template <typename Visit>
-void forEachFeatureBox(const openvdb::FloatGrid& fg, const std::vector<double>& thresholds, Visit&& visit) {
+void forEachFeatureBox(const openvdb::FloatGrid& fg, const std::vector<double>& thresholds, const CoordBBox* owned,
+                       Visit&& visit) {
     auto levelOf = [&](float value) {
         int r = 0;
         for (double t : thresholds)
@@ -114,7 +116,8 @@ void forEachFeatureBox(const openvdb::FloatGrid& fg, const std::vector<double>& 
     tbb::parallel_for(lm.leafRange(), [&](const auto& range) {
         for (auto leaf = range.begin(); leaf; ++leaf)
             for (auto it = leaf->cbeginValueOn(); it; ++it)
-                if (const int r = levelOf(*it)) visit(r, CoordBBox(it.getCoord(), it.getCoord()));
+                if (const int r = levelOf(*it))
+                    if (!owned || owned->isInside(it.getCoord())) visit(r, CoordBBox(it.getCoord(), it.getCoord()));
     });
     // Active tiles (large constant regions), without walking the voxels again.
     auto it = fg.tree().cbeginValueOn();
@@ -123,7 +126,8 @@ void forEachFeatureBox(const openvdb::FloatGrid& fg, const std::vector<double>& 
         if (const int r = levelOf(*it)) {
             CoordBBox b;
             it.getBoundingBox(b);
-            visit(r, b);
+            if (owned) b.intersect(*owned);  // a share's part of it: the parts mark what the tile marks
+            if (!b.empty()) visit(r, b);
         }
 }
 
@@ -180,7 +184,7 @@ RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGri
             Probes(const openvdb::FloatGrid& g, const openvdb::FloatGrid& curvatureOf)
                 : acc(g.getConstAccessor()), curv(curvatureOf), sampler(acc, g.transform()) {}
         };
-        forEachSample(*ls, *lm, [&] {
+        forEachSample(*ls, *lm, opt.ownedVoxels, [&] {
             return [&, p = std::make_unique<Probes>(*ls, smooth ? *smooth : *ls),
                     m = &locals.local()](size_t leaf, uint32_t, const Coord& near, const openvdb::Vec3d& x) {
                 auto& acc = p->acc;
@@ -239,10 +243,10 @@ RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGri
     }
     tbb::combinable<std::vector<int64_t>> featurePerLevel([N] { return std::vector<int64_t>(size_t(N) + 1, 0); });
     if (opt.feature && !opt.featureThresholds.empty())
-        forEachFeatureBox(*opt.feature, opt.featureThresholds, [&](int r, const CoordBBox& b) {
+        forEachFeatureBox(*opt.feature, opt.featureThresholds, opt.ownedFeatureVoxels, [&](int r, const CoordBBox& b) {
             featurePerLevel.local()[size_t(r)] += int64_t(b.volume());
         });
-    const std::vector<int64_t> featureVoxelsAt =
+    std::vector<int64_t> featureVoxelsAt =
         featurePerLevel.combine([](std::vector<int64_t> a, const std::vector<int64_t>& b) {
             for (size_t i = 0; i < a.size(); ++i) a[i] += b[i];
             return a;
@@ -252,6 +256,18 @@ RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGri
         for (int L = 0; L <= N; ++L) rep.samplesPerLevel[size_t(L)] += m.samples[size_t(L)];
         for (int L = 0; L <= N; ++L) inGridPerLevel[size_t(L)] += m.samplesInGrid[size_t(L)];
         rep.surfaceSamples += m.count;
+    }
+    if (opt.sumOverRanks) {  // the shares' counts: the whole run's, on every rank
+        std::vector<int64_t> all;
+        for (auto* v : {&rep.samplesPerLevel, &inGridPerLevel}) all.insert(all.end(), v->begin(), v->end());
+        all.insert(all.end(), featureVoxelsAt.begin(), featureVoxelsAt.end());
+        all.push_back(rep.surfaceSamples);
+        opt.sumOverRanks(all);
+        size_t i = 0;
+        for (auto* v : {&rep.samplesPerLevel, &inGridPerLevel})
+            for (int64_t& x : *v) x = all[i++];
+        for (int64_t& x : featureVoxelsAt) x = all[i++];
+        rep.surfaceSamples = all[i];
     }
     if (opt.beforeMarking) {
         // Cells each level will split: a sample (or feature voxel) asking for level r
@@ -271,7 +287,7 @@ RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGri
     // Phase 2: marking, each sample at the level phase 1 found.
     if (lm) {
         const double v = ls->voxelSize()[0];
-        forEachSample(*ls, *lm, [&] {
+        forEachSample(*ls, *lm, opt.ownedVoxels, [&] {
             return [&, m = &locals.local()](size_t leaf, uint32_t k, const Coord&, const openvdb::Vec3d& x) {
                 const openvdb::Vec3d half(0.5 * v);
                 marker.mark(*m, sampleLevel[leaf][k], x - half, x + half);
@@ -283,7 +299,7 @@ RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGri
     for (size_t r = 1; r < featureVoxelsAt.size(); ++r) featureVoxels += featureVoxelsAt[r];
     if (opt.feature && !opt.featureThresholds.empty()) {
         const auto& xf = opt.feature->transform();
-        forEachFeatureBox(*opt.feature, opt.featureThresholds, [&](int r, const CoordBBox& b) {
+        forEachFeatureBox(*opt.feature, opt.featureThresholds, opt.ownedFeatureVoxels, [&](int r, const CoordBBox& b) {
             openvdb::Vec3d lo = xf.indexToWorld(b.min().asVec3d() - openvdb::Vec3d(0.5));
             openvdb::Vec3d hi = xf.indexToWorld(b.max().asVec3d() + openvdb::Vec3d(0.5));
             for (int k = 0; k < 3; ++k)
@@ -312,6 +328,11 @@ RefinementTargets evaluateCriteria(const GridSpec& grid, const openvdb::FloatGri
     }
     // Drop empty trailing levels (a criterion that never asked that deep).
     while (!out.split.empty() && out.split.back()->empty()) out.split.pop_back();
+    if (opt.minOverRanks) {
+        std::vector<double> m{minR, minT};
+        opt.minOverRanks(m);
+        minR = m[0], minT = m[1];
+    }
     rep.featureVoxels = featureVoxels;
     rep.minCurvatureRadius = minR < 1e300 ? minR : 0;
     rep.minThickness = minT < 1e300 ? minT : 0;

@@ -46,6 +46,19 @@ struct CriteriaOptions {
     // number of cells each level L will split: the caller refuses (throws) a run that
     // cannot fit, before it has cost anything.
     std::function<void(const std::vector<double>& splitCellsPerLevel)> beforeMarking;
+
+    // A rank's share of a distributed run (dist/volume_share.h): only the samples whose
+    // voxel lies in `ownedVoxels` (level set index space) and the feature voxels in
+    // `ownedFeatureVoxels` (the feature grid's) are taken, so that the shares of all
+    // ranks take each exactly once; the grids must hold the stencils' ghost around them.
+    // The counts and minima of the shares are combined through the two hooks (element-wise
+    // sum and min over all ranks, the same on every rank) before they are used, and the
+    // targets returned are this rank's part: the union over ranks is the whole run's.
+    // Unset: the whole grids, nothing to combine.
+    const openvdb::CoordBBox* ownedVoxels = nullptr;
+    const openvdb::CoordBBox* ownedFeatureVoxels = nullptr;
+    std::function<void(std::vector<int64_t>&)> sumOverRanks;
+    std::function<void(std::vector<double>&)> minOverRanks;
 };
 
 struct CriteriaReport {

@@ -139,44 +139,56 @@ void checkUniformTransform(const openvdb::GridBase& g, const std::string& what) 
 }
 
 void checkLevelSet(const openvdb::FloatGrid& g, const std::string& what) {
+    checkLevelSetHeader(g, what);
+    refuseDefects(levelSetDefects(g, nullptr), what);
+}
+
+void checkLevelSetHeader(const openvdb::FloatGrid& g, const std::string& what) {
     checkUniformTransform(g, what);
-    if (g.activeVoxelCount() == 0) throw InputError(what + " is empty (no active voxels)");
     if (!std::isfinite(g.background()) || g.background() <= 0)
         throw InputError(what + " has background " + std::to_string(g.background()) +
                          "; a level set's background is its positive narrow-band width");
-    // How many values are not finite and the smallest (x, then y, then z) of them: the
-    // same for any thread count and any split of the leaves.
-    struct Bad {
-        int64_t count = 0;
-        openvdb::Coord first = openvdb::Coord::max();
-        void add(const openvdb::Coord& c) {
-            ++count;
-            if (c < first) first = c;
-        }
-    };
-    tbb::combinable<Bad> bad;
+}
+
+LevelSetDefects levelSetDefects(const openvdb::FloatGrid& g, const openvdb::CoordBBox* owned) {
+    // The count of values that are not finite and the smallest (x, then y, then z) of
+    // them: the same for any thread count and any split of the leaves or of the grid.
+    tbb::combinable<LevelSetDefects> parts;
     openvdb::tree::LeafManager<const openvdb::FloatTree> lm(g.tree());
+    auto in = [&](const openvdb::Coord& c) { return !owned || owned->isInside(c); };
     // Inactive values too: interpolation near the band's edge reads them.
     tbb::parallel_for(lm.leafRange(), [&](const auto& r) {
-        Bad& b = bad.local();
+        LevelSetDefects& b = parts.local();
         for (auto leaf = r.begin(); leaf; ++leaf) {
+            const bool whole = !owned || owned->isInside(leaf->getNodeBoundingBox());
             const float* v = leaf->buffer().data();
-            for (openvdb::Index i = 0; i < leaf->SIZE; ++i)
-                if (!std::isfinite(v[i])) b.add(leaf->offsetToGlobalCoord(i));
+            for (openvdb::Index i = 0; i < leaf->SIZE; ++i) {
+                if (!whole && !in(leaf->offsetToGlobalCoord(i))) continue;
+                b.activeVoxels += leaf->isValueOn(i);
+                if (!std::isfinite(v[i])) b.addNonFinite(leaf->offsetToGlobalCoord(i));
+            }
         }
     });
+    LevelSetDefects all;
+    parts.combine_each([&](const LevelSetDefects& b) { all.add(b); });
     auto tiles = g.tree().cbeginValueAll();
     tiles.setMaxDepth(openvdb::FloatTree::ValueAllCIter::LEAF_DEPTH - 1);  // tiles only, not every voxel
-    for (; tiles; ++tiles)
-        if (!std::isfinite(*tiles)) bad.local().add(tiles.getCoord());
-    Bad all;
-    bad.combine_each([&](const Bad& b) {
-        all.count += b.count;
-        if (b.first < all.first) all.first = b.first;
-    });
-    if (all.count)
-        throw InputError(what + " holds " + std::to_string(all.count) + " NaN or infinite values (the first at voxel " +
-                         vec(openvdb::Vec3d(all.first.asVec3d())) + "); repair or rebuild the level set");
+    for (; tiles; ++tiles) {
+        openvdb::CoordBBox b;
+        tiles.getBoundingBox(b);
+        if (owned) b.intersect(*owned);
+        if (b.empty()) continue;
+        if (tiles.isValueOn()) all.activeVoxels += int64_t(b.volume());
+        if (!std::isfinite(*tiles)) all.addNonFinite(b.min());
+    }
+    return all;
+}
+
+void refuseDefects(const LevelSetDefects& d, const std::string& what) {
+    if (d.activeVoxels == 0) throw InputError(what + " is empty (no active voxels)");
+    if (d.nonFinite)
+        throw InputError(what + " holds " + std::to_string(d.nonFinite) + " NaN or infinite values (the first at voxel " +
+                         vec(openvdb::Vec3d(d.firstNonFinite.asVec3d())) + "); repair or rebuild the level set");
 }
 
 ZeroCrossing checkedZeroCrossing(const openvdb::FloatGrid& g, const std::string& what) {
@@ -186,7 +198,7 @@ ZeroCrossing checkedZeroCrossing(const openvdb::FloatGrid& g, const std::string&
 }
 
 namespace {
-ZeroCrossing crossings(const openvdb::FloatGrid& g, const WorldBox* within) {
+ZeroCrossing crossings(const openvdb::FloatGrid& g, const WorldBox* within, const openvdb::CoordBBox* owned) {
     struct Part {
         WorldBox box;
         int64_t edges = 0;
@@ -199,6 +211,7 @@ ZeroCrossing crossings(const openvdb::FloatGrid& g, const WorldBox* within) {
         Part& part = parts.local();
         for (auto leaf = r.begin(); leaf; ++leaf)
             for (auto it = leaf->cbeginValueOn(); it; ++it)
+                if (!owned || owned->isInside(it.getCoord()))
                 forEachZeroCrossing(acc, it.getCoord(), *it, [&](const openvdb::Coord&, float, const openvdb::Vec3d& p) {
                     const openvdb::Vec3d w = xf.indexToWorld(p);
                     if (within)
@@ -214,26 +227,60 @@ ZeroCrossing crossings(const openvdb::FloatGrid& g, const WorldBox* within) {
         out.bounds.add(p.box);
         edges += p.edges;
     });
-    const double v = g.voxelSize()[0];
-    out.area = double(edges) * v * v / 1.5;
+    out.edges = edges;
+    out.area = ZeroCrossing::areaOf(edges, g.voxelSize()[0]);
     return out;
 }
 }  // namespace
 
-ZeroCrossing zeroCrossing(const openvdb::FloatGrid& g) { return crossings(g, nullptr); }
+ZeroCrossing zeroCrossing(const openvdb::FloatGrid& g) { return crossings(g, nullptr, nullptr); }
 
-ZeroCrossing zeroCrossingWithin(const openvdb::FloatGrid& g, const WorldBox& within) { return crossings(g, &within); }
+ZeroCrossing zeroCrossingWithin(const openvdb::FloatGrid& g, const WorldBox& within) {
+    return crossings(g, &within, nullptr);
+}
 
-WorldBox activeBounds(const openvdb::GridBase& g) {
+ZeroCrossing zeroCrossingOwned(const openvdb::FloatGrid& g, const openvdb::CoordBBox& owned, const WorldBox* within) {
+    return crossings(g, within, &owned);
+}
+
+WorldBox activeBounds(const openvdb::GridBase& g) { return worldBoundsOf(g.evalActiveVoxelBoundingBox(), g.transform()); }
+
+WorldBox worldBoundsOf(const openvdb::CoordBBox& b, const openvdb::math::Transform& xf) {
     WorldBox out;
-    const openvdb::CoordBBox b = g.evalActiveVoxelBoundingBox();
     if (b.empty()) return out;
     for (int corner = 0; corner < 8; ++corner) {
         openvdb::Vec3d p(corner & 1 ? b.max().x() + 0.5 : b.min().x() - 0.5,
                          corner & 2 ? b.max().y() + 0.5 : b.min().y() - 0.5,
                          corner & 4 ? b.max().z() + 0.5 : b.min().z() - 0.5);
-        const openvdb::Vec3d w = g.transform().indexToWorld(p);
+        const openvdb::Vec3d w = xf.indexToWorld(p);
         out.addPoint({w.x(), w.y(), w.z()});
+    }
+    return out;
+}
+
+openvdb::CoordBBox activeBoxWithin(const openvdb::FloatGrid& g, const openvdb::CoordBBox& owned) {
+    openvdb::CoordBBox out;
+    for (auto leaf = g.tree().cbeginLeaf(); leaf; ++leaf) {
+        const openvdb::CoordBBox nb = leaf->getNodeBoundingBox();
+        if (!nb.hasOverlap(owned) || leaf->isEmpty()) continue;
+        if (owned.isInside(nb)) {
+            out.expand(leaf->getValueMask().isOn() ? nb : [&] {
+                openvdb::CoordBBox b;
+                leaf->evalActiveBoundingBox(b, true);
+                return b;
+            }());
+            continue;
+        }
+        for (auto it = leaf->cbeginValueOn(); it; ++it)
+            if (owned.isInside(it.getCoord())) out.expand(it.getCoord());
+    }
+    auto tiles = g.tree().cbeginValueOn();
+    tiles.setMaxDepth(openvdb::FloatTree::ValueOnCIter::LEAF_DEPTH - 1);
+    for (; tiles; ++tiles) {
+        openvdb::CoordBBox b;
+        tiles.getBoundingBox(b);
+        b.intersect(owned);
+        if (!b.empty()) out.expand(b);
     }
     return out;
 }

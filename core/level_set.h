@@ -64,6 +64,25 @@ void checkUniformTransform(const openvdb::GridBase& grid, const std::string& wha
 
 // Throws InputError unless the grid is a usable level set (see the file comment).
 void checkLevelSet(const openvdb::FloatGrid& grid, const std::string& what);
+// The same in two halves, for a grid read in shares (dist/volume_share.h): what each
+// share can check alone (transform, background), and the defects of the voxels in
+// `owned` (all, when null), which the shares add up before they are refused.
+void checkLevelSetHeader(const openvdb::FloatGrid& grid, const std::string& what);
+struct LevelSetDefects {
+    int64_t activeVoxels = 0, nonFinite = 0;
+    openvdb::Coord firstNonFinite = openvdb::Coord::max();  // the smallest, lexicographically
+    void addNonFinite(const openvdb::Coord& c) {
+        ++nonFinite;
+        if (c < firstNonFinite) firstNonFinite = c;
+    }
+    void add(const LevelSetDefects& o) {
+        activeVoxels += o.activeVoxels;
+        nonFinite += o.nonFinite;
+        if (o.firstNonFinite < firstNonFinite) firstNonFinite = o.firstNonFinite;
+    }
+};
+LevelSetDefects levelSetDefects(const openvdb::FloatGrid& grid, const openvdb::CoordBBox* owned);
+void refuseDefects(const LevelSetDefects& defects, const std::string& what);
 
 // Where the zero level set crosses the voxel lattice, in world space, and the surface's
 // area estimated from the crossed lattice edges: a surface of area A crosses about
@@ -72,16 +91,26 @@ void checkLevelSet(const openvdb::FloatGrid& grid, const std::string& what);
 struct ZeroCrossing {
     WorldBox bounds;
     double area = 0;
+    int64_t edges = 0;  // crossed lattice edges
+    static double areaOf(int64_t edges, double voxel) { return double(edges) * voxel * voxel / 1.5; }
 };
 ZeroCrossing zeroCrossing(const openvdb::FloatGrid& levelSet);
 // Only the crossings inside a world box (the part of the surface a base grid holds).
 ZeroCrossing zeroCrossingWithin(const openvdb::FloatGrid& levelSet, const WorldBox& within);
 
+// Only the crossings seen from voxels in `owned` (each lattice edge is seen from one
+// end): the shares of a grid split among ranks add up to the whole grid's.
+ZeroCrossing zeroCrossingOwned(const openvdb::FloatGrid& levelSet, const openvdb::CoordBBox& owned,
+                               const WorldBox* within = nullptr);
+
 // The same; throws InputError when there is none.
 ZeroCrossing checkedZeroCrossing(const openvdb::FloatGrid& levelSet, const std::string& what);
 
-// World bounds of a grid's active values (voxels and tiles).
+// World bounds of a grid's active values (voxels and tiles), and of an index box.
 WorldBox activeBounds(const openvdb::GridBase& grid);
+WorldBox worldBoundsOf(const openvdb::CoordBBox& box, const openvdb::math::Transform& transform);
+// The index box of the active values inside `owned` (a rank's share of the grid).
+openvdb::CoordBBox activeBoxWithin(const openvdb::FloatGrid& grid, const openvdb::CoordBBox& owned);
 
 // OpenVDB's transforms refuse a voxel under about 1.44e-5 (ScaleMap's determinant
 // tolerance), which a 3 mm part in metres meshed at 10 um needs. Such a level set is made

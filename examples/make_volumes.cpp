@@ -1,7 +1,9 @@
 // make_volumes: the example volumes, made with OpenVDB's own tools.
 //
-//   make_volumes OUT_DIR
+//   make_volumes OUT_DIR [VOXEL]
 //
+// (VOXEL, 0.01 by default, sets the resolution: 0.002 makes a sphere about 1,000 voxels
+// across, for measuring large inputs.)
 // writes OUT_DIR/sphere.vdb (createLevelSetSphere), torus.vdb (an analytic signed
 // distance, sign-flood-filled), csg_part.vdb (a block with a boss, minus two bores:
 // csgUnion / csgDifference of level sets) and density.vdb (a fog volume: two Gaussian
@@ -13,6 +15,7 @@
 #include <openvdb/tools/SignedFloodFill.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <functional>
 #include <iostream>
 #include <string>
@@ -60,12 +63,16 @@ void write(const std::string& path, FloatGrid::Ptr g, const std::string& name) {
 
 int main(int argc, char** argv) {
     if (argc < 2) {
-        std::cerr << "usage: make_volumes OUT_DIR\n";
+        std::cerr << "usage: make_volumes OUT_DIR [VOXEL]\n";
         return 2;
     }
     const std::string dir = argv[1];
     openvdb::initialize();
-    const double v = 0.01;
+    const double v = argc > 2 ? std::atof(argv[2]) : 0.01;
+    if (!(v >= 1e-4 && v <= 0.1)) {
+        std::cerr << "make_volumes: VOXEL must lie in [0.0001, 0.1]\n";
+        return 2;
+    }
 
     write(dir + "/sphere.vdb", openvdb::tools::createLevelSetSphere<FloatGrid>(1.0f, openvdb::Vec3f(0), float(v)), "sphere");
 

@@ -7,7 +7,7 @@
 
 namespace hexrefine::io::stage {
 
-void criteriaStage(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log) {
+void criteriaStage(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log, Comm* comm) {
     const GridSpec& grid = in.grid;
     RefinementTargets& targets = in.targets;
     const openvdb::FloatGrid::Ptr& levelSet = in.levelSet;
@@ -27,12 +27,29 @@ void criteriaStage(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& 
     co.thicknessCells = s.thicknessCells;
     co.feature = feature.get();
     co.featureThresholds = s.featureLevels;
-    co.beforeMarking = [&](const std::vector<double>& split) {
-        checkFeasible(grid, int(split.size()), estimateFromSplitCells(grid, split), s.maxMemory);
+    // Each rank takes its shares' samples and voxels; the counts and minima are combined
+    // as they are needed, in lockstep (a rank that failed alone would leave the others
+    // waiting), and the targets afterwards (dist/volume_share.h).
+    const bool split = comm && comm->size() > 1;
+    if (split) {
+        co.ownedVoxels = &in.levelSetShare.owned;
+        co.ownedFeatureVoxels = &in.featureShare.owned;
+        co.sumOverRanks = [comm](std::vector<int64_t>& v) { dist::sumOverRanks(comm, v); };
+        co.minOverRanks = [comm](std::vector<double>& v) { dist::minOverRanks(comm, v); };
+    }
+    co.beforeMarking = [&](const std::vector<double>& cells) {
+        if (split) comm->inLockstep = false;  // the same figures on every rank: a refusal is alike
+        checkFeasible(grid, int(cells.size()), estimateFromSplitCells(grid, cells), s.maxMemory);
+        if (split) comm->inLockstep = true;
     };
     // Targets are base-cell indices: the same in any units. Lengths come back in the level set's.
     if (feature && lsScale != 1.0) feature->transform().postScale(lsScale);
+    if (split) comm->inLockstep = true;
     targets = evaluateCriteria(scaledGrid(grid, lsScale), levelSet.get(), co, &crep);
+    if (split) {
+        targets = dist::targetsOverRanks(comm, targets);
+        comm->inLockstep = false;
+    }
     crep.minCurvatureRadius /= lsScale;
     crep.minThickness /= lsScale;
     if (levelSet && targets.levels() > 0) {
@@ -56,6 +73,7 @@ void criteriaStage(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& 
                          " voxels at or above the thresholds)";
     sum.notes.push_back({"criteria", crit});
     feature.reset();  // read by the criteria only: its memory goes to the refinement
+    if (in.levelSetClipped) in.levelSet.reset();  // a share: later stages read the part they need
     sum.targetCellsPerLevel = baseCellsPerLevel(targets);
     log.phase("criteria", t0);
     checkFeasible(grid, targets.levels(), estimateFromTargets(grid, targets), s.maxMemory);

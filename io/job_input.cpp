@@ -14,6 +14,7 @@
 #include "io/job_stages.h"
 #include "io/paths.h"
 #include "io/surface_mesh.h"
+#include "io/vdb_io.h"
 
 namespace hexrefine::io::stage {
 
@@ -75,7 +76,37 @@ void readExplicitTargets(const JobSpec& s, JobInput& in, JobLog& log) {
     log.phase("read input", t0);
 }
 
-void readVolume(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log) {
+// A share of a grid held whole (a plain run, a level set made from a surface, or a .vdb
+// whose file records no active box): split by its own active box, nothing clipped.
+dist::VolumeShare shareOf(const openvdb::FloatGrid& g, Comm* comm) {
+    return dist::volumeShare(g.evalActiveVoxelBoundingBox(), comm ? comm->rank() : 0, comm ? comm->size() : 1, 0);
+}
+
+// What part of a .vdb grid this rank reads (io/vdb_io.h's ReadBoxFn): its share of the
+// active box the file records, grown by the ghost its criteria read
+// (dist/volume_share.h), or all of it in a plain run or when the file records no box.
+ReadBoxFn shareReader(const JobSpec& s, Comm* comm, bool levelSet, dist::VolumeShare& share, bool& clipped) {
+    const int P = comm ? comm->size() : 1, rank = comm ? comm->rank() : 0;
+    return [&s, P, rank, levelSet, &share, &clipped](const openvdb::math::Transform& xf,
+                                                    const openvdb::CoordBBox& active) -> std::optional<openvdb::BBoxd> {
+        const double v = xf.voxelSize()[0];
+        if (P == 1 || active.empty() || !(v > 0) || !std::isfinite(v)) return std::nullopt;  // refused later, if bad
+        int ghost = 0;
+        if (levelSet) {
+            // The base cell is at most the active box's longest side over --cells (the
+            // surface lies inside the active box).
+            const openvdb::Coord d = active.dim();
+            const double longest = double(std::max({d.x(), d.y(), d.z()})) * v;
+            const double cell = s.cellSize ? *s.cellSize : longest / double(s.cells.value_or(32));
+            ghost = dist::levelSetGhostVoxels(s.curvature, s.thickness, s.thicknessCells, cell * 1.01 + v, v);
+        }
+        share = dist::volumeShare(active, rank, P, ghost);
+        clipped = true;
+        return dist::worldBoxToRead(share.read, xf);
+    };
+}
+
+void readVolume(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log, Comm* comm) {
     GridSpec& grid = in.grid;
     openvdb::FloatGrid::Ptr& levelSet = in.levelSet;
     openvdb::FloatGrid::Ptr& feature = in.feature;
@@ -171,29 +202,24 @@ void readVolume(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log
         }
         log.phase("level set", t0);
     } else if (ext == ".vdb") {
-        // With a feature grid the level set is optional: used if the file has one.
-        levelSet = readLevelSet(s.input, s.gridName, !s.gridName.empty() || s.featureGrid.empty());
-        double area = 0;
+        // Each rank reads its share; the checks of the values and the base grid follow in
+        // vdbBaseGrid, from every share's figures. With a feature grid the level set is
+        // optional: used if the file has one.
+        bool clipped = false;
+        levelSet = readLevelSet(s.input, s.gridName, !s.gridName.empty() || s.featureGrid.empty(),
+                                shareReader(s, comm, true, in.levelSetShare, clipped), &in.levelSetGrid);
         if (levelSet) {
-            const ZeroCrossing z = checkedZeroCrossing(*levelSet, "grid '" + levelSet->getName() + "' of " + s.input);
-            box.add(z.bounds);
-            area = z.area;
+            if (!clipped) in.levelSetShare = shareOf(*levelSet, comm);
+            in.levelSetClipped = clipped;
+            in.levelSetPath = s.input;
             levelSetSource = s.input + " (grid '" + levelSet->getName() + "', voxel " + fmt(levelSet->voxelSize()[0]) + ")";
         }
         if (!s.featureGrid.empty()) {
-            feature = readFeatureGrid(s.featureGrid, s.input);
-            if (!levelSet) box.add(activeBounds(*feature));
-            sum.notes.push_back({"feature grid", feature->getName() + ", " + std::to_string(feature->activeVoxelCount()) +
-                                                     " active voxels"});
+            bool featureClipped = false;
+            feature = readFeatureGrid(s.featureGrid, s.input, shareReader(s, comm, false, in.featureShare, featureClipped));
+            if (!featureClipped) in.featureShare = shareOf(*feature, comm);
         }
-        grid = baseGridFor(box, s);
-        checkFeasible(grid, plan.maxLevels, estimateSize(grid, {}), s.maxMemory);
-        if (levelSet && plan.surfaceCriterion) {  // before the criteria, which would make most of it
-            if (s.origin || s.dims) area = zeroCrossingWithin(*levelSet, gridBox(grid)).area;  // cropped
-            SizeEstimate e = estimateSurfaceRefinement(grid, s.levels, area);
-            e.bytes += double(levelSet->memUsage());
-            checkFeasible(grid, s.levels, e, s.maxMemory);
-        }
+        in.vdb = true;
         log.phase("read input", t0);
     } else {
         throw InputError("unknown input type '" + s.input + "': give a .vdb level set or feature grid, or a surface "
@@ -201,8 +227,10 @@ void readVolume(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log
     }
     if (!s.featureGrid.empty() && !feature) {
         feature = readFeatureGrid(s.featureGrid, "");
+        in.featureShare = shareOf(*feature, comm);
     }
-    if (levelSet) sum.notes.push_back({"level set", levelSetSource});
+    if (fromMesh) in.levelSetShare = shareOf(*levelSet, comm);  // whole here: shared by the criteria only
+    if (levelSet && !in.vdb) sum.notes.push_back({"level set", levelSetSource});
     if (plan.needsLevelSet && !levelSet)
         throw InputError(plan.levelSetOption + " needs a level set to tell inside from outside, and " + s.input +
                          " gives only the feature grid: drop it, or add a level set grid (--grid NAME)");
@@ -214,13 +242,91 @@ void readVolume(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log
 
 }  // namespace
 
-JobInput readJobInput(const JobSpec& s, const JobPlan& plan, JobLog& log) {
+JobInput readJobInput(const JobSpec& s, const JobPlan& plan, JobLog& log, Comm* comm) {
     JobInput in;
     log.cpuMark = processCpuSeconds();
     log.progress("reading input", 0.0);
     if (plan.explicitTargets) readExplicitTargets(s, in, log);
-    else readVolume(s, plan, in, log);
+    else readVolume(s, plan, in, log, comm);
+    for (const auto* g : {in.levelSet.get(), in.feature.get()})
+        if (g) in.heldBytes += int64_t(g->memUsage());
     return in;
+}
+
+void vdbBaseGrid(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log, Comm* comm) {
+    if (!in.vdb) return;
+    const auto t0 = Clock::now();
+    const openvdb::FloatGrid::Ptr& levelSet = in.levelSet;
+    const openvdb::FloatGrid::Ptr& feature = in.feature;
+    RunSummary& sum = log.sum();
+    // The shares' figures first, on every rank (nothing here refuses the input; a rank
+    // that fails alone, out of memory, must end them all: lockstep)...
+    const bool split = comm && comm->size() > 1;
+    if (split) comm->inLockstep = true;
+    LevelSetDefects defects, featureCount;
+    ZeroCrossing z;
+    openvdb::CoordBBox featureBox;
+    std::vector<int64_t> bytes{levelSet ? int64_t(levelSet->memUsage()) : 0};
+    if (levelSet) {
+        defects = dist::defectsOverRanks(comm, levelSetDefects(*levelSet, &in.levelSetShare.owned));
+        z = dist::zeroCrossingOverRanks(comm, zeroCrossingOwned(*levelSet, in.levelSetShare.owned),
+                                        levelSet->voxelSize()[0]);
+    }
+    if (feature) {
+        featureCount = dist::defectsOverRanks(comm, levelSetDefects(*feature, &in.featureShare.owned));
+        featureBox = dist::boundsOverRanks(comm, activeBoxWithin(*feature, in.featureShare.owned));
+    }
+    dist::sumOverRanks(comm, bytes);
+    if (split) comm->inLockstep = false;
+    // ... then the checks, alike on every rank.
+    WorldBox box;
+    double area = 0;
+    if (levelSet) {
+        const std::string what = "grid '" + levelSet->getName() + "' of " + s.input;
+        refuseDefects(defects, what);
+        if (z.bounds.empty()) throw InputError(what + " has no zero crossing: there is no surface inside its narrow band");
+        box.add(z.bounds);
+        area = z.area;
+    }
+    if (feature) {
+        std::string path = s.input, name = s.featureGrid;
+        splitGridSpec(s.featureGrid, path, name);
+        if (featureCount.activeVoxels == 0)
+            throw InputError("feature grid '" + feature->getName() + "' of " + path + " is empty (no active voxels)");
+        if (!levelSet) box.add(worldBoundsOf(featureBox, feature->transform()));
+        sum.notes.push_back({"feature grid", feature->getName() + ", " + std::to_string(featureCount.activeVoxels) +
+                                                 " active voxels"});
+    }
+    GridSpec& grid = in.grid;
+    grid = baseGridFor(box, s);
+    checkFeasible(grid, plan.maxLevels, estimateSize(grid, {}), s.maxMemory);
+    if (levelSet && plan.surfaceCriterion) {  // before the criteria, which would make most of it
+        if (s.origin || s.dims) {  // cropped
+            const WorldBox g = gridBox(grid);
+            if (split) comm->inLockstep = true;
+            area = dist::zeroCrossingOverRanks(comm, zeroCrossingOwned(*levelSet, in.levelSetShare.owned, &g),
+                                               levelSet->voxelSize()[0]).area;
+            if (split) comm->inLockstep = false;
+        }
+        SizeEstimate e = estimateSurfaceRefinement(grid, s.levels, area);
+        e.bytes += double(bytes[0]);
+        checkFeasible(grid, s.levels, e, s.maxMemory);
+    }
+    if (levelSet) sum.notes.push_back({"level set", in.levelSetSource});
+    log.phase("base grid", t0);
+}
+
+openvdb::FloatGrid::Ptr levelSetOver(const JobInput& in, const WorldBox* box) {
+    if (!in.levelSetClipped) return in.levelSet;
+    ReadBoxFn part = [box](const openvdb::math::Transform& xf, const openvdb::CoordBBox&) -> std::optional<openvdb::BBoxd> {
+        if (!box) return std::nullopt;
+        const openvdb::Vec3d lo = xf.worldToIndex(openvdb::Vec3d(box->lo[0], box->lo[1], box->lo[2]));
+        const openvdb::Vec3d hi = xf.worldToIndex(openvdb::Vec3d(box->hi[0], box->hi[1], box->hi[2]));
+        // The trilinear sampler's neighbours and a voxel for rounding, in whole leaves.
+        const openvdb::CoordBBox b(openvdb::Coord::floor(lo) - openvdb::Coord(2), openvdb::Coord::ceil(hi) + openvdb::Coord(2));
+        return dist::worldBoxToRead(dist::leafAligned(b), xf);
+    };
+    return readLevelSet(in.levelSetPath, in.levelSetGrid, true, part);
 }
 
 }  // namespace hexrefine::io::stage

@@ -54,8 +54,15 @@ std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in
     dist::MeshPiece piece = wantFe ? dist::pieceOf(std::move(out)) : dist::pieceOf(out);
     std::vector<uint8_t> inside;
     if (s.keep != Keep::All || s.blocks == BlockMode::Region) {
-        if (!in.levelSet) throw InternalError("inside test without a level set (refused before reading)");
-        inside = insideAtCentroids(piece.mesh, *in.levelSet, in.lsScale);
+        // Every centroid of the piece lies in the rank's box: only that part is read.
+        WorldBox box;
+        for (size_t a = 0; a < 3; ++a) {
+            box.lo[a] = in.grid.origin[a] + double(part.owned().lo[a]) * in.grid.cellSize;
+            box.hi[a] = in.grid.origin[a] + double(part.owned().hi[a]) * in.grid.cellSize;
+        }
+        const openvdb::FloatGrid::Ptr ls = piece.mesh.hexCount() ? levelSetOver(in, &box) : nullptr;
+        if (piece.mesh.hexCount() && !ls) throw InternalError("inside test without a level set (refused before reading)");
+        if (ls) inside = insideAtCentroids(piece.mesh, *ls, in.lsScale);
     }
     log.phase("rank's piece", t0);
     if (!sets.empty() || wantFe) {  // collective

@@ -22,6 +22,7 @@
 #include "core/partition.h"
 #include "core/targets.h"
 #include "dist/fe_piece.h"
+#include "dist/volume_share.h"
 #include "io/atomic_file.h"
 #include "io/fe_writers.h"
 #include "io/pipeline.h"
@@ -72,11 +73,29 @@ struct JobInput {
     openvdb::FloatGrid::Ptr levelSet, feature;
     std::string levelSetSource;
     double lsScale = 1.0;  // the level set's working units per user unit (core/level_set.h)
+    // What of the level set and feature grid this rank's criteria take (whole in a
+    // one-rank run; dist/volume_share.h). A .vdb is read as its shares only; a level set
+    // made from a surface is whole on every rank, split for the criteria alone.
+    dist::VolumeShare levelSetShare, featureShare;
+    bool vdb = false;             // from a .vdb: the base grid comes from the shares (vdbBaseGrid)
+    bool levelSetClipped = false;  // levelSet holds only its share: later stages read their part
+    std::string levelSetPath, levelSetGrid;
+    int64_t heldBytes = 0;  // of the level set and feature grid once read, for the report
 };
 
 JobPlan checkJob(const JobSpec& s);
-JobInput readJobInput(const JobSpec& s, const JobPlan& plan, JobLog& log);
-void criteriaStage(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log);
+// This rank's share of the input (comm null: a plain run); no collective.
+JobInput readJobInput(const JobSpec& s, const JobPlan& plan, JobLog& log, Comm* comm);
+// A .vdb input's checks and base grid, from the figures of every rank's share
+// (collective: the figures are reduced, then every rank checks them alike and throws
+// alike). Nothing for other inputs.
+void vdbBaseGrid(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log, Comm* comm);
+// Collective in a distributed run (the criteria's counts and targets are combined, in
+// lockstep): every rank ends with the whole run's targets.
+void criteriaStage(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log, Comm* comm);
+// The level set over a world box (in the user's units; null: all of it), read again when
+// this rank holds only its share; otherwise the one in `in`.
+openvdb::FloatGrid::Ptr levelSetOver(const JobInput& in, const WorldBox* box);
 Partition rankBoxes(const JobSpec& s, const GridSpec& grid, const RefinementTargets& targets, Comm* comm);
 // Each rank's piece of every .pvtu output, and with --per-rank its file of every Exodus
 // output (dist/fe_piece.h), into temporaries of `files`. Collective when there is an

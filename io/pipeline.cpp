@@ -6,6 +6,7 @@
 #include <tbb/task_arena.h>
 #include <tbb/task_group.h>
 
+#include <algorithm>
 #include <atomic>
 #include <exception>
 #include <fstream>
@@ -179,12 +180,15 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     // --- the stages before the refinement (io/job_stages.h) -------------------------------
     stage::JobPlan plan;
     stage::JobInput in;
+    // The input in shares, its base grid from every share's figures, and the criteria:
+    // each stage run so that a failure on one rank stops every rank (io/job_together).
     stage::together(comm, [&] {
         plan = stage::checkJob(s);
         stage::injectFault(comm, "input");
-        in = stage::readJobInput(s, plan, log);
-        if (!plan.explicitTargets) stage::criteriaStage(s, plan, in, log);
+        in = stage::readJobInput(s, plan, log, comm);
     });
+    stage::vdbBaseGrid(s, plan, in, log, comm);
+    if (!plan.explicitTargets) stage::criteriaStage(s, plan, in, log, comm);
     const GridSpec& grid = in.grid;
     const RefinementTargets& targets = in.targets;
 
@@ -218,13 +222,18 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     RankSummary me;
     me.lo = part.owned().lo;
     me.hi = part.owned().hi;
+    me.inputBytes = in.heldBytes;
+    if (comm) {
+        me.sentInput = comm->bytesSent;
+        me.receivedInput = comm->bytesReceived;
+    }
     stage::injectFault(comm, "refine");
     RefineOutput out = refine(grid, targets, ro, wantsVdb ? &artifacts : nullptr, &part);
     me.hexes = int64_t(out.mesh.hexCount());
     me.nodes = int64_t(out.mesh.nodes.size());
     if (comm) {
-        me.sentRefine = comm->bytesSent;
-        me.receivedRefine = comm->bytesReceived;
+        me.sentRefine = comm->bytesSent - me.sentInput;
+        me.receivedRefine = comm->bytesReceived - me.receivedInput;
     }
     // --validate: every rank checks its part and the faces across its cut, and rank 0
     // gets the whole mesh's figures (dist/validate_parts.h).
@@ -256,8 +265,8 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         stage::summarizeParts(s, part, out, *fe, log);
     }
     if (part.distributed()) {
-        me.sentOutput = comm->bytesSent - me.sentRefine;
-        me.receivedOutput = comm->bytesReceived - me.receivedRefine;
+        me.sentOutput = comm->bytesSent - me.sentRefine - me.sentInput;
+        me.receivedOutput = comm->bytesReceived - me.receivedRefine - me.receivedInput;
         me.peakBytes = stage::peakResidentBytes();
         sum.ranks = stage::gatherRankSummaries(*comm, me);
     }
@@ -296,7 +305,11 @@ void finishOnRoot(const JobSpec& s, const stage::JobPlan& plan, const stage::Job
     double& cpuMark = log.cpuMark;
     const GridSpec& grid = in.grid;
     const RefinementTargets& targets = in.targets;
-    const openvdb::FloatGrid::Ptr& levelSet = in.levelSet;
+    // Rank 0 holds the whole mesh here, and now the whole level set too if it reads it.
+    const bool slices = std::any_of(s.outputs.begin(), s.outputs.end(), [](const std::string& o) {
+        return extensionOf(o) == ".exr" || extensionOf(o) == ".png";
+    });
+    const openvdb::FloatGrid::Ptr levelSet = plan.needsLevelSet || slices ? stage::levelSetOver(in, nullptr) : nullptr;
     const double lsScale = in.lsScale;
     const bool needsLevelSet = plan.needsLevelSet;
     auto t0 = Clock::now();

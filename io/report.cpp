@@ -208,8 +208,10 @@ std::string toJson(const RunSummary& s, const ValidationReport* v) {
                              {"hexes", r.hexes},
                              {"nodes", r.nodes},
                              {"peak_bytes", r.peakBytes},
-                             {"bytes_sent", {{"refine", r.sentRefine}, {"output", r.sentOutput}}},
-                             {"bytes_received", {{"refine", r.receivedRefine}, {"output", r.receivedOutput}}}});
+                             {"input_bytes", r.inputBytes},
+                             {"bytes_sent", {{"input", r.sentInput}, {"refine", r.sentRefine}, {"output", r.sentOutput}}},
+                             {"bytes_received",
+                              {{"input", r.receivedInput}, {"refine", r.receivedRefine}, {"output", r.receivedOutput}}}});
         j["ranks"] = ranks;
     }
     j["outputs"] = s.outputs;

@@ -21,8 +21,11 @@ struct RankSummary {
     std::array<int64_t, 3> lo{}, hi{};  // owned base cells [lo, hi)
     int64_t hexes = 0, nodes = 0;       // of the refined mesh, owned by the rank
     int64_t peakBytes = 0;              // peak resident memory of the process
-    // Bytes exchanged in the refinement, and after it: the join to rank 0, or without one
-    // the per-rank FE pieces and the summary's reductions.
+    int64_t inputBytes = 0;             // of the input volumes it held once read (its shares)
+    // Bytes exchanged before the refinement (the input's figures and the targets), in it,
+    // and after it: the join to rank 0, or without one the per-rank FE pieces and the
+    // summary's reductions.
+    int64_t sentInput = 0, receivedInput = 0;
     int64_t sentRefine = 0, receivedRefine = 0, sentOutput = 0, receivedOutput = 0;
 };
 

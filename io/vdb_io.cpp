@@ -253,7 +253,7 @@ std::string listOf(const std::vector<std::string>& names) {
 
 // Reads a grid once its tree passed the check.
 openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& path, const std::string& name,
-                                 Listing& listing) {
+                                 Listing& listing, const ReadBoxFn& part = {}) {
     const auto& names = listing.names;
     const int index = findVdbGrid(listing.layout, name);
     if (std::find(names.begin(), names.end(), name) == names.end() || index < 0)
@@ -266,7 +266,16 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
     checkVdbTree(path, listing.input->data(), listing.input->size(), listing.layout, index);
     openvdb::GridBase::Ptr g;
     try {
-        g = file.readGrid(name);
+        std::optional<openvdb::BBoxd> box;
+        if (part) {
+            const openvdb::GridBase::ConstPtr meta = file.readGridMetadata(name);
+            openvdb::CoordBBox active;
+            const auto lo = meta->getMetadata<openvdb::Vec3IMetadata>(openvdb::GridBase::META_FILE_BBOX_MIN);
+            const auto hi = meta->getMetadata<openvdb::Vec3IMetadata>(openvdb::GridBase::META_FILE_BBOX_MAX);
+            if (lo && hi) active = openvdb::CoordBBox(openvdb::Coord(lo->value()), openvdb::Coord(hi->value()));
+            box = part(meta->constTransform(), active);
+        }
+        g = box ? file.readGrid(name, *box) : file.readGrid(name);
         loadAllLeaves(*g);
         refuseIfChanged(path, listing.input->st());
         return g;
@@ -301,7 +310,8 @@ bool vdbGridsEndWithinFile(const std::string& path) {
     }
 }
 
-openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string& nameIn, bool required) {
+openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string& nameIn, bool required,
+                                     const ReadBoxFn& part, std::string* gridName) {
     openvdb::initialize();
     openvdb::io::File file(path);
     Listing listing = gridNames(file, path);
@@ -327,7 +337,8 @@ openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string&
                              "); choose one with --grid NAME");
         name = levelSets[0];
     }
-    openvdb::GridBase::Ptr g = readNamed(file, path, name, listing);
+    openvdb::GridBase::Ptr g = readNamed(file, path, name, listing, part);
+    if (gridName) *gridName = name;
     const std::string what = "grid '" + shown(name) + "' of " + path;
     openvdb::FloatGrid::Ptr out;
     if (auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g)) out = f;
@@ -345,19 +356,21 @@ openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string&
         throw InputError(what + " is not of class level set (it is '" +
                          openvdb::GridBase::gridClassToString(out->getGridClass()) +
                          "'); for a fog or density grid use --feature-grid");
-    checkLevelSet(*out, what);  // the surface itself is checked when its bounds are taken
+    // The surface itself is checked when its bounds are taken.
+    if (part) checkLevelSetHeader(*out, what);
+    else checkLevelSet(*out, what);
     file.close();
     return out;
 }
 
-openvdb::FloatGrid::Ptr readFeatureGrid(const std::string& spec, const std::string& defaultFile) {
+openvdb::FloatGrid::Ptr readFeatureGrid(const std::string& spec, const std::string& defaultFile, const ReadBoxFn& part) {
     openvdb::initialize();
     std::string path = defaultFile, name = spec;
     splitGridSpec(spec, path, name);
     if (path.empty()) throw InputError("--feature-grid " + spec + ": give it as FILE.vdb:NAME");
     openvdb::io::File file(path);
     Listing listing = gridNames(file, path);
-    openvdb::GridBase::Ptr g = readNamed(file, path, name, listing);
+    openvdb::GridBase::Ptr g = readNamed(file, path, name, listing, part);
     const std::string what = "feature grid '" + shown(name) + "' of " + path;
     checkUniformTransform(*g, what);
     auto out = openvdb::FloatGrid::create(0.f);
@@ -384,7 +397,7 @@ openvdb::FloatGrid::Ptr readFeatureGrid(const std::string& spec, const std::stri
     else if (auto b = openvdb::gridPtrCast<openvdb::BoolGrid>(g)) copy(*b, [](bool v) { return v ? 1.f : 0.f; });
     else if (auto m = openvdb::gridPtrCast<openvdb::MaskGrid>(g)) copy(*m, [](bool) { return 1.f; });
     else throw InputError(what + " is of type " + g->valueType() + "; a feature grid is a float, double, int, bool or mask grid");
-    if (out->activeVoxelCount() == 0) throw InputError(what + " is empty (no active voxels)");
+    if (!part && out->activeVoxelCount() == 0) throw InputError(what + " is empty (no active voxels)");
     file.close();
     return out;
 }

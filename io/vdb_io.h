@@ -22,6 +22,8 @@
 // tool.
 #pragma once
 
+#include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -63,14 +65,26 @@ void checkVdbOutput(const GridSpec& grid, int levels);
 void writeRefinementVdb(const std::string& path, const GridSpec& grid, const RefinementTargets& targets,
                         const RefineArtifacts& artifacts, const HexMesh& mesh, const BigVector<float>& sj);
 
+// Which part of a grid to read, given its transform and the index box of its active
+// voxels as the file records it (empty when the file records none): a world box
+// (OpenVDB then reads only the leaves that meet it, and clips the rest to the
+// background), or nothing for the whole grid.
+using ReadBoxFn = std::function<std::optional<openvdb::BBoxd>(const openvdb::math::Transform& transform,
+                                                              const openvdb::CoordBBox& recordedActive)>;
+
 // The level set of a .vdb file: the grid called `name`, or with an empty name the only
 // grid of class level set (with required=false: none is fine, returns null). Double grids
-// are converted to float. Checked (core/level_set).
-openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string& name, bool required = true);
+// are converted to float. Checked (core/level_set); with `part` (a rank's share, which
+// may hold nothing) only its header is, and the caller checks the values
+// (levelSetDefects). `gridName`: the grid read, to read another part of it later.
+openvdb::FloatGrid::Ptr readLevelSet(const std::string& path, const std::string& name, bool required = true,
+                                     const ReadBoxFn& part = {}, std::string* gridName = nullptr);
 
 // A feature grid, from FILE.vdb:NAME or NAME (in defaultFile): float or double values
-// as they are, bool and mask grids as 1 where active. Uniform transform required.
-openvdb::FloatGrid::Ptr readFeatureGrid(const std::string& spec, const std::string& defaultFile);
+// as they are, bool and mask grids as 1 where active. Uniform transform required. With
+// `part`, a share of it (which may be empty: the caller counts the active voxels).
+openvdb::FloatGrid::Ptr readFeatureGrid(const std::string& spec, const std::string& defaultFile,
+                                        const ReadBoxFn& part = {});
 
 // True if `path` is a VDB file with grid offsets whose header, metadata, descriptors and
 // grid headers pass the check (every grid ends within the file): the condition for the

@@ -4,6 +4,7 @@
 // feature grid and random explicit targets. Real Open MPI processes, not a simulation;
 // each run is under a timeout so that a hang fails instead of stalling the suite.
 #include <nlohmann/json.hpp>
+#include <openvdb/tools/Composite.h>
 #include <openvdb/tools/LevelSetSphere.h>
 #include <unistd.h>
 
@@ -250,6 +251,56 @@ TEST_F(Mpi, PerRankExodusSetsReassembleToTheSerialMesh) {
                 EXPECT_EQ(readFile(path("m.exo.3." + std::to_string(r))), before[size_t(r)]) << "rank " << r;
         }
         for (int r = 0; r < v.np; ++r) std::remove(path("m.exo." + std::to_string(v.np) + "." + std::to_string(r)).c_str());
+    }
+}
+
+// A .vdb level set is read in shares (dist/volume_share.h): each rank holds its slab and
+// a ghost, well under the whole grid, and the per-rank files (whose inside test reads the
+// rank's box of the level set again) and the report are the plain run's.
+TEST_F(Mpi, VdbLevelSetIsReadInSharesWithTheSerialResult) {
+    // In one octant, so that the upper nodes every share holds (a few hundred KB) are few.
+    auto ls = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(8.f, openvdb::Vec3f(10.2f, 9.9f, 10.3f), 0.1f);
+    auto hole = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(6.5f, openvdb::Vec3f(11.f, 10.f, 10.f), 0.1f);
+    openvdb::tools::csgDifference(*ls, *hole);  // a thin shell: the thickness rays matter
+    ls->setName("shell");
+    const double whole = double(ls->memUsage());
+    writeGrid("shell.vdb", ls);
+    const std::string check = std::string("/usr/bin/python3 ") + HEXREFINE_SOURCE_DIR + "/tests/readers/reassemble_exodus.py ";
+    // The thickness rays need a ghost of 3 base cells (about 40 voxels here, where the
+    // ball is 160 across): a share is then most of the grid, so its memory is checked with
+    // curvature alone (6 voxels).
+    for (const auto& [np, criteria] : {std::pair<int, std::string>{2, "curvature"}, {4, "curvature"}, {3, "curvature,thickness"}}) {
+    SCOPED_TRACE("np " + std::to_string(np) + " " + criteria);
+    const std::string args = "refine " + path("shell.vdb") + " --levels 2 --cells 12 --criterion surface," + criteria +
+                             " --keep inside -q";
+    Result s = run(args + " -o " + path("whole.exo") + " --report " + path("whole.json"));
+    ASSERT_EQ(s.status, 0) << s.err;
+    {
+        Result p = runUnder("exec timeout 300 " + mpirun(np),
+                            args + " --per-rank -o " + path("m.exo") + " --report " + path("p.json"));
+        ASSERT_EQ(p.status, 0) << p.err;
+        Result c = capture(check + path("m.exo") + " " + std::to_string(np) + " " + path("whole.exo"));
+        EXPECT_EQ(c.status, 0) << c.out << c.err;
+        auto a = nlohmann::json::parse(readFile(path("whole.json"))), b = nlohmann::json::parse(readFile(path("p.json")));
+        ASSERT_EQ(b["ranks"].size(), size_t(np));
+        double held = 0;
+        for (const auto& r : b["ranks"]) {
+            const double mine = r["input_bytes"].get<double>();
+            held += mine;
+            if (criteria == "curvature")
+                // Slabs of equal width: those across the ball's middle hold more of its surface.
+                EXPECT_LT(mine, whole * (np == 2 ? 0.65 : 0.5)) << "a rank holds more than its share: " << b["ranks"].dump();
+            EXPECT_GT(r["bytes_sent"]["input"].get<int64_t>(), 0) << "the shares' figures are exchanged";
+        }
+        EXPECT_GT(held, whole * 0.9) << "the shares do not cover the grid";
+        for (auto* j : {&a, &b}) {
+            j->erase("seconds");
+            j->erase("outputs");
+            j->erase("ranks");
+        }
+        EXPECT_EQ(b.dump(1), a.dump(1));
+        for (int r = 0; r < np; ++r) std::remove(path("m.exo." + std::to_string(np) + "." + std::to_string(r)).c_str());
+    }
     }
 }
 
