@@ -199,6 +199,12 @@ public:
 
     const uint8_t* data() const { return data_; }
     int64_t size() const { return size_; }
+    // Gives the pages read so far back (they stay in the page cache): the check reads the
+    // whole file, and its pages would otherwise count in the process's resident memory
+    // while a rank holds only its share of the grid.
+    void release() const {
+        if (data_) madvise(const_cast<uint8_t*>(data_), size_t(size_), MADV_DONTNEED);
+    }
     const struct stat& st() const { return st_; }
 
 private:
@@ -264,6 +270,7 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
                          openvdb::GridBase::createGrid(treeType)->valueType() +
                          ", which hexrefine does not read (it reads float, double, int32, int64, bool and mask grids)");
     checkVdbTree(path, listing.input->data(), listing.input->size(), listing.layout, index);
+    listing.input->release();
     openvdb::GridBase::Ptr g;
     try {
         std::optional<openvdb::BBoxd> box;
