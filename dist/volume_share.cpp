@@ -120,15 +120,6 @@ int levelSetGhostVoxels(bool curvature, bool thickness, double thicknessCells, d
     return int(g);
 }
 
-openvdb::BBoxd worldBoxToRead(const CoordBBox& b, const openvdb::math::Transform& xf) {
-    // OpenVDB rounds the world box's corners to the nearest voxel centres: the corner
-    // voxels' centres come back as themselves.
-    openvdb::BBoxd out;
-    out.expand(xf.indexToWorld(b.min().asVec3d()));
-    out.expand(xf.indexToWorld(b.max().asVec3d()));
-    return out;
-}
-
 void sumOverRanks(Comm* comm, std::vector<int64_t>& values) {
     if (!alone(comm)) comm->sum(values);
 }

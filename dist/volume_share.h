@@ -56,8 +56,6 @@ VolumeShare volumeShare(const openvdb::CoordBBox& active, int rank, int ranks, i
 // The ghost depth above for the level set's criteria; `cellSize` bounds the base cell
 // from above (the thickness rays' depth), in the level set's world units.
 int levelSetGhostVoxels(bool curvature, bool thickness, double thicknessCells, double cellSize, double voxel);
-// The world box that OpenVDB's clipped read turns back into `b`.
-openvdb::BBoxd worldBoxToRead(const openvdb::CoordBBox& b, const openvdb::math::Transform& xf);
 // The box grown to whole leaves (8^3 voxels). OpenVDB clips a tile that a box cuts by
 // filling the part inside with child nodes, transiently: a face on a leaf boundary cuts
 // tiles into tiles of leaf size, never into leaves, so a clipped read allocates no leaf

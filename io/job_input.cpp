@@ -88,7 +88,7 @@ dist::VolumeShare shareOf(const openvdb::FloatGrid& g, Comm* comm) {
 ReadBoxFn shareReader(const JobSpec& s, Comm* comm, bool levelSet, dist::VolumeShare& share, bool& clipped) {
     const int P = comm ? comm->size() : 1, rank = comm ? comm->rank() : 0;
     return [&s, P, rank, levelSet, &share, &clipped](const openvdb::math::Transform& xf,
-                                                    const openvdb::CoordBBox& active) -> std::optional<openvdb::BBoxd> {
+                                                    const openvdb::CoordBBox& active) -> std::optional<openvdb::CoordBBox> {
         const double v = xf.voxelSize()[0];
         if (P == 1 || active.empty() || !(v > 0) || !std::isfinite(v)) return std::nullopt;  // refused later, if bad
         int ghost = 0;
@@ -102,7 +102,7 @@ ReadBoxFn shareReader(const JobSpec& s, Comm* comm, bool levelSet, dist::VolumeS
         }
         share = dist::volumeShare(active, rank, P, ghost);
         clipped = true;
-        return dist::worldBoxToRead(share.read, xf);
+        return share.read;
     };
 }
 
@@ -318,13 +318,14 @@ void vdbBaseGrid(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& lo
 
 openvdb::FloatGrid::Ptr levelSetOver(const JobInput& in, const WorldBox* box) {
     if (!in.levelSetClipped) return in.levelSet;
-    ReadBoxFn part = [box](const openvdb::math::Transform& xf, const openvdb::CoordBBox&) -> std::optional<openvdb::BBoxd> {
+    ReadBoxFn part = [box](const openvdb::math::Transform& xf,
+                           const openvdb::CoordBBox&) -> std::optional<openvdb::CoordBBox> {
         if (!box) return std::nullopt;
         const openvdb::Vec3d lo = xf.worldToIndex(openvdb::Vec3d(box->lo[0], box->lo[1], box->lo[2]));
         const openvdb::Vec3d hi = xf.worldToIndex(openvdb::Vec3d(box->hi[0], box->hi[1], box->hi[2]));
         // The trilinear sampler's neighbours and a voxel for rounding, in whole leaves.
         const openvdb::CoordBBox b(openvdb::Coord::floor(lo) - openvdb::Coord(2), openvdb::Coord::ceil(hi) + openvdb::Coord(2));
-        return dist::worldBoxToRead(dist::leafAligned(b), xf);
+        return dist::leafAligned(b);
     };
     return readLevelSet(in.levelSetPath, in.levelSetGrid, true, part);
 }

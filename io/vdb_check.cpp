@@ -400,7 +400,7 @@ public:
         }
     }
 
-    void buffers(Cursor& c) {
+    void buffers(Cursor& c, const std::function<void(int64_t)>& doneBefore) {
         const VdbLeafIndex& index = grid_.leafIndex;
         if (index.used && !kind_.boolean && index.count != leaves_.size())
             throw corrupt(index_ + " lists " + num(index.count) + " leaves, but its tree has " +
@@ -421,16 +421,24 @@ public:
                 continue;
             }
             values(c, 512, popcount(mask, 64), 64, node, int64_t(i));
+            if (doneBefore && (i & 1023) == 1023) doneBefore(c.pos());
         }
     }
 
     // Decodes every compressed chunk in parallel; reports the first bad one in file order.
-    void decodeAll() const {
+    void decodeAll(const VdbTreeCheck& check) const {
         std::atomic<size_t> firstBad{chunks_.size()};
+        auto skipped = [&](const NodeRef& n) {  // a leaf outside the box a clipped read reads
+            if (!check.within || n.log2 != 3) return false;
+            for (size_t a = 0; a < 3; ++a)
+                if (int64_t(n.origin[a]) + 7 < check.lo[a] || n.origin[a] > check.hi[a]) return true;
+            return false;
+        };
         tbb::parallel_for(tbb::blocked_range<size_t>(0, chunks_.size(), 64), [&](const tbb::blocked_range<size_t>& r) {
             std::vector<uint8_t> out;
             for (size_t i = r.begin(); i < r.end() && i < firstBad.load(); ++i) {
                 const Chunk& ch = chunks_[i];
+                if (skipped(ch.node)) continue;
                 if (decodes(ch.codec, data_ + ch.pos, ch.bytes, ch.expect, out) &&
                     (!ch.bools || allBools(out.data(), ch.expect)))
                     continue;
@@ -566,7 +574,7 @@ std::string gridWhat(const VdbGridEntry& g) { return "grid '" + printable(g.name
 
 // The whole tree of a grid: topology from `c`, leaf buffers after it (at blockPos with
 // grid offsets: OpenVDB does not seek there, so the topology must end exactly there).
-void walkTree(const uint8_t* data, Cursor& c, const VdbGridEntry& g, bool offsets) {
+void walkTree(const uint8_t* data, Cursor& c, const VdbGridEntry& g, bool offsets, const VdbTreeCheck& check) {
     ValueKind kind;
     if (!valueKind(g.treeType, kind))
         throw Bad{Kind::Corrupt, gridWhat(g) + " is of type " + printable(g.treeType) +
@@ -576,11 +584,11 @@ void walkTree(const uint8_t* data, Cursor& c, const VdbGridEntry& g, bool offset
     if (offsets && c.pos() != g.blockPos)
         throw corrupt("the topology of " + gridWhat(g) + " ends at byte " + num(c.pos()) +
                       ", not where its descriptor says its leaf data begins (" + num(g.blockPos) + ")");
-    walk.buffers(c);
+    walk.buffers(c, check.doneBefore);
     if (offsets && c.pos() != g.endPos)
         throw corrupt("the leaf data of " + gridWhat(g) + " ends at byte " + num(c.pos()) +
                       ", not where its descriptor says the grid ends (" + num(g.endPos) + ")");
-    walk.decodeAll();
+    walk.decodeAll(check);
 }
 
 // Compression flags, metadata and transform: what readGridMetadata reads of a grid.
@@ -711,7 +719,7 @@ VdbLayout layoutOf(const uint8_t* data, int64_t size) {
         if (!layout.offsets) {
             // Without offsets the grid follows its descriptor, and OpenVDB reads it all now.
             gridHead(c, g, layout);
-            if (g.parent.empty()) walkTree(data, c, g, false);
+            if (g.parent.empty()) walkTree(data, c, g, false, VdbTreeCheck{});
             g.treeChecked = true;
             layout.grids.push_back(std::move(g));
             continue;
@@ -766,17 +774,18 @@ VdbLayout checkVdbLayout(const std::string& path, const uint8_t* data, int64_t s
 
 int findVdbGrid(const VdbLayout& layout, const std::string& name) { return GridIndex(layout).find(name); }
 
-void checkVdbTree(const std::string& path, const uint8_t* data, int64_t size, VdbLayout& layout, int index) {
+void checkVdbTree(const std::string& path, const uint8_t* data, int64_t size, VdbLayout& layout, int index,
+                  const VdbTreeCheck& check) {
     VdbGridEntry& g = layout.grids.at(size_t(index));
     if (g.treeChecked) return;
     if (!g.parent.empty()) {  // File::readGrid reads its parent's tree (there, checkVdbLayout made sure)
-        checkVdbTree(path, data, size, layout, findVdbGrid(layout, nameAsString(g.parent)));
+        checkVdbTree(path, data, size, layout, findVdbGrid(layout, nameAsString(g.parent)), check);
         g.treeChecked = true;
         return;
     }
     try {
         Cursor c(data, g.treePos, g.endPos, false);
-        walkTree(data, c, g, true);
+        walkTree(data, c, g, true, check);
         g.treeChecked = true;
     } catch (const Bad& b) {
         refuse(path, size, b);

@@ -13,7 +13,9 @@
 // part is cut off or corrupt.
 #pragma once
 
+#include <array>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -58,10 +60,22 @@ VdbLayout checkVdbLayout(const std::string& path, const uint8_t* data, int64_t s
 // The grid File::readGrid(name) reads (OpenVDB's lookup rules), or -1.
 int findVdbGrid(const VdbLayout& layout, const std::string& name);
 
+// What of a tree to check, for a clipped read (a rank's share of a grid): every chunk of
+// leaf values is decoded unless `within` is set, then only those of leaves that meet it
+// (inclusive index box; OpenVDB's clipped read skips the others by their sizes, which
+// the walk checks). `doneBefore(pos)` is told as the walk passes byte `pos`, so that a
+// caller holding a file mapping can give the pages before it back.
+struct VdbTreeCheck {
+    bool within = false;
+    std::array<int32_t, 3> lo{}, hi{};
+    std::function<void(int64_t)> doneBefore;
+};
+
 // Everything File::readGrid reads for grid `index` (topology and leaf buffers, every
 // compressed chunk decoded), unless already checked. An instance's tree is its parent's:
 // check that one. Throws InputError naming `path`.
-void checkVdbTree(const std::string& path, const uint8_t* data, int64_t size, VdbLayout& layout, int index);
+void checkVdbTree(const std::string& path, const uint8_t* data, int64_t size, VdbLayout& layout, int index,
+                  const VdbTreeCheck& check = {});
 
 // Which tree types checkVdbTree reads (the standard 5-4-3 trees of scalar, vector, bool
 // and mask values; not point grids).

@@ -202,8 +202,10 @@ public:
     // Gives the pages read so far back (they stay in the page cache): the check reads the
     // whole file, and its pages would otherwise count in the process's resident memory
     // while a rank holds only its share of the grid.
-    void release() const {
-        if (data_) madvise(const_cast<uint8_t*>(data_), size_t(size_), MADV_DONTNEED);
+    void release(int64_t upTo) const {
+        const int64_t page = int64_t(sysconf(_SC_PAGESIZE));
+        const int64_t n = std::min(upTo, size_) / page * page;
+        if (data_ && n > 0) madvise(const_cast<uint8_t*>(data_), size_t(n), MADV_DONTNEED);
     }
     const struct stat& st() const { return st_; }
 
@@ -269,20 +271,42 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
         throw InputError("grid '" + shown(name) + "' of " + path + " is of type " +
                          openvdb::GridBase::createGrid(treeType)->valueType() +
                          ", which hexrefine does not read (it reads float, double, int32, int64, bool and mask grids)");
-    checkVdbTree(path, listing.input->data(), listing.input->size(), listing.layout, index);
-    listing.input->release();
+    // The part to read, from the grid's header (checkVdbLayout checked it).
+    std::optional<openvdb::CoordBBox> box;
+    openvdb::math::Transform::Ptr xf;
+    if (part) {
+        openvdb::GridBase::ConstPtr meta;
+        try {
+            meta = file.readGridMetadata(name);
+        } catch (const std::exception& e) {
+            throw InputError(path + " is cut off or corrupt (" + brief(e) + ")");
+        }
+        openvdb::CoordBBox active;
+        const auto lo = meta->getMetadata<openvdb::Vec3IMetadata>(openvdb::GridBase::META_FILE_BBOX_MIN);
+        const auto hi = meta->getMetadata<openvdb::Vec3IMetadata>(openvdb::GridBase::META_FILE_BBOX_MAX);
+        if (lo && hi) active = openvdb::CoordBBox(openvdb::Coord(lo->value()), openvdb::Coord(hi->value()));
+        xf = meta->constTransform().copy();
+        box = part(*xf, active);
+    }
+    VdbTreeCheck check;
+    if (box) {
+        check.within = true;
+        for (int a = 0; a < 3; ++a) check.lo[size_t(a)] = box->min()[a], check.hi[size_t(a)] = box->max()[a];
+    }
+    // The check reads the whole file: its pages are given back as it goes, so that they
+    // do not count in the resident memory of a rank that keeps only its share.
+    const MappedInput& input = *listing.input;
+    check.doneBefore = [&input](int64_t pos) { input.release(pos); };
+    checkVdbTree(path, listing.input->data(), listing.input->size(), listing.layout, index, check);
+    listing.input->release(listing.input->size());
     openvdb::GridBase::Ptr g;
     try {
-        std::optional<openvdb::BBoxd> box;
-        if (part) {
-            const openvdb::GridBase::ConstPtr meta = file.readGridMetadata(name);
-            openvdb::CoordBBox active;
-            const auto lo = meta->getMetadata<openvdb::Vec3IMetadata>(openvdb::GridBase::META_FILE_BBOX_MIN);
-            const auto hi = meta->getMetadata<openvdb::Vec3IMetadata>(openvdb::GridBase::META_FILE_BBOX_MAX);
-            if (lo && hi) active = openvdb::CoordBBox(openvdb::Coord(lo->value()), openvdb::Coord(hi->value()));
-            box = part(meta->constTransform(), active);
-        }
-        g = box ? file.readGrid(name, *box) : file.readGrid(name);
+        // OpenVDB rounds the world box's corners to the nearest voxel centres: the corner
+        // voxels' centres come back as themselves.
+        if (box)
+            g = file.readGrid(name, openvdb::BBoxd(xf->indexToWorld(box->min().asVec3d()), xf->indexToWorld(box->max().asVec3d())));
+        else
+            g = file.readGrid(name);
         loadAllLeaves(*g);
         refuseIfChanged(path, listing.input->st());
         return g;

@@ -66,11 +66,11 @@ void writeRefinementVdb(const std::string& path, const GridSpec& grid, const Ref
                         const RefineArtifacts& artifacts, const HexMesh& mesh, const BigVector<float>& sj);
 
 // Which part of a grid to read, given its transform and the index box of its active
-// voxels as the file records it (empty when the file records none): a world box
+// voxels as the file records it (empty when the file records none): an index box
 // (OpenVDB then reads only the leaves that meet it, and clips the rest to the
-// background), or nothing for the whole grid.
-using ReadBoxFn = std::function<std::optional<openvdb::BBoxd>(const openvdb::math::Transform& transform,
-                                                              const openvdb::CoordBBox& recordedActive)>;
+// background; the pre-parser decodes only those leaves), or nothing for the whole grid.
+using ReadBoxFn = std::function<std::optional<openvdb::CoordBBox>(const openvdb::math::Transform& transform,
+                                                                  const openvdb::CoordBBox& recordedActive)>;
 
 // The level set of a .vdb file: the grid called `name`, or with an empty name the only
 // grid of class level set (with required=false: none is fine, returns null). Double grids
