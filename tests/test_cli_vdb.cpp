@@ -242,6 +242,34 @@ TEST_F(CliVdb, CorruptLeafDataGivesOneMessageForAnyThreadCount) {
     EXPECT_NE(err.find("at byte " + std::to_string(chunks[40] + 8) + ")"), std::string::npos) << err;
 }
 
+// Under mpirun each rank decodes only the leaves of its share (dist/volume_share.h): a
+// corrupt leaf in one rank's share stops every rank with one message, from rank 0, and
+// leaves no file.
+TEST_F(CliVdb, CorruptLeafDataInOneShareStopsEveryRank) {
+    std::string b = writeBall("ball.vdb");
+    const Layout l = layoutOf(b);
+    const std::vector<size_t> chunks = leafChunks(b, l, leaves_);
+    ASSERT_GT(chunks.size(), 100u);
+    const size_t flags = chunks[chunks.size() / 2] + 8 + 2;
+    b[flags] = char(uint8_t(b[flags]) | 0x08);
+    writeFile(path("bad.vdb"), b);
+    std::string mpirun = "mpirun --oversubscribe";
+    if (geteuid() == 0) mpirun += " --allow-run-as-root";
+#if defined(HEXREFINE_SANITIZED)
+    mpirun += " -x ASAN_OPTIONS=detect_leaks=0";
+#endif
+    for (int np : {2, 3}) {
+        SCOPED_TRACE("np " + std::to_string(np));
+        const auto before = leftovers({});
+        const Result r = runUnder("exec timeout 120 " + mpirun + " -np " + std::to_string(np),
+                                  "refine " + path("bad.vdb") + " --cells 8" + out_);
+        EXPECT_EQ(r.status, 2) << r.err;
+        EXPECT_NE(r.err.find("is corrupt: the compressed values of the leaf at ("), std::string::npos) << r.err;
+        EXPECT_EQ(r.err.find("compressed values"), r.err.rfind("compressed values")) << "more than one message: " << r.err;
+        EXPECT_EQ(leftovers(before), std::vector<std::string>{});
+    }
+}
+
 // Corruptions OpenVDB reported in its own words ("Metadata name cannot be an empty
 // string", "KeyError: missing instance parent", "LookupError: ... not registered").
 TEST_F(CliVdb, CorruptPartsAreNamedNotLibraryJargon) {
