@@ -2,8 +2,10 @@
 
 #include <mpi.h>
 
+#include <chrono>
 #include <cstdlib>
 #include <string>
+#include <thread>
 
 #include "core/errors.h"
 
@@ -105,6 +107,9 @@ MpiSession::~MpiSession() { MPI_Finalize(); }
 Comm& MpiSession::world() { return *impl_->world; }
 
 void MpiSession::abort(int status) {
+    // The failing rank's message is on its way through mpirun's forwarding of stderr: let
+    // it arrive before the abort ends the job (a failure path only).
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
     MPI_Abort(MPI_COMM_WORLD, status);
     std::_Exit(status);
 }

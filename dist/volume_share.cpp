@@ -80,7 +80,14 @@ void unionTree(Reader& r, MaskTree& into) {
 
 }  // namespace
 
-VolumeShare volumeShare(const CoordBBox& active, int rank, int ranks, int ghostVoxels) {
+LeafOrigins leafOriginsOf(const openvdb::FloatGrid& grid) {
+    LeafOrigins out;
+    for (auto leaf = grid.tree().cbeginLeaf(); leaf; ++leaf)
+        out.push_back({leaf->origin().x(), leaf->origin().y(), leaf->origin().z()});
+    return out;
+}
+
+VolumeShare volumeShare(const CoordBBox& active, int rank, int ranks, int ghostVoxels, const LeafOrigins* leaves) {
     VolumeShare s;
     s.owned = CoordBBox::inf();
     const CoordBBox far(Coord(-kFarVoxels), Coord(kFarVoxels));  // every leaf a file can sensibly hold
@@ -89,7 +96,28 @@ VolumeShare volumeShare(const CoordBBox& active, int rank, int ranks, int ghostV
     s.whole = false;
     const int a = active.empty() ? 0 : int(active.maxExtent());
     const int64_t lo = active.empty() ? 0 : active.min()[a], n = active.empty() ? 1 : int64_t(active.max()[a]) - lo + 1;
-    const int64_t from = lo + n * rank / ranks, to = lo + n * (rank + 1) / ranks;  // [from, to)
+    int64_t from = lo + n * rank / ranks, to = lo + n * (rank + 1) / ranks;  // [from, to)
+    if (leaves && !leaves->empty() && !active.empty()) {
+        // Leaf columns along the axis (8 voxels each, from the active box's first), each
+        // leaf counted in its column, clamped to the box; slab r starts at the first
+        // column where the count before it reaches r/P of all.
+        const int64_t first = lo & ~int64_t(7), columns = ((int64_t(active.max()[a]) & ~int64_t(7)) - first) / 8 + 1;
+        std::vector<int64_t> count(size_t(columns), 0);
+        for (const auto& o : *leaves)
+            ++count[size_t(std::clamp<int64_t>((int64_t(o[size_t(a)]) - first) / 8, 0, columns - 1))];
+        const int64_t total = int64_t(leaves->size());
+        auto start = [&](int r) {  // in voxels; rank 0 at the box's first voxel, P at its end
+            if (r == 0) return lo;
+            if (r == ranks) return int64_t(active.max()[a]) + 1;
+            int64_t before = 0;
+            for (int64_t k = 0; k < columns; ++k) {
+                if (before * ranks >= total * r) return std::max(lo, first + 8 * k);
+                before += count[size_t(k)];
+            }
+            return int64_t(active.max()[a]) + 1;
+        };
+        from = start(rank), to = std::max(from, start(rank + 1));
+    }
     if (from == to) {
         s.owned = CoordBBox();  // empty: a rank beyond the grid's extent
         s.read = CoordBBox(Coord(kFarVoxels), Coord(kFarVoxels));  // one voxel: the grid's header and transform

@@ -2,7 +2,8 @@
 // give every rank the whole volume's figures from the parts.
 //
 // A .vdb grid is split among the ranks in slabs of its index space, along the longest
-// axis of its active box (the file's bbox metadata, so nothing is read to cut it). Every
+// axis of its active box (the file's bbox metadata), balanced by the leaves each holds
+// (the pre-parser's walk of the tree lists them before any value is decoded). Every
 // voxel has one owner: the first and last slabs reach to infinity, and the other axes
 // are unbounded. A rank reads its slab grown by a ghost (OpenVDB reads a grid clipped to
 // a box, skipping the leaves outside), so that every stencil it evaluates on an owned
@@ -32,6 +33,7 @@
 // they return their input.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -51,8 +53,14 @@ struct VolumeShare {
     bool whole = true;         // one rank: the grid as it is, nothing clipped
 };
 
-// Rank `rank` of `ranks`' share of a grid whose active voxels lie in `active`.
-VolumeShare volumeShare(const openvdb::CoordBBox& active, int rank, int ranks, int ghostVoxels);
+// Rank `rank` of `ranks`' share of a grid whose active voxels lie in `active`. With the
+// origins of the grid's leaves, the slabs are cut at leaf boundaries so that each holds
+// about as many leaves (the same cut on every rank: the same list); without, they are of
+// equal width.
+using LeafOrigins = std::vector<std::array<int32_t, 3>>;
+VolumeShare volumeShare(const openvdb::CoordBBox& active, int rank, int ranks, int ghostVoxels,
+                        const LeafOrigins* leaves = nullptr);
+LeafOrigins leafOriginsOf(const openvdb::FloatGrid& grid);
 // The ghost depth above for the level set's criteria; `cellSize` bounds the base cell
 // from above (the thickness rays' depth), in the level set's world units.
 int levelSetGhostVoxels(bool curvature, bool thickness, double thicknessCells, double cellSize, double voxel);

@@ -79,7 +79,9 @@ void readExplicitTargets(const JobSpec& s, JobInput& in, JobLog& log) {
 // A share of a grid held whole (a plain run, a level set made from a surface, or a .vdb
 // whose file records no active box): split by its own active box, nothing clipped.
 dist::VolumeShare shareOf(const openvdb::FloatGrid& g, Comm* comm) {
-    return dist::volumeShare(g.evalActiveVoxelBoundingBox(), comm ? comm->rank() : 0, comm ? comm->size() : 1, 0);
+    const dist::LeafOrigins leaves = comm && comm->size() > 1 ? dist::leafOriginsOf(g) : dist::LeafOrigins{};
+    return dist::volumeShare(g.evalActiveVoxelBoundingBox(), comm ? comm->rank() : 0, comm ? comm->size() : 1, 0,
+                             &leaves);
 }
 
 // What part of a .vdb grid this rank reads (io/vdb_io.h's ReadBoxFn): its share of the
@@ -87,8 +89,9 @@ dist::VolumeShare shareOf(const openvdb::FloatGrid& g, Comm* comm) {
 // (dist/volume_share.h), or all of it in a plain run or when the file records no box.
 ReadBoxFn shareReader(const JobSpec& s, Comm* comm, bool levelSet, dist::VolumeShare& share, bool& clipped) {
     const int P = comm ? comm->size() : 1, rank = comm ? comm->rank() : 0;
-    return [&s, P, rank, levelSet, &share, &clipped](const openvdb::math::Transform& xf,
-                                                    const openvdb::CoordBBox& active) -> std::optional<openvdb::CoordBBox> {
+    return [&s, P, rank, levelSet, &share, &clipped](
+               const openvdb::math::Transform& xf, const openvdb::CoordBBox& active,
+               const std::vector<std::array<int32_t, 3>>& leaves) -> std::optional<openvdb::CoordBBox> {
         const double v = xf.voxelSize()[0];
         if (P == 1 || active.empty() || !(v > 0) || !std::isfinite(v)) return std::nullopt;  // refused later, if bad
         int ghost = 0;
@@ -100,7 +103,7 @@ ReadBoxFn shareReader(const JobSpec& s, Comm* comm, bool levelSet, dist::VolumeS
             const double cell = s.cellSize ? *s.cellSize : longest / double(s.cells.value_or(32));
             ghost = dist::levelSetGhostVoxels(s.curvature, s.thickness, s.thicknessCells, cell * 1.01 + v, v);
         }
-        share = dist::volumeShare(active, rank, P, ghost);
+        share = dist::volumeShare(active, rank, P, ghost, &leaves);
         clipped = true;
         return share.read;
     };
@@ -318,8 +321,8 @@ void vdbBaseGrid(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& lo
 
 openvdb::FloatGrid::Ptr levelSetOver(const JobInput& in, const WorldBox* box) {
     if (!in.levelSetClipped) return in.levelSet;
-    ReadBoxFn part = [box](const openvdb::math::Transform& xf,
-                           const openvdb::CoordBBox&) -> std::optional<openvdb::CoordBBox> {
+    ReadBoxFn part = [box](const openvdb::math::Transform& xf, const openvdb::CoordBBox&,
+                           const std::vector<std::array<int32_t, 3>>&) -> std::optional<openvdb::CoordBBox> {
         if (!box) return std::nullopt;
         const openvdb::Vec3d lo = xf.worldToIndex(openvdb::Vec3d(box->lo[0], box->lo[1], box->lo[2]));
         const openvdb::Vec3d hi = xf.worldToIndex(openvdb::Vec3d(box->hi[0], box->hi[1], box->hi[2]));

@@ -425,6 +425,13 @@ public:
         }
     }
 
+    std::vector<Coord3> leafOrigins() const {
+        std::vector<Coord3> out;
+        out.reserve(leaves_.size());
+        for (const Leaf& l : leaves_) out.push_back(l.origin);
+        return out;
+    }
+
     // Decodes every compressed chunk in parallel; reports the first bad one in file order.
     void decodeAll(const VdbTreeCheck& check) const {
         std::atomic<size_t> firstBad{chunks_.size()};
@@ -588,7 +595,13 @@ void walkTree(const uint8_t* data, Cursor& c, const VdbGridEntry& g, bool offset
     if (offsets && c.pos() != g.endPos)
         throw corrupt("the leaf data of " + gridWhat(g) + " ends at byte " + num(c.pos()) +
                       ", not where its descriptor says the grid ends (" + num(g.endPos) + ")");
-    walk.decodeAll(check);
+    if (check.beforeDecode) {
+        VdbTreeCheck decode = check;
+        check.beforeDecode(walk.leafOrigins(), decode);
+        walk.decodeAll(decode);
+    } else {
+        walk.decodeAll(check);
+    }
 }
 
 // Compression flags, metadata and transform: what readGridMetadata reads of a grid.

@@ -69,6 +69,9 @@ struct VdbTreeCheck {
     bool within = false;
     std::array<int32_t, 3> lo{}, hi{};
     std::function<void(int64_t)> doneBefore;
+    // Called once the walk has found every leaf (by origin), before any chunk is decoded:
+    // may set `within` from them.
+    std::function<void(const std::vector<std::array<int32_t, 3>>& leafOrigins, VdbTreeCheck& self)> beforeDecode;
 };
 
 // Everything File::readGrid reads for grid `index` (topology and leaf buffers, every

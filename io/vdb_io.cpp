@@ -271,9 +271,13 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
         throw InputError("grid '" + shown(name) + "' of " + path + " is of type " +
                          openvdb::GridBase::createGrid(treeType)->valueType() +
                          ", which hexrefine does not read (it reads float, double, int32, int64, bool and mask grids)");
-    // The part to read, from the grid's header (checkVdbLayout checked it).
+    // The part to read, from the grid's header (checkVdbLayout checked it) and its leaves
+    // (the check's walk lists them).
     std::optional<openvdb::CoordBBox> box;
     openvdb::math::Transform::Ptr xf;
+    VdbTreeCheck check;
+    bool decided = false;
+    std::function<void()> noLeaves;
     if (part) {
         openvdb::GridBase::ConstPtr meta;
         try {
@@ -286,12 +290,16 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
         const auto hi = meta->getMetadata<openvdb::Vec3IMetadata>(openvdb::GridBase::META_FILE_BBOX_MAX);
         if (lo && hi) active = openvdb::CoordBBox(openvdb::Coord(lo->value()), openvdb::Coord(hi->value()));
         xf = meta->constTransform().copy();
-        box = part(*xf, active);
-    }
-    VdbTreeCheck check;
-    if (box) {
-        check.within = true;
-        for (int a = 0; a < 3; ++a) check.lo[size_t(a)] = box->min()[a], check.hi[size_t(a)] = box->max()[a];
+        check.beforeDecode = [&](const std::vector<std::array<int32_t, 3>>& leaves, VdbTreeCheck& decode) {
+            box = part(*xf, active, leaves);
+            decided = true;
+            if (!box) return;
+            decode.within = true;
+            for (int a = 0; a < 3; ++a) decode.lo[size_t(a)] = box->min()[a], decode.hi[size_t(a)] = box->max()[a];
+        };
+        noLeaves = [&, active] {
+            if (!decided) box = part(*xf, active, {});  // checked before (no grid offsets): no leaves listed
+        };
     }
     // The check reads the whole file: its pages are given back as it goes, so that they
     // do not count in the resident memory of a rank that keeps only its share.
@@ -299,6 +307,7 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
     check.doneBefore = [&input](int64_t pos) { input.release(pos); };
     checkVdbTree(path, listing.input->data(), listing.input->size(), listing.layout, index, check);
     listing.input->release(listing.input->size());
+    if (noLeaves) noLeaves();
     openvdb::GridBase::Ptr g;
     try {
         // OpenVDB rounds the world box's corners to the nearest voxel centres: the corner

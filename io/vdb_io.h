@@ -22,6 +22,7 @@
 // tool.
 #pragma once
 
+#include <array>
 #include <functional>
 #include <optional>
 #include <string>
@@ -69,8 +70,11 @@ void writeRefinementVdb(const std::string& path, const GridSpec& grid, const Ref
 // voxels as the file records it (empty when the file records none): an index box
 // (OpenVDB then reads only the leaves that meet it, and clips the rest to the
 // background; the pre-parser decodes only those leaves), or nothing for the whole grid.
-using ReadBoxFn = std::function<std::optional<openvdb::CoordBBox>(const openvdb::math::Transform& transform,
-                                                                  const openvdb::CoordBBox& recordedActive)>;
+// `leafOrigins`: every leaf of the grid, as the pre-parser found them (empty for a file
+// without grid offsets, which OpenVDB reads whole anyway).
+using ReadBoxFn = std::function<std::optional<openvdb::CoordBBox>(
+    const openvdb::math::Transform& transform, const openvdb::CoordBBox& recordedActive,
+    const std::vector<std::array<int32_t, 3>>& leafOrigins)>;
 
 // The level set of a .vdb file: the grid called `name`, or with an empty name the only
 // grid of class level set (with required=false: none is fine, returns null). Double grids

@@ -288,8 +288,8 @@ TEST_F(Mpi, VdbLevelSetIsReadInSharesWithTheSerialResult) {
             const double mine = r["input_bytes"].get<double>();
             held += mine;
             if (criteria == "curvature")
-                // Slabs of equal width: those across the ball's middle hold more of its surface.
-                EXPECT_LT(mine, whole * (np == 2 ? 0.65 : 0.5)) << "a rank holds more than its share: " << b["ranks"].dump();
+                // Slabs hold about as many leaves; the inner ones read a ghost on both sides.
+                EXPECT_LT(mine, whole * (np == 2 ? 0.65 : 0.45)) << "a rank holds more than its share: " << b["ranks"].dump();
             EXPECT_GT(r["bytes_sent"]["input"].get<int64_t>(), 0) << "the shares' figures are exchanged";
         }
         EXPECT_GT(held, whole * 0.9) << "the shares do not cover the grid";

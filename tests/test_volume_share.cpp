@@ -113,8 +113,11 @@ TEST(VolumeShare, SharesGiveTheWholeGridsFigures) {
         const double v = c.ls->voxelSize()[0];
         std::mutex m;
         dist::runRanks(c.ranks, [&](Comm& comm) {
-            const dist::VolumeShare share = dist::volumeShare(c.ls->evalActiveVoxelBoundingBox(), comm.rank(), c.ranks, 1);
-            const dist::VolumeShare fshare = dist::volumeShare(wholeActive, comm.rank(), c.ranks, 0);
+            // Balanced by leaves on odd seeds, of equal width on even ones.
+            const dist::LeafOrigins ll = dist::leafOriginsOf(*c.ls), fl = dist::leafOriginsOf(*c.feature);
+            const dist::VolumeShare share = dist::volumeShare(c.ls->evalActiveVoxelBoundingBox(), comm.rank(), c.ranks, 1,
+                                                              seed % 2 ? &ll : nullptr);
+            const dist::VolumeShare fshare = dist::volumeShare(wholeActive, comm.rank(), c.ranks, 0, seed % 2 ? &fl : nullptr);
             const FloatGrid::Ptr ls = clipped(*c.ls, share), fog = clipped(*c.feature, fshare);
             const ZeroCrossing z = dist::zeroCrossingOverRanks(&comm, zeroCrossingOwned(*ls, share.owned), v);
             const LevelSetDefects d = dist::defectsOverRanks(&comm, levelSetDefects(*ls, &share.owned));
@@ -153,9 +156,11 @@ TEST(VolumeShare, CriteriaOnSharesGiveTheWholeRunsTargets) {
         const int ghost = dist::levelSetGhostVoxels(co.curvature, co.thickness, co.thicknessCells, c.grid.cellSize, v);
         std::mutex m;
         dist::runRanks(c.ranks, [&](Comm& comm) {
-            const dist::VolumeShare share = dist::volumeShare(c.ls->evalActiveVoxelBoundingBox(), comm.rank(), c.ranks, ghost);
-            const dist::VolumeShare fshare =
-                dist::volumeShare(c.feature->evalActiveVoxelBoundingBox(), comm.rank(), c.ranks, 0);
+            const dist::LeafOrigins ll = dist::leafOriginsOf(*c.ls), fl = dist::leafOriginsOf(*c.feature);
+            const dist::VolumeShare share = dist::volumeShare(c.ls->evalActiveVoxelBoundingBox(), comm.rank(), c.ranks,
+                                                              ghost, seed % 2 ? &ll : nullptr);
+            const dist::VolumeShare fshare = dist::volumeShare(c.feature->evalActiveVoxelBoundingBox(), comm.rank(),
+                                                               c.ranks, 0, seed % 2 ? &fl : nullptr);
             const FloatGrid::Ptr ls = clipped(*c.ls, share), fog = clipped(*c.feature, fshare);
             CriteriaOptions mine = c.co;
             mine.feature = fog.get();

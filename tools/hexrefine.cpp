@@ -131,8 +131,11 @@ int run(std::vector<std::string> args, Comm* comm) {
     }
     if (comm && comm->inLockstep) {
         // The other ranks wait on this one: say which failed and why, and end them all.
-        std::cerr << "hexrefine: rank " << rank << " of " << comm->size() << " failed, stopping every rank: "
-                  << err.str() << std::flush;
+        // One write: mpirun forwards what it has when the abort tears the job down, and a
+        // line written in pieces was seen cut after its first piece.
+        const std::string line = "hexrefine: rank " + std::to_string(rank) + " of " + std::to_string(comm->size()) +
+                                 " failed, stopping every rank: " + err.str();
+        (void)!::write(2, line.data(), line.size());
         throw RankFailed{status};
     }
     if (rank == 0) std::cerr << "hexrefine: " << err.str();
