@@ -278,6 +278,7 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
     VdbTreeCheck check;
     bool decided = false;
     std::function<void()> noLeaves;
+    openvdb::CoordBBox active;  // as the file records it; read by the check's callback, later
     if (part) {
         openvdb::GridBase::ConstPtr meta;
         try {
@@ -285,7 +286,6 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
         } catch (const std::exception& e) {
             throw InputError(path + " is cut off or corrupt (" + brief(e) + ")");
         }
-        openvdb::CoordBBox active;
         const auto lo = meta->getMetadata<openvdb::Vec3IMetadata>(openvdb::GridBase::META_FILE_BBOX_MIN);
         const auto hi = meta->getMetadata<openvdb::Vec3IMetadata>(openvdb::GridBase::META_FILE_BBOX_MAX);
         if (lo && hi) active = openvdb::CoordBBox(openvdb::Coord(lo->value()), openvdb::Coord(hi->value()));
@@ -297,7 +297,7 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
             decode.within = true;
             for (int a = 0; a < 3; ++a) decode.lo[size_t(a)] = box->min()[a], decode.hi[size_t(a)] = box->max()[a];
         };
-        noLeaves = [&, active] {
+        noLeaves = [&] {
             if (!decided) box = part(*xf, active, {});  // checked before (no grid offsets): no leaves listed
         };
     }
