@@ -210,8 +210,8 @@ ZeroCrossing crossings(const openvdb::FloatGrid& g, const WorldBox* within, cons
         auto acc = g.getConstAccessor();
         Part& part = parts.local();
         for (auto leaf = r.begin(); leaf; ++leaf)
-            for (auto it = leaf->cbeginValueOn(); it; ++it)
-                if (!owned || owned->isInside(it.getCoord()))
+            for (auto it = leaf->cbeginValueOn(); it; ++it) {
+                if (owned && !owned->isInside(it.getCoord())) continue;
                 forEachZeroCrossing(acc, it.getCoord(), *it, [&](const openvdb::Coord&, float, const openvdb::Vec3d& p) {
                     const openvdb::Vec3d w = xf.indexToWorld(p);
                     if (within)
@@ -220,6 +220,7 @@ ZeroCrossing crossings(const openvdb::FloatGrid& g, const WorldBox* within, cons
                     part.box.addPoint({w.x(), w.y(), w.z()});
                     ++part.edges;
                 });
+            }
     });
     ZeroCrossing out;
     int64_t edges = 0;
@@ -264,11 +265,7 @@ openvdb::CoordBBox activeBoxWithin(const openvdb::FloatGrid& g, const openvdb::C
         const openvdb::CoordBBox nb = leaf->getNodeBoundingBox();
         if (!nb.hasOverlap(owned) || leaf->isEmpty()) continue;
         if (owned.isInside(nb)) {
-            out.expand(leaf->getValueMask().isOn() ? nb : [&] {
-                openvdb::CoordBBox b;
-                leaf->evalActiveBoundingBox(b, true);
-                return b;
-            }());
+            leaf->evalActiveBoundingBox(out, true);  // expands `out`
             continue;
         }
         for (auto it = leaf->cbeginValueOn(); it; ++it)

@@ -89,11 +89,7 @@ LeafOrigins leafOriginsOf(const openvdb::FloatGrid& grid) {
 
 VolumeShare volumeShare(const CoordBBox& active, int rank, int ranks, int ghostVoxels, const LeafOrigins* leaves) {
     VolumeShare s;
-    s.owned = CoordBBox::inf();
-    const CoordBBox far(Coord(-kFarVoxels), Coord(kFarVoxels));  // every leaf a file can sensibly hold
-    s.read = far;
     if (ranks <= 1) return s;
-    s.whole = false;
     const int a = active.empty() ? 0 : int(active.maxExtent());
     const int64_t lo = active.empty() ? 0 : active.min()[a], n = active.empty() ? 1 : int64_t(active.max()[a]) - lo + 1;
     int64_t from = lo + n * rank / ranks, to = lo + n * (rank + 1) / ranks;  // [from, to)

@@ -23,9 +23,11 @@
 // a leaf with no active voxel (or all active) whose values are all equal but for a NaN
 // becomes a tile of one of them, and leaves wholly outside the active box grown by the
 // ghost are not read at all. A NaN there is refused by a plain run only; no stencil of
-// the criteria reads it (the inside test's samples at far centroids might). Memory per rank is its slab plus two ghosts: close to 1/P of the grid
-// while slabs are much thicker than the ghost (the thickness criterion's ghost is the
-// widest: three base cells at the finest voxel by default).
+// the criteria reads it (the inside test's samples at far centroids might).
+//
+// Memory per rank is its slab plus two ghosts: close to 1/P of the grid while slabs are
+// much thicker than the ghost (the thickness criterion's ghost is the widest: three base
+// cells at the finest voxel by default).
 //
 // The reductions are element-wise over all ranks, the same on every rank, and exact
 // (integer sums, and minima and maxima of doubles compared as ordered integers), so a
@@ -45,12 +47,14 @@
 
 namespace hexrefine::dist {
 
-constexpr int32_t kFarVoxels = 1 << 30;  // reads reach this far from the origin, in voxels
+// A voxel no grid sensibly holds: an empty share reads that one, for the grid's header.
+constexpr int32_t kFarVoxels = 1 << 30;
 
+// The default, and a one-rank run's: the whole grid.
 struct VolumeShare {
-    openvdb::CoordBBox owned;  // the voxels this rank answers for (unbounded across the slab)
-    openvdb::CoordBBox read;   // what it reads: owned grown by the ghost, within the active box grown alike
-    bool whole = true;         // one rank: the grid as it is, nothing clipped
+    // The voxels this rank answers for (unbounded across the slab), and what it reads:
+    // owned grown by the ghost, within the active box grown alike.
+    openvdb::CoordBBox owned = openvdb::CoordBBox::inf(), read = openvdb::CoordBBox::inf();
 };
 
 // Rank `rank` of `ranks`' share of a grid whose active voxels lie in `active`. With the
@@ -67,7 +71,7 @@ int levelSetGhostVoxels(bool curvature, bool thickness, double thicknessCells, d
 // The box grown to whole leaves (8^3 voxels). OpenVDB clips a tile that a box cuts by
 // filling the part inside with child nodes, transiently: a face on a leaf boundary cuts
 // tiles into tiles of leaf size, never into leaves, so a clipped read allocates no leaf
-// it does not keep (and the far faces, at 2^30, cut nothing).
+// it does not keep.
 openvdb::CoordBBox leafAligned(const openvdb::CoordBBox& b);
 
 void sumOverRanks(Comm* comm, std::vector<int64_t>& values);

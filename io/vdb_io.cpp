@@ -276,8 +276,7 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
     std::optional<openvdb::CoordBBox> box;
     openvdb::math::Transform::Ptr xf;
     VdbTreeCheck check;
-    bool decided = false;
-    std::function<void()> noLeaves;
+    bool decided = false;  // by the check's callback
     openvdb::CoordBBox active;  // as the file records it; read by the check's callback, later
     if (part) {
         openvdb::GridBase::ConstPtr meta;
@@ -297,9 +296,6 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
             decode.within = true;
             for (int a = 0; a < 3; ++a) decode.lo[size_t(a)] = box->min()[a], decode.hi[size_t(a)] = box->max()[a];
         };
-        noLeaves = [&] {
-            if (!decided) box = part(*xf, active, {});  // checked before (no grid offsets): no leaves listed
-        };
     }
     // The check reads the whole file: its pages are given back as it goes, so that they
     // do not count in the resident memory of a rank that keeps only its share.
@@ -307,7 +303,7 @@ openvdb::GridBase::Ptr readNamed(openvdb::io::File& file, const std::string& pat
     check.doneBefore = [&input](int64_t pos) { input.release(pos); };
     checkVdbTree(path, listing.input->data(), listing.input->size(), listing.layout, index, check);
     listing.input->release(listing.input->size());
-    if (noLeaves) noLeaves();
+    if (part && !decided) box = part(*xf, active, {});  // checked before (no grid offsets): no leaves listed
     openvdb::GridBase::Ptr g;
     try {
         // OpenVDB rounds the world box's corners to the nearest voxel centres: the corner
