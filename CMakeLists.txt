@@ -91,6 +91,7 @@ target_link_libraries(hexrefine_core PUBLIC TBB::tbb OpenVDB::openvdb Threads::T
 add_library(hexrefine_dist STATIC
   dist/decomposition.cpp
   dist/join.cpp
+  dist/ordered_gather.cpp
   dist/piece.cpp
   dist/fe_piece.cpp
   dist/cut_faces.cpp

@@ -252,6 +252,12 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
         std::vector<int64_t> idOf(nn, -1);
         for (size_t pn = 0; pn < nn; ++pn)
             if (!isForeign(pn) && keptAnywhere(uint32_t(pn))) idOf[pn] = next[runOf[pn]]++;
+        for (size_t pn = 0; pn < nn; ++pn)
+            if (idOf[pn] >= 0) {
+                sh.owned.ids.push_back(idOf[pn]);
+                sh.owned.keys.push_back(mesh.nodes[pn]);
+                sh.owned.setBits.push_back(allBits[pn]);
+            }
         // Node sets' sizes in the whole model: counted by the owners.
         std::vector<int64_t> setCounts(nSets, 0);
         for (size_t pn = 0; pn < nn; ++pn)

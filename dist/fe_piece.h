@@ -46,6 +46,14 @@ struct FeShare {
     std::vector<FaceMap> faceMaps;  // by rank
     std::vector<uint8_t> borderNode;  // per model node: shared with another rank
     std::vector<int32_t> nodeOwner;   // per model node: the rank that numbers it
+    // The nodes this rank numbers (owns, and some rank keeps; some only other ranks'
+    // hexes use): ids ascending, with their keys and their bits in the whole model's node
+    // sets. A joined file streamed from the pieces takes each node from its owner.
+    struct Owned {
+        std::vector<int64_t> ids;
+        std::vector<Key> keys;
+        std::vector<uint8_t> setBits;  // bit k: in node set k
+    } owned;
 };
 
 struct FePiece {

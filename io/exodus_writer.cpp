@@ -4,7 +4,9 @@
 #include <tbb/parallel_for.h>
 #include <tbb/task_group.h>
 
+#include <algorithm>
 #include <functional>
+#include <memory>
 
 #include <cstdlib>
 #include <cstring>
@@ -12,6 +14,7 @@
 
 #include "core/hex_topology.h"
 #include "dist/fe_piece.h"
+#include "dist/ordered_gather.h"
 #include "io/atomic_file.h"
 #include "io/fe_writers.h"
 
@@ -165,40 +168,73 @@ void writeNemesis(int exo, const FeModel& m, const dist::FeShare& sh, const std:
 
 }  // namespace
 
-void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& info, const dist::FeShare* share) {
-    const HexMesh& mesh = m.mesh;
-    if (mesh.nodes.size() >= (size_t(1) << 31) || mesh.hexes.size() >= (size_t(1) << 31))
-        throw IoError("Exodus: more than 2^31 nodes or hexes in one file; write .vtu, or per-rank files (--per-rank)");
-    // A rank's file of a whole model past 2^31 nodes or elements stores 64-bit integers
-    // (its own connectivity and sets are written as 32-bit values, converted by Exodus).
-    const bool wide = share && (share->globalNodes >= (int64_t(1) << 31) || share->globalHexes >= (int64_t(1) << 31));
+namespace {
+
+// The file's shape: its sizes, blocks (count: hexes in the block) and sets.
+struct ExodusLayout {
+    int64_t nodes = 0, hexes = 0;
+    std::vector<ElementBlock> blocks;
+    struct Set {
+        int id = 0;
+        std::string name;
+        int64_t count = 0;
+    };
+    std::vector<Set> nodeSets, sideSets;
+    bool wideFile = false;  // 64-bit integers in the file
+    bool wideApi = false;   // ... and through the API (the arrays' ids are past 32 bits)
+};
+
+// Integers out, 32- or 64-bit as the file takes them.
+struct Ints {
+    int* narrow = nullptr;
+    int64_t* wide = nullptr;
+    void set(uint64_t i, int64_t v) const {
+        if (wide) wide[i] = v;
+        else narrow[i] = int(v);
+    }
+};
+
+// Where item [b0, b0 + n) of each array comes from: the model in memory, or the ranks'
+// pieces. Values are Exodus', 1-based.
+struct ExodusArrays {
+    std::function<void(int axis, uint64_t b0, uint64_t n, double*)> coords;
+    std::function<void(size_t block, uint64_t b0, uint64_t n, Ints)> conn;  // 8 per hex
+    std::function<void(size_t set, uint64_t b0, uint64_t n, Ints)> nodeSet;
+    std::function<void(size_t set, uint64_t b0, uint64_t n, Ints elems, Ints sides)> sideSet;
+    std::function<void(size_t block, int var, uint64_t b0, uint64_t n, double*)> var;
+};
+
+void writeExodusFile(const std::string& path, const ExodusLayout& L, const ExodusArrays& arrays, const FeWriteInfo& info,
+                     const std::function<void(int)>& nemesis) {
+    const bool wide = L.wideApi;
     int cpuWs = 8, ioWs = 8;
     keepHdf5OutOfExit();
     // netCDF-4 (HDF5) storage: the classic format's posix layer writes in file-system
     // blocks (a million 1 KB writes and seeks for a million hexes); HDF5 writes each array
     // in a few large pieces. Every current Exodus reader (SEACAS, VTK/ParaView) reads it.
-    const int exo = ex_create(path.c_str(), EX_CLOBBER | EX_NETCDF4 | EX_NOCLASSIC | (wide ? EX_ALL_INT64_DB : 0), &cpuWs, &ioWs);
+    const int exo = ex_create(path.c_str(), EX_CLOBBER | EX_NETCDF4 | EX_NOCLASSIC | (L.wideFile ? EX_ALL_INT64_DB : 0), &cpuWs,
+                              &ioWs);
     if (exo < 0) throw IoError("Exodus: cannot create " + path);
     int oldFill;
     nc_set_fill(exo, NC_NOFILL, &oldFill);  // every array is written in full: no fill pass
     const std::string title = info.title.substr(0, MAX_LINE_LENGTH);
-    check(ex_put_init(exo, title.c_str(), 3, int64_t(mesh.nodes.size()), int64_t(mesh.hexes.size()),
-                      int64_t(m.blocks.size()), int64_t(m.nodeSets.size()), int64_t(m.sideSets.size())),
+    check(ex_put_init(exo, title.c_str(), 3, L.nodes, L.hexes, int64_t(L.blocks.size()), int64_t(L.nodeSets.size()),
+                      int64_t(L.sideSets.size())),
           "the header", path);
 
     // Everything is defined first, then the arrays are written: netCDF leaves define
     // mode once.
     std::vector<std::string> blockNames, nsNames, ssNames;
-    for (const ElementBlock& b : m.blocks) {
+    for (const ElementBlock& b : L.blocks) {
         check(ex_put_elem_block(exo, b.id, "HEX8", int64_t(b.count), 8, 0), "block " + b.name, path);
         blockNames.push_back(b.name);
     }
-    for (const NodeSet& s : m.nodeSets) {
-        check(ex_put_node_set_param(exo, s.id, int64_t(s.nodes.size()), 0), "node set " + s.name, path);
+    for (const auto& s : L.nodeSets) {
+        check(ex_put_node_set_param(exo, s.id, s.count, 0), "node set " + s.name, path);
         nsNames.push_back(s.name);
     }
-    for (const SideSet& s : m.sideSets) {
-        check(ex_put_side_set_param(exo, s.id, int64_t(s.sides.size()), 0), "side set " + s.name, path);
+    for (const auto& s : L.sideSets) {
+        check(ex_put_side_set_param(exo, s.id, s.count, 0), "side set " + s.name, path);
         ssNames.push_back(s.name);
     }
     {
@@ -216,34 +252,49 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
         }
         check(ex_put_var_param(exo, "e", 3), "element variables", path);
         check(ex_put_var_names(exo, "e", 3, v.data()), "element variable names", path);
-        std::vector<int> truth(m.blocks.size() * 3, 1);
-        check(ex_put_elem_var_tab(exo, int(m.blocks.size()), 3, truth.data()), "truth table", path);
+        std::vector<int> truth(L.blocks.size() * 3, 1);
+        check(ex_put_elem_var_tab(exo, int(L.blocks.size()), 3, truth.data()), "truth table", path);
     }
     writeRecords(exo, info, path);
-    if (share) writeNemesis(exo, m, *share, path);
+    if (nemesis) nemesis(exo);
+    if (wide) check(ex_set_int64_status(exo, EX_ALL_INT64_API), "the 64-bit API", path);
 
     // The arrays go out in chunks through Exodus' partial writes, as a pipeline: while
-    // HDF5 writes one chunk (on this thread), the next is converted in parallel on the
-    // others into the other of two small buffers. Small buffers are reused while they
-    // are in cache, and the write needs no memory the size of the mesh.
+    // HDF5 writes one chunk (on this thread), the next is prepared on the others into the
+    // other of two small buffers (converted in parallel, or fetched from the ranks).
+    // Small buffers are reused while they are in cache, and the write needs no memory the
+    // size of the mesh. The chunks are the same whichever the source: so are the bytes.
     const uint64_t chunk = std::max<uint64_t>(1, info.exodusChunk);
     struct Buffer {
         std::vector<double> real;
         std::vector<int> a, b;
+        std::vector<int64_t> a8, b8;
+        Ints ints(uint64_t n, bool second) {  // n integers, in the second array of a pair or the first
+            if (wideInts) {
+                auto& v = second ? b8 : a8;
+                v.resize(n);
+                return Ints{nullptr, v.data()};
+            }
+            auto& v = second ? b : a;
+            v.resize(n);
+            return Ints{v.data(), nullptr};
+        }
+        const void* ptr(bool second) const {
+            if (wideInts) return (second ? b8 : a8).data();
+            return (second ? b : a).data();
+        }
+        bool wideInts = false;
     };
     struct Stream {
         uint64_t count;
         std::function<void(Buffer&, uint64_t, uint64_t)> prepare, put;  // items [begin, begin + n)
     };
     std::vector<Stream> streams;
-    const double sc = mesh.grid.cellSize / double(int64_t(1) << mesh.unitShift);
     for (int a = 0; a < 3; ++a)
-        streams.push_back({mesh.nodes.size(),
+        streams.push_back({uint64_t(L.nodes),
                            [&, a](Buffer& x, uint64_t b0, uint64_t n) {
                                x.real.resize(n);
-                               tbb::parallel_for(uint64_t(0), n, [&](uint64_t i) {
-                                   x.real[i] = mesh.grid.origin[size_t(a)] + double(mesh.nodes[b0 + i][a]) * sc;
-                               });
+                               arrays.coords(a, b0, n, x.real.data());
                            },
                            [&, a](Buffer& x, uint64_t b0, uint64_t n) {
                                const double* v = x.real.data();
@@ -251,64 +302,52 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
                                                           a == 1 ? v : nullptr, a == 2 ? v : nullptr),
                                      "coordinates", path);
                            }});
-    for (const ElementBlock& b : m.blocks)
-        streams.push_back({b.count,
+    for (size_t k = 0; k < L.blocks.size(); ++k) {
+        const ElementBlock& b = L.blocks[k];
+        streams.push_back({b.count, [&, k](Buffer& x, uint64_t b0, uint64_t n) { arrays.conn(k, b0, n, x.ints(n * 8, false)); },
                            [&](Buffer& x, uint64_t b0, uint64_t n) {
-                               x.a.resize(n * 8);
-                               tbb::parallel_for(uint64_t(0), n, [&](uint64_t h) {
-                                   const auto& hex = mesh.hexes[size_t(b.begin + b0 + h)];
-                                   for (int v = 0; v < 8; ++v) x.a[h * 8 + uint64_t(v)] = int(hex[size_t(v)]) + 1;
-                               });
-                           },
-                           [&](Buffer& x, uint64_t b0, uint64_t n) {
-                               check(ex_put_partial_elem_conn(exo, b.id, int64_t(b0 + 1), int64_t(n), x.a.data()),
+                               check(ex_put_partial_elem_conn(exo, b.id, int64_t(b0 + 1), int64_t(n), x.ptr(false)),
                                      "connectivity of " + b.name, path);
                            }});
-    for (const NodeSet& s : m.nodeSets)
-        streams.push_back({s.nodes.size(),
+    }
+    for (size_t k = 0; k < L.nodeSets.size(); ++k) {
+        const auto& s = L.nodeSets[k];
+        streams.push_back({uint64_t(s.count), [&, k](Buffer& x, uint64_t b0, uint64_t n) { arrays.nodeSet(k, b0, n, x.ints(n, false)); },
                            [&](Buffer& x, uint64_t b0, uint64_t n) {
-                               x.a.resize(n);
-                               tbb::parallel_for(uint64_t(0), n, [&](uint64_t i) { x.a[i] = int(s.nodes[b0 + i]) + 1; });
-                           },
-                           [&](Buffer& x, uint64_t b0, uint64_t n) {
-                               check(ex_put_partial_set(exo, EX_NODE_SET, s.id, int64_t(b0 + 1), int64_t(n), x.a.data(),
+                               check(ex_put_partial_set(exo, EX_NODE_SET, s.id, int64_t(b0 + 1), int64_t(n), x.ptr(false),
                                                         nullptr),
                                      "node set " + s.name, path);
                            }});
-    for (const SideSet& s : m.sideSets)
-        streams.push_back({s.sides.size(),
-                           [&](Buffer& x, uint64_t b0, uint64_t n) {
-                               x.a.resize(n);
-                               x.b.resize(n);
-                               tbb::parallel_for(uint64_t(0), n, [&](uint64_t i) {
-                                   x.a[i] = int(s.sides[b0 + i].first) + 1;
-                                   x.b[i] = exodusSide(s.sides[b0 + i].second);
-                               });
+    }
+    for (size_t k = 0; k < L.sideSets.size(); ++k) {
+        const auto& s = L.sideSets[k];
+        streams.push_back({uint64_t(s.count),
+                           [&, k](Buffer& x, uint64_t b0, uint64_t n) {
+                               const Ints e = x.ints(n, false), f = x.ints(n, true);
+                               arrays.sideSet(k, b0, n, e, f);
                            },
                            [&](Buffer& x, uint64_t b0, uint64_t n) {
-                               check(ex_put_partial_set(exo, EX_SIDE_SET, s.id, int64_t(b0 + 1), int64_t(n), x.a.data(),
-                                                        x.b.data()),
+                               check(ex_put_partial_set(exo, EX_SIDE_SET, s.id, int64_t(b0 + 1), int64_t(n), x.ptr(false),
+                                                        x.ptr(true)),
                                      "side set " + s.name, path);
                            }});
+    }
     const double time = 0.0;
     check(ex_put_time(exo, 1, &time), "time", path);
-    for (const ElementBlock& b : m.blocks)
-        for (int var = 0; var < 3; ++var)
+    for (size_t k = 0; k < L.blocks.size(); ++k)
+        for (int var = 0; var < 3; ++var) {
+            const ElementBlock& b = L.blocks[k];
             streams.push_back({b.count,
-                               [&, var](Buffer& x, uint64_t b0, uint64_t n) {
+                               [&, k, var](Buffer& x, uint64_t b0, uint64_t n) {
                                    x.real.resize(n);
-                                   tbb::parallel_for(uint64_t(0), n, [&](uint64_t h) {
-                                       const size_t e = size_t(b.begin + b0 + h);
-                                       x.real[h] = var == 0 ? double(mesh.level[e])
-                                                            : (var == 1 ? double(int(mesh.origin[e]))
-                                                                        : double(m.scaledJacobian[e]));
-                                   });
+                                   arrays.var(k, var, b0, n, x.real.data());
                                },
                                [&, var](Buffer& x, uint64_t b0, uint64_t n) {
                                    check(ex_put_partial_var(exo, 1, EX_ELEM_BLOCK, var + 1, b.id, int64_t(b0 + 1),
                                                             int64_t(n), x.real.data()),
                                          "element variable", path);
                                }});
+        }
     struct Step {
         const Stream* stream;
         uint64_t begin, n;
@@ -317,6 +356,7 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
     for (const Stream& st : streams)
         for (uint64_t b0 = 0; b0 < st.count; b0 += chunk) steps.push_back({&st, b0, std::min(chunk, st.count - b0)});
     Buffer buf[2];
+    buf[0].wideInts = buf[1].wideInts = wide;
     if (!steps.empty()) steps[0].stream->prepare(buf[0], steps[0].begin, steps[0].n);
     for (size_t k = 0; k < steps.size(); ++k) {
         tbb::task_group next;
@@ -332,6 +372,229 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
     }
 
     check(ex_close(exo), "the file", path);
+}
+
+}  // namespace
+
+void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& info, const dist::FeShare* share) {
+    const HexMesh& mesh = m.mesh;
+    if (mesh.nodes.size() >= (size_t(1) << 31) || mesh.hexes.size() >= (size_t(1) << 31))
+        throw IoError("Exodus: more than 2^31 nodes or hexes in one file; write .vtu, or per-rank files (--per-rank)");
+    ExodusLayout L;
+    L.nodes = int64_t(mesh.nodes.size());
+    L.hexes = int64_t(mesh.hexes.size());
+    L.blocks = m.blocks;
+    for (const NodeSet& s : m.nodeSets) L.nodeSets.push_back({s.id, s.name, int64_t(s.nodes.size())});
+    for (const SideSet& s : m.sideSets) L.sideSets.push_back({s.id, s.name, int64_t(s.sides.size())});
+    // A rank's file of a whole model past 2^31 nodes or elements stores 64-bit integers
+    // (its own connectivity and sets are written as 32-bit values, converted by Exodus).
+    const bool wideIds = share && (share->globalNodes >= (int64_t(1) << 31) || share->globalHexes >= (int64_t(1) << 31));
+    const double sc = mesh.grid.cellSize / double(int64_t(1) << mesh.unitShift);
+    ExodusArrays arrays;
+    arrays.coords = [&](int a, uint64_t b0, uint64_t n, double* out) {
+        tbb::parallel_for(uint64_t(0), n, [&](uint64_t i) {
+            out[i] = mesh.grid.origin[size_t(a)] + double(mesh.nodes[b0 + i][a]) * sc;
+        });
+    };
+    arrays.conn = [&](size_t k, uint64_t b0, uint64_t n, Ints out) {
+        const ElementBlock& b = m.blocks[k];
+        tbb::parallel_for(uint64_t(0), n, [&](uint64_t h) {
+            const auto& hex = mesh.hexes[size_t(b.begin + b0 + h)];
+            for (int v = 0; v < 8; ++v) out.set(h * 8 + uint64_t(v), int64_t(hex[size_t(v)]) + 1);
+        });
+    };
+    arrays.nodeSet = [&](size_t k, uint64_t b0, uint64_t n, Ints out) {
+        const NodeSet& s = m.nodeSets[k];
+        tbb::parallel_for(uint64_t(0), n, [&](uint64_t i) { out.set(i, int64_t(s.nodes[b0 + i]) + 1); });
+    };
+    arrays.sideSet = [&](size_t k, uint64_t b0, uint64_t n, Ints elems, Ints sides) {
+        const SideSet& s = m.sideSets[k];
+        tbb::parallel_for(uint64_t(0), n, [&](uint64_t i) {
+            elems.set(i, int64_t(s.sides[b0 + i].first) + 1);
+            sides.set(i, exodusSide(s.sides[b0 + i].second));
+        });
+    };
+    arrays.var = [&](size_t k, int var, uint64_t b0, uint64_t n, double* out) {
+        const ElementBlock& b = m.blocks[k];
+        tbb::parallel_for(uint64_t(0), n, [&](uint64_t h) {
+            const size_t e = size_t(b.begin + b0 + h);
+            out[h] = var == 0 ? double(mesh.level[e])
+                              : (var == 1 ? double(int(mesh.origin[e])) : double(m.scaledJacobian[e]));
+        });
+    };
+    std::function<void(int)> nemesis;
+    if (share) nemesis = [&](int exo) { writeNemesis(exo, m, *share, path); };
+    // The rank's own arrays fit 32 bits (checked above) and go through the 32-bit API
+    // even into a 64-bit file.
+    L.wideFile = wideIds;
+    writeExodusFile(path, L, arrays, info, nemesis);
+}
+
+int64_t writeExodusJoined(const std::string& path, const dist::FePiece& fe, const FeWriteInfo& info, Comm* comm) {
+    const FeModel& m = fe.model;
+    const dist::FeShare& sh = fe.share;
+    const HexMesh& mesh = m.mesh;
+    const bool root = !comm || comm->rank() == 0;
+    ExodusLayout L;
+    L.nodes = sh.globalNodes;
+    L.hexes = sh.globalHexes;
+    // Past 2^31 nodes or hexes the ids need 64 bits, in the file and through the API.
+    L.wideFile = L.wideApi = L.nodes >= (int64_t(1) << 31) || L.hexes >= (int64_t(1) << 31);
+    uint64_t begin = 0;  // the whole model's hexes are ordered by block
+    for (size_t k = 0; k < m.blocks.size(); ++k) {
+        ElementBlock b = m.blocks[k];
+        b.begin = begin;
+        b.count = uint64_t(sh.blockCounts[k]);
+        begin += b.count;
+        L.blocks.push_back(b);
+    }
+    for (size_t k = 0; k < m.nodeSets.size(); ++k) L.nodeSets.push_back({m.nodeSets[k].id, m.nodeSets[k].name, sh.nodeSetCounts[k]});
+    for (size_t k = 0; k < m.sideSets.size(); ++k) L.sideSets.push_back({m.sideSets[k].id, m.sideSets[k].name, sh.sideSetCounts[k]});
+
+    // This rank's items of each array, keyed by their place in the whole model: every
+    // node by its owner, every hex by the rank that keeps it (dist/fe_piece.h). The list's
+    // order (coordinates, then per block its connectivity and variables, then the sets)
+    // is the same on every rank.
+    using dist::SpreadArray;
+    std::vector<SpreadArray> spread;
+    // Items travel in their own types (a node's coordinate, 32-bit ids below 2^31, a
+    // level, a template, a float): rank 0 converts them as writeExodus does, to the bit.
+    const auto nodeKeys = std::make_shared<const std::vector<uint64_t>>(sh.owned.ids.begin(), sh.owned.ids.end());
+    for (int a = 0; a < 3; ++a)
+        spread.push_back({nodeKeys, sizeof(int64_t), [&, a](size_t i, char* out) {
+                              const int64_t v = sh.owned.keys[i][a];
+                              std::memcpy(out, &v, sizeof v);
+                          }});
+    const size_t connAt = spread.size();
+    const size_t idBytes = L.wideApi ? sizeof(int64_t) : sizeof(int32_t);
+    for (size_t k = 0; k < m.blocks.size(); ++k) {
+        const ElementBlock& b = m.blocks[k];
+        auto keys = std::make_shared<std::vector<uint64_t>>(b.count);
+        for (uint64_t i = 0; i < b.count; ++i) (*keys)[i] = uint64_t(sh.hexIds[b.begin + i]) - L.blocks[k].begin;
+        spread.push_back({keys, 8 * idBytes, [&, k, idBytes](size_t i, char* out) {
+                              const auto& hex = mesh.hexes[size_t(m.blocks[k].begin + i)];
+                              for (int v = 0; v < 8; ++v) {
+                                  const int64_t id = sh.nodeIds[hex[size_t(v)]] + 1;
+                                  const int32_t id32 = int32_t(id);
+                                  std::memcpy(out + size_t(v) * idBytes, idBytes == sizeof id ? static_cast<const void*>(&id)
+                                                                                              : static_cast<const void*>(&id32),
+                                              idBytes);
+                              }
+                          }});
+        spread.push_back({keys, 1, [&, k](size_t i, char* out) { *out = char(mesh.level[size_t(m.blocks[k].begin + i)]); }});
+        spread.push_back({keys, 1, [&, k](size_t i, char* out) {
+                              *out = char(uint8_t(mesh.origin[size_t(m.blocks[k].begin + i)]));
+                          }});
+        spread.push_back({keys, sizeof(float), [&, k](size_t i, char* out) {
+                              std::memcpy(out, &m.scaledJacobian[size_t(m.blocks[k].begin + i)], sizeof(float));
+                          }});
+    }
+    // Sets: the key alone says it all (a node's id; a side's hex * 8 + face).
+    const size_t nodeSetAt = spread.size();
+    for (size_t k = 0; k < m.nodeSets.size(); ++k) {
+        auto keys = std::make_shared<std::vector<uint64_t>>();
+        for (size_t i = 0; i < sh.owned.ids.size(); ++i)
+            if ((sh.owned.setBits[i] >> k) & 1) keys->push_back(uint64_t(sh.owned.ids[i]));
+        spread.push_back({keys, 0, nullptr});
+    }
+    const size_t sideSetAt = spread.size();
+    for (const SideSet& s : m.sideSets) {
+        auto keys = std::make_shared<std::vector<uint64_t>>();
+        for (const auto& [h, f] : s.sides) keys->push_back(uint64_t(sh.hexIds[h]) * 8 + f);
+        std::sort(keys->begin(), keys->end());
+        spread.push_back({keys, 0, nullptr});
+    }
+    const size_t arrayCount = spread.size();
+    dist::OrderedGather g(comm, std::move(spread));
+    if (!root) {
+        g.serve();
+        return 0;
+    }
+
+    const uint64_t chunk = std::max<uint64_t>(1, info.exodusChunk);
+    ExodusArrays arrays;
+    const double sc = mesh.grid.cellSize / double(int64_t(1) << mesh.unitShift);
+    std::vector<char> raw;  // one window's items as they came (prepare calls follow each other)
+    auto fetch = [&](size_t a, uint64_t b0, uint64_t n, size_t bytes) {
+        raw.resize(n * bytes);
+        g.fetchDense(a, b0, b0 + n, raw.data());
+        return raw.data();
+    };
+    arrays.coords = [&](int a, uint64_t b0, uint64_t n, double* out) {
+        const char* in = fetch(size_t(a), b0, n, sizeof(int64_t));
+        for (uint64_t i = 0; i < n; ++i) {
+            int64_t k;
+            std::memcpy(&k, in + i * sizeof k, sizeof k);
+            out[i] = mesh.grid.origin[size_t(a)] + double(k) * sc;
+        }
+    };
+    arrays.conn = [&](size_t k, uint64_t b0, uint64_t n, Ints out) {
+        const char* in = fetch(connAt + 4 * k, b0, n, 8 * idBytes);
+        for (uint64_t i = 0; i < n * 8; ++i) {
+            int64_t id = 0;
+            int32_t id32 = 0;
+            if (idBytes == sizeof id) std::memcpy(&id, in + i * idBytes, idBytes);
+            else std::memcpy(&id32, in + i * idBytes, idBytes), id = id32;
+            out.set(i, id);
+        }
+    };
+    arrays.var = [&](size_t k, int var, uint64_t b0, uint64_t n, double* out) {
+        const size_t bytes = var == 2 ? sizeof(float) : 1;
+        const char* in = fetch(connAt + 4 * k + 1 + size_t(var), b0, n, bytes);
+        for (uint64_t i = 0; i < n; ++i) {
+            if (var == 2) {
+                float f;
+                std::memcpy(&f, in + i * sizeof f, sizeof f);
+                out[i] = double(f);
+            } else {
+                out[i] = double(int(uint8_t(in[i])));
+            }
+        }
+    };
+    // A set's entries are fetched by windows of keys until a chunk's worth has come; a
+    // window grows while it brings few (a sparse set), up to a bound on what it can hold.
+    struct Pending {
+        std::vector<uint64_t> keys;
+        size_t used = 0;        // of keys, handed out
+        uint64_t next = 0;      // the first key not fetched yet
+        int64_t left = 0;       // entries of the set not fetched yet
+        uint64_t window = 0;
+    };
+    std::vector<Pending> pending(arrayCount);
+    auto take = [&](size_t a, int64_t count, uint64_t keyEnd, uint64_t n) -> const uint64_t* {
+        Pending& p = pending[a];
+        if (p.window == 0) p.window = chunk, p.left = count;
+        p.keys.erase(p.keys.begin(), p.keys.begin() + std::ptrdiff_t(p.used));
+        p.used = 0;
+        std::vector<uint64_t> got;
+        std::vector<char> none;
+        while (p.keys.size() < n && p.left > 0 && p.next < keyEnd) {
+            const uint64_t hi = p.next + std::min(p.window, keyEnd - p.next);
+            g.fetch(a, p.next, hi, got, none);
+            p.keys.insert(p.keys.end(), got.begin(), got.end());
+            p.left -= int64_t(got.size());
+            p.next = hi;
+            if (got.size() * 4 < n && p.window < 4 * chunk) p.window *= 2;
+        }
+        if (p.keys.size() < n || p.left < 0)
+            throw InternalError("joined Exodus: the ranks' sets do not hold the whole model's counts");
+        p.used = size_t(n);
+        return p.keys.data();
+    };
+    arrays.nodeSet = [&](size_t k, uint64_t, uint64_t n, Ints out) {
+        const uint64_t* keys = take(nodeSetAt + k, L.nodeSets[k].count, uint64_t(L.nodes), n);
+        for (uint64_t i = 0; i < n; ++i) out.set(i, int64_t(keys[i]) + 1);
+    };
+    arrays.sideSet = [&](size_t k, uint64_t, uint64_t n, Ints elems, Ints sides) {
+        const uint64_t* keys = take(sideSetAt + k, L.sideSets[k].count, uint64_t(L.hexes) * 8, n);
+        for (uint64_t i = 0; i < n; ++i) {
+            elems.set(i, int64_t(keys[i] / 8) + 1);
+            sides.set(i, exodusSide(int(keys[i] % 8)));
+        }
+    };
+    writeExodusFile(path, L, arrays, info, nullptr);
+    g.finish();
+    return g.peakWindowBytes();
 }
 
 }  // namespace hexrefine::io

@@ -18,8 +18,11 @@
 
 #include "core/fe_model.h"
 
+#include "core/comm.h"
+
 namespace hexrefine::dist {
 struct FeShare;
+struct FePiece;
 }
 
 namespace hexrefine::io {
@@ -36,6 +39,14 @@ struct FeWriteInfo {
 // element communication maps.
 void writeExodus(const std::string& path, const FeModel& model, const FeWriteInfo& info,
                  const dist::FeShare* share = nullptr);
+// One file of the whole model, streamed from the ranks' pieces (dist/fe_piece.h): rank 0
+// writes `path` (read there only) while every rank sends its nodes and hexes window by
+// window (dist/ordered_gather.h), so that no rank holds more than its piece and a window
+// of chunk items. The bytes are those writeExodus gives for the whole model in memory,
+// for any number of ranks (the same partial writes in the same order). Past 2^31 nodes
+// or hexes the file and its ids are 64-bit. Collective. Returns, on rank 0, the most
+// bytes one window took there.
+int64_t writeExodusJoined(const std::string& path, const dist::FePiece& piece, const FeWriteInfo& info, Comm* comm);
 void writeGmsh(const std::string& path, const FeModel& model, const FeWriteInfo& info);
 void writeAbaqus(const std::string& path, const FeModel& model, const FeWriteInfo& info);
 

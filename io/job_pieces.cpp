@@ -1,6 +1,8 @@
 // job_pieces.cpp: every rank's own files, written from its part of the mesh alone (no
 // gather): its piece of each .pvtu, and with --per-rank its file of each Exodus set; and
 // when those are all the outputs, the run's summary from the parts by reductions.
+#include <algorithm>
+#include <cstdlib>
 #include <fstream>
 #include <string>
 
@@ -17,6 +19,8 @@ namespace hexrefine::io::stage {
 
 FeWriteInfo feWriteInfo(const JobSpec& s, const RunSummary& sum, const GridSpec& grid) {
     FeWriteInfo info;
+    // Test-only: small partial writes, so that a small mesh takes many of them.
+    if (const char* c = std::getenv("HEXREFINE_EXODUS_CHUNK")) info.exodusChunk = std::max(1ull, std::strtoull(c, nullptr, 10));
     info.title = "hexrefine mesh of " + (s.input.empty() ? sum.targetSource : s.input);
     for (const auto& [k, v] : sum.notes) info.info.push_back(k + ": " + v);
     info.info.push_back("base grid " + std::to_string(grid.dims[0]) + "x" + std::to_string(grid.dims[1]) + "x" +
@@ -30,10 +34,30 @@ bool isExodusPath(const std::string& path) {
     return e == ".exo" || e == ".e";
 }
 
-bool needsJoinedMesh(const JobSpec& s) {
+bool needsJoinedMesh(const JobSpec& s, bool distributed) {
     for (const std::string& o : s.outputs)
-        if (extensionOf(o) != ".pvtu" && !(s.perRank && isExodusPath(o))) return true;
+        if (extensionOf(o) != ".pvtu" && !(isExodusPath(o) && (s.perRank || distributed))) return true;
     return false;
+}
+
+void writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist::FePiece& fe, const FeWriteInfo& info,
+                          CommitGroup& files, JobLog& log) {
+    Comm* comm = part.distributed() ? part.comm : nullptr;
+    for (const std::string& o : s.outputs) {
+        if (s.perRank || !isExodusPath(o)) continue;
+        const auto t0 = Clock::now();
+        log.cpuMark = processCpuSeconds();
+        injectFault(comm, "output");
+        const std::string tmp = part.rank == 0 ? files.add(o).tempPath() : std::string();
+        try {
+            writeExodusJoined(tmp, fe, info, comm);
+        } catch (const IoError& err) {  // name the file the user asked for, not its temporary
+            std::string m = err.what();
+            for (size_t at; !tmp.empty() && (at = m.find(tmp)) != std::string::npos;) m.replace(at, tmp.size(), o);
+            throw IoError(m);
+        }
+        log.phase("write " + o, t0);
+    }
 }
 
 std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in, const Partition& part,

@@ -105,8 +105,14 @@ Partition rankBoxes(const JobSpec& s, const GridSpec& grid, const RefinementTarg
 std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in, const Partition& part,
                                             RefineOutput& out, const RunSummary& sum, CommitGroup& files,
                                             bool wantFe, JobLog& log);
-// Whether some output needs the whole mesh on rank 0 (dist/join).
-bool needsJoinedMesh(const JobSpec& s);
+// Whether some output needs the whole mesh on rank 0 (dist/join). A distributed run
+// streams its joined Exodus files instead (writeStreamedOutputs); a plain run writes
+// everything from its whole mesh.
+bool needsJoinedMesh(const JobSpec& s, bool distributed);
+// Without a join: every joined Exodus output, streamed from the ranks' FE pieces into
+// rank 0's temporaries in `files` (io/fe_writers.h: writeExodusJoined). Collective.
+void writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist::FePiece& fe, const FeWriteInfo& info,
+                          CommitGroup& files, JobLog& log);
 // Without a join: the summary's mesh, FE model and quality figures from every rank's part
 // and FE piece, by reductions that give the serial figures exactly. Collective; complete
 // on rank 0, which alone warns.

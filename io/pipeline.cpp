@@ -217,7 +217,10 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     bool ownFiles = false;  // .pvtu pieces or per-rank Exodus files: written by each rank
     for (const std::string& o : s.outputs)
         ownFiles = ownFiles || extensionOf(o) == ".pvtu" || (s.perRank && stage::isExodusPath(o));
-    part.pieceNodes = ownFiles || s.validate;
+    // When every output is a rank's own file or a streamed Exodus file, nothing is joined:
+    // the report's figures come from the ranks' parts by exact reductions.
+    const bool joins = stage::needsJoinedMesh(s, part.distributed());
+    part.pieceNodes = ownFiles || s.validate || !joins;
     if (comm) comm->inLockstep = true;
     RankSummary me;
     me.lo = part.owned().lo;
@@ -248,12 +251,10 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         result.validated = true;
         log.phase("validation", t0);
     }
-    // When every output is a rank's own file, nothing is joined: the report's figures
-    // come from the ranks' parts by exact reductions.
-    const bool joins = stage::needsJoinedMesh(s);
     // Each rank's own files, into their temporaries now (before any join); moved into
     // place with rank 0's files, or removed with them.
     CommitGroup pieceFiles;
+    CommitGroup streamed;  // rank 0's joined files streamed from the pieces
     const std::optional<dist::FePiece> fe = stage::writeRankFiles(s, in, part, out, sum, pieceFiles, !joins, log);
     if (joins) {
         auto tJoin = Clock::now();
@@ -263,6 +264,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         if (part.distributed()) log.phase("join on rank 0", tJoin);
     } else {
         stage::summarizeParts(s, part, out, *fe, log);
+        stage::writeStreamedOutputs(s, part, *fe, stage::feWriteInfo(s, sum, grid), streamed, log);
     }
     if (part.distributed()) {
         me.sentOutput = comm->bytesSent - me.sentRefine - me.sentInput;
@@ -280,9 +282,8 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     try {
         if (joins) finishOnRoot(s, plan, in, part, out, artifacts, keepsRefined, pieceFiles, result, log, start);
         else {
-            CommitGroup files;
-            stage::writePvtuIndexes(s, int(part.boxes.size()), files);
-            stage::commitWithReport(s, files, pieceFiles, result, start);
+            stage::writePvtuIndexes(s, int(part.boxes.size()), streamed);
+            stage::commitWithReport(s, streamed, pieceFiles, result, start);
             log.progress("done", 1.0);
         }
     } catch (...) {

@@ -18,7 +18,7 @@ target_link_libraries(test_ghost_depth PRIVATE hexrefine_dist)
 hexrefine_test(test_volume_share test_volume_share.cpp)
 target_link_libraries(test_volume_share PRIVATE hexrefine_dist)
 hexrefine_test(test_distributed test_distributed.cpp)
-target_link_libraries(test_distributed PRIVATE hexrefine_dist)
+target_link_libraries(test_distributed PRIVATE hexrefine_dist hexrefine_io)
 
 # Tests that drive the real hexrefine binary (tests/cli_fixture.h).
 function(hexrefine_cli_test name)

@@ -22,6 +22,8 @@
 #include "dist/validate_parts.h"
 #include "dist/join.h"
 #include "dist/thread_comm.h"
+#include "io/fe_writers.h"
+#include "tests/test_files.h"
 #include "tests/test_scale.h"
 
 using namespace hexrefine;
@@ -441,6 +443,74 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
     }
     EXPECT_GT(shared, 0) << "no piece shared a node: the maps were never exercised";
     EXPECT_GT(nonManifold, 0) << "no case had a non-manifold edge: their count was never checked";
+}
+
+// A joined Exodus file streamed from the ranks' FE pieces (io/fe_writers.h:
+// writeExodusJoined) is the serial model's file byte for byte: random cases, --keep and
+// --blocks, partial writes of 127 items (so that windows meet their neighbours and a
+// set comes over many windows) and of the default size. Rank 0's window stays bounded by
+// the chunk, not the mesh.
+TEST(Distributed, JoinedExodusStreamedFromThePiecesIsTheSerialFile) {
+    hexrefine::testing::TempDir dir("joined");
+    int written = 0, withSets = 0;
+    for (uint64_t seed = 0; seed < uint64_t(scaled(24, 4)); ++seed) {
+        const Case c = randomCase(seed + 3000);
+        std::mt19937_64 rng(seed + 77);
+        const Keep keep = Keep(int(rng() % 3));
+        const BlockMode mode = rng() % 2 ? BlockMode::Level : BlockMode::Region;
+        const RefineOutput serial = refine(c.grid, c.targets, RefineOptions{});
+        const int u = serial.mesh.unitShift;
+        std::array<int64_t, 3> centre8;
+        for (size_t a = 0; a < 3; ++a) centre8[a] = int64_t(rng() % uint64_t(c.grid.dims[a])) * (8 << u);
+        const int64_t r8 = int64_t(3 + rng() % 10) * (8 << u);
+        const std::string what = "seed " + std::to_string(seed) + ": " + c.what + " keep " + keepName(keep);
+        FeModel M;
+        try {
+            M = buildFeModel(serial.mesh, serial.scaledJacobian, insideSphere(serial.mesh, centre8, r8), keep, mode);
+        } catch (const InputError&) {
+            continue;  // keeps nothing: FePiecesMakeTheSerialFeModel checks the ranks refuse it too
+        }
+        const uint64_t chunks[] = {127, uint64_t(1) << 18};
+        std::vector<std::string> want;
+        for (uint64_t chunk : chunks) {
+            io::FeWriteInfo info;
+            info.title = "joined test";
+            info.info = {"seed " + std::to_string(seed)};
+            info.exodusChunk = chunk;
+            io::writeExodus(dir / "serial.exo", M, info);
+            want.push_back(hexrefine::testing::readFile(dir / "serial.exo"));
+        }
+        std::vector<int64_t> peak(2, 0);
+        dist::runRanks(int(c.boxes.size()), [&](Comm& comm) {
+            Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
+            RefineOptions rr;
+            rr.threads = c.threads;
+            const RefineOutput out = refine(c.grid, c.targets, rr, nullptr, &part);
+            const dist::MeshPiece piece = dist::pieceOf(out);
+            const dist::FePiece fe =
+                dist::buildFePiece(part, piece, out.foreignIds, insideSphere(piece.mesh, centre8, r8), keep, mode);
+            for (size_t k = 0; k < 2; ++k) {
+                io::FeWriteInfo info;
+                info.title = "joined test";
+                info.info = {"seed " + std::to_string(seed)};
+                info.exodusChunk = chunks[k];
+                const int64_t p = io::writeExodusJoined(comm.rank() == 0 ? dir / ("joined" + std::to_string(k) + ".exo") : "",
+                                                        fe, info, &comm);
+                if (comm.rank() == 0) peak[k] = p;
+            }
+        });
+        for (size_t k = 0; k < 2; ++k) {
+            const std::string got = hexrefine::testing::readFile(dir / ("joined" + std::to_string(k) + ".exo"));
+            EXPECT_TRUE(got == want[k]) << what << ", chunks of " << chunks[k] << ": " << got.size() << " bytes against "
+                                        << want[k].size();
+        }
+        // Chunks of 127: tens of KB whatever the mesh.
+        EXPECT_LE(peak[0], 65536) << what;
+        ++written;
+        for (const SideSet& s : M.sideSets) withSets += s.name == "surface" && !s.sides.empty();
+    }
+    EXPECT_GT(written, scaled(24, 4) / 2);
+    EXPECT_GT(withSets, 0) << "no case had a kept surface: the sparse sets were never streamed";
 }
 
 // --- --validate over the parts (dist/validate_parts.h) -------------------------------------

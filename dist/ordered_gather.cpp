@@ -1,0 +1,161 @@
+#include "dist/ordered_gather.h"
+
+#include <algorithm>
+#include <cstring>
+#include <numeric>
+#include <string>
+
+#include "core/errors.h"
+
+namespace hexrefine::dist {
+
+OrderedGather::OrderedGather(Comm* comm, std::vector<SpreadArray> arrays)
+    : comm_(comm && comm->size() > 1 ? comm : nullptr), arrays_(std::move(arrays)) {
+    for (const SpreadArray& a : arrays_)
+        if (!std::is_sorted(a.keys->begin(), a.keys->end()))
+            throw InternalError("ordered gather: a rank's keys are not ascending");
+}
+
+// This rank's items of array a in [lo, hi): for a dense fetch its runs of consecutive
+// keys (start, count), else every key; then the packed items.
+Bytes OrderedGather::reply(size_t a, uint64_t lo, uint64_t hi, bool dense) const {
+    if (a >= arrays_.size()) throw InternalError("ordered gather: rank 0 asks for an array this rank does not have");
+    const SpreadArray& s = arrays_[a];
+    const std::vector<uint64_t>& k = *s.keys;
+    const size_t i0 = size_t(std::lower_bound(k.begin(), k.end(), lo) - k.begin());
+    const size_t i1 = size_t(std::lower_bound(k.begin() + std::ptrdiff_t(i0), k.end(), hi) - k.begin());
+    std::vector<uint64_t> head;
+    if (dense) {
+        for (size_t i = i0; i < i1; ++i)
+            if (i == i0 || k[i] != k[i - 1] + 1) head.push_back(k[i]), head.push_back(1);
+            else ++head.back();
+    } else {
+        head.assign(k.begin() + std::ptrdiff_t(i0), k.begin() + std::ptrdiff_t(i1));
+    }
+    const uint64_t count = head.size();
+    Bytes b(sizeof count + head.size() * sizeof(uint64_t) + (i1 - i0) * s.itemBytes);
+    char* p = b.data();
+    std::memcpy(p, &count, sizeof count);
+    p += sizeof count;
+    std::memcpy(p, head.data(), head.size() * sizeof(uint64_t));
+    p += head.size() * sizeof(uint64_t);
+    if (s.itemBytes)
+        for (size_t i = i0; i < i1; ++i, p += s.itemBytes) s.pack(i, p);
+    return b;
+}
+
+std::vector<Bytes> OrderedGather::ask(size_t a, uint64_t lo, uint64_t hi, bool dense) {
+    if (!comm_) return {reply(a, lo, hi, dense)};
+    if (comm_->rank() != 0) throw InternalError("ordered gather: only rank 0 fetches");
+    Bytes req;
+    put(req, uint64_t(a));
+    put(req, lo);
+    put(req, hi);
+    put(req, uint8_t(dense));
+    comm_->broadcast(std::move(req), 0);
+    return comm_->gather(reply(a, lo, hi, dense), 0);
+}
+
+namespace {
+
+// A reply: its head (runs as start, count pairs; or keys) and its items.
+struct Parsed {
+    const uint64_t* head = nullptr;
+    uint64_t count = 0;
+    const char* items = nullptr;
+};
+
+Parsed parse(const Bytes& b, size_t itemBytes, bool dense) {
+    Parsed r;
+    if (b.size() < sizeof r.count) throw InternalError("ordered gather: a reply ends early");
+    std::memcpy(&r.count, b.data(), sizeof r.count);
+    if (b.size() < sizeof r.count + r.count * sizeof(uint64_t)) throw InternalError("ordered gather: a reply ends early");
+    r.head = reinterpret_cast<const uint64_t*>(b.data() + sizeof r.count);  // 8-aligned: after the count
+    r.items = b.data() + sizeof r.count + r.count * sizeof(uint64_t);
+    uint64_t items = dense ? 0 : r.count;
+    if (dense) {
+        if (r.count % 2) throw InternalError("ordered gather: a reply's runs are cut");
+        for (uint64_t i = 1; i < r.count; i += 2) items += r.head[i];
+    }
+    if (size_t(b.data() + b.size() - r.items) != items * itemBytes)
+        throw InternalError("ordered gather: a reply's size is wrong");
+    return r;
+}
+
+}  // namespace
+
+void OrderedGather::fetch(size_t a, uint64_t lo, uint64_t hi, std::vector<uint64_t>& keys, std::vector<char>& items) {
+    const std::vector<Bytes> got = ask(a, lo, hi, false);
+    const size_t w = arrays_[a].itemBytes;
+    struct From {
+        uint64_t key;
+        const char* item;
+    };
+    std::vector<From> all;
+    int64_t held = 0;
+    for (const Bytes& b : got) {
+        held += int64_t(b.size());
+        const Parsed r = parse(b, w, false);
+        for (uint64_t i = 0; i < r.count; ++i) {
+            if (r.head[i] < lo || r.head[i] >= hi || (i && r.head[i] <= r.head[i - 1]))
+                throw InternalError("ordered gather: a rank's keys are out of range or order");
+            all.push_back({r.head[i], r.items + i * w});
+        }
+    }
+    // Each reply is in key order: sorting by key merges them.
+    std::sort(all.begin(), all.end(), [](const From& x, const From& y) { return x.key < y.key; });
+    keys.resize(all.size());
+    items.resize(all.size() * w);
+    for (size_t i = 0; i < all.size(); ++i) {
+        if (i && all[i].key == all[i - 1].key)
+            throw InternalError("ordered gather: two ranks give the item of key " + std::to_string(all[i].key));
+        keys[i] = all[i].key;
+        if (w) std::memcpy(items.data() + i * w, all[i].item, w);
+    }
+    held += int64_t(all.size() * (sizeof(From) + sizeof(uint64_t) + w));
+    peak_ = std::max(peak_, held);
+}
+
+void OrderedGather::fetchDense(size_t a, uint64_t lo, uint64_t hi, char* items) {
+    const std::vector<Bytes> got = ask(a, lo, hi, true);
+    const size_t w = arrays_[a].itemBytes;
+    std::vector<uint8_t> seen(size_t(hi - lo), 0);  // each id exactly once
+    uint64_t filled = 0;
+    int64_t held = 0;
+    for (const Bytes& b : got) {
+        held += int64_t(b.size());
+        const Parsed r = parse(b, w, true);
+        const char* it = r.items;
+        for (uint64_t i = 0; i < r.count; i += 2) {
+            const uint64_t start = r.head[i], n = r.head[i + 1];
+            if (start < lo || n > hi - start) throw InternalError("ordered gather: a rank's run lies outside the window");
+            for (uint64_t j = start - lo; j < start - lo + n; ++j)
+                if (seen[size_t(j)]++) throw InternalError("ordered gather: two ranks give the item of id " + std::to_string(lo + j));
+            std::memcpy(items + (start - lo) * w, it, n * w);
+            it += n * w;
+            filled += n;
+        }
+    }
+    if (filled != hi - lo)
+        throw InternalError("ordered gather: the ranks give " + std::to_string(filled) + " items for the " +
+                            std::to_string(hi - lo) + " ids " + std::to_string(lo) + " to " + std::to_string(hi - 1));
+    peak_ = std::max(peak_, held + int64_t(hi - lo) * int64_t(w + 1));
+}
+
+void OrderedGather::finish() {
+    if (comm_) comm_->broadcast({}, 0);
+}
+
+void OrderedGather::serve() {
+    if (!comm_) return;
+    for (;;) {
+        const Bytes req = comm_->broadcast({}, 0);
+        if (req.empty()) return;
+        Reader rd(req);
+        const uint64_t a = rd.get<uint64_t>(), lo = rd.get<uint64_t>(), hi = rd.get<uint64_t>();
+        const bool dense = rd.get<uint8_t>() != 0;
+        comm_->gather(reply(size_t(a), lo, hi, dense), 0);
+    }
+}
+
+}  // namespace hexrefine::dist

@@ -1,0 +1,55 @@
+// ordered_gather.h: arrays of the whole model on rank 0, window by window, in the
+// serial order, from the ranks' pieces; for joined files that no rank holds whole.
+//
+// Each array (a coordinate, a block's connectivity, a set) is spread over the ranks:
+// every rank lists the sort keys of its items (ascending, each key on one rank only) and
+// packs an item's bytes when asked. Rank 0 drives: for a key range [lo, hi) it asks every
+// rank at once (one broadcast), each answers with its items in the range (one gather),
+// and rank 0 gets them merged in key order. A dense array (keys 0, 1, ... with none
+// missing: nodes by id, a block's hexes) travels as runs of consecutive keys, a sparse
+// one (a set) with every key. The other ranks serve the requests until rank
+// 0 says it is done. Memory on rank 0: one window's items, whatever the mesh's size; on
+// the others, the reply to one request. Collective: every rank builds the same list of
+// arrays (the same count and item sizes), rank 0 calls fetch() and finish(), the others
+// serve(). A plain run (no Comm) fetches from its own lists.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include "core/comm.h"
+
+namespace hexrefine::dist {
+
+struct SpreadArray {
+    std::shared_ptr<const std::vector<uint64_t>> keys;  // ascending; arrays may share them
+    size_t itemBytes = 0;
+    std::function<void(size_t i, char* out)> pack;  // item i (of keys), itemBytes bytes
+};
+
+class OrderedGather {
+public:
+    OrderedGather(Comm* comm, std::vector<SpreadArray> arrays);
+    // Rank 0: the items of array `a` whose keys lie in [lo, hi), in key order. Ranges of
+    // one array are asked in increasing order.
+    void fetch(size_t a, uint64_t lo, uint64_t hi, std::vector<uint64_t>& keys, std::vector<char>& items);
+    // Rank 0: the items with keys lo, lo+1, ..., hi-1, each exactly once (a dense array:
+    // nodes by id, a block's hexes by place), into `items` ((hi - lo) * itemBytes bytes).
+    void fetchDense(size_t a, uint64_t lo, uint64_t hi, char* items);
+    void finish();  // rank 0: releases the others
+    void serve();   // the other ranks: answer until rank 0 finishes
+    // The most bytes rank 0 held for one fetch (the replies and the merged window).
+    int64_t peakWindowBytes() const { return peak_; }
+
+private:
+    Bytes reply(size_t a, uint64_t lo, uint64_t hi, bool dense) const;
+    std::vector<Bytes> ask(size_t a, uint64_t lo, uint64_t hi, bool dense);
+    Comm* comm_;
+    std::vector<SpreadArray> arrays_;
+    int64_t peak_ = 0;
+};
+
+}  // namespace hexrefine::dist
