@@ -439,7 +439,7 @@ int64_t writeExodusJoined(const std::string& path, const dist::FePiece& fe, cons
     L.nodes = sh.globalNodes;
     L.hexes = sh.globalHexes;
     // Past 2^31 nodes or hexes the ids need 64 bits, in the file and through the API.
-    L.wideFile = L.wideApi = L.nodes >= (int64_t(1) << 31) || L.hexes >= (int64_t(1) << 31);
+    L.wideFile = L.wideApi = L.nodes >= info.wideFrom || L.hexes >= info.wideFrom;
     uint64_t begin = 0;  // the whole model's hexes are ordered by block
     for (size_t k = 0; k < m.blocks.size(); ++k) {
         ElementBlock b = m.blocks[k];

@@ -31,6 +31,9 @@ struct FeWriteInfo {
     std::string title = "hexrefine mesh";
     std::vector<std::string> info;  // free text (command line, inputs)
     uint64_t exodusChunk = uint64_t(1) << 18;  // items per partial Exodus write (tests make it small)
+    // A joined file of this many nodes or hexes or more stores 64-bit ids (tests lower it
+    // to take that path with a small mesh).
+    int64_t wideFrom = int64_t(1) << 31;
 };
 
 // With `share`, the file is one rank's of a per-rank set (Nemesis I, as SEACAS writes

@@ -40,17 +40,18 @@ bool needsJoinedMesh(const JobSpec& s, bool distributed) {
     return false;
 }
 
-void writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist::FePiece& fe, const FeWriteInfo& info,
-                          CommitGroup& files, JobLog& log) {
+int64_t writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist::FePiece& fe, const FeWriteInfo& info,
+                             CommitGroup& files, JobLog& log) {
     Comm* comm = part.distributed() ? part.comm : nullptr;
+    int64_t window = 0;
     for (const std::string& o : s.outputs) {
         if (s.perRank || !isExodusPath(o)) continue;
         const auto t0 = Clock::now();
         log.cpuMark = processCpuSeconds();
-        injectFault(comm, "output");
         const std::string tmp = part.rank == 0 ? files.add(o).tempPath() : std::string();
+        injectFault(comm, "output");  // tests: rank 0's temporary exists
         try {
-            writeExodusJoined(tmp, fe, info, comm);
+            window = std::max(window, writeExodusJoined(tmp, fe, info, comm));
         } catch (const IoError& err) {  // name the file the user asked for, not its temporary
             std::string m = err.what();
             for (size_t at; !tmp.empty() && (at = m.find(tmp)) != std::string::npos;) m.replace(at, tmp.size(), o);
@@ -58,6 +59,7 @@ void writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist::F
         }
         log.phase("write " + o, t0);
     }
+    return window;
 }
 
 std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in, const Partition& part,

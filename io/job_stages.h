@@ -111,7 +111,8 @@ std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in
 bool needsJoinedMesh(const JobSpec& s, bool distributed);
 // Without a join: every joined Exodus output, streamed from the ranks' FE pieces into
 // rank 0's temporaries in `files` (io/fe_writers.h: writeExodusJoined). Collective.
-void writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist::FePiece& fe, const FeWriteInfo& info,
+// Returns, on rank 0, the most bytes one window took.
+int64_t writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist::FePiece& fe, const FeWriteInfo& info,
                           CommitGroup& files, JobLog& log);
 // Without a join: the summary's mesh, FE model and quality figures from every rank's part
 // and FE piece, by reductions that give the serial figures exactly. Collective; complete

@@ -72,7 +72,7 @@ void together(Comm* comm, const std::function<void()>& stageFn) {
     throwAs(k, "rank " + std::to_string(rank) + " of " + std::to_string(comm->size()) + ": " + text);
 }
 
-// HEXREFINE_FAULT=RANK:STAGE:KIND, for the fault tests only: at STAGE (input, refine)
+// HEXREFINE_FAULT=RANK:STAGE:KIND, for the fault tests only: at STAGE (input, refine, output)
 // rank RANK fails with KIND: io (a file it cannot read), oom (no memory) or kill (dies).
 void injectFault(Comm* comm, const std::string& stageName) {
     const char* spec = std::getenv("HEXREFINE_FAULT");

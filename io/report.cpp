@@ -209,6 +209,7 @@ std::string toJson(const RunSummary& s, const ValidationReport* v) {
                              {"nodes", r.nodes},
                              {"peak_bytes", r.peakBytes},
                              {"input_bytes", r.inputBytes},
+                             {"output_window_bytes", r.outputWindowBytes},
                              {"bytes_sent", {{"input", r.sentInput}, {"refine", r.sentRefine}, {"output", r.sentOutput}}},
                              {"bytes_received",
                               {{"input", r.receivedInput}, {"refine", r.receivedRefine}, {"output", r.receivedOutput}}}});

@@ -27,6 +27,9 @@ struct RankSummary {
     // summary's reductions.
     int64_t sentInput = 0, receivedInput = 0;
     int64_t sentRefine = 0, receivedRefine = 0, sentOutput = 0, receivedOutput = 0;
+    // Rank 0 of a run whose joined files are streamed: the most bytes of them it held at
+    // once (one window; io/fe_writers.h). 0 elsewhere.
+    int64_t outputWindowBytes = 0;
 };
 
 struct RunSummary {

@@ -148,3 +148,48 @@ TEST(Exodus, PerRankFileCarriesIdsPast32Bits) {
         ex_close(exo);
     }
 }
+
+// A joined file streamed from pieces (io/fe_writers.h: writeExodusJoined) past 2^31 ids
+// stores 64-bit integers and writes them through the 64-bit API: taken here with a small
+// model by lowering the threshold. The arrays read back exactly, through either API; the
+// same model below the threshold gives writeExodus' bytes.
+TEST(Exodus, JoinedFileTakesThe64BitPathPastItsThreshold) {
+    hexrefine::testing::TempDir dir("exodus");
+    const hexrefine::testing::Targets t = hexrefine::testing::randomTargets(4473, 2);
+    const RefineOutput out = refine(t.grid, *targetsFromDense(t.grid, t.level), {});
+    const Partition whole = Partition::whole(t.grid.dims);
+    const dist::FePiece p = dist::buildFePiece(whole, dist::pieceOf(out), {}, {}, Keep::All, BlockMode::Level);
+    io::FeWriteInfo info;
+    info.exodusChunk = 11;
+    io::writeExodusJoined(dir / "narrow.exo", p, info, nullptr);
+    io::writeExodus(dir / "serial.exo", p.model, info);
+    EXPECT_TRUE(hexrefine::testing::readFile(dir / "narrow.exo") == hexrefine::testing::readFile(dir / "serial.exo"));
+    info.wideFrom = 0;
+    const std::string path = dir / "wide.exo";
+    io::writeExodusJoined(path, p, info, nullptr);
+    expectFileHolds(path, p.model);
+    if (::testing::Test::HasFatalFailure()) return;
+    int cpuWs = 8, ioWs = 0;
+    float version = 0;
+    const int exo = ex_open(path.c_str(), EX_READ, &cpuWs, &ioWs, &version);
+    ASSERT_GE(exo, 0);
+    EXPECT_NE(ex_int64_status(exo) & EX_ALL_INT64_DB, 0) << "the file stores 32-bit integers";
+    ASSERT_GE(ex_set_int64_status(exo, EX_ALL_INT64_API), 0);
+    for (const ElementBlock& b : p.model.blocks) {
+        std::vector<int64_t> conn(size_t(b.count) * 8);
+        ASSERT_GE(ex_get_elem_conn(exo, b.id, conn.data()), 0);
+        for (uint64_t h = 0; h < b.count; ++h)
+            for (int v = 0; v < 8; ++v)
+                ASSERT_EQ(conn[size_t(h * 8 + uint64_t(v))], int64_t(p.model.mesh.hexes[size_t(b.begin + h)][size_t(v)]) + 1);
+    }
+    for (const SideSet& s : p.model.sideSets) {
+        if (s.sides.empty()) continue;
+        std::vector<int64_t> elems(s.sides.size()), sides(s.sides.size());
+        ASSERT_GE(ex_get_set(exo, EX_SIDE_SET, s.id, elems.data(), sides.data()), 0);
+        for (size_t i = 0; i < elems.size(); ++i) {
+            ASSERT_EQ(elems[i], int64_t(s.sides[i].first) + 1) << s.name;
+            ASSERT_EQ(sides[i], io::exodusSide(s.sides[i].second)) << s.name;
+        }
+    }
+    ex_close(exo);
+}

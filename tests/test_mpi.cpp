@@ -194,6 +194,59 @@ TEST_F(Mpi, FailuresStopEveryRankWithOneMessageAndNoFiles) {
     }
 }
 
+// A joined .exo under mpirun is streamed from the ranks' FE pieces: nothing is joined on
+// rank 0 (no join phase; rank 0 holds one window of the file, not the mesh), and the file
+// and report are the plain run's byte for byte. Partial writes of 97 items
+// (HEXREFINE_EXODUS_CHUNK, for tests only; the plain run reads it too) make even these
+// small meshes take many windows, and a set come over several.
+TEST_F(Mpi, JoinedExodusIsStreamedFromThePieces) {
+    setenv("HEXREFINE_EXODUS_CHUNK", "97", 1);  // mpirun passes its environment on to the ranks
+    auto ball = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(10.f, openvdb::Vec3f(0.3f, -0.2f, 0.1f), 0.25f);
+    ball->setName("ball");
+    writeGrid("ball.vdb", ball);
+    const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
+    const std::pair<std::string, std::vector<std::pair<int, std::string>>> cases[] = {
+        {"refine " + bunny + " --levels 2 --cells 16 --keep inside",
+         {{2, "--threads 2"}, {3, "--threads 1"}, {4, "--decomp 1,2,2"}}},
+        {"refine ball.vdb --levels 3 --cells 20 --criterion surface,curvature --keep outside --blocks region",
+         {{3, ""}, {8, "--threads 1"}}},
+        {"refine --dims 17,9,23 --refine-box 2,1,3:9,5,20=2 --refine-box 11,4,0:17,9,2=3", {{5, ""}, {2, "--decomp 1,1,2"}}},
+    };
+    for (const auto& [args, variants] : cases) {
+        SCOPED_TRACE(args);
+        expectSameAsSerial(args, variants, {"exo"});
+        if (HasFatalFailure()) break;
+        // The last variant's report: rank 0 held a window, far less than the mesh.
+        const auto j = nlohmann::json::parse(readFile(path("run.json")));
+        EXPECT_FALSE(j["seconds"].contains("join on rank 0")) << j["seconds"].dump();
+        const int64_t window = j["ranks"][0]["output_window_bytes"].get<int64_t>();
+        EXPECT_GT(window, 0);
+        EXPECT_LT(window, 97 * 200) << "rank 0 held more than a window of 97 items";
+        EXPECT_LT(window * 20, j["kept_hexes"].get<int64_t>() * 32) << "the window is not small beside the mesh";
+        for (size_t r = 1; r < j["ranks"].size(); ++r) {
+            EXPECT_EQ(j["ranks"][r]["output_window_bytes"].get<int64_t>(), 0);
+        }
+    }
+    unsetenv("HEXREFINE_EXODUS_CHUNK");
+}
+
+// Failures as the joined .exo starts to stream (rank 0 has its temporary file): a rank
+// killed, rank 0's write failing or a rank out of memory (injected) stop every rank with
+// exit non-zero, no hang, and no file left.
+TEST_F(Mpi, FailuresWhileStreamingTheJoinedFileLeaveNoFiles) {
+    const std::string args = "refine --dims 24,16,16 --refine-box 3,3,3:20,12,12=2 -o m.exo --report m.json -q";
+    for (const std::string fault : {"1:output:kill", "0:output:io", "2:output:oom"}) {
+        SCOPED_TRACE(fault);
+        const Result r = runUnder("cd " + dir_ + " && exec timeout 120 " + mpirun(3) + " -x HEXREFINE_FAULT=" + fault, args);
+        EXPECT_NE(r.status, 0) << r.err;
+        EXPECT_NE(r.status, 124) << "timed out: a rank hung";
+        if (fault[0] != '1') {
+            EXPECT_EQ(occurrences(r.err, "rank " + fault.substr(0, 1) + " of 3 failed"), 1) << r.err;
+        }
+        EXPECT_EQ(leftovers({}), std::vector<std::string>{});
+    }
+}
+
 // --keep all and --keep inside: the .pvtu's pieces, read back by VTK and put together by
 // their global ids, are the plain run's .vtu mesh (tests/readers/reassemble_pvtu.py).
 TEST_F(Mpi, PerRankPiecesReassembleToTheSerialMesh) {
@@ -287,9 +340,10 @@ TEST_F(Mpi, VdbLevelSetIsReadInSharesWithTheSerialResult) {
         for (const auto& r : b["ranks"]) {
             const double mine = r["input_bytes"].get<double>();
             held += mine;
-            if (criteria == "curvature")
+            if (criteria == "curvature") {
                 // Slabs hold about as many leaves; the inner ones read a ghost on both sides.
                 EXPECT_LT(mine, whole * (np == 2 ? 0.65 : 0.45)) << "a rank holds more than its share: " << b["ranks"].dump();
+            }
             EXPECT_GT(r["bytes_sent"]["input"].get<int64_t>(), 0) << "the shares' figures are exchanged";
         }
         EXPECT_GT(held, whole * 0.9) << "the shares do not cover the grid";
