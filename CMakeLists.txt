@@ -92,6 +92,7 @@ add_library(hexrefine_dist STATIC
   dist/decomposition.cpp
   dist/join.cpp
   dist/ordered_gather.cpp
+  dist/joined_model.cpp
   dist/piece.cpp
   dist/fe_piece.cpp
   dist/cut_faces.cpp

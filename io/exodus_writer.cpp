@@ -14,7 +14,7 @@
 
 #include "core/hex_topology.h"
 #include "dist/fe_piece.h"
-#include "dist/ordered_gather.h"
+#include "dist/joined_model.h"
 #include "io/atomic_file.h"
 #include "io/fe_writers.h"
 
@@ -264,7 +264,7 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
     // other of two small buffers (converted in parallel, or fetched from the ranks).
     // Small buffers are reused while they are in cache, and the write needs no memory the
     // size of the mesh. The chunks are the same whichever the source: so are the bytes.
-    const uint64_t chunk = std::max<uint64_t>(1, info.exodusChunk);
+    const uint64_t chunk = std::max<uint64_t>(1, info.writeChunk);
     struct Buffer {
         std::vector<double> real;
         std::vector<int> a, b;
@@ -433,168 +433,60 @@ void writeExodus(const std::string& path, const FeModel& m, const FeWriteInfo& i
 int64_t writeExodusJoined(const std::string& path, const dist::FePiece& fe, const FeWriteInfo& info, Comm* comm) {
     const FeModel& m = fe.model;
     const dist::FeShare& sh = fe.share;
-    const HexMesh& mesh = m.mesh;
-    const bool root = !comm || comm->rank() == 0;
-    ExodusLayout L;
-    L.nodes = sh.globalNodes;
-    L.hexes = sh.globalHexes;
     // Past 2^31 nodes or hexes the ids need 64 bits, in the file and through the API.
-    L.wideFile = L.wideApi = L.nodes >= info.wideFrom || L.hexes >= info.wideFrom;
-    uint64_t begin = 0;  // the whole model's hexes are ordered by block
-    for (size_t k = 0; k < m.blocks.size(); ++k) {
-        ElementBlock b = m.blocks[k];
-        b.begin = begin;
-        b.count = uint64_t(sh.blockCounts[k]);
-        begin += b.count;
-        L.blocks.push_back(b);
-    }
-    for (size_t k = 0; k < m.nodeSets.size(); ++k) L.nodeSets.push_back({m.nodeSets[k].id, m.nodeSets[k].name, sh.nodeSetCounts[k]});
-    for (size_t k = 0; k < m.sideSets.size(); ++k) L.sideSets.push_back({m.sideSets[k].id, m.sideSets[k].name, sh.sideSetCounts[k]});
-
-    // This rank's items of each array, keyed by their place in the whole model: every
-    // node by its owner, every hex by the rank that keeps it (dist/fe_piece.h). The list's
-    // order (coordinates, then per block its connectivity and variables, then the sets)
-    // is the same on every rank.
-    using dist::SpreadArray;
-    std::vector<SpreadArray> spread;
-    // Items travel in their own types (a node's coordinate, 32-bit ids below 2^31, a
-    // level, a template, a float): rank 0 converts them as writeExodus does, to the bit.
-    const auto nodeKeys = std::make_shared<const std::vector<uint64_t>>(sh.owned.ids.begin(), sh.owned.ids.end());
-    for (int a = 0; a < 3; ++a)
-        spread.push_back({nodeKeys, sizeof(int64_t), [&, a](size_t i, char* out) {
-                              const int64_t v = sh.owned.keys[i][a];
-                              std::memcpy(out, &v, sizeof v);
-                          }});
-    const size_t connAt = spread.size();
-    const size_t idBytes = L.wideApi ? sizeof(int64_t) : sizeof(int32_t);
-    for (size_t k = 0; k < m.blocks.size(); ++k) {
-        const ElementBlock& b = m.blocks[k];
-        auto keys = std::make_shared<std::vector<uint64_t>>(b.count);
-        for (uint64_t i = 0; i < b.count; ++i) (*keys)[i] = uint64_t(sh.hexIds[b.begin + i]) - L.blocks[k].begin;
-        spread.push_back({keys, 8 * idBytes, [&, k, idBytes](size_t i, char* out) {
-                              const auto& hex = mesh.hexes[size_t(m.blocks[k].begin + i)];
-                              for (int v = 0; v < 8; ++v) {
-                                  const int64_t id = sh.nodeIds[hex[size_t(v)]] + 1;
-                                  const int32_t id32 = int32_t(id);
-                                  std::memcpy(out + size_t(v) * idBytes, idBytes == sizeof id ? static_cast<const void*>(&id)
-                                                                                              : static_cast<const void*>(&id32),
-                                              idBytes);
-                              }
-                          }});
-        spread.push_back({keys, 1, [&, k](size_t i, char* out) { *out = char(mesh.level[size_t(m.blocks[k].begin + i)]); }});
-        spread.push_back({keys, 1, [&, k](size_t i, char* out) {
-                              *out = char(uint8_t(mesh.origin[size_t(m.blocks[k].begin + i)]));
-                          }});
-        spread.push_back({keys, sizeof(float), [&, k](size_t i, char* out) {
-                              std::memcpy(out, &m.scaledJacobian[size_t(m.blocks[k].begin + i)], sizeof(float));
-                          }});
-    }
-    // Sets: the key alone says it all (a node's id; a side's hex * 8 + face).
-    const size_t nodeSetAt = spread.size();
-    for (size_t k = 0; k < m.nodeSets.size(); ++k) {
-        auto keys = std::make_shared<std::vector<uint64_t>>();
-        for (size_t i = 0; i < sh.owned.ids.size(); ++i)
-            if ((sh.owned.setBits[i] >> k) & 1) keys->push_back(uint64_t(sh.owned.ids[i]));
-        spread.push_back({keys, 0, nullptr});
-    }
-    const size_t sideSetAt = spread.size();
-    for (const SideSet& s : m.sideSets) {
-        auto keys = std::make_shared<std::vector<uint64_t>>();
-        for (const auto& [h, f] : s.sides) keys->push_back(uint64_t(sh.hexIds[h]) * 8 + f);
-        std::sort(keys->begin(), keys->end());
-        spread.push_back({keys, 0, nullptr});
-    }
-    const size_t arrayCount = spread.size();
-    dist::OrderedGather g(comm, std::move(spread));
-    if (!root) {
-        g.serve();
+    const bool wide = sh.globalNodes >= info.wideFrom || sh.globalHexes >= info.wideFrom;
+    dist::JoinedModel j(fe, comm, wide);
+    if (!j.root()) {
+        j.serve();
         return 0;
     }
+    ExodusLayout L;
+    L.nodes = j.nodes;
+    L.hexes = j.hexes;
+    L.wideFile = L.wideApi = wide;
+    L.blocks = j.blocks;
+    for (size_t k = 0; k < m.nodeSets.size(); ++k) L.nodeSets.push_back({m.nodeSets[k].id, m.nodeSets[k].name, j.nodeSetCounts[k]});
+    for (size_t k = 0; k < m.sideSets.size(); ++k) L.sideSets.push_back({m.sideSets[k].id, m.sideSets[k].name, j.sideSetCounts[k]});
 
-    const uint64_t chunk = std::max<uint64_t>(1, info.exodusChunk);
+    // The values as writeExodus makes them from a model in memory, to the bit. Prepare
+    // calls follow each other, so one set of buffers serves them all.
+    const double sc = j.grid().cellSize / double(int64_t(1) << j.unitShift());
+    std::vector<int64_t> ints;
+    std::vector<uint8_t> bytes;
+    std::vector<float> floats;
     ExodusArrays arrays;
-    const double sc = mesh.grid.cellSize / double(int64_t(1) << mesh.unitShift);
-    std::vector<char> raw;  // one window's items as they came (prepare calls follow each other)
-    auto fetch = [&](size_t a, uint64_t b0, uint64_t n, size_t bytes) {
-        raw.resize(n * bytes);
-        g.fetchDense(a, b0, b0 + n, raw.data());
-        return raw.data();
-    };
     arrays.coords = [&](int a, uint64_t b0, uint64_t n, double* out) {
-        const char* in = fetch(size_t(a), b0, n, sizeof(int64_t));
-        for (uint64_t i = 0; i < n; ++i) {
-            int64_t k;
-            std::memcpy(&k, in + i * sizeof k, sizeof k);
-            out[i] = mesh.grid.origin[size_t(a)] + double(k) * sc;
-        }
+        j.nodeCoordinates(a, b0, n, ints);
+        for (uint64_t i = 0; i < n; ++i) out[i] = j.grid().origin[size_t(a)] + double(ints[i]) * sc;
     };
     arrays.conn = [&](size_t k, uint64_t b0, uint64_t n, Ints out) {
-        const char* in = fetch(connAt + 4 * k, b0, n, 8 * idBytes);
-        for (uint64_t i = 0; i < n * 8; ++i) {
-            int64_t id = 0;
-            int32_t id32 = 0;
-            if (idBytes == sizeof id) std::memcpy(&id, in + i * idBytes, idBytes);
-            else std::memcpy(&id32, in + i * idBytes, idBytes), id = id32;
-            out.set(i, id);
-        }
+        j.connectivity(k, b0, n, ints);
+        for (uint64_t i = 0; i < n * 8; ++i) out.set(i, ints[i] + 1);
     };
     arrays.var = [&](size_t k, int var, uint64_t b0, uint64_t n, double* out) {
-        const size_t bytes = var == 2 ? sizeof(float) : 1;
-        const char* in = fetch(connAt + 4 * k + 1 + size_t(var), b0, n, bytes);
-        for (uint64_t i = 0; i < n; ++i) {
-            if (var == 2) {
-                float f;
-                std::memcpy(&f, in + i * sizeof f, sizeof f);
-                out[i] = double(f);
-            } else {
-                out[i] = double(int(uint8_t(in[i])));
-            }
+        if (var == 2) {
+            j.scaledJacobians(k, b0, n, floats);
+            for (uint64_t i = 0; i < n; ++i) out[i] = double(floats[i]);
+            return;
         }
-    };
-    // A set's entries are fetched by windows of keys until a chunk's worth has come; a
-    // window grows while it brings few (a sparse set), up to a bound on what it can hold.
-    struct Pending {
-        std::vector<uint64_t> keys;
-        size_t used = 0;        // of keys, handed out
-        uint64_t next = 0;      // the first key not fetched yet
-        int64_t left = 0;       // entries of the set not fetched yet
-        uint64_t window = 0;
-    };
-    std::vector<Pending> pending(arrayCount);
-    auto take = [&](size_t a, int64_t count, uint64_t keyEnd, uint64_t n) -> const uint64_t* {
-        Pending& p = pending[a];
-        if (p.window == 0) p.window = chunk, p.left = count;
-        p.keys.erase(p.keys.begin(), p.keys.begin() + std::ptrdiff_t(p.used));
-        p.used = 0;
-        std::vector<uint64_t> got;
-        std::vector<char> none;
-        while (p.keys.size() < n && p.left > 0 && p.next < keyEnd) {
-            const uint64_t hi = p.next + std::min(p.window, keyEnd - p.next);
-            g.fetch(a, p.next, hi, got, none);
-            p.keys.insert(p.keys.end(), got.begin(), got.end());
-            p.left -= int64_t(got.size());
-            p.next = hi;
-            if (got.size() * 4 < n && p.window < 4 * chunk) p.window *= 2;
-        }
-        if (p.keys.size() < n || p.left < 0)
-            throw InternalError("joined Exodus: the ranks' sets do not hold the whole model's counts");
-        p.used = size_t(n);
-        return p.keys.data();
+        if (var == 0) j.levels(k, b0, n, bytes);
+        else j.templates(k, b0, n, bytes);
+        for (uint64_t i = 0; i < n; ++i) out[i] = double(int(bytes[i]));
     };
     arrays.nodeSet = [&](size_t k, uint64_t, uint64_t n, Ints out) {
-        const uint64_t* keys = take(nodeSetAt + k, L.nodeSets[k].count, uint64_t(L.nodes), n);
+        const uint64_t* keys = j.nodeSet(k, n);
         for (uint64_t i = 0; i < n; ++i) out.set(i, int64_t(keys[i]) + 1);
     };
     arrays.sideSet = [&](size_t k, uint64_t, uint64_t n, Ints elems, Ints sides) {
-        const uint64_t* keys = take(sideSetAt + k, L.sideSets[k].count, uint64_t(L.hexes) * 8, n);
+        const uint64_t* keys = j.sideSet(k, n);
         for (uint64_t i = 0; i < n; ++i) {
             elems.set(i, int64_t(keys[i] / 8) + 1);
             sides.set(i, exodusSide(int(keys[i] % 8)));
         }
     };
     writeExodusFile(path, L, arrays, info, nullptr);
-    g.finish();
-    return g.peakWindowBytes();
+    j.finish();
+    return j.peakWindowBytes();
 }
 
 }  // namespace hexrefine::io

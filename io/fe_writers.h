@@ -30,7 +30,9 @@ namespace hexrefine::io {
 struct FeWriteInfo {
     std::string title = "hexrefine mesh";
     std::vector<std::string> info;  // free text (command line, inputs)
-    uint64_t exodusChunk = uint64_t(1) << 18;  // items per partial Exodus write (tests make it small)
+    // Items per partial Exodus write, and per window of a file streamed from the ranks
+    // (tests make it small).
+    uint64_t writeChunk = uint64_t(1) << 18;
     // A joined file of this many nodes or hexes or more stores 64-bit ids (tests lower it
     // to take that path with a small mesh).
     int64_t wideFrom = int64_t(1) << 31;

@@ -20,7 +20,7 @@ namespace hexrefine::io::stage {
 FeWriteInfo feWriteInfo(const JobSpec& s, const RunSummary& sum, const GridSpec& grid) {
     FeWriteInfo info;
     // Test-only: small partial writes, so that a small mesh takes many of them.
-    if (const char* c = std::getenv("HEXREFINE_EXODUS_CHUNK")) info.exodusChunk = std::max(1ull, std::strtoull(c, nullptr, 10));
+    if (const char* c = std::getenv("HEXREFINE_WRITE_CHUNK")) info.writeChunk = std::max(1ull, std::strtoull(c, nullptr, 10));
     info.title = "hexrefine mesh of " + (s.input.empty() ? sum.targetSource : s.input);
     for (const auto& [k, v] : sum.notes) info.info.push_back(k + ": " + v);
     info.info.push_back("base grid " + std::to_string(grid.dims[0]) + "x" + std::to_string(grid.dims[1]) + "x" +
@@ -34,24 +34,30 @@ bool isExodusPath(const std::string& path) {
     return e == ".exo" || e == ".e";
 }
 
+bool isStreamed(const JobSpec& s, const std::string& o) {
+    return (isExodusPath(o) && !s.perRank) || extensionOf(o) == ".vtu";
+}
+
 bool needsJoinedMesh(const JobSpec& s, bool distributed) {
     for (const std::string& o : s.outputs)
-        if (extensionOf(o) != ".pvtu" && !(isExodusPath(o) && (s.perRank || distributed))) return true;
+        if (extensionOf(o) != ".pvtu" && !(s.perRank && isExodusPath(o)) && !(distributed && isStreamed(s, o))) return true;
     return false;
 }
 
 int64_t writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist::FePiece& fe, const FeWriteInfo& info,
-                             CommitGroup& files, JobLog& log) {
+                             const RefinementTargets& targets, CommitGroup& files, JobLog& log) {
     Comm* comm = part.distributed() ? part.comm : nullptr;
     int64_t window = 0;
     for (const std::string& o : s.outputs) {
-        if (s.perRank || !isExodusPath(o)) continue;
+        if (!isStreamed(s, o)) continue;
         const auto t0 = Clock::now();
         log.cpuMark = processCpuSeconds();
         const std::string tmp = part.rank == 0 ? files.add(o).tempPath() : std::string();
         injectFault(comm, "output");  // tests: rank 0's temporary exists
         try {
-            window = std::max(window, writeExodusJoined(tmp, fe, info, comm));
+            window = std::max(window, isExodusPath(o) ? writeExodusJoined(tmp, fe, info, comm)
+                                                      : writeVtuJoined(tmp, fe, splitRecords(targets), s.keep == Keep::All, comm,
+                                                                       info.writeChunk));
         } catch (const IoError& err) {  // name the file the user asked for, not its temporary
             std::string m = err.what();
             for (size_t at; !tmp.empty() && (at = m.find(tmp)) != std::string::npos;) m.replace(at, tmp.size(), o);

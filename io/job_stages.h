@@ -106,14 +106,16 @@ std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in
                                             RefineOutput& out, const RunSummary& sum, CommitGroup& files,
                                             bool wantFe, JobLog& log);
 // Whether some output needs the whole mesh on rank 0 (dist/join). A distributed run
-// streams its joined Exodus files instead (writeStreamedOutputs); a plain run writes
-// everything from its whole mesh.
+// streams its joined Exodus and .vtu files instead (writeStreamedOutputs); a plain run
+// writes everything from its whole mesh.
 bool needsJoinedMesh(const JobSpec& s, bool distributed);
-// Without a join: every joined Exodus output, streamed from the ranks' FE pieces into
-// rank 0's temporaries in `files` (io/fe_writers.h: writeExodusJoined). Collective.
-// Returns, on rank 0, the most bytes one window took.
+bool isStreamed(const JobSpec& s, const std::string& output);  // in a distributed run
+// Without a join: every joined Exodus and .vtu output, streamed from the ranks' FE
+// pieces into rank 0's temporaries in `files` (io/fe_writers.h: writeExodusJoined,
+// io/vtu.h: writeVtuJoined). Collective. Returns, on rank 0, the most bytes one window
+// took.
 int64_t writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist::FePiece& fe, const FeWriteInfo& info,
-                          CommitGroup& files, JobLog& log);
+                             const RefinementTargets& targets, CommitGroup& files, JobLog& log);
 // Without a join: the summary's mesh, FE model and quality figures from every rank's part
 // and FE piece, by reductions that give the serial figures exactly. Collective; complete
 // on rank 0, which alone warns.

@@ -264,7 +264,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         if (part.distributed()) log.phase("join on rank 0", tJoin);
     } else {
         stage::summarizeParts(s, part, out, *fe, log);
-        me.outputWindowBytes = stage::writeStreamedOutputs(s, part, *fe, stage::feWriteInfo(s, sum, grid), streamed, log);
+        me.outputWindowBytes = stage::writeStreamedOutputs(s, part, *fe, stage::feWriteInfo(s, sum, grid), targets, streamed, log);
     }
     if (part.distributed()) {
         me.sentOutput = comm->bytesSent - me.sentRefine - me.sentInput;

@@ -13,6 +13,7 @@
 #include <zlib.h>
 
 #include "core/units.h"
+#include "dist/joined_model.h"
 #include "io/atomic_file.h"
 #include "io/output_file.h"
 
@@ -46,55 +47,56 @@ void writeConverted(OutputFile& f, size_t n, Get get) {
 
 }  // namespace
 
-void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>& sj,
-              const std::vector<SplitCell>& targets, const Progress& progress, bool wholeDomain,
-              const VtuGlobalIds* ids) {
-    const size_t nn = m.nodes.size(), nh = m.hexes.size();
-    if (sj.size() != nh) throw IoError("internal: scaled Jacobians do not match the hexes");
-    const bool wide = nn >= (size_t(1) << 31) || 8 * nh >= (size_t(1) << 31);
+namespace {
+
+// The file's shape and the writers of its mesh-sized arrays (the mesh in memory, or the
+// ranks' pieces); the header, field data, offsets and types follow from the shape.
+struct VtuLayout {
+    GridSpec grid;
+    int unitShift = 0;
+    uint64_t nodes = 0, hexes = 0;
+    bool wholeDomain = true;
+};
+struct VtuArrays {
+    // points: 3 Float64 per node; connectivity: 8 ids per hex, Int32 unless `wide`; then
+    // per hex its level, template (UInt8) and scaled Jacobian (Float32).
+    std::function<void(OutputFile&, bool wide)> points, connectivity;
+    std::function<void(OutputFile&)> level, templ, sj;
+};
+
+void writeVtuFile(const std::string& path, const VtuLayout& L, const VtuArrays& arrays,
+                  const std::vector<SplitCell>& targets, const VtuGlobalIds* ids) {
+    const uint64_t nn = L.nodes, nh = L.hexes;
+    const bool wide = nn >= (uint64_t(1) << 31) || 8 * nh >= (uint64_t(1) << 31);
     const std::string idType = wide ? "Int64" : "Int32";
     const size_t idSize = wide ? 8 : 4;
-    const double scale = m.grid.cellSize / double(int64_t(1) << m.unitShift);
+    const GridSpec& grid = L.grid;
 
     std::vector<Block> field, pts, cells, cellData, pointData;
     field.push_back({"type=\"Int64\" Name=\"hexrefine_dims\" NumberOfTuples=\"3\"", 24, [&](OutputFile& f) {
-                         f.write(m.grid.dims.data(), 24);
+                         f.write(grid.dims.data(), 24);
                      }});
     field.push_back({"type=\"Float64\" Name=\"hexrefine_origin\" NumberOfTuples=\"3\"", 24, [&](OutputFile& f) {
-                         f.write(m.grid.origin.data(), 24);
+                         f.write(grid.origin.data(), 24);
                      }});
     field.push_back({"type=\"Float64\" Name=\"hexrefine_cell_size\" NumberOfTuples=\"1\"", 8, [&](OutputFile& f) {
-                         f.write(&m.grid.cellSize, 8);
+                         f.write(&grid.cellSize, 8);
                      }});
     field.push_back({"type=\"Int32\" Name=\"hexrefine_unit_shift\" NumberOfTuples=\"1\"", 4, [&](OutputFile& f) {
-                         const int32_t s = m.unitShift;
+                         const int32_t s = L.unitShift;
                          f.write(&s, 4);
                      }});
     field.push_back({"type=\"Int32\" Name=\"hexrefine_whole_domain\" NumberOfTuples=\"1\"", 4, [&](OutputFile& f) {
-                         const int32_t w = wholeDomain ? 1 : 0;
+                         const int32_t w = L.wholeDomain ? 1 : 0;
                          f.write(&w, 4);
                      }});
     field.push_back({"type=\"Int32\" Name=\"hexrefine_split_cells\" NumberOfComponents=\"4\" NumberOfTuples=\"" +
                          std::to_string(targets.size()) + "\"",
                      targets.size() * 16, [&](OutputFile& f) { f.write(targets.data(), targets.size() * 16); }});
-    pts.push_back({"type=\"Float64\" Name=\"Points\" NumberOfComponents=\"3\"", nn * 24, [&](OutputFile& f) {
-                       writeConverted<double>(f, nn * 3, [&](size_t i) {
-                           return m.grid.origin[i % 3] + double(m.nodes[i / 3][int(i % 3)]) * scale;
-                       });
-                   }});
-    cells.push_back({"type=\"" + idType + "\" Name=\"connectivity\"", nh * 8 * idSize, [&](OutputFile& f) {
-                         if (!wide) {
-                             // uint32 ids below 2^31 are valid Int32: write them as they are.
-                             const size_t chunk = size_t(1) << 20;
-                             for (size_t h = 0; h < nh; h += chunk) {
-                                 const size_t n = std::min(chunk, nh - h);
-                                 f.write(m.hexes[h].data(), n * 32);
-                                 if (progress) progress(0.2 + 0.6 * double(h + n) / double(nh));
-                             }
-                         } else {
-                             writeConverted<int64_t>(f, nh * 8, [&](size_t i) { return int64_t(m.hexes[i / 8][i % 8]); });
-                         }
-                     }});
+    pts.push_back({"type=\"Float64\" Name=\"Points\" NumberOfComponents=\"3\"", nn * 24,
+                   [&](OutputFile& f) { arrays.points(f, wide); }});
+    cells.push_back({"type=\"" + idType + "\" Name=\"connectivity\"", nh * 8 * idSize,
+                     [&](OutputFile& f) { arrays.connectivity(f, wide); }});
     cells.push_back({"type=\"" + idType + "\" Name=\"offsets\"", nh * idSize, [&](OutputFile& f) {
                          if (wide) writeConverted<int64_t>(f, nh, [](size_t i) { return int64_t(8 * (i + 1)); });
                          else writeConverted<int32_t>(f, nh, [](size_t i) { return int32_t(8 * (i + 1)); });
@@ -102,9 +104,9 @@ void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>&
     cells.push_back({"type=\"UInt8\" Name=\"types\"", nh, [&](OutputFile& f) {
                          writeConverted<uint8_t>(f, nh, [](size_t) { return kVtkHexahedron; });
                      }});
-    cellData.push_back({"type=\"UInt8\" Name=\"level\"", nh, [&](OutputFile& f) { f.write(m.level.data(), nh); }});
-    cellData.push_back({"type=\"UInt8\" Name=\"template\"", nh, [&](OutputFile& f) { f.write(m.origin.data(), nh); }});
-    cellData.push_back({"type=\"Float32\" Name=\"scaled_jacobian\"", nh * 4, [&](OutputFile& f) { f.write(sj.data(), nh * 4); }});
+    cellData.push_back({"type=\"UInt8\" Name=\"level\"", nh, arrays.level});
+    cellData.push_back({"type=\"UInt8\" Name=\"template\"", nh, arrays.templ});
+    cellData.push_back({"type=\"Float32\" Name=\"scaled_jacobian\"", nh * 4, arrays.sj});
     if (ids) {
         if (ids->nodes->size() != nn || ids->hexes->size() != nh)
             throw IoError("internal: global ids do not match the piece");
@@ -149,7 +151,106 @@ void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>&
         }
     f.text("\n  </AppendedData>\n</VTKFile>\n");
     f.close();
+}
+
+}  // namespace
+
+void writeVtu(const std::string& path, const HexMesh& m, const BigVector<float>& sj,
+              const std::vector<SplitCell>& targets, const Progress& progress, bool wholeDomain,
+              const VtuGlobalIds* ids) {
+    const size_t nn = m.nodes.size(), nh = m.hexes.size();
+    if (sj.size() != nh) throw IoError("internal: scaled Jacobians do not match the hexes");
+    const double scale = m.grid.cellSize / double(int64_t(1) << m.unitShift);
+    VtuArrays a;
+    a.points = [&](OutputFile& f, bool) {
+        writeConverted<double>(f, nn * 3, [&](size_t i) {
+            return m.grid.origin[i % 3] + double(m.nodes[i / 3][int(i % 3)]) * scale;
+        });
+    };
+    a.connectivity = [&](OutputFile& f, bool wide) {
+        if (!wide) {
+            // uint32 ids below 2^31 are valid Int32: write them as they are.
+            const size_t chunk = size_t(1) << 20;
+            for (size_t h = 0; h < nh; h += chunk) {
+                const size_t n = std::min(chunk, nh - h);
+                f.write(m.hexes[h].data(), n * 32);
+                if (progress) progress(0.2 + 0.6 * double(h + n) / double(nh));
+            }
+        } else {
+            writeConverted<int64_t>(f, nh * 8, [&](size_t i) { return int64_t(m.hexes[i / 8][i % 8]); });
+        }
+    };
+    a.level = [&](OutputFile& f) { f.write(m.level.data(), nh); };
+    a.templ = [&](OutputFile& f) { f.write(m.origin.data(), nh); };
+    a.sj = [&](OutputFile& f) { f.write(sj.data(), nh * 4); };
+    writeVtuFile(path, VtuLayout{m.grid, m.unitShift, nn, nh, wholeDomain}, a, targets, ids);
     if (progress) progress(1.0);
+}
+
+int64_t writeVtuJoined(const std::string& path, const dist::FePiece& piece, const std::vector<SplitCell>& targets,
+                       bool wholeDomain, Comm* comm, uint64_t windowItems) {
+    const dist::FeShare& sh = piece.share;
+    // Node ids travel in 64 bits only when they need them.
+    dist::JoinedModel j(piece, comm, sh.globalNodes >= (int64_t(1) << 31));
+    if (!j.root()) {
+        j.serve();
+        return 0;
+    }
+    const uint64_t window = std::max<uint64_t>(1, windowItems);
+    const double scale = j.grid().cellSize / double(int64_t(1) << j.unitShift());
+    std::vector<int64_t> ints, xyz[3];
+    std::vector<uint8_t> bytes;
+    std::vector<float> floats;
+    VtuArrays a;
+    a.points = [&](OutputFile& f, bool) {
+        std::vector<double> out;
+        for (uint64_t b0 = 0; b0 < uint64_t(j.nodes); b0 += window) {
+            const uint64_t n = std::min(window, uint64_t(j.nodes) - b0);
+            for (int k = 0; k < 3; ++k) j.nodeCoordinates(k, b0, n, xyz[k]);
+            out.resize(n * 3);
+            for (uint64_t i = 0; i < n * 3; ++i) out[i] = j.grid().origin[i % 3] + double(xyz[i % 3][i / 3]) * scale;
+            f.write(out.data(), out.size() * sizeof(double));
+        }
+    };
+    // Every block's hexes in turn, window by window: the whole model's order.
+    auto perBlock = [&](const std::function<void(size_t, uint64_t, uint64_t)>& fn) {
+        for (size_t k = 0; k < j.blocks.size(); ++k)
+            for (uint64_t b0 = 0; b0 < j.blocks[k].count; b0 += window) fn(k, b0, std::min(window, j.blocks[k].count - b0));
+    };
+    a.connectivity = [&](OutputFile& f, bool wide) {
+        std::vector<int32_t> narrow;
+        perBlock([&](size_t k, uint64_t b0, uint64_t n) {
+            j.connectivity(k, b0, n, ints);
+            if (wide) {
+                f.write(ints.data(), ints.size() * sizeof(int64_t));
+                return;
+            }
+            narrow.assign(ints.begin(), ints.end());
+            f.write(narrow.data(), narrow.size() * sizeof(int32_t));
+        });
+    };
+    a.level = [&](OutputFile& f) {
+        perBlock([&](size_t k, uint64_t b0, uint64_t n) {
+            j.levels(k, b0, n, bytes);
+            f.write(bytes.data(), n);
+        });
+    };
+    a.templ = [&](OutputFile& f) {
+        perBlock([&](size_t k, uint64_t b0, uint64_t n) {
+            j.templates(k, b0, n, bytes);
+            f.write(bytes.data(), n);
+        });
+    };
+    a.sj = [&](OutputFile& f) {
+        perBlock([&](size_t k, uint64_t b0, uint64_t n) {
+            j.scaledJacobians(k, b0, n, floats);
+            f.write(floats.data(), n * sizeof(float));
+        });
+    };
+    writeVtuFile(path, VtuLayout{j.grid(), j.unitShift(), uint64_t(j.nodes), uint64_t(j.hexes), wholeDomain}, a, targets,
+                 nullptr);
+    j.finish();
+    return j.peakWindowBytes();
 }
 
 void writePvtu(const std::string& path, const std::vector<std::string>& pieces) {

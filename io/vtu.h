@@ -20,7 +20,12 @@
 #include <string>
 #include <vector>
 
+#include "core/comm.h"
 #include "core/mesh.h"
+
+namespace hexrefine::dist {
+struct FePiece;
+}
 
 namespace hexrefine::io {
 
@@ -40,6 +45,13 @@ struct VtuGlobalIds {
 void writeVtu(const std::string& path, const HexMesh& mesh, const BigVector<float>& scaledJacobian,
               const std::vector<SplitCell>& targets, const Progress& progress = {}, bool wholeDomain = true,
               const VtuGlobalIds* globalIds = nullptr);
+
+// The same file for the whole FE model, streamed from the ranks' pieces
+// (dist/joined_model.h): rank 0 writes `path` (read there only) while the others send
+// their nodes and hexes window by window. The bytes are writeVtu's of the whole model.
+// Collective; returns, on rank 0, the most bytes one window took.
+int64_t writeVtuJoined(const std::string& path, const dist::FePiece& piece, const std::vector<SplitCell>& targets,
+                       bool wholeDomain, Comm* comm, uint64_t window = uint64_t(1) << 18);
 
 // The .pvtu that lists pieces written by writeVtu with global ids (file names relative
 // to the .pvtu's folder), as ParaView opens it.

@@ -23,6 +23,7 @@
 #include "dist/join.h"
 #include "dist/thread_comm.h"
 #include "io/fe_writers.h"
+#include "io/vtu.h"
 #include "tests/test_files.h"
 #include "tests/test_scale.h"
 
@@ -446,11 +447,12 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
 }
 
 // A joined Exodus file streamed from the ranks' FE pieces (io/fe_writers.h:
-// writeExodusJoined) is the serial model's file byte for byte: random cases, --keep and
+// writeExodusJoined), and a joined .vtu (io/vtu.h: writeVtuJoined), are the serial
+// model's files byte for byte: random cases, --keep and
 // --blocks, partial writes of 127 items (so that windows meet their neighbours and a
 // set comes over many windows) and of the default size. Rank 0's window stays bounded by
 // the chunk, not the mesh.
-TEST(Distributed, JoinedExodusStreamedFromThePiecesIsTheSerialFile) {
+TEST(Distributed, JoinedFilesStreamedFromThePiecesAreTheSerialFiles) {
     hexrefine::testing::TempDir dir("joined");
     int written = 0, withSets = 0;
     for (uint64_t seed = 0; seed < uint64_t(scaled(24, 4)); ++seed) {
@@ -476,11 +478,14 @@ TEST(Distributed, JoinedExodusStreamedFromThePiecesIsTheSerialFile) {
             io::FeWriteInfo info;
             info.title = "joined test";
             info.info = {"seed " + std::to_string(seed)};
-            info.exodusChunk = chunk;
+            info.writeChunk = chunk;
             io::writeExodus(dir / "serial.exo", M, info);
             want.push_back(hexrefine::testing::readFile(dir / "serial.exo"));
         }
-        std::vector<int64_t> peak(2, 0);
+        const std::vector<io::SplitCell> records = splitRecords(c.targets);
+        io::writeVtu(dir / "serial.vtu", M.mesh, M.scaledJacobian, records, {}, keep == Keep::All);
+        want.push_back(hexrefine::testing::readFile(dir / "serial.vtu"));
+        std::vector<int64_t> peak(3, 0);
         dist::runRanks(int(c.boxes.size()), [&](Comm& comm) {
             Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
             RefineOptions rr;
@@ -493,12 +498,16 @@ TEST(Distributed, JoinedExodusStreamedFromThePiecesIsTheSerialFile) {
                 io::FeWriteInfo info;
                 info.title = "joined test";
                 info.info = {"seed " + std::to_string(seed)};
-                info.exodusChunk = chunks[k];
+                info.writeChunk = chunks[k];
                 const int64_t p = io::writeExodusJoined(comm.rank() == 0 ? dir / ("joined" + std::to_string(k) + ".exo") : "",
                                                         fe, info, &comm);
                 if (comm.rank() == 0) peak[k] = p;
             }
+            const int64_t p =
+                io::writeVtuJoined(comm.rank() == 0 ? dir / "joined.vtu" : "", fe, records, keep == Keep::All, &comm, 127);
+            if (comm.rank() == 0) peak[2] = p;
         });
+        EXPECT_TRUE(hexrefine::testing::readFile(dir / "joined.vtu") == want[2]) << what << ": the .vtu differs";
         for (size_t k = 0; k < 2; ++k) {
             const std::string got = hexrefine::testing::readFile(dir / ("joined" + std::to_string(k) + ".exo"));
             EXPECT_TRUE(got == want[k]) << what << ", chunks of " << chunks[k] << ": " << got.size() << " bytes against "
@@ -506,6 +515,7 @@ TEST(Distributed, JoinedExodusStreamedFromThePiecesIsTheSerialFile) {
         }
         // Chunks of 127: tens of KB whatever the mesh.
         EXPECT_LE(peak[0], 65536) << what;
+        EXPECT_LE(peak[2], 65536) << what;
         ++written;
         for (const SideSet& s : M.sideSets) withSets += s.name == "surface" && !s.sides.empty();
     }

@@ -99,7 +99,7 @@ TEST(Exodus, ReadsBackEveryArrayOfRandomModels) {
         for (uint64_t chunk : {uint64_t(7), uint64_t(1) << 18}) {
             SCOPED_TRACE("seed " + std::to_string(s) + ", chunks of " + std::to_string(chunk));
             io::FeWriteInfo info;
-            info.exodusChunk = chunk;
+            info.writeChunk = chunk;
             const std::string path = dir.path() + "/m.exo";
             io::writeExodus(path, m, info);
             expectFileHolds(path, m);
@@ -160,7 +160,7 @@ TEST(Exodus, JoinedFileTakesThe64BitPathPastItsThreshold) {
     const Partition whole = Partition::whole(t.grid.dims);
     const dist::FePiece p = dist::buildFePiece(whole, dist::pieceOf(out), {}, {}, Keep::All, BlockMode::Level);
     io::FeWriteInfo info;
-    info.exodusChunk = 11;
+    info.writeChunk = 11;
     io::writeExodusJoined(dir / "narrow.exo", p, info, nullptr);
     io::writeExodus(dir / "serial.exo", p.model, info);
     EXPECT_TRUE(hexrefine::testing::readFile(dir / "narrow.exo") == hexrefine::testing::readFile(dir / "serial.exo"));

@@ -194,13 +194,13 @@ TEST_F(Mpi, FailuresStopEveryRankWithOneMessageAndNoFiles) {
     }
 }
 
-// A joined .exo under mpirun is streamed from the ranks' FE pieces: nothing is joined on
-// rank 0 (no join phase; rank 0 holds one window of the file, not the mesh), and the file
-// and report are the plain run's byte for byte. Partial writes of 97 items
-// (HEXREFINE_EXODUS_CHUNK, for tests only; the plain run reads it too) make even these
+// A joined .exo and .vtu under mpirun are streamed from the ranks' FE pieces: nothing is
+// joined on rank 0 (no join phase; rank 0 holds one window of a file, not the mesh), and
+// the files and report are the plain run's byte for byte. Partial writes of 97 items
+// (HEXREFINE_WRITE_CHUNK, for tests only; the plain run reads it too) make even these
 // small meshes take many windows, and a set come over several.
-TEST_F(Mpi, JoinedExodusIsStreamedFromThePieces) {
-    setenv("HEXREFINE_EXODUS_CHUNK", "97", 1);  // mpirun passes its environment on to the ranks
+TEST_F(Mpi, JoinedExodusAndVtuAreStreamedFromThePieces) {
+    setenv("HEXREFINE_WRITE_CHUNK", "97", 1);  // mpirun passes its environment on to the ranks
     auto ball = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(10.f, openvdb::Vec3f(0.3f, -0.2f, 0.1f), 0.25f);
     ball->setName("ball");
     writeGrid("ball.vdb", ball);
@@ -214,7 +214,7 @@ TEST_F(Mpi, JoinedExodusIsStreamedFromThePieces) {
     };
     for (const auto& [args, variants] : cases) {
         SCOPED_TRACE(args);
-        expectSameAsSerial(args, variants, {"exo"});
+        expectSameAsSerial(args, variants, {"exo", "vtu"});
         if (HasFatalFailure()) break;
         // The last variant's report: rank 0 held a window, far less than the mesh.
         const auto j = nlohmann::json::parse(readFile(path("run.json")));
@@ -227,7 +227,7 @@ TEST_F(Mpi, JoinedExodusIsStreamedFromThePieces) {
             EXPECT_EQ(j["ranks"][r]["output_window_bytes"].get<int64_t>(), 0);
         }
     }
-    unsetenv("HEXREFINE_EXODUS_CHUNK");
+    unsetenv("HEXREFINE_WRITE_CHUNK");
 }
 
 // Failures as the joined .exo starts to stream (rank 0 has its temporary file): a rank

@@ -1,0 +1,160 @@
+#include "dist/joined_model.h"
+
+#include <algorithm>
+#include <cstring>
+#include <memory>
+
+#include "core/errors.h"
+
+namespace hexrefine::dist {
+
+JoinedModel::JoinedModel(const FePiece& piece, Comm* comm, bool wideIds)
+    : piece_(piece),
+      grid_(piece.model.mesh.grid),
+      unitShift_(piece.model.mesh.unitShift),
+      root_(!comm || comm->rank() == 0),
+      wide_(wideIds),
+      gather_(comm, arrays(piece)) {
+    pending_.resize(sideSetAt_ + sideSetCounts.size());
+}
+
+// The piece's items, array by array in the same order on every rank: the three
+// coordinates, per block its connectivity, levels, templates and scaled Jacobians, then
+// the node sets and the side sets (whose keys say it all: no item bytes).
+std::vector<SpreadArray> JoinedModel::arrays(const FePiece& p) {
+    const FeModel& m = p.model;
+    const FeShare& sh = p.share;
+    const HexMesh& mesh = m.mesh;
+    nodes = sh.globalNodes;
+    hexes = sh.globalHexes;
+    uint64_t begin = 0;  // the whole model's hexes are ordered by block
+    for (size_t k = 0; k < m.blocks.size(); ++k) {
+        ElementBlock b = m.blocks[k];
+        b.begin = begin;
+        b.count = uint64_t(sh.blockCounts[k]);
+        begin += b.count;
+        blocks.push_back(b);
+    }
+    nodeSetCounts = sh.nodeSetCounts;
+    sideSetCounts = sh.sideSetCounts;
+
+    std::vector<SpreadArray> out;
+    const auto nodeKeys = std::make_shared<const std::vector<uint64_t>>(sh.owned.ids.begin(), sh.owned.ids.end());
+    for (int a = 0; a < 3; ++a)
+        out.push_back({nodeKeys, sizeof(int64_t), [&sh, a](size_t i, char* o) {
+                           const int64_t v = sh.owned.keys[i][a];
+                           std::memcpy(o, &v, sizeof v);
+                       }});
+    blockAt_ = out.size();
+    const size_t idBytes = wide_ ? sizeof(int64_t) : sizeof(int32_t);
+    for (size_t k = 0; k < m.blocks.size(); ++k) {
+        const uint64_t first = m.blocks[k].begin, whole = blocks[k].begin;
+        auto keys = std::make_shared<std::vector<uint64_t>>(m.blocks[k].count);
+        for (uint64_t i = 0; i < keys->size(); ++i) (*keys)[i] = uint64_t(sh.hexIds[first + i]) - whole;
+        out.push_back({keys, 8 * idBytes, [&mesh, &sh, first, idBytes](size_t i, char* o) {
+                           const auto& hex = mesh.hexes[size_t(first + i)];
+                           for (int v = 0; v < 8; ++v) {
+                               const int64_t id = sh.nodeIds[hex[size_t(v)]];
+                               if (idBytes == sizeof(int64_t)) {
+                                   std::memcpy(o + size_t(v) * idBytes, &id, idBytes);
+                               } else {
+                                   const int32_t id32 = int32_t(id);
+                                   std::memcpy(o + size_t(v) * idBytes, &id32, idBytes);
+                               }
+                           }
+                       }});
+        out.push_back({keys, 1, [&mesh, first](size_t i, char* o) { *o = char(mesh.level[size_t(first + i)]); }});
+        out.push_back({keys, 1, [&mesh, first](size_t i, char* o) { *o = char(uint8_t(mesh.origin[size_t(first + i)])); }});
+        out.push_back({keys, sizeof(float), [&m, first](size_t i, char* o) {
+                           std::memcpy(o, &m.scaledJacobian[size_t(first + i)], sizeof(float));
+                       }});
+    }
+    nodeSetAt_ = out.size();
+    for (size_t k = 0; k < m.nodeSets.size(); ++k) {
+        auto keys = std::make_shared<std::vector<uint64_t>>();
+        for (size_t i = 0; i < sh.owned.ids.size(); ++i)
+            if ((sh.owned.setBits[i] >> k) & 1) keys->push_back(uint64_t(sh.owned.ids[i]));
+        out.push_back({keys, 0, nullptr});
+    }
+    sideSetAt_ = out.size();
+    for (const SideSet& s : m.sideSets) {
+        auto keys = std::make_shared<std::vector<uint64_t>>();
+        for (const auto& [h, f] : s.sides) keys->push_back(uint64_t(sh.hexIds[h]) * 8 + f);
+        std::sort(keys->begin(), keys->end());
+        out.push_back({keys, 0, nullptr});
+    }
+    return out;
+}
+
+template <typename T>
+void JoinedModel::dense(size_t array, uint64_t b0, uint64_t n, std::vector<T>& out) {
+    out.resize(n);
+    gather_.fetchDense(array, b0, b0 + n, reinterpret_cast<char*>(out.data()));
+}
+
+void JoinedModel::nodeCoordinates(int axis, uint64_t b0, uint64_t n, std::vector<int64_t>& out) {
+    dense(size_t(axis), b0, n, out);
+}
+
+void JoinedModel::connectivity(size_t block, uint64_t b0, uint64_t n, std::vector<int64_t>& out) {
+    const size_t idBytes = wide_ ? sizeof(int64_t) : sizeof(int32_t);
+    raw_.resize(n * 8 * idBytes);
+    gather_.fetchDense(blockAt_ + 4 * block, b0, b0 + n, raw_.data());
+    out.resize(n * 8);
+    for (uint64_t i = 0; i < n * 8; ++i) {
+        if (wide_) {
+            std::memcpy(&out[i], raw_.data() + i * idBytes, idBytes);
+        } else {
+            int32_t id;
+            std::memcpy(&id, raw_.data() + i * idBytes, idBytes);
+            out[i] = id;
+        }
+    }
+}
+
+void JoinedModel::levels(size_t block, uint64_t b0, uint64_t n, std::vector<uint8_t>& out) {
+    dense(blockAt_ + 4 * block + 1, b0, n, out);
+}
+
+void JoinedModel::templates(size_t block, uint64_t b0, uint64_t n, std::vector<uint8_t>& out) {
+    dense(blockAt_ + 4 * block + 2, b0, n, out);
+}
+
+void JoinedModel::scaledJacobians(size_t block, uint64_t b0, uint64_t n, std::vector<float>& out) {
+    dense(blockAt_ + 4 * block + 3, b0, n, out);
+}
+
+// A set's entries come by windows of keys until n have come; a window grows while it
+// brings few (a sparse set), up to four times the entries asked.
+const uint64_t* JoinedModel::next(size_t array, int64_t count, uint64_t keyEnd, uint64_t n) {
+    Pending& p = pending_[array];
+    if (p.left < 0) p.left = count;
+    const uint64_t least = std::max<uint64_t>(n, 1);
+    if (p.window == 0) p.window = least;
+    p.keys.erase(p.keys.begin(), p.keys.begin() + std::ptrdiff_t(p.used));
+    p.used = 0;
+    std::vector<uint64_t> got;
+    std::vector<char> none;
+    while (p.keys.size() < n && p.left > 0 && p.next < keyEnd) {
+        const uint64_t hi = p.next + std::min(p.window, keyEnd - p.next);
+        gather_.fetch(array, p.next, hi, got, none);
+        p.keys.insert(p.keys.end(), got.begin(), got.end());
+        p.left -= int64_t(got.size());
+        p.next = hi;
+        if (got.size() * 4 < n && p.window < 4 * least) p.window *= 2;
+    }
+    if (p.keys.size() < n || p.left < 0)
+        throw InternalError("joined model: the ranks' sets do not hold the whole model's counts");
+    p.used = size_t(n);
+    return p.keys.data();
+}
+
+const uint64_t* JoinedModel::nodeSet(size_t set, uint64_t n) {
+    return next(nodeSetAt_ + set, nodeSetCounts[set], uint64_t(nodes), n);
+}
+
+const uint64_t* JoinedModel::sideSet(size_t set, uint64_t n) {
+    return next(sideSetAt_ + set, sideSetCounts[set], uint64_t(hexes) * 8, n);
+}
+
+}  // namespace hexrefine::dist

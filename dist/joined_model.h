@@ -1,0 +1,74 @@
+// joined_model.h: the whole FE model as rank 0 writes it into a joined file, read in
+// windows from the ranks' pieces (dist/fe_piece.h) through dist/ordered_gather.h.
+//
+// Every rank builds it from its piece: each node comes from the rank that numbers it,
+// each hex from the rank that keeps it, each set entry from the rank that holds it, all
+// keyed by their place in the whole model. Rank 0 then reads the model's arrays in
+// order (coordinates by node id, each block's hexes and cell fields by place, the sets
+// entry by entry) while the others serve(). Rank 0 holds one window at a time; every
+// other rank its piece's keys (8 bytes per node and hex). Collective: rank 0 calls
+// finish() when its file is written.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "core/comm.h"
+#include "core/fe_model.h"
+#include "dist/fe_piece.h"
+#include "dist/ordered_gather.h"
+
+namespace hexrefine::dist {
+
+class JoinedModel {
+public:
+    // wideIds: node ids travel in 64 bits (a model past 2^31 nodes needs it).
+    JoinedModel(const FePiece& piece, Comm* comm, bool wideIds);
+    bool root() const { return root_; }
+    void serve() { gather_.serve(); }
+    void finish() { gather_.finish(); }
+    int64_t peakWindowBytes() const { return gather_.peakWindowBytes(); }
+
+    // The whole model's sizes, blocks (begin and count in the whole) and set sizes, on
+    // every rank.
+    int64_t nodes = 0, hexes = 0;
+    std::vector<ElementBlock> blocks;
+    std::vector<int64_t> nodeSetCounts, sideSetCounts;
+    const GridSpec& grid() const { return grid_; }
+    int unitShift() const { return unitShift_; }
+
+    // Rank 0, windows [b0, b0 + n) in increasing order per array.
+    void nodeCoordinates(int axis, uint64_t b0, uint64_t n, std::vector<int64_t>& out);  // lattice keys
+    void connectivity(size_t block, uint64_t b0, uint64_t n, std::vector<int64_t>& out);  // 8 node ids (0-based) per hex
+    void levels(size_t block, uint64_t b0, uint64_t n, std::vector<uint8_t>& out);
+    void templates(size_t block, uint64_t b0, uint64_t n, std::vector<uint8_t>& out);
+    void scaledJacobians(size_t block, uint64_t b0, uint64_t n, std::vector<float>& out);
+    // The next n entries of a set, in the whole model's order: node ids; (hex id, face)
+    // as hex * 8 + face. Valid until the next call for that set.
+    const uint64_t* nodeSet(size_t set, uint64_t n);
+    const uint64_t* sideSet(size_t set, uint64_t n);
+
+private:
+    std::vector<SpreadArray> arrays(const FePiece& p);
+    const uint64_t* next(size_t array, int64_t count, uint64_t keyEnd, uint64_t n);
+    template <typename T>
+    void dense(size_t array, uint64_t b0, uint64_t n, std::vector<T>& out);
+
+    const FePiece& piece_;
+    GridSpec grid_;
+    int unitShift_ = 0;
+    bool root_ = true, wide_ = false;
+    size_t blockAt_ = 0, nodeSetAt_ = 0, sideSetAt_ = 0;
+    OrderedGather gather_;
+    std::vector<char> raw_;
+    struct Pending {  // a set's entries fetched and not yet handed out
+        std::vector<uint64_t> keys;
+        size_t used = 0;
+        uint64_t next = 0;   // the first key not fetched
+        int64_t left = -1;   // entries not fetched (-1: not started)
+        uint64_t window = 0;
+    };
+    std::vector<Pending> pending_;
+};
+
+}  // namespace hexrefine::dist
