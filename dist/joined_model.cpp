@@ -16,7 +16,19 @@ JoinedModel::JoinedModel(const FePiece& piece, Comm* comm, bool wideIds)
       wide_(wideIds),
       gather_(comm, arrays(piece)) {
     pending_.resize(sideSetAt_ + sideSetCounts.size());
+    std::vector<int64_t> faces;
+    for (const SideSet& s : piece.model.sideSets) {
+        std::array<int64_t, 6> f{};
+        for (const auto& side : s.sides) ++f[side.second];
+        faces.insert(faces.end(), f.begin(), f.end());
+    }
+    if (comm && comm->size() > 1) comm->sum(faces);
+    sideSetFaceCounts.resize(piece.model.sideSets.size());
+    for (size_t k = 0; k < sideSetFaceCounts.size(); ++k)
+        for (size_t f = 0; f < 6; ++f) sideSetFaceCounts[k][f] = faces[k * 6 + f];
 }
+
+void JoinedModel::restartSideSet(size_t set) { pending_[sideSetAt_ + set] = Pending{}; }
 
 // The piece's items, array by array in the same order on every rank: the three
 // coordinates, per block its connectivity, levels, templates and scaled Jacobians, then

@@ -10,6 +10,7 @@
 // finish() when its file is written.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -34,6 +35,7 @@ public:
     int64_t nodes = 0, hexes = 0;
     std::vector<ElementBlock> blocks;
     std::vector<int64_t> nodeSetCounts, sideSetCounts;
+    std::vector<std::array<int64_t, 6>> sideSetFaceCounts;  // per side set: its sides on each local face
     const GridSpec& grid() const { return grid_; }
     int unitShift() const { return unitShift_; }
 
@@ -47,6 +49,7 @@ public:
     // as hex * 8 + face. Valid until the next call for that set.
     const uint64_t* nodeSet(size_t set, uint64_t n);
     const uint64_t* sideSet(size_t set, uint64_t n);
+    void restartSideSet(size_t set);  // read it again from its first entry
 
 private:
     std::vector<SpreadArray> arrays(const FePiece& p);

@@ -54,6 +54,9 @@ void writeExodus(const std::string& path, const FeModel& model, const FeWriteInf
 int64_t writeExodusJoined(const std::string& path, const dist::FePiece& piece, const FeWriteInfo& info, Comm* comm);
 void writeGmsh(const std::string& path, const FeModel& model, const FeWriteInfo& info);
 void writeAbaqus(const std::string& path, const FeModel& model, const FeWriteInfo& info);
+// The same .inp streamed from the ranks' pieces, as writeExodusJoined (same bytes as
+// writeAbaqus of the whole model; collective).
+int64_t writeAbaqusJoined(const std::string& path, const dist::FePiece& piece, const FeWriteInfo& info, Comm* comm);
 
 // Local face (0:-x 1:+x 2:-y 3:+y 4:-z 5:+z) to each format's face number.
 int exodusSide(int face);

@@ -35,7 +35,7 @@ bool isExodusPath(const std::string& path) {
 }
 
 bool isStreamed(const JobSpec& s, const std::string& o) {
-    return (isExodusPath(o) && !s.perRank) || extensionOf(o) == ".vtu";
+    return (isExodusPath(o) && !s.perRank) || extensionOf(o) == ".vtu" || extensionOf(o) == ".inp";
 }
 
 bool needsJoinedMesh(const JobSpec& s, bool distributed) {
@@ -55,9 +55,12 @@ int64_t writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist
         const std::string tmp = part.rank == 0 ? files.add(o).tempPath() : std::string();
         injectFault(comm, "output");  // tests: rank 0's temporary exists
         try {
-            window = std::max(window, isExodusPath(o) ? writeExodusJoined(tmp, fe, info, comm)
-                                                      : writeVtuJoined(tmp, fe, splitRecords(targets), s.keep == Keep::All, comm,
-                                                                       info.writeChunk));
+            const std::string e = extensionOf(o);
+            const int64_t w = isExodusPath(o) ? writeExodusJoined(tmp, fe, info, comm)
+                              : e == ".inp"   ? writeAbaqusJoined(tmp, fe, info, comm)
+                                              : writeVtuJoined(tmp, fe, splitRecords(targets), s.keep == Keep::All, comm,
+                                                               info.writeChunk);
+            window = std::max(window, w);
         } catch (const IoError& err) {  // name the file the user asked for, not its temporary
             std::string m = err.what();
             for (size_t at; !tmp.empty() && (at = m.find(tmp)) != std::string::npos;) m.replace(at, tmp.size(), o);

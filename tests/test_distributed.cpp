@@ -447,8 +447,8 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
 }
 
 // A joined Exodus file streamed from the ranks' FE pieces (io/fe_writers.h:
-// writeExodusJoined), and a joined .vtu (io/vtu.h: writeVtuJoined), are the serial
-// model's files byte for byte: random cases, --keep and
+// writeExodusJoined), and a joined .inp and .vtu (writeAbaqusJoined, io/vtu.h:
+// writeVtuJoined), are the serial model's files byte for byte: random cases, --keep and
 // --blocks, partial writes of 127 items (so that windows meet their neighbours and a
 // set comes over many windows) and of the default size. Rank 0's window stays bounded by
 // the chunk, not the mesh.
@@ -482,10 +482,16 @@ TEST(Distributed, JoinedFilesStreamedFromThePiecesAreTheSerialFiles) {
             io::writeExodus(dir / "serial.exo", M, info);
             want.push_back(hexrefine::testing::readFile(dir / "serial.exo"));
         }
+        {
+            io::FeWriteInfo info;
+            info.writeChunk = 127;
+            io::writeAbaqus(dir / "serial.inp", M, info);
+            want.push_back(hexrefine::testing::readFile(dir / "serial.inp"));
+        }
         const std::vector<io::SplitCell> records = splitRecords(c.targets);
         io::writeVtu(dir / "serial.vtu", M.mesh, M.scaledJacobian, records, {}, keep == Keep::All);
         want.push_back(hexrefine::testing::readFile(dir / "serial.vtu"));
-        std::vector<int64_t> peak(3, 0);
+        std::vector<int64_t> peak(4, 0);
         dist::runRanks(int(c.boxes.size()), [&](Comm& comm) {
             Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
             RefineOptions rr;
@@ -505,9 +511,14 @@ TEST(Distributed, JoinedFilesStreamedFromThePiecesAreTheSerialFiles) {
             }
             const int64_t p =
                 io::writeVtuJoined(comm.rank() == 0 ? dir / "joined.vtu" : "", fe, records, keep == Keep::All, &comm, 127);
-            if (comm.rank() == 0) peak[2] = p;
+            if (comm.rank() == 0) peak[3] = p;
+            io::FeWriteInfo info;
+            info.writeChunk = 127;
+            const int64_t a = io::writeAbaqusJoined(comm.rank() == 0 ? dir / "joined.inp" : "", fe, info, &comm);
+            if (comm.rank() == 0) peak[2] = a;
         });
-        EXPECT_TRUE(hexrefine::testing::readFile(dir / "joined.vtu") == want[2]) << what << ": the .vtu differs";
+        EXPECT_TRUE(hexrefine::testing::readFile(dir / "joined.inp") == want[2]) << what << ": the .inp differs";
+        EXPECT_TRUE(hexrefine::testing::readFile(dir / "joined.vtu") == want[3]) << what << ": the .vtu differs";
         for (size_t k = 0; k < 2; ++k) {
             const std::string got = hexrefine::testing::readFile(dir / ("joined" + std::to_string(k) + ".exo"));
             EXPECT_TRUE(got == want[k]) << what << ", chunks of " << chunks[k] << ": " << got.size() << " bytes against "
@@ -516,6 +527,7 @@ TEST(Distributed, JoinedFilesStreamedFromThePiecesAreTheSerialFiles) {
         // Chunks of 127: tens of KB whatever the mesh.
         EXPECT_LE(peak[0], 65536) << what;
         EXPECT_LE(peak[2], 65536) << what;
+        EXPECT_LE(peak[3], 65536) << what;
         ++written;
         for (const SideSet& s : M.sideSets) withSets += s.name == "surface" && !s.sides.empty();
     }

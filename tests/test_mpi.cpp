@@ -194,12 +194,12 @@ TEST_F(Mpi, FailuresStopEveryRankWithOneMessageAndNoFiles) {
     }
 }
 
-// A joined .exo and .vtu under mpirun are streamed from the ranks' FE pieces: nothing is
+// A joined .exo, .vtu and .inp under mpirun are streamed from the ranks' FE pieces: nothing is
 // joined on rank 0 (no join phase; rank 0 holds one window of a file, not the mesh), and
 // the files and report are the plain run's byte for byte. Partial writes of 97 items
 // (HEXREFINE_WRITE_CHUNK, for tests only; the plain run reads it too) make even these
 // small meshes take many windows, and a set come over several.
-TEST_F(Mpi, JoinedExodusAndVtuAreStreamedFromThePieces) {
+TEST_F(Mpi, JoinedFeFilesAreStreamedFromThePieces) {
     setenv("HEXREFINE_WRITE_CHUNK", "97", 1);  // mpirun passes its environment on to the ranks
     auto ball = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(10.f, openvdb::Vec3f(0.3f, -0.2f, 0.1f), 0.25f);
     ball->setName("ball");
@@ -214,7 +214,7 @@ TEST_F(Mpi, JoinedExodusAndVtuAreStreamedFromThePieces) {
     };
     for (const auto& [args, variants] : cases) {
         SCOPED_TRACE(args);
-        expectSameAsSerial(args, variants, {"exo", "vtu"});
+        expectSameAsSerial(args, variants, {"exo", "vtu", "inp"});
         if (HasFatalFailure()) break;
         // The last variant's report: rank 0 held a window, far less than the mesh.
         const auto j = nlohmann::json::parse(readFile(path("run.json")));
