@@ -14,10 +14,12 @@ namespace hexrefine::dist {
 namespace {
 
 struct World {
-    explicit World(int P) : P(P), box(size_t(P) * size_t(P)), contrib(size_t(P)) {}
+    explicit World(int P) : P(P), cv(size_t(P)), box(size_t(P) * size_t(P)), contrib(size_t(P)) {}
     int P;
     std::mutex m;
-    std::condition_variable cv;
+    // One per rank: a message wakes only its receiver (one shared variable woke all P
+    // ranks for every message, which made runs of many small rounds slow).
+    std::vector<std::condition_variable> cv;
     std::vector<std::deque<Bytes>> box;  // [from * P + to]
     bool failed = false;
     // Reductions: every rank leaves its values, the last one combines them.
@@ -27,9 +29,12 @@ struct World {
     uint64_t generation = 0;
 
     template <typename Pred>
-    void wait(std::unique_lock<std::mutex>& lk, Pred done) {
-        cv.wait(lk, [&] { return failed || done(); });
+    void wait(std::unique_lock<std::mutex>& lk, int rank, Pred done) {
+        cv[size_t(rank)].wait(lk, [&] { return failed || done(); });
         if (failed) throw InternalError("another rank failed");
+    }
+    void wakeAll() {
+        for (auto& c : cv) c.notify_all();
     }
 };
 
@@ -44,12 +49,12 @@ public:
         for (const auto& [to, b] : sends) {
             w_.box[size_t(r_) * size_t(w_.P) + size_t(to)].push_back(b);
             if (to != r_) bytesSent += int64_t(b.size());
+            w_.cv[size_t(to)].notify_all();
         }
-        w_.cv.notify_all();
         std::vector<Bytes> got;
         for (int f : from) {
             auto& q = w_.box[size_t(f) * size_t(w_.P) + size_t(r_)];
-            w_.wait(lk, [&] { return !q.empty(); });
+            w_.wait(lk, r_, [&] { return !q.empty(); });
             got.push_back(std::move(q.front()));
             q.pop_front();
             if (f != r_) bytesReceived += int64_t(got.back().size());
@@ -72,9 +77,9 @@ private:
             w_.result = out;
             w_.arrived = 0;
             ++w_.generation;
-            w_.cv.notify_all();
+            w_.wakeAll();
         } else {
-            w_.wait(lk, [&] { return w_.generation != gen; });
+            w_.wait(lk, r_, [&] { return w_.generation != gen; });
         }
         v = w_.result;
     }
@@ -97,7 +102,7 @@ void runRanks(int P, const std::function<void(Comm&)>& rankMain) {
                 errors[size_t(r)] = std::current_exception();
                 std::lock_guard<std::mutex> lk(w.m);
                 w.failed = true;
-                w.cv.notify_all();
+                w.wakeAll();
             }
         });
     for (auto& t : ts) t.join();
