@@ -118,7 +118,7 @@ void writeAbaqus(const std::string& path, const FeModel& m, const FeWriteInfo& i
 }
 
 int64_t writeAbaqusJoined(const std::string& path, const dist::FePiece& fe, const FeWriteInfo& info, Comm* comm) {
-    dist::JoinedModel j(fe, comm, fe.share.globalNodes >= (int64_t(1) << 31));
+    dist::JoinedModel j(fe, comm, fe.share.globalNodes >= info.wideFrom);
     if (!j.root()) {
         j.serve();
         return 0;

@@ -53,6 +53,9 @@ void writeExodus(const std::string& path, const FeModel& model, const FeWriteInf
 // bytes one window took there.
 int64_t writeExodusJoined(const std::string& path, const dist::FePiece& piece, const FeWriteInfo& info, Comm* comm);
 void writeGmsh(const std::string& path, const FeModel& model, const FeWriteInfo& info);
+// The same .msh streamed from the ranks' pieces (collective); the surface entities and
+// the boxes come from reductions over the ranks.
+int64_t writeGmshJoined(const std::string& path, const dist::FePiece& piece, const FeWriteInfo& info, Comm* comm);
 void writeAbaqus(const std::string& path, const FeModel& model, const FeWriteInfo& info);
 // The same .inp streamed from the ranks' pieces, as writeExodusJoined (same bytes as
 // writeAbaqus of the whole model; collective).

@@ -35,7 +35,8 @@ bool isExodusPath(const std::string& path) {
 }
 
 bool isStreamed(const JobSpec& s, const std::string& o) {
-    return (isExodusPath(o) && !s.perRank) || extensionOf(o) == ".vtu" || extensionOf(o) == ".inp";
+    return (isExodusPath(o) && !s.perRank) || extensionOf(o) == ".vtu" || extensionOf(o) == ".inp" ||
+           extensionOf(o) == ".msh";
 }
 
 bool needsJoinedMesh(const JobSpec& s, bool distributed) {
@@ -58,6 +59,7 @@ int64_t writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist
             const std::string e = extensionOf(o);
             const int64_t w = isExodusPath(o) ? writeExodusJoined(tmp, fe, info, comm)
                               : e == ".inp"   ? writeAbaqusJoined(tmp, fe, info, comm)
+                              : e == ".msh"   ? writeGmshJoined(tmp, fe, info, comm)
                                               : writeVtuJoined(tmp, fe, splitRecords(targets), s.keep == Keep::All, comm,
                                                                info.writeChunk);
             window = std::max(window, w);

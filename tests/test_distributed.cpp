@@ -447,8 +447,8 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
 }
 
 // A joined Exodus file streamed from the ranks' FE pieces (io/fe_writers.h:
-// writeExodusJoined), and a joined .inp and .vtu (writeAbaqusJoined, io/vtu.h:
-// writeVtuJoined), are the serial model's files byte for byte: random cases, --keep and
+// writeExodusJoined), and a joined .inp, .msh and .vtu (writeAbaqusJoined,
+// writeGmshJoined, io/vtu.h: writeVtuJoined), are the serial model's files byte for byte: random cases, --keep and
 // --blocks, partial writes of 127 items (so that windows meet their neighbours and a
 // set comes over many windows) and of the default size. Rank 0's window stays bounded by
 // the chunk, not the mesh.
@@ -491,7 +491,9 @@ TEST(Distributed, JoinedFilesStreamedFromThePiecesAreTheSerialFiles) {
         const std::vector<io::SplitCell> records = splitRecords(c.targets);
         io::writeVtu(dir / "serial.vtu", M.mesh, M.scaledJacobian, records, {}, keep == Keep::All);
         want.push_back(hexrefine::testing::readFile(dir / "serial.vtu"));
-        std::vector<int64_t> peak(4, 0);
+        io::writeGmsh(dir / "serial.msh", M, io::FeWriteInfo{});
+        want.push_back(hexrefine::testing::readFile(dir / "serial.msh"));
+        std::vector<int64_t> peak(5, 0);
         dist::runRanks(int(c.boxes.size()), [&](Comm& comm) {
             Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
             RefineOptions rr;
@@ -514,11 +516,14 @@ TEST(Distributed, JoinedFilesStreamedFromThePiecesAreTheSerialFiles) {
             if (comm.rank() == 0) peak[3] = p;
             io::FeWriteInfo info;
             info.writeChunk = 127;
+            if (seed % 2) info.wideFrom = 0;  // ids travel in 64 bits: the same files
             const int64_t a = io::writeAbaqusJoined(comm.rank() == 0 ? dir / "joined.inp" : "", fe, info, &comm);
-            if (comm.rank() == 0) peak[2] = a;
+            const int64_t g = io::writeGmshJoined(comm.rank() == 0 ? dir / "joined.msh" : "", fe, info, &comm);
+            if (comm.rank() == 0) peak[2] = a, peak[4] = g;
         });
         EXPECT_TRUE(hexrefine::testing::readFile(dir / "joined.inp") == want[2]) << what << ": the .inp differs";
         EXPECT_TRUE(hexrefine::testing::readFile(dir / "joined.vtu") == want[3]) << what << ": the .vtu differs";
+        EXPECT_TRUE(hexrefine::testing::readFile(dir / "joined.msh") == want[4]) << what << ": the .msh differs";
         for (size_t k = 0; k < 2; ++k) {
             const std::string got = hexrefine::testing::readFile(dir / ("joined" + std::to_string(k) + ".exo"));
             EXPECT_TRUE(got == want[k]) << what << ", chunks of " << chunks[k] << ": " << got.size() << " bytes against "
@@ -528,6 +533,7 @@ TEST(Distributed, JoinedFilesStreamedFromThePiecesAreTheSerialFiles) {
         EXPECT_LE(peak[0], 65536) << what;
         EXPECT_LE(peak[2], 65536) << what;
         EXPECT_LE(peak[3], 65536) << what;
+        EXPECT_LE(peak[4], 65536) << what;
         ++written;
         for (const SideSet& s : M.sideSets) withSets += s.name == "surface" && !s.sides.empty();
     }
