@@ -68,6 +68,7 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 add_library(hexrefine_core STATIC
   core/templates.cpp
   core/quality.cpp
+  core/cell_quality.cpp
   core/validate.cpp
   core/reference_refiner.cpp
   core/patterns.cpp

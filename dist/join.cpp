@@ -1,5 +1,6 @@
 #include "dist/join.h"
 
+#include <algorithm>
 #include <cstring>
 #include <string>
 
@@ -196,6 +197,32 @@ void joinArtifactsOnRoot(const Partition& part, const GridSpec& grid, const Refi
         }
     }
     artifacts = std::move(whole);
+}
+
+std::vector<std::pair<int64_t, float>> joinLowQualityCellsOnRoot(const Partition& part,
+                                                                 std::vector<std::pair<int64_t, float>> mine) {
+    if (!part.distributed()) return mine;
+    using Cell = std::pair<int64_t, float>;
+    Bytes b;
+    putArray(b, mine.data(), mine.size());
+    const std::vector<Bytes> all = part.comm->gather(std::move(b), 0);
+    std::vector<Cell> out;
+    for (const Bytes& r : all) {
+        Reader rd(r);
+        const size_t n = size_t(rd.get<uint64_t>());
+        const Bytes p = rd.bytes(n * sizeof(Cell));
+        const size_t at = out.size();
+        out.resize(at + n);
+        std::memcpy(static_cast<void*>(out.data() + at), p.data(), p.size());
+    }
+    // A cell near a border can come from two ranks (hexes reach across): its minimum.
+    std::sort(out.begin(), out.end(), [](const Cell& x, const Cell& y) { return x.first < y.first; });
+    std::vector<Cell> merged;
+    for (const Cell& c : out) {
+        if (!merged.empty() && merged.back().first == c.first) merged.back().second = std::min(merged.back().second, c.second);
+        else merged.push_back(c);
+    }
+    return merged;
 }
 
 }  // namespace hexrefine::dist

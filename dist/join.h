@@ -7,6 +7,10 @@
 // one rank's part in flight at a time (parts are received rank by rank).
 #pragma once
 
+#include <cstdint>
+#include <utility>
+#include <vector>
+
 #include "core/partition.h"
 #include "core/refiner.h"
 
@@ -19,5 +23,11 @@ void joinOnRoot(const Partition& part, RefineOutput& out);
 // cells and nodes. Collective.
 void joinArtifactsOnRoot(const Partition& part, const GridSpec& grid, const RefinementTargets& targets,
                          const RefineOptions& options, RefineArtifacts& artifacts);
+
+// The .vdb output's low-quality base cells (core/cell_quality.h) on rank 0, from each
+// rank's list over its own box (and a cell beyond): the minimum per cell. Collective;
+// the other ranks get an empty list.
+std::vector<std::pair<int64_t, float>> joinLowQualityCellsOnRoot(const Partition& part,
+                                                                 std::vector<std::pair<int64_t, float>> mine);
 
 }  // namespace hexrefine::dist

@@ -6,6 +6,7 @@
 #include <fstream>
 #include <string>
 
+#include "core/cell_quality.h"
 #include "core/errors.h"
 #include "core/validate.h"
 #include "dist/fe_piece.h"
@@ -13,6 +14,7 @@
 #include "io/fe_writers.h"
 #include "io/job_stages.h"
 #include "io/paths.h"
+#include "io/vdb_io.h"
 #include "io/vtu.h"
 
 namespace hexrefine::io::stage {
@@ -36,7 +38,7 @@ bool isExodusPath(const std::string& path) {
 
 bool isStreamed(const JobSpec& s, const std::string& o) {
     return (isExodusPath(o) && !s.perRank) || extensionOf(o) == ".vtu" || extensionOf(o) == ".inp" ||
-           extensionOf(o) == ".msh";
+           extensionOf(o) == ".msh" || extensionOf(o) == ".vdb";
 }
 
 bool needsJoinedMesh(const JobSpec& s, bool distributed) {
@@ -46,7 +48,7 @@ bool needsJoinedMesh(const JobSpec& s, bool distributed) {
 }
 
 int64_t writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist::FePiece& fe, const FeWriteInfo& info,
-                             const RefinementTargets& targets, CommitGroup& files, JobLog& log) {
+                             const RefinementTargets& targets, const VdbSources& vdb, CommitGroup& files, JobLog& log) {
     Comm* comm = part.distributed() ? part.comm : nullptr;
     int64_t window = 0;
     for (const std::string& o : s.outputs) {
@@ -57,6 +59,11 @@ int64_t writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist
         injectFault(comm, "output");  // tests: rank 0's temporary exists
         try {
             const std::string e = extensionOf(o);
+            if (e == ".vdb") {  // from rank 0's grids alone
+                if (part.rank == 0) writeRefinementVdb(tmp, vdb.grid, targets, vdb.artifacts, vdb.lowCells);
+                log.phase("write " + o, t0);
+                continue;
+            }
             const int64_t w = isExodusPath(o) ? writeExodusJoined(tmp, fe, info, comm)
                               : e == ".inp"   ? writeAbaqusJoined(tmp, fe, info, comm)
                               : e == ".msh"   ? writeGmshJoined(tmp, fe, info, comm)
@@ -75,20 +82,21 @@ int64_t writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist
 
 std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in, const Partition& part,
                                             RefineOutput& out, const RunSummary& sum, CommitGroup& files,
-                                            bool wantFe, JobLog& log) {
+                                            bool wantFe, std::vector<std::pair<int64_t, float>>* lowCells, JobLog& log) {
     std::vector<std::string> pvtus, sets;
     for (const std::string& o : s.outputs) {
         if (extensionOf(o) == ".pvtu") pvtus.push_back(o);
         if (s.perRank && isExodusPath(o)) sets.push_back(o);
     }
     std::optional<dist::FePiece> fe;
-    if (pvtus.empty() && sets.empty() && !wantFe) return fe;
+    if (pvtus.empty() && sets.empty() && !wantFe && !lowCells) return fe;
     const int P = int(part.boxes.size());
     auto t0 = Clock::now();
     log.cpuMark = processCpuSeconds();
     // With no join to follow, the piece takes the part's arrays over: only its levels and
     // templates are read after this (summarizeParts).
     dist::MeshPiece piece = wantFe ? dist::pieceOf(std::move(out)) : dist::pieceOf(out);
+    if (lowCells) *lowCells = lowQualityCells(piece.mesh, piece.scaledJacobian, in.grid.dims, part.owned());
     std::vector<uint8_t> inside;
     if (s.keep != Keep::All || s.blocks == BlockMode::Region) {
         // Every centroid of the piece lies in the rank's box: only that part is read.

@@ -20,6 +20,7 @@
 #include "core/limits.h"
 #include "core/mesh.h"
 #include "core/partition.h"
+#include "core/refiner.h"
 #include "core/targets.h"
 #include "dist/fe_piece.h"
 #include "dist/volume_share.h"
@@ -102,20 +103,29 @@ Partition rankBoxes(const JobSpec& s, const GridSpec& grid, const RefinementTarg
 // Exodus set.
 // With `wantFe` (no join follows), the rank's FE piece is returned even when no file
 // needs it, and the part's nodes, hexes and scaled Jacobians are freed once copied.
+// With `lowCells`, the part's low-quality base cells (core/cell_quality.h) for a .vdb.
 std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in, const Partition& part,
                                             RefineOutput& out, const RunSummary& sum, CommitGroup& files,
-                                            bool wantFe, JobLog& log);
+                                            bool wantFe, std::vector<std::pair<int64_t, float>>* lowCells, JobLog& log);
 // Whether some output needs the whole mesh on rank 0 (dist/join). A distributed run
-// streams its joined Exodus and .vtu files instead (writeStreamedOutputs); a plain run
-// writes everything from its whole mesh.
+// streams its joined FE files (.exo, .vtu, .msh, .inp) instead and writes the .vdb from
+// the refinement grids (writeStreamedOutputs); a plain run writes everything from its
+// whole mesh.
 bool needsJoinedMesh(const JobSpec& s, bool distributed);
 bool isStreamed(const JobSpec& s, const std::string& output);  // in a distributed run
-// Without a join: every joined Exodus and .vtu output, streamed from the ranks' FE
-// pieces into rank 0's temporaries in `files` (io/fe_writers.h: writeExodusJoined,
-// io/vtu.h: writeVtuJoined). Collective. Returns, on rank 0, the most bytes one window
+// Without a join: every joined FE output, streamed from the ranks' FE pieces into rank
+// 0's temporaries in `files` (io/fe_writers.h: write*Joined, io/vtu.h: writeVtuJoined),
+// and the .vdb. Collective. Returns, on rank 0, the most bytes one window
 // took.
+// A .vdb output needs no mesh: rank 0 writes it from `vdb`, the refinement grids
+// (dist/join: joinArtifactsOnRoot) and the low-quality cells (joinLowQualityCellsOnRoot).
+struct VdbSources {
+    const GridSpec& grid;
+    const RefineArtifacts& artifacts;
+    const std::vector<std::pair<int64_t, float>>& lowCells;
+};
 int64_t writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist::FePiece& fe, const FeWriteInfo& info,
-                             const RefinementTargets& targets, CommitGroup& files, JobLog& log);
+                             const RefinementTargets& targets, const VdbSources& vdb, CommitGroup& files, JobLog& log);
 // Without a join: the summary's mesh, FE model and quality figures from every rank's part
 // and FE piece, by reductions that give the serial figures exactly. Collective; complete
 // on rank 0, which alone warns.

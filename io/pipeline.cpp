@@ -12,6 +12,7 @@
 #include <fstream>
 #include <optional>
 
+#include "core/cell_quality.h"
 #include "core/errors.h"
 #include "core/level_set.h"
 #include "core/limits.h"
@@ -103,7 +104,9 @@ void writeOutputs(const JobSpec& s, const OutputSources& src, const std::vector<
         else if (isExodus(k)) writeExodus(tmp, model, info);
         else if (e == ".msh") writeGmsh(tmp, model, info);
         else if (e == ".inp") writeAbaqus(tmp, model, info);
-        else if (e == ".vdb") writeRefinementVdb(tmp, grid, targets, artifacts, out.mesh, out.scaledJacobian);
+        else if (e == ".vdb")
+            writeRefinementVdb(tmp, grid, targets, artifacts,
+                               lowQualityCells(out.mesh, out.scaledJacobian, grid.dims, CellBox{{0, 0, 0}, grid.dims}));
         else {
             if (!slice) {
                 SliceSpec sl;
@@ -212,13 +215,15 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     const bool keepsRefined = wantsVdb;
     if (wantsVdb) checkVdbOutput(grid, targets.levels());  // before the work, not after it
     RefineArtifacts artifacts;
-    // Each rank refines its box; rank 0 gets the whole mesh and does the rest alone.
+    // Each rank refines its box. Rank 0 then gets the whole mesh and does the rest alone
+    // if an output needs it (a slice image); otherwise the joined files are streamed
+    // from the ranks' pieces and the report's figures come from reductions.
     Partition part = stage::rankBoxes(s, grid, targets, comm);
     bool ownFiles = false;  // .pvtu pieces or per-rank Exodus files: written by each rank
     for (const std::string& o : s.outputs)
         ownFiles = ownFiles || extensionOf(o) == ".pvtu" || (s.perRank && stage::isExodusPath(o));
-    // When every output is a rank's own file or a streamed Exodus file, nothing is joined:
-    // the report's figures come from the ranks' parts by exact reductions.
+    // When every output is a rank's own file, streamed or a .vdb, nothing is joined: the
+    // report's figures come from the ranks' parts by exact reductions.
     const bool joins = stage::needsJoinedMesh(s, part.distributed());
     part.pieceNodes = ownFiles || s.validate || !joins;
     if (comm) comm->inLockstep = true;
@@ -251,11 +256,15 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         result.validated = true;
         log.phase("validation", t0);
     }
+    // Without a join, a .vdb's quality grid comes from each rank's own cells (taken from
+    // its piece as the rank's files are written).
+    std::vector<std::pair<int64_t, float>> lowCells;
     // Each rank's own files, into their temporaries now (before any join); moved into
     // place with rank 0's files, or removed with them.
     CommitGroup pieceFiles;
     CommitGroup streamed;  // rank 0's joined files streamed from the pieces
-    const std::optional<dist::FePiece> fe = stage::writeRankFiles(s, in, part, out, sum, pieceFiles, !joins, log);
+    const std::optional<dist::FePiece> fe =
+        stage::writeRankFiles(s, in, part, out, sum, pieceFiles, !joins, wantsVdb && !joins ? &lowCells : nullptr, log);
     if (joins) {
         auto tJoin = Clock::now();
         log.cpuMark = processCpuSeconds();
@@ -264,7 +273,12 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         if (part.distributed()) log.phase("join on rank 0", tJoin);
     } else {
         stage::summarizeParts(s, part, out, *fe, log);
-        me.outputWindowBytes = stage::writeStreamedOutputs(s, part, *fe, stage::feWriteInfo(s, sum, grid), targets, streamed, log);
+        if (wantsVdb) {
+            dist::joinArtifactsOnRoot(part, grid, targets, ro, artifacts);
+            lowCells = dist::joinLowQualityCellsOnRoot(part, std::move(lowCells));
+        }
+        me.outputWindowBytes = stage::writeStreamedOutputs(s, part, *fe, stage::feWriteInfo(s, sum, grid), targets,
+                                                           stage::VdbSources{grid, artifacts, lowCells}, streamed, log);
     }
     if (part.distributed()) {
         me.sentOutput = comm->bytesSent - me.sentRefine - me.sentInput;

@@ -527,7 +527,7 @@ void checkVdbOutput(const GridSpec& grid, int levels) {
 }
 
 void writeRefinementVdb(const std::string& path, const GridSpec& grid, const RefinementTargets& targets,
-                        const RefineArtifacts& art, const HexMesh& mesh, const BigVector<float>& sj) {
+                        const RefineArtifacts& art, const std::vector<std::pair<int64_t, float>>& lowCells) {
     openvdb::initialize();
     checkVdbOutput(grid, int(art.regions.split.size()));
     openvdb::GridPtrVec grids;
@@ -567,18 +567,12 @@ void writeRefinementVdb(const std::string& path, const GridSpec& grid, const Ref
             }
     }
     {
-        // Minimum scaled Jacobian per base cell (by hex centroid).
+        // Minimum scaled Jacobian per base cell (by hex centroid: core/cell_quality.h).
         const int64_t nx = grid.dims[0], ny = grid.dims[1], nz = grid.dims[2];
         std::vector<float> minSJ(size_t(nx * ny * nz), 1.0f);
-        const int64_t base = int64_t(1) << mesh.unitShift;
-        for (size_t h = 0; h < mesh.hexes.size(); ++h) {
-            Key s{0, 0, 0};
-            for (uint32_t n : mesh.hexes[h]) s = s + mesh.nodes[n];
-            const int64_t i = std::clamp<int64_t>(s.x / 8 / base, 0, nx - 1);
-            const int64_t j = std::clamp<int64_t>(s.y / 8 / base, 0, ny - 1);
-            const int64_t k = std::clamp<int64_t>(s.z / 8 / base, 0, nz - 1);
-            float& m = minSJ[size_t(i + nx * (j + ny * k))];
-            m = std::min(m, sj[h]);
+        for (const auto& [cell, v] : lowCells) {
+            if (cell < 0 || size_t(cell) >= minSJ.size()) throw InternalError(".vdb output: a quality cell outside the grid");
+            minSJ[size_t(cell)] = v;
         }
         auto g = openvdb::FloatGrid::create(1.0f);
         openvdb::tree::ValueAccessor<openvdb::FloatTree> acc(g->tree());

@@ -62,9 +62,10 @@ TargetLevels targetLevelsFromBoxes(const std::vector<RefineBox>& boxes, const Gr
 void checkVdbOutput(const GridSpec& grid, int levels);
 
 // Writes exactly `path` (every write and the close checked: a full disk is an IoError);
-// wrap in an AtomicFile (io/atomic_file.h) for all-or-nothing.
+// wrap in an AtomicFile (io/atomic_file.h) for all-or-nothing. `lowCells`: the whole
+// grid's base cells whose hexes' scaled Jacobian goes below 1 (core/cell_quality.h).
 void writeRefinementVdb(const std::string& path, const GridSpec& grid, const RefinementTargets& targets,
-                        const RefineArtifacts& artifacts, const HexMesh& mesh, const BigVector<float>& sj);
+                        const RefineArtifacts& artifacts, const std::vector<std::pair<int64_t, float>>& lowCells);
 
 // Which part of a grid to read, given its transform and the index box of its active
 // voxels as the file records it (empty when the file records none): an index box

@@ -8,10 +8,12 @@
 #include <openvdb/tree/LeafManager.h>
 
 #include <algorithm>
+#include <atomic>
 #include <map>
 #include <random>
 #include <set>
 
+#include "core/cell_quality.h"
 #include "core/fe_model.h"
 #include "core/hex_topology.h"
 #include "core/refiner.h"
@@ -159,6 +161,44 @@ TEST(Distributed, RandomTargetsAndDecompositionsGiveTheSerialMesh) {
         exchanged += sent > 0;
     }
     EXPECT_GT(exchanged, 0) << "no case sent anything between ranks: the test cannot see an exchange";
+}
+
+// The .vdb's quality grid from the parts (core/cell_quality.h, dist/join.h): each rank's
+// low cells over its box, merged on rank 0, are the whole mesh's, including cells whose
+// hexes come from two ranks (a transition hex's centroid across a cut).
+TEST(Distributed, LowQualityCellsFromThePartsAreTheWholeMeshs) {
+    std::atomic<int> across{0};
+    int low = 0;
+    // Hexes across a cut are rare in the random cases: the first few, and seed 372 (the
+    // first with one; the mpirun test's bunny has them too).
+    std::vector<uint64_t> seeds;
+    for (uint64_t s = 0; s < uint64_t(scaled(30, 6)); ++s) seeds.push_back(s);
+    seeds.push_back(372);
+    for (uint64_t seed : seeds) {
+        const Case c = randomCase(seed + 500);
+        const RefineOutput serial = refine(c.grid, c.targets, RefineOptions{});
+        const auto want = lowQualityCells(serial.mesh, serial.scaledJacobian, c.grid.dims, CellBox{{0, 0, 0}, c.grid.dims});
+        low += !want.empty();
+        std::vector<std::pair<int64_t, float>> got;
+        dist::runRanks(int(c.boxes.size()), [&](Comm& comm) {
+            Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
+            RefineOptions rr;
+            rr.threads = c.threads;
+            const RefineOutput out = refine(c.grid, c.targets, rr, nullptr, &part);
+            const dist::MeshPiece piece = dist::pieceOf(out);
+            auto mine = lowQualityCells(piece.mesh, piece.scaledJacobian, c.grid.dims, part.owned());
+            for (const auto& [cell, v] : mine) {
+                const std::array<int64_t, 3> at{cell % c.grid.dims[0], cell / c.grid.dims[0] % c.grid.dims[1],
+                                                cell / c.grid.dims[0] / c.grid.dims[1]};
+                across += !part.owned().contains(at);
+            }
+            auto merged = dist::joinLowQualityCellsOnRoot(part, std::move(mine));
+            if (comm.rank() == 0) got = std::move(merged);
+        });
+        EXPECT_TRUE(got == want) << "seed " << seed << ": " << c.what << ": " << got.size() << " cells against " << want.size();
+    }
+    EXPECT_GT(low, 0) << "no case had a transition: nothing was compared";
+    EXPECT_GT(across, 0) << "no hex reached across a cut (has randomCase changed?): the merge by minimum was never needed";
 }
 
 // More ranks than blocks: the ranks left over own nothing and still take part.

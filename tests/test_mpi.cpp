@@ -194,9 +194,10 @@ TEST_F(Mpi, FailuresStopEveryRankWithOneMessageAndNoFiles) {
     }
 }
 
-// A joined .exo, .vtu, .inp and .msh under mpirun are streamed from the ranks' FE pieces: nothing is
-// joined on rank 0 (no join phase; rank 0 holds one window of a file, not the mesh), and
-// the files and report are the plain run's byte for byte. Partial writes of 97 items
+// A joined .exo, .vtu, .inp and .msh under mpirun are streamed from the ranks' FE
+// pieces, and the .vdb written from the refinement grids and each rank's low-quality
+// cells: nothing is joined on rank 0 (no join phase; rank 0 holds one window of a file,
+// not the mesh), and the files and report are the plain run's byte for byte. Partial writes of 97 items
 // (HEXREFINE_WRITE_CHUNK, for tests only; the plain run reads it too) make even these
 // small meshes take many windows, and a set come over several.
 TEST_F(Mpi, JoinedFeFilesAreStreamedFromThePieces) {
@@ -214,7 +215,7 @@ TEST_F(Mpi, JoinedFeFilesAreStreamedFromThePieces) {
     };
     for (const auto& [args, variants] : cases) {
         SCOPED_TRACE(args);
-        expectSameAsSerial(args, variants, {"exo", "vtu", "inp", "msh"});
+        expectSameAsSerial(args, variants, {"exo", "vtu", "inp", "msh", "vdb"});
         if (HasFatalFailure()) break;
         // The last variant's report: rank 0 held a window, far less than the mesh.
         const auto j = nlohmann::json::parse(readFile(path("run.json")));
