@@ -197,11 +197,13 @@ TEST_F(Mpi, FailuresStopEveryRankWithOneMessageAndNoFiles) {
 // A joined .exo, .vtu, .inp and .msh under mpirun are streamed from the ranks' FE
 // pieces, and the .vdb written from the refinement grids and each rank's low-quality
 // cells: nothing is joined on rank 0 (no join phase; rank 0 holds one window of a file,
-// not the mesh), and the files and report are the plain run's byte for byte. Partial writes of 97 items
-// (HEXREFINE_WRITE_CHUNK, for tests only; the plain run reads it too) make even these
-// small meshes take many windows, and a set come over several.
+// not the mesh), and the files and report are the plain run's byte for byte. Partial
+// writes of 397 items (HEXREFINE_WRITE_CHUNK, for tests only; the plain run reads it too)
+// make even these small meshes take many windows, and a set come over several. (Smaller
+// windows mean more rounds, each of which costs oversubscribed ranks a time slice.)
 TEST_F(Mpi, JoinedFeFilesAreStreamedFromThePieces) {
-    setenv("HEXREFINE_WRITE_CHUNK", "97", 1);  // mpirun passes its environment on to the ranks
+    const int chunk = 397;
+    setenv("HEXREFINE_WRITE_CHUNK", std::to_string(chunk).c_str(), 1);  // mpirun passes its environment on to the ranks
     auto ball = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(10.f, openvdb::Vec3f(0.3f, -0.2f, 0.1f), 0.25f);
     ball->setName("ball");
     writeGrid("ball.vdb", ball);
@@ -222,7 +224,7 @@ TEST_F(Mpi, JoinedFeFilesAreStreamedFromThePieces) {
         EXPECT_FALSE(j["seconds"].contains("join on rank 0")) << j["seconds"].dump();
         const int64_t window = j["ranks"][0]["output_window_bytes"].get<int64_t>();
         EXPECT_GT(window, 0);
-        EXPECT_LT(window, 97 * 200) << "rank 0 held more than a window of 97 items";
+        EXPECT_LT(window, chunk * 200) << "rank 0 held more than a window of " << chunk << " items";
         EXPECT_LT(window * 20, j["kept_hexes"].get<int64_t>() * 32) << "the window is not small beside the mesh";
         for (size_t r = 1; r < j["ranks"].size(); ++r) {
             EXPECT_EQ(j["ranks"][r]["output_window_bytes"].get<int64_t>(), 0);
