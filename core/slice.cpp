@@ -12,32 +12,47 @@
 
 namespace hexrefine {
 
-SliceImage sliceMesh(const HexMesh& m, const SliceSpec& spec) {
+SliceImage sliceFrame(const GridSpec& grid, int unitShift, const SliceSpec& spec, int finest) {
     SliceImage img;
     // Image axes: the other two in increasing order (x right, then y or z up).
     const int a = spec.axis, ua = a == 0 ? 1 : 0, va = a == 2 ? 1 : 2;
     img.axis = a;
     img.value = spec.value;
-    const double unit = m.grid.cellSize / double(int64_t(1) << m.unitShift);
-    // The plane in units, nudged off the integer lattice so it never holds a node.
-    const double plane = (spec.value - m.grid.origin[size_t(a)]) / unit;
-    const double p = std::floor(plane) + 0.5;
-    const double extentA = double(m.grid.dims[size_t(a)] << m.unitShift);
+    const double unit = grid.cellSize / double(int64_t(1) << unitShift);
+    const double plane = (spec.value - grid.origin[size_t(a)]) / unit;
+    const double extentA = double(grid.dims[size_t(a)] << unitShift);
     if (plane < 0 || plane > extentA)
         throw InputError("--slice: the plane " + std::string(1, "xyz"[a]) + "=" + std::to_string(spec.value) +
                          " does not cut the grid");
-    const double lenU = double(m.grid.dims[size_t(ua)]) * m.grid.cellSize;
-    const double lenV = double(m.grid.dims[size_t(va)]) * m.grid.cellSize;
+    const double lenU = double(grid.dims[size_t(ua)]) * grid.cellSize;
+    const double lenV = double(grid.dims[size_t(va)]) * grid.cellSize;
     // Pixel: an eighth of the finest cell, but no more than maxPixels along a side.
-    int finest = 0;
-    for (uint8_t L : m.level) finest = std::max(finest, int(L));
-    img.pixel = std::max(m.grid.cellSize / double(int64_t(8) << finest), std::max(lenU, lenV) / spec.maxPixels);
+    img.pixel = std::max(grid.cellSize / double(int64_t(8) << finest), std::max(lenU, lenV) / spec.maxPixels);
     img.width = std::max(1, int(std::ceil(lenU / img.pixel - 1e-9)));
     img.height = std::max(1, int(std::ceil(lenV / img.pixel - 1e-9)));
-    img.u0 = m.grid.origin[size_t(ua)];
-    img.v0 = m.grid.origin[size_t(va)];
+    img.u0 = grid.origin[size_t(ua)];
+    img.v0 = grid.origin[size_t(va)];
+    return img;
+}
+
+SliceImage sliceMesh(const HexMesh& m, const BigVector<float>& sj, const SliceSpec& spec) {
+    int finest = 0;
+    for (uint8_t L : m.level) finest = std::max(finest, int(L));
+    SliceImage img = sliceFrame(m.grid, m.unitShift, spec, finest);
+    drawSlice(img, m, sj, nullptr);
+    return img;
+}
+
+void drawSlice(SliceImage& img, const HexMesh& m, const BigVector<float>& sj, const std::vector<int64_t>* ids) {
+    if (ids && (ids->size() != m.hexes.size() || !std::is_sorted(ids->begin(), ids->end())))
+        throw InternalError("slice: the hexes' ids are not one per hex, ascending");
+    const int a = img.axis, ua = a == 0 ? 1 : 0, va = a == 2 ? 1 : 2;
+    const double unit = m.grid.cellSize / double(int64_t(1) << m.unitShift);
+    // The plane in units, nudged off the integer lattice so it never holds a node.
+    const double p = std::floor((img.value - m.grid.origin[size_t(a)]) / unit) + 0.5;
     const size_t np = size_t(img.width) * size_t(img.height);
-    AtomicArray<int32_t> owner = atomicsFilled<int32_t>(np, INT32_MAX);
+    // The lowest index wins, which is the lowest id (ids ascend with the index).
+    AtomicArray<int64_t> owner = atomicsFilled<int64_t>(np, INT64_MAX);
     AtomicArray<uint8_t> border = atomicsFilled<uint8_t>(np, 0);
     const double pxUnits = img.pixel / unit;
     tbb::parallel_for(size_t(0), m.hexes.size(), [&](size_t h) {
@@ -96,20 +111,26 @@ SliceImage sliceMesh(const HexMesh& m, const SliceSpec& spec) {
                 }
                 if (!inside) continue;
                 const size_t idx = size_t(y) * size_t(img.width) + size_t(x);
-                int32_t cur = owner[idx].load(std::memory_order_relaxed);
-                while (int32_t(h) < cur && !owner[idx].compare_exchange_weak(cur, int32_t(h))) {
+                int64_t cur = owner[idx].load(std::memory_order_relaxed);
+                while (int64_t(h) < cur && !owner[idx].compare_exchange_weak(cur, int64_t(h))) {
                 }
                 if (nearest < 0.75) border[idx].store(1, std::memory_order_relaxed);
             }
     });
-    img.hex.resize(np);
+    img.hex.assign(np, -1);
+    img.level.assign(np, 0);
+    img.tmpl.assign(np, 0);
+    img.quality.assign(np, 0.f);
     img.border.resize(np);
     tbb::parallel_for(size_t(0), np, [&](size_t i) {
-        const int32_t o = owner[i].load(std::memory_order_relaxed);
-        img.hex[i] = o == INT32_MAX ? -1 : o;
+        const int64_t o = owner[i].load(std::memory_order_relaxed);
         img.border[i] = border[i].load(std::memory_order_relaxed);
+        if (o == INT64_MAX) return;
+        img.hex[i] = ids ? (*ids)[size_t(o)] : o;
+        img.level[i] = m.level[size_t(o)];
+        img.tmpl[i] = uint8_t(m.origin[size_t(o)]);
+        img.quality[i] = sj[size_t(o)];
     });
-    return img;
 }
 
 }  // namespace hexrefine

@@ -225,4 +225,54 @@ std::vector<std::pair<int64_t, float>> joinLowQualityCellsOnRoot(const Partition
     return merged;
 }
 
+namespace {
+
+struct SlicePixel {  // a drawn pixel as it travels
+    uint64_t at;
+    int64_t hex;
+    float quality;
+    uint8_t level, tmpl, border, pad;
+};
+
+}  // namespace
+
+void joinSliceOnRoot(const Partition& part, SliceImage& img) {
+    if (!part.distributed()) return;
+    const size_t np = img.pixels();
+    std::vector<SlicePixel> mine;
+    if (!img.hex.empty())
+        for (size_t i = 0; i < np; ++i)
+            if (img.hex[i] >= 0 || img.border[i])
+                mine.push_back({i, img.hex[i], img.quality[i], img.level[i], img.tmpl[i], img.border[i], 0});
+    Bytes b;
+    putArray(b, mine.data(), mine.size());
+    const std::vector<Bytes> all = part.comm->gather(std::move(b), 0);
+    if (part.comm->rank() != 0) {
+        img = SliceImage{};
+        return;
+    }
+    img.hex.assign(np, -1);
+    img.level.assign(np, 0);
+    img.tmpl.assign(np, 0);
+    img.quality.assign(np, 0.f);
+    img.border.assign(np, 0);
+    for (const Bytes& r : all) {
+        Reader rd(r);
+        const size_t n = size_t(rd.get<uint64_t>());
+        const Bytes raw = rd.bytes(n * sizeof(SlicePixel));
+        for (size_t k = 0; k < n; ++k) {
+            SlicePixel q;
+            std::memcpy(&q, raw.data() + k * sizeof q, sizeof q);
+            if (q.at >= np) throw InternalError("joined slice: a pixel outside the image");
+            img.border[q.at] |= q.border;
+            if (q.hex >= 0 && (img.hex[q.at] < 0 || q.hex < img.hex[q.at])) {
+                img.hex[q.at] = q.hex;
+                img.level[q.at] = q.level;
+                img.tmpl[q.at] = q.tmpl;
+                img.quality[q.at] = q.quality;
+            }
+        }
+    }
+}
+
 }  // namespace hexrefine::dist

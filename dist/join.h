@@ -13,6 +13,7 @@
 
 #include "core/partition.h"
 #include "core/refiner.h"
+#include "core/slice.h"
 
 namespace hexrefine::dist {
 
@@ -29,5 +30,11 @@ void joinArtifactsOnRoot(const Partition& part, const GridSpec& grid, const Refi
 // the other ranks get an empty list.
 std::vector<std::pair<int64_t, float>> joinLowQualityCellsOnRoot(const Partition& part,
                                                                  std::vector<std::pair<int64_t, float>> mine);
+
+// A slice image on rank 0 from every rank's drawing of its own hexes into the same frame
+// (core/slice.h): per pixel the lowest hex id with its fields, the borders or'ed; the
+// image of the whole mesh exactly. Each rank sends only the pixels it drew. Collective;
+// the other ranks' images are emptied.
+void joinSliceOnRoot(const Partition& part, SliceImage& image);
 
 }  // namespace hexrefine::dist

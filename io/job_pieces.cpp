@@ -8,12 +8,15 @@
 
 #include "core/cell_quality.h"
 #include "core/errors.h"
+#include "core/slice.h"
 #include "core/validate.h"
 #include "dist/fe_piece.h"
+#include "dist/join.h"
 #include "dist/piece.h"
 #include "io/fe_writers.h"
 #include "io/job_stages.h"
 #include "io/paths.h"
+#include "io/slice_image.h"
 #include "io/vdb_io.h"
 #include "io/vtu.h"
 
@@ -37,8 +40,8 @@ bool isExodusPath(const std::string& path) {
 }
 
 bool isStreamed(const JobSpec& s, const std::string& o) {
-    return (isExodusPath(o) && !s.perRank) || extensionOf(o) == ".vtu" || extensionOf(o) == ".inp" ||
-           extensionOf(o) == ".msh" || extensionOf(o) == ".vdb";
+    // Everything but a rank's own files (.pvtu pieces, --per-rank Exodus sets).
+    return extensionOf(o) != ".pvtu" && !(isExodusPath(o) && s.perRank);
 }
 
 bool needsJoinedMesh(const JobSpec& s, bool distributed) {
@@ -47,10 +50,45 @@ bool needsJoinedMesh(const JobSpec& s, bool distributed) {
     return false;
 }
 
-int64_t writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist::FePiece& fe, const FeWriteInfo& info,
-                             const RefinementTargets& targets, const VdbSources& vdb, CommitGroup& files, JobLog& log) {
+SliceSpec sliceSpecOf(const JobSpec& s, const GridSpec& grid) {
+    if (s.slice) return *s.slice;
+    SliceSpec sl;
+    sl.value = grid.origin[2] + 0.5 * double(grid.dims[2]) * grid.cellSize;
+    return sl;
+}
+
+namespace {
+
+// The slice of the whole FE model on rank 0, from every rank's piece (collective).
+SliceImage slicedPieces(const JobSpec& s, const JobInput& in, const Partition& part, const dist::FePiece& fe) {
+    const HexMesh& mesh = fe.model.mesh;
+    int finest = 0;
+    for (uint8_t L : mesh.level) finest = std::max(finest, int(L));
+    if (part.distributed()) finest = int(part.comm->max(int64_t(finest)));
+    SliceImage img = sliceFrame(in.grid, mesh.unitShift, sliceSpecOf(s, in.grid), finest);
+    drawSlice(img, mesh, fe.model.scaledJacobian, &fe.share.hexIds);
+    dist::joinSliceOnRoot(part, img);
+    if (part.rank != 0) return img;
+    // The level set where the image samples it: the plane, over the image's extent.
+    const int a = img.axis, ua = a == 0 ? 1 : 0, va = a == 2 ? 1 : 2;
+    WorldBox plane;
+    plane.lo[size_t(a)] = plane.hi[size_t(a)] = img.value;
+    plane.lo[size_t(ua)] = img.u0;
+    plane.hi[size_t(ua)] = img.u0 + double(img.width) * img.pixel;
+    plane.lo[size_t(va)] = img.v0;
+    plane.hi[size_t(va)] = img.v0 + double(img.height) * img.pixel;
+    if (const openvdb::FloatGrid::Ptr ls = levelSetOver(in, &plane)) overlaySurface(img, *ls, in.lsScale);
+    return img;
+}
+
+}  // namespace
+
+int64_t writeStreamedOutputs(const JobSpec& s, const JobInput& in, const Partition& part, const dist::FePiece& fe,
+                             const FeWriteInfo& info, const VdbSources& vdb, CommitGroup& files, JobLog& log) {
     Comm* comm = part.distributed() ? part.comm : nullptr;
+    const RefinementTargets& targets = in.targets;
     int64_t window = 0;
+    std::optional<SliceImage> slice;  // made once for .exr and .png alike
     for (const std::string& o : s.outputs) {
         if (!isStreamed(s, o)) continue;
         const auto t0 = Clock::now();
@@ -60,7 +98,14 @@ int64_t writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist
         try {
             const std::string e = extensionOf(o);
             if (e == ".vdb") {  // from rank 0's grids alone
-                if (part.rank == 0) writeRefinementVdb(tmp, vdb.grid, targets, vdb.artifacts, vdb.lowCells);
+                if (part.rank == 0) writeRefinementVdb(tmp, in.grid, targets, vdb.artifacts, vdb.lowCells);
+                log.phase("write " + o, t0);
+                continue;
+            }
+            if (e == ".exr" || e == ".png") {
+                if (!slice) slice = slicedPieces(s, in, part, fe);
+                if (part.rank == 0 && e == ".exr") writeSliceExr(tmp, *slice);
+                else if (part.rank == 0) writeSlicePng(tmp, *slice);
                 log.phase("write " + o, t0);
                 continue;
             }

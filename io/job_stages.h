@@ -107,10 +107,10 @@ Partition rankBoxes(const JobSpec& s, const GridSpec& grid, const RefinementTarg
 std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in, const Partition& part,
                                             RefineOutput& out, const RunSummary& sum, CommitGroup& files,
                                             bool wantFe, std::vector<std::pair<int64_t, float>>* lowCells, JobLog& log);
-// Whether some output needs the whole mesh on rank 0 (dist/join). A distributed run
-// streams its joined FE files (.exo, .vtu, .msh, .inp) instead and writes the .vdb from
-// the refinement grids (writeStreamedOutputs); a plain run writes everything from its
-// whole mesh.
+// Whether some output needs the whole mesh on rank 0 (dist/join): in a distributed run
+// none does (writeStreamedOutputs: the joined FE files streamed, the .vdb from the
+// refinement grids, the slices merged); a plain run writes everything from its whole
+// mesh.
 bool needsJoinedMesh(const JobSpec& s, bool distributed);
 bool isStreamed(const JobSpec& s, const std::string& output);  // in a distributed run
 // Without a join: every joined FE output, streamed from the ranks' FE pieces into rank
@@ -119,13 +119,16 @@ bool isStreamed(const JobSpec& s, const std::string& output);  // in a distribut
 // took.
 // A .vdb output needs no mesh: rank 0 writes it from `vdb`, the refinement grids
 // (dist/join: joinArtifactsOnRoot) and the low-quality cells (joinLowQualityCellsOnRoot).
+// Slice images: every rank draws its FE piece, rank 0 merges (joinSliceOnRoot) and
+// overlays the level set read over the plane only.
 struct VdbSources {
-    const GridSpec& grid;
     const RefineArtifacts& artifacts;
     const std::vector<std::pair<int64_t, float>>& lowCells;
 };
-int64_t writeStreamedOutputs(const JobSpec& s, const Partition& part, const dist::FePiece& fe, const FeWriteInfo& info,
-                             const RefinementTargets& targets, const VdbSources& vdb, CommitGroup& files, JobLog& log);
+int64_t writeStreamedOutputs(const JobSpec& s, const JobInput& in, const Partition& part, const dist::FePiece& fe,
+                             const FeWriteInfo& info, const VdbSources& vdb, CommitGroup& files, JobLog& log);
+// The plane of the run's slice images: --slice, or by default z through the grid's middle.
+SliceSpec sliceSpecOf(const JobSpec& s, const GridSpec& grid);
 // Without a join: the summary's mesh, FE model and quality figures from every rank's part
 // and FE piece, by reductions that give the serial figures exactly. Collective; complete
 // on rank 0, which alone warns.

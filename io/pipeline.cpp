@@ -109,14 +109,11 @@ void writeOutputs(const JobSpec& s, const OutputSources& src, const std::vector<
                                lowQualityCells(out.mesh, out.scaledJacobian, grid.dims, CellBox{{0, 0, 0}, grid.dims}));
         else {
             if (!slice) {
-                SliceSpec sl;
-                if (s.slice) sl = *s.slice;
-                else sl.value = grid.origin[2] + 0.5 * double(grid.dims[2]) * grid.cellSize;
-                slice = sliceMesh(model.mesh, sl);
+                slice = sliceMesh(model.mesh, model.scaledJacobian, stage::sliceSpecOf(s, grid));
                 if (levelSet) overlaySurface(*slice, *levelSet, lsScale);
             }
-            if (e == ".exr") writeSliceExr(tmp, *slice, model.mesh, model.scaledJacobian);
-            else writeSlicePng(tmp, *slice, model.mesh, model.scaledJacobian);
+            if (e == ".exr") writeSliceExr(tmp, *slice);
+            else writeSlicePng(tmp, *slice);
         }
     };
     auto writeOne = [&](size_t k) {
@@ -215,15 +212,14 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     const bool keepsRefined = wantsVdb;
     if (wantsVdb) checkVdbOutput(grid, targets.levels());  // before the work, not after it
     RefineArtifacts artifacts;
-    // Each rank refines its box. Rank 0 then gets the whole mesh and does the rest alone
-    // if an output needs it (a slice image); otherwise the joined files are streamed
-    // from the ranks' pieces and the report's figures come from reductions.
+    // Each rank refines its box; the joined files are then streamed from the ranks' pieces
+    // and the report's figures come from reductions (a plain run has its whole mesh).
     Partition part = stage::rankBoxes(s, grid, targets, comm);
     bool ownFiles = false;  // .pvtu pieces or per-rank Exodus files: written by each rank
     for (const std::string& o : s.outputs)
         ownFiles = ownFiles || extensionOf(o) == ".pvtu" || (s.perRank && stage::isExodusPath(o));
-    // When every output is a rank's own file, streamed or a .vdb, nothing is joined: the
-    // report's figures come from the ranks' parts by exact reductions.
+    // A distributed run joins nothing: the report's figures come from the ranks' parts by
+    // exact reductions.
     const bool joins = stage::needsJoinedMesh(s, part.distributed());
     part.pieceNodes = ownFiles || s.validate || !joins;
     if (comm) comm->inLockstep = true;
@@ -277,8 +273,8 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
             dist::joinArtifactsOnRoot(part, grid, targets, ro, artifacts);
             lowCells = dist::joinLowQualityCellsOnRoot(part, std::move(lowCells));
         }
-        me.outputWindowBytes = stage::writeStreamedOutputs(s, part, *fe, stage::feWriteInfo(s, sum, grid), targets,
-                                                           stage::VdbSources{grid, artifacts, lowCells}, streamed, log);
+        me.outputWindowBytes = stage::writeStreamedOutputs(s, in, part, *fe, stage::feWriteInfo(s, sum, grid),
+                                                           stage::VdbSources{artifacts, lowCells}, streamed, log);
     }
     if (part.distributed()) {
         me.sentOutput = comm->bytesSent - me.sentRefine - me.sentInput;

@@ -29,17 +29,16 @@ void levelColour(int L, float rgb[3]) {
     for (int c = 0; c < 3; ++c) rgb[c] = palette[std::min(L, 7)][c];
 }
 
-void pixelColour(const SliceImage& img, const HexMesh& m, size_t i, float rgb[3]) {
+void pixelColour(const SliceImage& img, size_t i, float rgb[3]) {
     if (!img.surface.empty() && img.surface[i]) {  // the object's surface, over everything
         rgb[0] = 0.85f, rgb[1] = 0.05f, rgb[2] = 0.05f;
         return;
     }
-    const int32_t h = img.hex[i];
-    if (h < 0) {
+    if (img.hex[i] < 0) {
         rgb[0] = rgb[1] = rgb[2] = 1.0f;
         return;
     }
-    levelColour(m.level[size_t(h)], rgb);
+    levelColour(img.level[i], rgb);
     if (img.border[i])
         for (int c = 0; c < 3; ++c) rgb[c] *= 0.25f;
 }
@@ -92,20 +91,20 @@ std::vector<uint8_t> zlibParallel(const std::vector<uint8_t>& raw) {
 
 }  // namespace
 
-void writeSliceExr(const std::string& path, const SliceImage& img, const HexMesh& m, const BigVector<float>& sj) {
+void writeSliceExr(const std::string& path, const SliceImage& img) {
     const size_t w = size_t(img.width), h = size_t(img.height);
     std::vector<float> level(w * h), tmpl(w * h), quality(w * h), R(w * h), G(w * h), B(w * h), sdf(w * h);
     const float nan = std::numeric_limits<float>::quiet_NaN();
     tbb::parallel_for(0, img.height, [&](int r) {
         for (size_t x = 0; x < w; ++x) {
             const size_t src = sliceRow(img, r) * w + x, dst = size_t(r) * w + x;
-            const int32_t hx = img.hex[src];
-            level[dst] = hx < 0 ? nan : float(m.level[size_t(hx)]);
-            tmpl[dst] = hx < 0 ? nan : float(int(m.origin[size_t(hx)]));
-            quality[dst] = hx < 0 ? nan : sj[size_t(hx)];
+            const bool none = img.hex[src] < 0;
+            level[dst] = none ? nan : float(img.level[src]);
+            tmpl[dst] = none ? nan : float(int(img.tmpl[src]));
+            quality[dst] = none ? nan : img.quality[src];
             sdf[dst] = img.sdf.empty() ? nan : img.sdf[src];
             float rgb[3];
-            pixelColour(img, m, src, rgb);
+            pixelColour(img, src, rgb);
             R[dst] = rgb[0], G[dst] = rgb[1], B[dst] = rgb[2];
         }
     });
@@ -132,7 +131,7 @@ void writeSliceExr(const std::string& path, const SliceImage& img, const HexMesh
     }
 }
 
-void writeSlicePng(const std::string& path, const SliceImage& img, const HexMesh& m, const BigVector<float>&) {
+void writeSlicePng(const std::string& path, const SliceImage& img) {
     const size_t w = size_t(img.width), h = size_t(img.height);
     const size_t stride = 3 * w + 1;  // a filter byte (none), then RGB
     std::vector<uint8_t> raw(stride * h);
@@ -141,7 +140,7 @@ void writeSlicePng(const std::string& path, const SliceImage& img, const HexMesh
         row[0] = 0;
         for (size_t x = 0; x < w; ++x) {
             float rgb[3];
-            pixelColour(img, m, sliceRow(img, int(r)) * w + x, rgb);
+            pixelColour(img, sliceRow(img, int(r)) * w + x, rgb);
             for (int c = 0; c < 3; ++c) row[1 + 3 * x + size_t(c)] = uint8_t(std::lround(std::clamp(rgb[c], 0.f, 1.f) * 255));
         }
     });

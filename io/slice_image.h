@@ -13,7 +13,8 @@
 
 namespace hexrefine::io {
 
-void writeSliceExr(const std::string& path, const SliceImage& image, const HexMesh& mesh, const BigVector<float>& sj);
-void writeSlicePng(const std::string& path, const SliceImage& image, const HexMesh& mesh, const BigVector<float>& sj);
+// From the image alone (core/slice.h: its pixels carry their hex's fields).
+void writeSliceExr(const std::string& path, const SliceImage& image);
+void writeSlicePng(const std::string& path, const SliceImage& image);
 
 }  // namespace hexrefine::io

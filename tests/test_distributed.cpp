@@ -15,6 +15,7 @@
 
 #include "core/cell_quality.h"
 #include "core/fe_model.h"
+#include "core/slice.h"
 #include "core/hex_topology.h"
 #include "core/refiner.h"
 #include "core/targets.h"
@@ -488,13 +489,15 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
 
 // A joined Exodus file streamed from the ranks' FE pieces (io/fe_writers.h:
 // writeExodusJoined), and a joined .inp, .msh and .vtu (writeAbaqusJoined,
-// writeGmshJoined, io/vtu.h: writeVtuJoined), are the serial model's files byte for byte: random cases, --keep and
-// --blocks, partial writes of 127 items (so that windows meet their neighbours and a
-// set comes over many windows) and of the default size. Rank 0's window stays bounded by
-// the chunk, not the mesh.
+// writeGmshJoined, io/vtu.h: writeVtuJoined), are the serial model's files byte for
+// byte: random cases, --keep and --blocks, partial writes of 127 items (so that windows
+// meet their neighbours and a set comes over many windows) and of the default size.
+// Rank 0's window stays bounded by the chunk, not the mesh. A slice image (core/slice.h)
+// drawn by the ranks and merged (dist/join.h: joinSliceOnRoot) is the whole model's,
+// pixel for pixel.
 TEST(Distributed, JoinedFilesStreamedFromThePiecesAreTheSerialFiles) {
     hexrefine::testing::TempDir dir("joined");
-    int written = 0, withSets = 0;
+    int written = 0, withSets = 0, slicedHexes = 0;
     for (uint64_t seed = 0; seed < uint64_t(scaled(24, 4)); ++seed) {
         const Case c = randomCase(seed + 3000);
         std::mt19937_64 rng(seed + 77);
@@ -533,6 +536,14 @@ TEST(Distributed, JoinedFilesStreamedFromThePiecesAreTheSerialFiles) {
         want.push_back(hexrefine::testing::readFile(dir / "serial.vtu"));
         io::writeGmsh(dir / "serial.msh", M, io::FeWriteInfo{});
         want.push_back(hexrefine::testing::readFile(dir / "serial.msh"));
+        // A slice on a random axis through a random plane, in pixels of a random size.
+        SliceSpec spec;
+        spec.axis = int(rng() % 3);
+        spec.value = c.grid.origin[size_t(spec.axis)] +
+                     (0.5 + double(rng() % uint64_t(c.grid.dims[size_t(spec.axis)]))) * c.grid.cellSize * 0.97;
+        spec.maxPixels = 64 + int(rng() % 400);
+        const SliceImage wantSlice = sliceMesh(M.mesh, M.scaledJacobian, spec);
+        SliceImage gotSlice;
         std::vector<int64_t> peak(5, 0);
         dist::runRanks(int(c.boxes.size()), [&](Comm& comm) {
             Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
@@ -560,7 +571,20 @@ TEST(Distributed, JoinedFilesStreamedFromThePiecesAreTheSerialFiles) {
             const int64_t a = io::writeAbaqusJoined(comm.rank() == 0 ? dir / "joined.inp" : "", fe, info, &comm);
             const int64_t g = io::writeGmshJoined(comm.rank() == 0 ? dir / "joined.msh" : "", fe, info, &comm);
             if (comm.rank() == 0) peak[2] = a, peak[4] = g;
+            int finest = 0;
+            for (uint8_t L : fe.model.mesh.level) finest = std::max(finest, int(L));
+            SliceImage img = sliceFrame(c.grid, fe.model.mesh.unitShift, spec, int(comm.max(int64_t(finest))));
+            drawSlice(img, fe.model.mesh, fe.model.scaledJacobian, &fe.share.hexIds);
+            dist::joinSliceOnRoot(part, img);
+            if (comm.rank() == 0) gotSlice = std::move(img);
         });
+        EXPECT_EQ(gotSlice.width, wantSlice.width) << what;
+        EXPECT_EQ(gotSlice.height, wantSlice.height) << what;
+        EXPECT_TRUE(gotSlice.hex == wantSlice.hex && gotSlice.border == wantSlice.border &&
+                    gotSlice.level == wantSlice.level && gotSlice.tmpl == wantSlice.tmpl &&
+                    gotSlice.quality == wantSlice.quality)
+            << what << ": the slice differs";
+        slicedHexes += std::count_if(wantSlice.hex.begin(), wantSlice.hex.end(), [](int64_t h) { return h >= 0; }) > 0;
         EXPECT_TRUE(hexrefine::testing::readFile(dir / "joined.inp") == want[2]) << what << ": the .inp differs";
         EXPECT_TRUE(hexrefine::testing::readFile(dir / "joined.vtu") == want[3]) << what << ": the .vtu differs";
         EXPECT_TRUE(hexrefine::testing::readFile(dir / "joined.msh") == want[4]) << what << ": the .msh differs";
@@ -579,6 +603,7 @@ TEST(Distributed, JoinedFilesStreamedFromThePiecesAreTheSerialFiles) {
     }
     EXPECT_GT(written, scaled(24, 4) / 2);
     EXPECT_GT(withSets, 0) << "no case had a kept surface: the sparse sets were never streamed";
+    EXPECT_GT(slicedHexes, written / 2) << "few slices cut any hex";
 }
 
 // --- --validate over the parts (dist/validate_parts.h) -------------------------------------

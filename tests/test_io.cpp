@@ -289,12 +289,10 @@ TEST(SlicePng, BlockParallelDeflateKeepsEveryPixel) {
         state = state * 6364136223846793005ull + 1442695040888963407ull;
         img.surface[i] = uint8_t((state >> 60) < 5);
     }
-    const HexMesh mesh;
-    const BigVector<float> sj;
     std::string bytes[2];
     for (int threads : {1, 2}) {
         tbb::task_arena arena(threads);
-        arena.execute([&] { io::writeSlicePng(tmp / "s.png", img, mesh, sj); });
+        arena.execute([&] { io::writeSlicePng(tmp / "s.png", img); });
         bytes[threads - 1] = readFile(tmp / "s.png");
     }
     EXPECT_TRUE(bytes[0] == bytes[1]);

@@ -96,7 +96,10 @@ TEST_F(Mpi, LevelSetWithCurvatureAndThickness) {
     writeGrid("ball.vdb", ls);
     expectSameAsSerial("refine ball.vdb --levels 3 --cells 20 --criterion surface,curvature,thickness --keep outside "
                        "--blocks region",
-                       {{2, "--decomp 2,1,1"}, {4, ""}, {8, "--threads 1"}}, {"exo", "vtu", "vdb"});
+                       {{2, "--decomp 2,1,1"}, {4, ""}, {8, "--threads 1"}}, {"exo", "vtu", "vdb", "exr"});
+    // Slices across cuts, with the level set read by rank 0 over the plane only.
+    expectSameAsSerial("refine ball.vdb --levels 2 --cells 16 --keep inside --slice y=1.3", {{3, ""}, {4, "--decomp 2,2,1"}},
+                       {"png", "exr"});
 }
 
 TEST_F(Mpi, FeatureGrid) {
