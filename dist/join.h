@@ -1,10 +1,13 @@
-// join.h: the whole mesh on rank 0, from every rank's part, in the serial order.
+// join.h: what rank 0 gathers from every rank's part, in the serial order.
 //
-// Each rank's RefineOutput holds its owned cells' hexes and nodes and where they sit in
-// the whole mesh (IdRun, core/refiner.h). Rank 0 receives every part and places it; the
-// result equals the one-rank run's mesh entry for entry (checked: every id is filled
-// exactly once). Other ranks keep an empty mesh. Memory on rank 0: the whole mesh plus
-// one rank's part in flight at a time (parts are received rank by rank).
+// joinOnRoot: the whole mesh. Each rank's RefineOutput holds its owned cells' hexes and
+// nodes and where they sit in the whole mesh (IdRun, core/refiner.h). Rank 0 receives
+// every part and places it; the result equals the one-rank run's mesh entry for entry
+// (checked: every id is filled exactly once). Other ranks keep an empty mesh. Memory on
+// rank 0: the whole mesh plus one rank's part in flight. No run uses it (the joined files
+// are streamed, dist/joined_model.h); the tests compare the joined mesh with the serial.
+// The rest gathers what is small beside the mesh: a .vdb output's grids and quality
+// cells, a slice image's pixels.
 #pragma once
 
 #include <cstdint>

@@ -44,9 +44,10 @@ bool isStreamed(const JobSpec& s, const std::string& o) {
     return extensionOf(o) != ".pvtu" && !(isExodusPath(o) && s.perRank);
 }
 
-bool needsJoinedMesh(const JobSpec& s, bool distributed) {
+bool writesFromWholeMesh(const JobSpec& s, bool distributed) {
+    if (distributed) return false;
     for (const std::string& o : s.outputs)
-        if (extensionOf(o) != ".pvtu" && !(s.perRank && isExodusPath(o)) && !(distributed && isStreamed(s, o))) return true;
+        if (isStreamed(s, o)) return true;
     return false;
 }
 

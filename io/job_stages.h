@@ -107,12 +107,12 @@ Partition rankBoxes(const JobSpec& s, const GridSpec& grid, const RefinementTarg
 std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in, const Partition& part,
                                             RefineOutput& out, const RunSummary& sum, CommitGroup& files,
                                             bool wantFe, std::vector<std::pair<int64_t, float>>* lowCells, JobLog& log);
-// Whether some output needs the whole mesh on rank 0 (dist/join): in a distributed run
-// none does (writeStreamedOutputs: the joined FE files streamed, the .vdb from the
-// refinement grids, the slices merged); a plain run writes everything from its whole
-// mesh.
-bool needsJoinedMesh(const JobSpec& s, bool distributed);
-bool isStreamed(const JobSpec& s, const std::string& output);  // in a distributed run
+// Whether the run writes its joined outputs from its whole mesh: a plain run with one
+// does. A distributed run never gathers the mesh (writeStreamedOutputs: the FE files
+// streamed, the .vdb from the refinement grids, the slices merged), nor does a plain
+// run whose outputs are all per-rank files (it takes the same path as P ranks).
+bool writesFromWholeMesh(const JobSpec& s, bool distributed);
+bool isStreamed(const JobSpec& s, const std::string& output);  // not a rank's own file
 // Without a join: every joined FE output, streamed from the ranks' FE pieces into rank
 // 0's temporaries in `files` (io/fe_writers.h: write*Joined, io/vtu.h: writeVtuJoined),
 // and the .vdb. Collective. Returns, on rank 0, the most bytes one window

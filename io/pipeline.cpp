@@ -218,10 +218,10 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     bool ownFiles = false;  // .pvtu pieces or per-rank Exodus files: written by each rank
     for (const std::string& o : s.outputs)
         ownFiles = ownFiles || extensionOf(o) == ".pvtu" || (s.perRank && stage::isExodusPath(o));
-    // A distributed run joins nothing: the report's figures come from the ranks' parts by
-    // exact reductions.
-    const bool joins = stage::needsJoinedMesh(s, part.distributed());
-    part.pieceNodes = ownFiles || s.validate || !joins;
+    // A distributed run gathers no mesh: the report's figures come from the ranks' parts
+    // by exact reductions.
+    const bool whole = stage::writesFromWholeMesh(s, part.distributed());
+    part.pieceNodes = ownFiles || s.validate || !whole;
     if (comm) comm->inLockstep = true;
     RankSummary me;
     me.lo = part.owned().lo;
@@ -252,22 +252,16 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         result.validated = true;
         log.phase("validation", t0);
     }
-    // Without a join, a .vdb's quality grid comes from each rank's own cells (taken from
+    // From the parts, a .vdb's quality grid comes from each rank's own cells (taken from
     // its piece as the rank's files are written).
     std::vector<std::pair<int64_t, float>> lowCells;
-    // Each rank's own files, into their temporaries now (before any join); moved into
-    // place with rank 0's files, or removed with them.
+    // Each rank's own files, into their temporaries now; moved into place with rank 0's
+    // files, or removed with them.
     CommitGroup pieceFiles;
     CommitGroup streamed;  // rank 0's joined files streamed from the pieces
     const std::optional<dist::FePiece> fe =
-        stage::writeRankFiles(s, in, part, out, sum, pieceFiles, !joins, wantsVdb && !joins ? &lowCells : nullptr, log);
-    if (joins) {
-        auto tJoin = Clock::now();
-        log.cpuMark = processCpuSeconds();
-        dist::joinOnRoot(part, out);
-        if (wantsVdb) dist::joinArtifactsOnRoot(part, grid, targets, ro, artifacts);
-        if (part.distributed()) log.phase("join on rank 0", tJoin);
-    } else {
+        stage::writeRankFiles(s, in, part, out, sum, pieceFiles, !whole, wantsVdb && !whole ? &lowCells : nullptr, log);
+    if (!whole) {
         stage::summarizeParts(s, part, out, *fe, log);
         if (wantsVdb) {
             dist::joinArtifactsOnRoot(part, grid, targets, ro, artifacts);
@@ -290,7 +284,7 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         return result;
     }
     try {
-        if (joins) finishOnRoot(s, plan, in, part, out, artifacts, keepsRefined, pieceFiles, result, log, start);
+        if (whole) finishOnRoot(s, plan, in, part, out, artifacts, keepsRefined, pieceFiles, result, log, start);
         else {
             stage::writePvtuIndexes(s, int(part.boxes.size()), streamed);
             stage::commitWithReport(s, streamed, pieceFiles, result, start);
