@@ -176,7 +176,13 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
         for (uint32_t n : m.nodeSets[k].nodes) bits[n] |= uint8_t(1u << k);
     const size_t nSets = m.nodeSets.size();
     if (nSets > 8) throw InternalError("more node sets than a byte of bits");
-    auto isForeign = [&](size_t pn) { return std::binary_search(foreign.begin(), foreign.end(), piece.nodeIds[pn]); };
+    // Which piece nodes are other ranks': both lists ascend, so one merge pass.
+    std::vector<uint8_t> foreignNode(nn, 0);
+    for (size_t pn = 0, j = 0; pn < nn && j < foreign.size(); ++pn) {
+        while (j < foreign.size() && foreign[j] < piece.nodeIds[pn]) ++j;
+        foreignNode[pn] = j < foreign.size() && foreign[j] == piece.nodeIds[pn];
+    }
+    auto isForeign = [&](size_t pn) { return foreignNode[pn] != 0; };
     // Owned piece nodes: whether this rank keeps them, the other ranks that do (sorted
     // (node, rank) pairs: few), and their bits over all ranks.
     std::vector<uint8_t> usedHere(nn, 0), allBits(nn, 0);
@@ -252,6 +258,10 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
         std::vector<int64_t> idOf(nn, -1);
         for (size_t pn = 0; pn < nn; ++pn)
             if (!isForeign(pn) && keptAnywhere(uint32_t(pn))) idOf[pn] = next[runOf[pn]]++;
+        const size_t owns = size_t(std::count_if(idOf.begin(), idOf.end(), [](int64_t v) { return v >= 0; }));
+        sh.owned.ids.reserve(owns);
+        sh.owned.keys.reserve(owns);
+        sh.owned.setBits.reserve(owns);
         for (size_t pn = 0; pn < nn; ++pn)
             if (idOf[pn] >= 0) {
                 sh.owned.ids.push_back(idOf[pn]);

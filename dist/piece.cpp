@@ -30,11 +30,29 @@ MeshPiece makePiece(const RefineOutput& part, RefineOutput* own) {
     for (const IdRun& r : part.hexRuns)
         for (int64_t k = 0; k < r.count; ++k) p.hexIds[size_t(r.local + k)] = r.global + k;
     // Every node, in increasing global id: owned ones are i < own_, foreign ones own_ + j.
-    std::vector<uint32_t> order(own_ + nf);
-    std::iota(order.begin(), order.end(), uint32_t(0));
+    // The owned ids are runs of consecutive ids and the foreign ones ascend: the owned
+    // nodes in the order of their runs, merged with the foreign ones (no sort of nodes).
     auto idOf = [&](uint32_t i) { return i < own_ ? ownIds[i] : part.foreignIds[i - own_]; };
-    if (!std::is_sorted(ownIds.begin(), ownIds.end()) || nf)
-        std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return idOf(a) < idOf(b); });
+    std::vector<uint32_t> owned;
+    owned.reserve(own_);
+    if (part.nodeRuns.empty()) {
+        for (size_t i = 0; i < own_; ++i) owned.push_back(uint32_t(i));
+    } else {
+        std::vector<IdRun> runs = part.nodeRuns;
+        std::sort(runs.begin(), runs.end(), [](const IdRun& a, const IdRun& b) { return a.global < b.global; });
+        for (const IdRun& r : runs)
+            for (int64_t k = 0; k < r.count; ++k) owned.push_back(uint32_t(r.local + k));
+        if (owned.size() != own_) throw InternalError("piece: the node runs do not cover the rank's nodes");
+    }
+    std::vector<uint32_t> order;
+    order.reserve(own_ + nf);
+    for (size_t i = 0, j = 0; i < own_ || j < nf;) {
+        if (j == nf || (i < own_ && ownIds[owned[i]] < part.foreignIds[j])) order.push_back(owned[i++]);
+        else order.push_back(uint32_t(own_ + j++));
+    }
+    owned = {};
+    for (size_t i = 1; i < order.size(); ++i)
+        if (idOf(order[i]) <= idOf(order[i - 1])) throw InternalError("piece: two nodes share a global id, or runs overlap");
     p.nodeIds.resize(order.size());
     p.mesh.nodes.resize(order.size());
     for (size_t i = 0; i < order.size(); ++i) {
