@@ -213,7 +213,7 @@ std::vector<std::pair<int64_t, float>> joinLowQualityCellsOnRoot(const Partition
         const Bytes p = rd.bytes(n * sizeof(Cell));
         const size_t at = out.size();
         out.resize(at + n);
-        std::memcpy(static_cast<void*>(out.data() + at), p.data(), p.size());
+        if (n) std::memcpy(static_cast<void*>(out.data() + at), p.data(), p.size());
     }
     // A cell near a border can come from two ranks (hexes reach across): its minimum.
     std::sort(out.begin(), out.end(), [](const Cell& x, const Cell& y) { return x.first < y.first; });

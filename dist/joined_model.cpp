@@ -53,17 +53,17 @@ std::vector<SpreadArray> JoinedModel::arrays(const FePiece& p) {
     std::vector<SpreadArray> out;
     const auto nodeKeys = std::make_shared<const std::vector<uint64_t>>(sh.owned.ids.begin(), sh.owned.ids.end());
     for (int a = 0; a < 3; ++a)
-        out.push_back({nodeKeys, sizeof(int64_t), [&sh, a](size_t i, char* o) {
+        out.push_back({nodeKeys, sizeof(int64_t), packEach(sizeof(int64_t), [&sh, a](size_t i, char* o) {
                            const int64_t v = sh.owned.keys[i][a];
                            std::memcpy(o, &v, sizeof v);
-                       }});
+                       })});
     blockAt_ = out.size();
     const size_t idBytes = wide_ ? sizeof(int64_t) : sizeof(int32_t);
     for (size_t k = 0; k < m.blocks.size(); ++k) {
         const uint64_t first = m.blocks[k].begin, whole = blocks[k].begin;
         auto keys = std::make_shared<std::vector<uint64_t>>(m.blocks[k].count);
         for (uint64_t i = 0; i < keys->size(); ++i) (*keys)[i] = uint64_t(sh.hexIds[first + i]) - whole;
-        out.push_back({keys, 8 * idBytes, [&mesh, &sh, first, idBytes](size_t i, char* o) {
+        out.push_back({keys, 8 * idBytes, packEach(8 * idBytes, [&mesh, &sh, first, idBytes](size_t i, char* o) {
                            const auto& hex = mesh.hexes[size_t(first + i)];
                            for (int v = 0; v < 8; ++v) {
                                const int64_t id = sh.nodeIds[hex[size_t(v)]];
@@ -74,11 +74,15 @@ std::vector<SpreadArray> JoinedModel::arrays(const FePiece& p) {
                                    std::memcpy(o + size_t(v) * idBytes, &id32, idBytes);
                                }
                            }
+                       })});
+        out.push_back({keys, 1, [&mesh, first](size_t i0, size_t i1, char* o) {
+                           for (size_t i = i0; i < i1; ++i) *o++ = char(mesh.level[size_t(first + i)]);
                        }});
-        out.push_back({keys, 1, [&mesh, first](size_t i, char* o) { *o = char(mesh.level[size_t(first + i)]); }});
-        out.push_back({keys, 1, [&mesh, first](size_t i, char* o) { *o = char(uint8_t(mesh.origin[size_t(first + i)])); }});
-        out.push_back({keys, sizeof(float), [&m, first](size_t i, char* o) {
-                           std::memcpy(o, &m.scaledJacobian[size_t(first + i)], sizeof(float));
+        out.push_back({keys, 1, [&mesh, first](size_t i0, size_t i1, char* o) {
+                           for (size_t i = i0; i < i1; ++i) *o++ = char(uint8_t(mesh.origin[size_t(first + i)]));
+                       }});
+        out.push_back({keys, sizeof(float), [&m, first](size_t i0, size_t i1, char* o) {
+                           std::memcpy(o, &m.scaledJacobian[size_t(first + i0)], (i1 - i0) * sizeof(float));
                        }});
     }
     nodeSetAt_ = out.size();

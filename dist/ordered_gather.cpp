@@ -1,5 +1,8 @@
 #include "dist/ordered_gather.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <cstring>
 #include <numeric>
@@ -37,10 +40,12 @@ Bytes OrderedGather::reply(size_t a, uint64_t lo, uint64_t hi, bool dense) const
     char* p = b.data();
     std::memcpy(p, &count, sizeof count);
     p += sizeof count;
-    std::memcpy(p, head.data(), head.size() * sizeof(uint64_t));
+    if (!head.empty()) std::memcpy(p, head.data(), head.size() * sizeof(uint64_t));
     p += head.size() * sizeof(uint64_t);
-    if (s.itemBytes)
-        for (size_t i = i0; i < i1; ++i, p += s.itemBytes) s.pack(i, p);
+    if (s.itemBytes && i1 > i0)
+        tbb::parallel_for(tbb::blocked_range<size_t>(i0, i1, 8192), [&](const tbb::blocked_range<size_t>& r) {
+            s.pack(r.begin(), r.end(), p + (r.begin() - i0) * s.itemBytes);
+        });
     return b;
 }
 

@@ -27,8 +27,19 @@ namespace hexrefine::dist {
 struct SpreadArray {
     std::shared_ptr<const std::vector<uint64_t>> keys;  // ascending; arrays may share them
     size_t itemBytes = 0;
-    std::function<void(size_t i, char* out)> pack;  // item i (of keys), itemBytes bytes
+    // Packs items [i0, i1) (of keys), itemBytes each, from `out` on; called on disjoint
+    // ranges from several threads at once.
+    std::function<void(size_t i0, size_t i1, char* out)> pack;
 };
+
+// A pack from one item's: f(i, out) for each item of the range (one indirect call per
+// range, not per item).
+template <typename F>
+std::function<void(size_t, size_t, char*)> packEach(size_t itemBytes, F f) {
+    return [itemBytes, f](size_t i0, size_t i1, char* out) {
+        for (size_t i = i0; i < i1; ++i, out += itemBytes) f(i, out);
+    };
+}
 
 class OrderedGather {
 public:

@@ -232,16 +232,13 @@ void writeGmsh(const std::string& path, const FeModel& m, const FeWriteInfo&) {
     o.close();
 }
 
-int64_t writeGmshJoined(const std::string& path, const dist::FePiece& fe, const FeWriteInfo& info, Comm* comm) {
-    const FeModel& m = fe.model;
-    const dist::FeShare& sh = fe.share;
-    const bool many = comm && comm->size() > 1;
-    const bool wide = sh.globalNodes >= info.wideFrom;
-    dist::JoinedModel j(fe, comm, wide);
+namespace {
 
-    // The surface entities: the union of the ranks' side-set masks (each quad is on the
-    // rank that keeps its hex, with all its sets there), their sizes and boxes.
-    const std::vector<SurfaceEntity> local = surfaceEntities(m.sideSets);
+// The whole model's layout on every rank, from the pieces: the surface entities are the
+// union of the ranks' side-set masks (each quad is on the rank that keeps its hex, with
+// all its sets there), their sizes sums and their boxes integer extremes.
+GmshLayout joinedLayout(const FeModel& m, const dist::JoinedModel& j, const std::vector<SurfaceEntity>& local, Comm* comm) {
+    const bool many = comm && comm->size() > 1;
     GmshLayout L = layoutOf(m);
     L.blocks = j.blocks;
     L.sideSetCounts = j.sideSetCounts;
@@ -259,43 +256,46 @@ int64_t writeGmshJoined(const std::string& path, const dist::FePiece& fe, const 
             all = std::move(mine);
         }
         L.masks.resize(all.size() / sizeof(uint64_t));
-        std::memcpy(L.masks.data(), all.data(), L.masks.size() * sizeof(uint64_t));
+        if (!L.masks.empty()) std::memcpy(L.masks.data(), all.data(), L.masks.size() * sizeof(uint64_t));
         std::sort(L.masks.begin(), L.masks.end());
         L.masks.erase(std::unique(L.masks.begin(), L.masks.end()), L.masks.end());
     }
     L.entityBoxes.resize(L.masks.size());
     L.blockBoxes.resize(L.blocks.size());
     addBoxes(m, local, L);
-    std::vector<int64_t> sizes(L.masks.size(), 0), lows, highs;
+    std::vector<int64_t> sizes(L.masks.size(), 0);
     for (const SurfaceEntity& e : local)
         sizes[size_t(std::lower_bound(L.masks.begin(), L.masks.end(), e.sets) - L.masks.begin())] = int64_t(e.sides.size());
-    auto collect = [&](const std::vector<KeyBox>& boxes) {
-        for (const KeyBox& b : boxes)
+    // The boxes over the ranks: one max of (-lo, hi) per axis; an empty box gives
+    // (INT64_MIN, INT64_MIN), which any rank's non-empty box beats.
+    std::vector<int64_t> extremes;
+    for (const auto* boxes : {&L.entityBoxes, &L.blockBoxes})
+        for (const KeyBox& b : *boxes)
             for (int a = 0; a < 3; ++a) {
-                lows.push_back(b.lo[a] == INT64_MAX ? INT64_MIN : -b.lo[a]);  // a max of the negated lows
-                highs.push_back(b.hi[a]);
+                extremes.push_back(b.lo[a] == INT64_MAX ? INT64_MIN : -b.lo[a]);
+                extremes.push_back(b.hi[a]);
             }
-    };
-    collect(L.entityBoxes);
-    collect(L.blockBoxes);
-    lows.insert(lows.end(), highs.begin(), highs.end());
     if (many) {
         comm->sum(sizes);
-        comm->max(lows);
+        comm->max(extremes);
     }
     L.entitySizes.assign(sizes.begin(), sizes.end());
     size_t at = 0;
-    const size_t half = lows.size() / 2;
     for (auto* boxes : {&L.entityBoxes, &L.blockBoxes})
         for (KeyBox& b : *boxes)
-            for (int a = 0; a < 3; ++a, ++at) {
-                b.lo[a] = lows[at] == INT64_MIN ? INT64_MAX : -lows[at];
-                b.hi[a] = lows[half + at];
+            for (int a = 0; a < 3; ++a, at += 2) {
+                b.lo[a] = extremes[at] == INT64_MIN ? INT64_MAX : -extremes[at];
+                b.hi[a] = extremes[at + 1];
             }
+    return L;
+}
 
-    // Each entity's quads, keyed by (whole model hex, face) as the serial entity lists
-    // them, with their four node ids.
-    const size_t idBytes = wide ? sizeof(int64_t) : sizeof(int32_t);
+// Each entity's quads, keyed by (whole model hex, face) as the serial entity lists them,
+// with their four node ids (idBytes each).
+std::vector<dist::SpreadArray> quadArrays(const dist::FePiece& fe, const std::vector<SurfaceEntity>& local,
+                                          const GmshLayout& L, size_t idBytes) {
+    const FeModel& m = fe.model;
+    const dist::FeShare& sh = fe.share;
     std::vector<dist::SpreadArray> quads(L.masks.size());
     for (size_t e = 0; e < quads.size(); ++e) quads[e] = {std::make_shared<std::vector<uint64_t>>(), 4 * idBytes, nullptr};
     for (const SurfaceEntity& e : local) {
@@ -305,7 +305,7 @@ int64_t writeGmshJoined(const std::string& path, const dist::FePiece& fe, const 
         auto keys = std::make_shared<std::vector<uint64_t>>();
         for (const auto& [h, face] : e.sides) keys->push_back(uint64_t(sh.hexIds[h]) * 8 + face);
         quads[k].keys = keys;
-        quads[k].pack = [&m, &sh, &e, idBytes](size_t i, char* out) {
+        quads[k].pack = dist::packEach(4 * idBytes, [&m, &sh, &e, idBytes](size_t i, char* out) {
             const auto& [h, face] = e.sides[i];
             for (int c = 0; c < 4; ++c) {
                 const int64_t id = sh.nodeIds[m.mesh.hexes[h][size_t(kFace[face][c])]];
@@ -316,8 +316,21 @@ int64_t writeGmshJoined(const std::string& path, const dist::FePiece& fe, const 
                     std::memcpy(out + size_t(c) * idBytes, &id32, idBytes);
                 }
             }
-        };
+        });
     }
+    return quads;
+}
+
+}  // namespace
+
+int64_t writeGmshJoined(const std::string& path, const dist::FePiece& fe, const FeWriteInfo& info, Comm* comm) {
+    const bool wide = fe.share.globalNodes >= info.wideFrom;
+    dist::JoinedModel j(fe, comm, wide);
+    const std::vector<SurfaceEntity> local = surfaceEntities(fe.model.sideSets);
+    const GmshLayout L = joinedLayout(fe.model, j, local, comm);
+    const size_t idBytes = wide ? sizeof(int64_t) : sizeof(int32_t);
+    std::vector<dist::SpreadArray> quads = quadArrays(fe, local, L, idBytes);
+
     if (!j.root()) {
         j.serve();
         dist::OrderedGather q(comm, std::move(quads));
