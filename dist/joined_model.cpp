@@ -9,8 +9,7 @@
 namespace hexrefine::dist {
 
 JoinedModel::JoinedModel(const FePiece& piece, Comm* comm, bool wideIds)
-    : piece_(piece),
-      grid_(piece.model.mesh.grid),
+    : grid_(piece.model.mesh.grid),
       unitShift_(piece.model.mesh.unitShift),
       root_(!comm || comm->rank() == 0),
       wide_(wideIds),

@@ -57,7 +57,6 @@ private:
     template <typename T>
     void dense(size_t array, uint64_t b0, uint64_t n, std::vector<T>& out);
 
-    const FePiece& piece_;
     GridSpec grid_;
     int unitShift_ = 0;
     bool root_ = true, wide_ = false;
