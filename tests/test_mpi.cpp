@@ -214,8 +214,10 @@ TEST_F(Mpi, JoinedFeFilesAreStreamedFromThePieces) {
     const std::pair<std::string, std::vector<std::pair<int, std::string>>> cases[] = {
         {"refine " + bunny + " --levels 2 --cells 16 --keep inside",
          {{2, "--threads 2"}, {3, "--threads 1"}, {4, "--decomp 1,2,2"}}},
+        // (The sanitizer build runs the first two variants: eight ranks of it on two cores
+        // take minutes.)
         {"refine ball.vdb --levels 3 --cells 20 --criterion surface,curvature --keep outside --blocks region",
-         {{3, ""}, {8, "--threads 1"}}},
+         {{3, ""}, {2, "--threads 2"}, {8, "--threads 1"}}},
         {"refine --dims 17,9,23 --refine-box 2,1,3:9,5,20=2 --refine-box 11,4,0:17,9,2=3", {{5, ""}, {2, "--decomp 1,1,2"}}},
     };
     for (const auto& [args, variants] : cases) {
