@@ -205,7 +205,7 @@ TEST_F(Mpi, FailuresStopEveryRankWithOneMessageAndNoFiles) {
 // make even these small meshes take many windows, and a set come over several. (Smaller
 // windows mean more rounds, each of which costs oversubscribed ranks a time slice.)
 TEST_F(Mpi, JoinedFeFilesAreStreamedFromThePieces) {
-    const int chunk = kReducedTests ? 4001 : 397;  // the sanitizer build: a tenth of the rounds
+    const int chunk = 397;
     setenv("HEXREFINE_WRITE_CHUNK", std::to_string(chunk).c_str(), 1);  // mpirun passes its environment on to the ranks
     auto ball = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(10.f, openvdb::Vec3f(0.3f, -0.2f, 0.1f), 0.25f);
     ball->setName("ball");
