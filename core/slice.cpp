@@ -35,10 +35,14 @@ SliceImage sliceFrame(const GridSpec& grid, int unitShift, const SliceSpec& spec
     return img;
 }
 
-SliceImage sliceMesh(const HexMesh& m, const BigVector<float>& sj, const SliceSpec& spec) {
+int finestLevel(const HexMesh& m) {
     int finest = 0;
     for (uint8_t L : m.level) finest = std::max(finest, int(L));
-    SliceImage img = sliceFrame(m.grid, m.unitShift, spec, finest);
+    return finest;
+}
+
+SliceImage sliceMesh(const HexMesh& m, const BigVector<float>& sj, const SliceSpec& spec) {
+    SliceImage img = sliceFrame(m.grid, m.unitShift, spec, finestLevel(m));
     drawSlice(img, m, sj, nullptr);
     return img;
 }
@@ -117,11 +121,7 @@ void drawSlice(SliceImage& img, const HexMesh& m, const BigVector<float>& sj, co
                 if (nearest < 0.75) border[idx].store(1, std::memory_order_relaxed);
             }
     });
-    img.hex.assign(np, -1);
-    img.level.assign(np, 0);
-    img.tmpl.assign(np, 0);
-    img.quality.assign(np, 0.f);
-    img.border.resize(np);
+    img.clearPixels();
     tbb::parallel_for(size_t(0), np, [&](size_t i) {
         const int64_t o = owner[i].load(std::memory_order_relaxed);
         img.border[i] = border[i].load(std::memory_order_relaxed);

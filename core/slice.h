@@ -36,7 +36,17 @@ struct SliceImage {
     std::vector<float> sdf;            // optional: the level set at each pixel centre
     std::vector<uint8_t> surface;      // optional: 1 where the zero level set crosses the pixel
     size_t pixels() const { return size_t(width) * size_t(height); }
+    void clearPixels() {  // no hex drawn anywhere
+        hex.assign(pixels(), -1);
+        level.assign(pixels(), 0);
+        tmpl.assign(pixels(), 0);
+        quality.assign(pixels(), 0.f);
+        border.assign(pixels(), 0);
+    }
 };
+
+// The deepest level among a mesh's hexes (0 for none).
+int finestLevel(const HexMesh& mesh);
 
 // The frame of a slice of `grid` (its per-pixel arrays empty): pixels of an eighth of the
 // finest cell drawn (finestLevel: the deepest level among all the hexes to be drawn, on

@@ -80,6 +80,23 @@ private:
     size_t at_ = 0;
 };
 
+// Every rank's records on rank 0, in rank order (plain values; empty elsewhere).
+template <typename T>
+std::vector<T> gatherOnRoot(Comm& comm, const std::vector<T>& mine) {
+    Bytes b;
+    putArray(b, mine.data(), mine.size());
+    std::vector<T> out;
+    for (const Bytes& r : comm.gather(std::move(b), 0)) {
+        Reader rd(r);
+        const size_t n = size_t(rd.get<uint64_t>());
+        const Bytes p = rd.bytes(n * sizeof(T));
+        const size_t at = out.size();
+        out.resize(at + n);
+        if (n) std::memcpy(static_cast<void*>(out.data() + at), p.data(), p.size());
+    }
+    return out;
+}
+
 }  // namespace
 
 void joinOnRoot(const Partition& part, RefineOutput& out) {
@@ -203,18 +220,7 @@ std::vector<std::pair<int64_t, float>> joinLowQualityCellsOnRoot(const Partition
                                                                  std::vector<std::pair<int64_t, float>> mine) {
     if (!part.distributed()) return mine;
     using Cell = std::pair<int64_t, float>;
-    Bytes b;
-    putArray(b, mine.data(), mine.size());
-    const std::vector<Bytes> all = part.comm->gather(std::move(b), 0);
-    std::vector<Cell> out;
-    for (const Bytes& r : all) {
-        Reader rd(r);
-        const size_t n = size_t(rd.get<uint64_t>());
-        const Bytes p = rd.bytes(n * sizeof(Cell));
-        const size_t at = out.size();
-        out.resize(at + n);
-        if (n) std::memcpy(static_cast<void*>(out.data() + at), p.data(), p.size());
-    }
+    std::vector<Cell> out = gatherOnRoot(*part.comm, mine);
     // A cell near a border can come from two ranks (hexes reach across): its minimum.
     std::sort(out.begin(), out.end(), [](const Cell& x, const Cell& y) { return x.first < y.first; });
     std::vector<Cell> merged;
@@ -244,33 +250,20 @@ void joinSliceOnRoot(const Partition& part, SliceImage& img) {
         for (size_t i = 0; i < np; ++i)
             if (img.hex[i] >= 0 || img.border[i])
                 mine.push_back({i, img.hex[i], img.quality[i], img.level[i], img.tmpl[i], img.border[i], 0});
-    Bytes b;
-    putArray(b, mine.data(), mine.size());
-    const std::vector<Bytes> all = part.comm->gather(std::move(b), 0);
+    const std::vector<SlicePixel> all = gatherOnRoot(*part.comm, mine);
     if (part.comm->rank() != 0) {
         img = SliceImage{};
         return;
     }
-    img.hex.assign(np, -1);
-    img.level.assign(np, 0);
-    img.tmpl.assign(np, 0);
-    img.quality.assign(np, 0.f);
-    img.border.assign(np, 0);
-    for (const Bytes& r : all) {
-        Reader rd(r);
-        const size_t n = size_t(rd.get<uint64_t>());
-        const Bytes raw = rd.bytes(n * sizeof(SlicePixel));
-        for (size_t k = 0; k < n; ++k) {
-            SlicePixel q;
-            std::memcpy(&q, raw.data() + k * sizeof q, sizeof q);
-            if (q.at >= np) throw InternalError("joined slice: a pixel outside the image");
-            img.border[q.at] |= q.border;
-            if (q.hex >= 0 && (img.hex[q.at] < 0 || q.hex < img.hex[q.at])) {
-                img.hex[q.at] = q.hex;
-                img.level[q.at] = q.level;
-                img.tmpl[q.at] = q.tmpl;
-                img.quality[q.at] = q.quality;
-            }
+    img.clearPixels();
+    for (const SlicePixel& q : all) {
+        if (q.at >= np) throw InternalError("joined slice: a pixel outside the image");
+        img.border[q.at] |= q.border;
+        if (q.hex >= 0 && (img.hex[q.at] < 0 || q.hex < img.hex[q.at])) {
+            img.hex[q.at] = q.hex;
+            img.level[q.at] = q.level;
+            img.tmpl[q.at] = q.tmpl;
+            img.quality[q.at] = q.quality;
         }
     }
 }

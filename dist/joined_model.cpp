@@ -57,22 +57,15 @@ std::vector<SpreadArray> JoinedModel::arrays(const FePiece& p) {
                            std::memcpy(o, &v, sizeof v);
                        })});
     blockAt_ = out.size();
-    const size_t idBytes = wide_ ? sizeof(int64_t) : sizeof(int32_t);
+    const size_t idBytes = nodeIdBytes(wide_);
+    const bool wide = wide_;
     for (size_t k = 0; k < m.blocks.size(); ++k) {
         const uint64_t first = m.blocks[k].begin, whole = blocks[k].begin;
         auto keys = std::make_shared<std::vector<uint64_t>>(m.blocks[k].count);
         for (uint64_t i = 0; i < keys->size(); ++i) (*keys)[i] = uint64_t(sh.hexIds[first + i]) - whole;
-        out.push_back({keys, 8 * idBytes, packEach(8 * idBytes, [&mesh, &sh, first, idBytes](size_t i, char* o) {
+        out.push_back({keys, 8 * idBytes, packEach(8 * idBytes, [&mesh, &sh, first, idBytes, wide](size_t i, char* o) {
                            const auto& hex = mesh.hexes[size_t(first + i)];
-                           for (int v = 0; v < 8; ++v) {
-                               const int64_t id = sh.nodeIds[hex[size_t(v)]];
-                               if (idBytes == sizeof(int64_t)) {
-                                   std::memcpy(o + size_t(v) * idBytes, &id, idBytes);
-                               } else {
-                                   const int32_t id32 = int32_t(id);
-                                   std::memcpy(o + size_t(v) * idBytes, &id32, idBytes);
-                               }
-                           }
+                           for (int v = 0; v < 8; ++v) putNodeId(o + size_t(v) * idBytes, sh.nodeIds[hex[size_t(v)]], wide);
                        })});
         out.push_back({keys, 1, [&mesh, first](size_t i0, size_t i1, char* o) {
                            for (size_t i = i0; i < i1; ++i) *o++ = char(mesh.level[size_t(first + i)]);
@@ -107,24 +100,19 @@ void JoinedModel::dense(size_t array, uint64_t b0, uint64_t n, std::vector<T>& o
     gather_.fetchDense(array, b0, b0 + n, reinterpret_cast<char*>(out.data()));
 }
 
-void JoinedModel::nodeCoordinates(int axis, uint64_t b0, uint64_t n, std::vector<int64_t>& out) {
-    dense(size_t(axis), b0, n, out);
+void JoinedModel::nodePositions(int axis, uint64_t b0, uint64_t n, std::vector<double>& out) {
+    dense(size_t(axis), b0, n, keys_);
+    const double s = grid_.cellSize / double(int64_t(1) << unitShift_);
+    out.resize(n);
+    for (uint64_t i = 0; i < n; ++i) out[i] = grid_.origin[size_t(axis)] + double(keys_[i]) * s;
 }
 
 void JoinedModel::connectivity(size_t block, uint64_t b0, uint64_t n, std::vector<int64_t>& out) {
-    const size_t idBytes = wide_ ? sizeof(int64_t) : sizeof(int32_t);
+    const size_t idBytes = nodeIdBytes(wide_);
     raw_.resize(n * 8 * idBytes);
     gather_.fetchDense(blockAt_ + 4 * block, b0, b0 + n, raw_.data());
     out.resize(n * 8);
-    for (uint64_t i = 0; i < n * 8; ++i) {
-        if (wide_) {
-            std::memcpy(&out[i], raw_.data() + i * idBytes, idBytes);
-        } else {
-            int32_t id;
-            std::memcpy(&id, raw_.data() + i * idBytes, idBytes);
-            out[i] = id;
-        }
-    }
+    for (uint64_t i = 0; i < n * 8; ++i) out[i] = getNodeId(raw_.data() + i * idBytes, wide_);
 }
 
 void JoinedModel::levels(size_t block, uint64_t b0, uint64_t n, std::vector<uint8_t>& out) {

@@ -10,8 +10,10 @@
 // finish() when its file is written.
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
+#include <cstring>
 #include <vector>
 
 #include "core/comm.h"
@@ -20,6 +22,34 @@
 #include "dist/ordered_gather.h"
 
 namespace hexrefine::dist {
+
+// A node id as it travels: 8 bytes, or 4 while the model's ids fit (wide false).
+inline size_t nodeIdBytes(bool wide) { return wide ? sizeof(int64_t) : sizeof(int32_t); }
+inline void putNodeId(char* out, int64_t id, bool wide) {
+    if (wide) {
+        std::memcpy(out, &id, sizeof id);
+    } else {
+        const int32_t id32 = int32_t(id);
+        std::memcpy(out, &id32, sizeof id32);
+    }
+}
+inline int64_t getNodeId(const char* in, bool wide) {
+    if (wide) {
+        int64_t id;
+        std::memcpy(&id, in, sizeof id);
+        return id;
+    }
+    int32_t id32;
+    std::memcpy(&id32, in, sizeof id32);
+    return id32;
+}
+
+// f(b0, n) for the windows [b0, b0 + n) of at most `window` items that cover [0, count).
+template <typename F>
+void forEachWindow(uint64_t count, uint64_t window, F f) {
+    const uint64_t W = window ? window : 1;
+    for (uint64_t b0 = 0; b0 < count; b0 += W) f(b0, std::min(W, count - b0));
+}
 
 class JoinedModel {
 public:
@@ -40,7 +70,8 @@ public:
     int unitShift() const { return unitShift_; }
 
     // Rank 0, windows [b0, b0 + n) in increasing order per array.
-    void nodeCoordinates(int axis, uint64_t b0, uint64_t n, std::vector<int64_t>& out);  // lattice keys
+    // Node positions along an axis, as HexMesh::positionOf gives them.
+    void nodePositions(int axis, uint64_t b0, uint64_t n, std::vector<double>& out);
     void connectivity(size_t block, uint64_t b0, uint64_t n, std::vector<int64_t>& out);  // 8 node ids (0-based) per hex
     void levels(size_t block, uint64_t b0, uint64_t n, std::vector<uint8_t>& out);
     void templates(size_t block, uint64_t b0, uint64_t n, std::vector<uint8_t>& out);
@@ -63,6 +94,7 @@ private:
     size_t blockAt_ = 0, nodeSetAt_ = 0, sideSetAt_ = 0;
     OrderedGather gather_;
     std::vector<char> raw_;
+    std::vector<int64_t> keys_;
     struct Pending {  // a set's entries fetched and not yet handed out
         std::vector<uint64_t> keys;
         size_t used = 0;

@@ -124,42 +124,38 @@ int64_t writeAbaqusJoined(const std::string& path, const dist::FePiece& fe, cons
         return 0;
     }
     const FeModel& m = fe.model;  // the names: every piece lists all the model's blocks and sets
-    const uint64_t W = std::max<uint64_t>(1, info.writeChunk);
+    const uint64_t W = info.writeChunk;
     OutputFile o(path);
     heading(o, info);
-    const double sc = j.grid().cellSize / double(int64_t(1) << j.unitShift());
     o.text("*Node\n");
-    std::vector<int64_t> xyz[3], ids;
-    for (uint64_t b0 = 0; b0 < uint64_t(j.nodes); b0 += W) {
-        const uint64_t n = std::min(W, uint64_t(j.nodes) - b0);
-        for (int a = 0; a < 3; ++a) j.nodeCoordinates(a, b0, n, xyz[a]);
+    std::vector<double> xyz[3];
+    std::vector<int64_t> ids;
+    dist::forEachWindow(uint64_t(j.nodes), W, [&](uint64_t b0, uint64_t n) {
+        for (int a = 0; a < 3; ++a) j.nodePositions(a, b0, n, xyz[a]);
         streamChunks(o, n, 64, [&](std::string& s, size_t i) {
-            double p[3];
-            for (int a = 0; a < 3; ++a) p[a] = j.grid().origin[size_t(a)] + double(xyz[a][i]) * sc;
+            const double p[3] = {xyz[0][i], xyz[1][i], xyz[2][i]};
             nodeLine(s, b0 + i + 1, p);
         });
-    }
+    });
     for (size_t k = 0; k < j.blocks.size(); ++k) {
         const ElementBlock& b = j.blocks[k];
         o.text("*Element, type=C3D8, elset=" + b.name + "\n");
-        for (uint64_t b0 = 0; b0 < b.count; b0 += W) {
-            const uint64_t n = std::min(W, b.count - b0);
+        dist::forEachWindow(b.count, W, [&](uint64_t b0, uint64_t n) {
             j.connectivity(k, b0, n, ids);
             streamChunks(o, n, 80, [&](std::string& s, size_t i) { elementLine(s, b.begin + b0 + i + 1, &ids[i * 8]); });
-        }
+        });
     }
     for (size_t k = 0; k < m.nodeSets.size(); ++k) {
         const uint64_t count = uint64_t(j.nodeSetCounts[k]);
         if (!count) continue;
         std::string s = "*Nset, nset=" + m.nodeSets[k].name + "\n";
         IdList list{0, count};
-        for (uint64_t b0 = 0; b0 < count; b0 += W) {
-            const uint64_t n = std::min(W, count - b0);
+        dist::forEachWindow(count, W, [&](uint64_t, uint64_t n) {
             const uint64_t* keys = j.nodeSet(k, n);
             for (uint64_t i = 0; i < n; ++i) list.add(s, keys[i] + 1);
             o.text(s);
             s.clear();
-        }
+        });
     }
     // A side set's sides on each face in turn: the set read once per face it has.
     for (size_t k = 0; k < m.sideSets.size(); ++k) {
@@ -174,14 +170,13 @@ int64_t writeAbaqusJoined(const std::string& path, const dist::FePiece& fe, cons
             std::string s = "*Elset, elset=" + set + "\n";
             IdList list{0, onFace};
             j.restartSideSet(k);
-            for (uint64_t b0 = 0; b0 < count; b0 += W) {
-                const uint64_t n = std::min(W, count - b0);
+            dist::forEachWindow(count, W, [&](uint64_t, uint64_t n) {
                 const uint64_t* keys = j.sideSet(k, n);
                 for (uint64_t i = 0; i < n; ++i)
                     if (int(keys[i] % 8) == face) list.add(s, keys[i] / 8 + 1);
                 o.text(s);
                 s.clear();
-            }
+            });
             surface += set + ", S" + std::to_string(abaqusFace(face)) + "\n";
         }
         o.text(surface);

@@ -450,14 +450,14 @@ int64_t writeExodusJoined(const std::string& path, const dist::FePiece& fe, cons
 
     // The values as writeExodus makes them from a model in memory, to the bit. Prepare
     // calls follow each other, so one set of buffers serves them all.
-    const double sc = j.grid().cellSize / double(int64_t(1) << j.unitShift());
     std::vector<int64_t> ints;
     std::vector<uint8_t> bytes;
     std::vector<float> floats;
+    std::vector<double> reals;
     ExodusArrays arrays;
     arrays.coords = [&](int a, uint64_t b0, uint64_t n, double* out) {
-        j.nodeCoordinates(a, b0, n, ints);
-        for (uint64_t i = 0; i < n; ++i) out[i] = j.grid().origin[size_t(a)] + double(ints[i]) * sc;
+        j.nodePositions(a, b0, n, reals);
+        std::copy(reals.begin(), reals.end(), out);
     };
     arrays.conn = [&](size_t k, uint64_t b0, uint64_t n, Ints out) {
         j.connectivity(k, b0, n, ints);

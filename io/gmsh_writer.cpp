@@ -81,6 +81,9 @@ struct GmshLayout {
     std::vector<uint64_t> entitySizes;        // quads per surface entity
     std::vector<KeyBox> entityBoxes, blockBoxes;
     uint64_t nodes = 0, hexes = 0;
+    size_t entityOf(uint64_t sets) const {  // the surface entity of a quad in these side sets
+        return size_t(std::lower_bound(masks.begin(), masks.end(), sets) - masks.begin());
+    }
     double pos(int64_t key, int a) const {
         return grid.origin[size_t(a)] + double(key) * (grid.cellSize / double(int64_t(1) << unitShift));
     }
@@ -179,7 +182,7 @@ GmshLayout layoutOf(const FeModel& m) {
 void addBoxes(const FeModel& m, const std::vector<SurfaceEntity>& local, GmshLayout& L) {
     const HexMesh& mesh = m.mesh;
     for (const SurfaceEntity& e : local) {
-        const size_t at = size_t(std::lower_bound(L.masks.begin(), L.masks.end(), e.sets) - L.masks.begin());
+        const size_t at = L.entityOf(e.sets);
         for (const auto& [h, face] : e.sides)
             for (int k = 0; k < 4; ++k) L.entityBoxes[at].add(mesh.nodes[mesh.hexes[h][size_t(kFace[face][k])]]);
     }
@@ -264,8 +267,7 @@ GmshLayout joinedLayout(const FeModel& m, const dist::JoinedModel& j, const std:
     L.blockBoxes.resize(L.blocks.size());
     addBoxes(m, local, L);
     std::vector<int64_t> sizes(L.masks.size(), 0);
-    for (const SurfaceEntity& e : local)
-        sizes[size_t(std::lower_bound(L.masks.begin(), L.masks.end(), e.sets) - L.masks.begin())] = int64_t(e.sides.size());
+    for (const SurfaceEntity& e : local) sizes[L.entityOf(e.sets)] = int64_t(e.sides.size());
     // The boxes over the ranks: one max of (-lo, hi) per axis; an empty box gives
     // (INT64_MIN, INT64_MIN), which any rank's non-empty box beats.
     std::vector<int64_t> extremes;
@@ -291,31 +293,25 @@ GmshLayout joinedLayout(const FeModel& m, const dist::JoinedModel& j, const std:
 }
 
 // Each entity's quads, keyed by (whole model hex, face) as the serial entity lists them,
-// with their four node ids (idBytes each).
+// with their four node ids (dist::putNodeId).
 std::vector<dist::SpreadArray> quadArrays(const dist::FePiece& fe, const std::vector<SurfaceEntity>& local,
-                                          const GmshLayout& L, size_t idBytes) {
+                                          const GmshLayout& L, bool wide) {
+    const size_t idBytes = dist::nodeIdBytes(wide);
     const FeModel& m = fe.model;
     const dist::FeShare& sh = fe.share;
     std::vector<dist::SpreadArray> quads(L.masks.size());
     for (size_t e = 0; e < quads.size(); ++e) quads[e] = {std::make_shared<std::vector<uint64_t>>(), 4 * idBytes, nullptr};
     for (const SurfaceEntity& e : local) {
-        const size_t k = size_t(std::lower_bound(L.masks.begin(), L.masks.end(), e.sets) - L.masks.begin());
+        const size_t k = L.entityOf(e.sets);
         // A piece's hexes are in the whole model's order, so its sides' keys ascend as
         // they are (the gather checks it) and key i is side i.
         auto keys = std::make_shared<std::vector<uint64_t>>();
         for (const auto& [h, face] : e.sides) keys->push_back(uint64_t(sh.hexIds[h]) * 8 + face);
         quads[k].keys = keys;
-        quads[k].pack = dist::packEach(4 * idBytes, [&m, &sh, &e, idBytes](size_t i, char* out) {
+        quads[k].pack = dist::packEach(4 * idBytes, [&m, &sh, &e, idBytes, wide](size_t i, char* out) {
             const auto& [h, face] = e.sides[i];
-            for (int c = 0; c < 4; ++c) {
-                const int64_t id = sh.nodeIds[m.mesh.hexes[h][size_t(kFace[face][c])]];
-                if (idBytes == sizeof(int64_t)) {
-                    std::memcpy(out + size_t(c) * idBytes, &id, idBytes);
-                } else {
-                    const int32_t id32 = int32_t(id);
-                    std::memcpy(out + size_t(c) * idBytes, &id32, idBytes);
-                }
-            }
+            for (int c = 0; c < 4; ++c)
+                dist::putNodeId(out + size_t(c) * idBytes, sh.nodeIds[m.mesh.hexes[h][size_t(kFace[face][c])]], wide);
         });
     }
     return quads;
@@ -328,8 +324,8 @@ int64_t writeGmshJoined(const std::string& path, const dist::FePiece& fe, const 
     dist::JoinedModel j(fe, comm, wide);
     const std::vector<SurfaceEntity> local = surfaceEntities(fe.model.sideSets);
     const GmshLayout L = joinedLayout(fe.model, j, local, comm);
-    const size_t idBytes = wide ? sizeof(int64_t) : sizeof(int32_t);
-    std::vector<dist::SpreadArray> quads = quadArrays(fe, local, L, idBytes);
+    const size_t idBytes = dist::nodeIdBytes(wide);
+    std::vector<dist::SpreadArray> quads = quadArrays(fe, local, L, wide);
 
     if (!j.root()) {
         j.serve();
@@ -340,27 +336,26 @@ int64_t writeGmshJoined(const std::string& path, const dist::FePiece& fe, const 
     const uint64_t W = std::max<uint64_t>(1, info.writeChunk);
     OutputFile o(path);
     writeHeadAndNodeTags(o, L);
-    std::vector<int64_t> xyz[3], ids;
-    for (uint64_t b0 = 0; b0 < L.nodes; b0 += W) {
-        const uint64_t n = std::min(W, L.nodes - b0);
-        for (int a = 0; a < 3; ++a) j.nodeCoordinates(a, b0, n, xyz[a]);
+    std::vector<double> xyz[3];
+    std::vector<int64_t> ids;
+    dist::forEachWindow(L.nodes, W, [&](uint64_t b0, uint64_t n) {
+        for (int a = 0; a < 3; ++a) j.nodePositions(a, b0, n, xyz[a]);
         streamChunks(o, n, 24, [&](std::string& b, size_t i) {
-            for (int a = 0; a < 3; ++a) appendRaw(b, L.pos(xyz[a][i], a));
+            for (int a = 0; a < 3; ++a) appendRaw(b, xyz[a][i]);
         });
-    }
+    });
     writeElementsHead(o, L);
     size_t tag = 1;
     for (size_t k = 0; k < L.blocks.size(); ++k) {
         const ElementBlock& b = L.blocks[k];
         entityHead(o, 3, b.id, kHex, b.count);
-        for (uint64_t b0 = 0; b0 < b.count; b0 += W) {
-            const uint64_t n = std::min(W, b.count - b0);
+        dist::forEachWindow(b.count, W, [&](uint64_t b0, uint64_t n) {
             j.connectivity(k, b0, n, ids);
             streamChunks(o, n, 72, [&, first = tag + b0](std::string& buf, size_t i) {
                 appendRaw(buf, size_t(first + i));
                 for (int v = 0; v < 8; ++v) appendRaw(buf, size_t(ids[i * 8 + size_t(v)]) + 1);
             });
-        }
+        });
         tag += size_t(b.count);
     }
     j.finish();
@@ -376,17 +371,8 @@ int64_t writeGmshJoined(const std::string& path, const dist::FePiece& fe, const 
             q.fetch(e, k0, std::min(L.hexes * 8, k0 + W * 8), keys, items);
             streamChunks(o, keys.size(), 40, [&, first = tag + got](std::string& buf, size_t i) {
                 appendRaw(buf, size_t(first + i));
-                for (int c = 0; c < 4; ++c) {
-                    int64_t id;
-                    if (idBytes == sizeof(int64_t)) {
-                        std::memcpy(&id, items.data() + (i * 4 + size_t(c)) * idBytes, idBytes);
-                    } else {
-                        int32_t id32;
-                        std::memcpy(&id32, items.data() + (i * 4 + size_t(c)) * idBytes, idBytes);
-                        id = id32;
-                    }
-                    appendRaw(buf, size_t(id) + 1);
-                }
+                for (int c = 0; c < 4; ++c)
+                    appendRaw(buf, size_t(dist::getNodeId(items.data() + (i * 4 + size_t(c)) * idBytes, wide)) + 1);
             });
             got += keys.size();
         }

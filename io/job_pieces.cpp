@@ -63,8 +63,7 @@ namespace {
 // The slice of the whole FE model on rank 0, from every rank's piece (collective).
 SliceImage slicedPieces(const JobSpec& s, const JobInput& in, const Partition& part, const dist::FePiece& fe) {
     const HexMesh& mesh = fe.model.mesh;
-    int finest = 0;
-    for (uint8_t L : mesh.level) finest = std::max(finest, int(L));
+    int finest = finestLevel(mesh);
     if (part.distributed()) finest = int(part.comm->max(int64_t(finest)));
     SliceImage img = sliceFrame(in.grid, mesh.unitShift, sliceSpecOf(s, in.grid), finest);
     drawSlice(img, mesh, fe.model.scaledJacobian, &fe.share.hexIds);

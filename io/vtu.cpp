@@ -197,25 +197,24 @@ int64_t writeVtuJoined(const std::string& path, const dist::FePiece& piece, cons
         return 0;
     }
     const uint64_t window = std::max<uint64_t>(1, windowItems);
-    const double scale = j.grid().cellSize / double(int64_t(1) << j.unitShift());
-    std::vector<int64_t> ints, xyz[3];
+    std::vector<int64_t> ints;
+    std::vector<double> xyz[3];
     std::vector<uint8_t> bytes;
     std::vector<float> floats;
     VtuArrays a;
     a.points = [&](OutputFile& f, bool) {
         std::vector<double> out;
-        for (uint64_t b0 = 0; b0 < uint64_t(j.nodes); b0 += window) {
-            const uint64_t n = std::min(window, uint64_t(j.nodes) - b0);
-            for (int k = 0; k < 3; ++k) j.nodeCoordinates(k, b0, n, xyz[k]);
+        dist::forEachWindow(uint64_t(j.nodes), window, [&](uint64_t b0, uint64_t n) {
+            for (int k = 0; k < 3; ++k) j.nodePositions(k, b0, n, xyz[k]);
             out.resize(n * 3);
-            for (uint64_t i = 0; i < n * 3; ++i) out[i] = j.grid().origin[i % 3] + double(xyz[i % 3][i / 3]) * scale;
+            for (uint64_t i = 0; i < n * 3; ++i) out[i] = xyz[i % 3][i / 3];
             f.write(out.data(), out.size() * sizeof(double));
-        }
+        });
     };
     // Every block's hexes in turn, window by window: the whole model's order.
     auto perBlock = [&](const std::function<void(size_t, uint64_t, uint64_t)>& fn) {
         for (size_t k = 0; k < j.blocks.size(); ++k)
-            for (uint64_t b0 = 0; b0 < j.blocks[k].count; b0 += window) fn(k, b0, std::min(window, j.blocks[k].count - b0));
+            dist::forEachWindow(j.blocks[k].count, window, [&](uint64_t b0, uint64_t n) { fn(k, b0, n); });
     };
     a.connectivity = [&](OutputFile& f, bool wide) {
         std::vector<int32_t> narrow;

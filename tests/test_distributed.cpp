@@ -119,6 +119,14 @@ RefineOutput distributed(const Case& c, int64_t* bytesSent = nullptr) {
     return root;
 }
 
+// This rank's part of a case, with the nodes a piece needs (Partition::pieceNodes),
+// refined with the case's threads.
+RefineOutput refinePart(const Case& c, const Partition& part) {
+    RefineOptions ro;
+    ro.threads = c.threads;
+    return refine(c.grid, c.targets, ro, nullptr, &part);
+}
+
 void expectSame(const RefineOutput& serial, const RefineOutput& d, const std::string& what) {
     SCOPED_TRACE(what);
     ASSERT_EQ(d.mesh.nodes.size(), serial.mesh.nodes.size());
@@ -183,9 +191,7 @@ TEST(Distributed, LowQualityCellsFromThePartsAreTheWholeMeshs) {
         std::vector<std::pair<int64_t, float>> got;
         dist::runRanks(int(c.boxes.size()), [&](Comm& comm) {
             Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
-            RefineOptions rr;
-            rr.threads = c.threads;
-            const RefineOutput out = refine(c.grid, c.targets, rr, nullptr, &part);
+            const RefineOutput out = refinePart(c, part);
             const dist::MeshPiece piece = dist::pieceOf(out);
             auto mine = lowQualityCells(piece.mesh, piece.scaledJacobian, c.grid.dims, part.owned());
             for (const auto& [cell, v] : mine) {
@@ -444,9 +450,7 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
         dist::NonManifoldAll edges;
         dist::runRanks(int(c.boxes.size()), [&](Comm& comm) {
             Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
-            RefineOptions rr;
-            rr.threads = c.threads;
-            const RefineOutput out = refine(c.grid, c.targets, rr, nullptr, &part);
+            const RefineOutput out = refinePart(c, part);
             const dist::MeshPiece piece = dist::pieceOf(out);
             {  // the piece that takes the part's arrays over is the same
                 RefineOutput copy = out;
@@ -547,9 +551,7 @@ TEST(Distributed, JoinedFilesStreamedFromThePiecesAreTheSerialFiles) {
         std::vector<int64_t> peak(5, 0);
         dist::runRanks(int(c.boxes.size()), [&](Comm& comm) {
             Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
-            RefineOptions rr;
-            rr.threads = c.threads;
-            const RefineOutput out = refine(c.grid, c.targets, rr, nullptr, &part);
+            const RefineOutput out = refinePart(c, part);
             const dist::MeshPiece piece = dist::pieceOf(out);
             const dist::FePiece fe =
                 dist::buildFePiece(part, piece, out.foreignIds, insideSphere(piece.mesh, centre8, r8), keep, mode);
@@ -571,9 +573,8 @@ TEST(Distributed, JoinedFilesStreamedFromThePiecesAreTheSerialFiles) {
             const int64_t a = io::writeAbaqusJoined(comm.rank() == 0 ? dir / "joined.inp" : "", fe, info, &comm);
             const int64_t g = io::writeGmshJoined(comm.rank() == 0 ? dir / "joined.msh" : "", fe, info, &comm);
             if (comm.rank() == 0) peak[2] = a, peak[4] = g;
-            int finest = 0;
-            for (uint8_t L : fe.model.mesh.level) finest = std::max(finest, int(L));
-            SliceImage img = sliceFrame(c.grid, fe.model.mesh.unitShift, spec, int(comm.max(int64_t(finest))));
+            const int finest = int(comm.max(int64_t(finestLevel(fe.model.mesh))));
+            SliceImage img = sliceFrame(c.grid, fe.model.mesh.unitShift, spec, finest);
             drawSlice(img, fe.model.mesh, fe.model.scaledJacobian, &fe.share.hexIds);
             dist::joinSliceOnRoot(part, img);
             if (comm.rank() == 0) gotSlice = std::move(img);
