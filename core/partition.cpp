@@ -303,7 +303,7 @@ std::vector<int32_t> slotsIn(const Int32Tree& slots, const CoordBBox& box) {
 
 }  // namespace
 
-void exchangeCellValues(const Partition& part, int L, const Int32Tree& slots, std::vector<uint32_t>& values,
+void exchangeCellValues(const Partition& part, int L, const Int32Tree& slots, std::vector<int64_t>& values,
                         int64_t depth) {
     if (!part.distributed()) return;
     const CellBox& me = part.owned();
@@ -319,12 +319,12 @@ void exchangeCellValues(const Partition& part, int L, const Int32Tree& slots, st
     for (size_t k = 0; k < peers.size(); ++k) {
         const CellBox zone = intersection(part.boxes[size_t(peers[k])], grown(me, depth, part.dims));
         const std::vector<int32_t> s = slotsIn(slots, cellBoxAt(zone, L));
-        if (got[k].size() != s.size() * sizeof(uint32_t))
+        if (got[k].size() != s.size() * sizeof(int64_t))
             throw InternalError("level " + std::to_string(L) + ": rank " + std::to_string(peers[k]) + " has " +
-                                std::to_string(got[k].size() / sizeof(uint32_t)) + " final cells next to rank " +
+                                std::to_string(got[k].size() / sizeof(int64_t)) + " final cells next to rank " +
                                 std::to_string(part.rank) + ", which sees " + std::to_string(s.size()));
         Reader rd(got[k]);
-        for (int32_t slot : s) values[size_t(slot)] = rd.get<uint32_t>();
+        for (int32_t slot : s) values[size_t(slot)] = rd.get<int64_t>();
     }
 }
 

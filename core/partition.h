@@ -64,9 +64,9 @@ struct Partition {
     int rank = 0;
     Comm* comm = nullptr;  // null: one rank, nothing to exchange
     std::array<int64_t, 3> dims{0, 0, 0};
-    // Also find the keys of the nodes other ranks own that this rank's hexes use (for
-    // per-rank files: RefineOutput::foreignIds).
-    bool pieceNodes = false;
+    // The refinement's first node and hex id of the whole mesh (0 but in tests: ids past
+    // 2^32 without a mesh that large). Distributed runs only.
+    int64_t idOffset = 0;
 
     // The one-rank partition of a grid: the serial run.
     static Partition whole(const std::array<int64_t, 3>& dims);
@@ -140,7 +140,7 @@ LeafNumbering numberLeaves(const Partition& part, const std::vector<LeafCount>& 
 // voxels hold slot indices) of its owned cells within `depth` base cells of another
 // rank's box, and receives theirs for its ghost cells there. Both sides walk the cells in
 // leaf order, so only the values travel; the cell sets must agree (checked by count).
-void exchangeCellValues(const Partition& part, int L, const Int32Tree& slots, std::vector<uint32_t>& values,
+void exchangeCellValues(const Partition& part, int L, const Int32Tree& slots, std::vector<int64_t>& values,
                         int64_t depth);
 
 // Collective: the sorted, unique union of every rank's keys.

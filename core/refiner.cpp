@@ -302,8 +302,8 @@ Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks
 
 // --- assembly ----------------------------------------------------------------------
 
-// A ghost cell's first node id before a neighbour sent it (never a valid id: ids stay
-// below UINT32_MAX).
+// A ghost cell's first node index before a neighbour sent its id (never a valid index: a
+// rank's nodes stay below UINT32_MAX).
 constexpr uint32_t kUnsetId = UINT32_MAX;
 
 struct FinalLevel {
@@ -311,7 +311,10 @@ struct FinalLevel {
     std::array<int64_t, 3> cells{};
     CellIndex slots;
     std::vector<uint32_t> pattern;   // per slot
-    std::vector<uint32_t> nodeBase;  // per slot, global ids; kUnsetId where not known
+    // Per slot: the index in this rank's arrays of the cell's first claimed node (a ghost
+    // cell's nodes are indexed after the rank's own); kUnsetId where not known.
+    std::vector<uint32_t> nodeBase;
+    std::vector<int64_t> globalBase;  // distributed: per slot, that node's id in the whole mesh; -1 where not known
     std::vector<uint8_t> ownedLeaf;  // per leaf: this rank numbers and emits it
     std::vector<int64_t> leafNodeStart, leafHexStart;  // per owned leaf: global first ids
     std::vector<int64_t> leafNodeAt, leafHexAt;        // per owned leaf: position in this rank's arrays
@@ -421,7 +424,7 @@ public:
                                 std::to_string(double(k.y) / F) + "," + std::to_string(double(k.z) / F) +
                                 ") of " + coordStr(lv.L, c) + (P.isCube ? " (cube)" : "") +
                                 (P.reachesOut ? " (reaches out)" : ""));
-        return orphanBase_ + int64_t(it - orphans_.begin());
+        return orphanAt_ + int64_t(it - orphans_.begin());
     }
 
     void run(RefineOutput& out, PhaseClock& clock) {
@@ -457,10 +460,18 @@ public:
             for (size_t i = 0; i < nl; ++i)
                 if (lv.ownedLeaf[i]) counts.push_back({int32_t(lv.L), lm.leaf(i).origin(), nodes[i], hexes[i]});
         }
-        const LeafNumbering numbering = numberLeaves(part_, counts);
+        LeafNumbering numbering = numberLeaves(part_, counts);
         const int64_t nodeTotal = numbering.nodes, hexTotal = numbering.hexes;
-        if (nodeTotal >= int64_t(UINT32_MAX) || hexTotal >= int64_t(UINT32_MAX))
-            throw InputError("the mesh would have more than 4 billion nodes or hexes; use a coarser cell size");
+        // One process indexes its nodes in 32 bits; ranks index their own part in 32 bits
+        // (checked below) and carry the whole mesh's ids in 64.
+        if (!dist && (nodeTotal >= int64_t(UINT32_MAX) || hexTotal >= int64_t(UINT32_MAX)))
+            throw InputError("the mesh would have more than 4 billion nodes or hexes; use a coarser cell size, or "
+                             "run on several ranks (mpirun)");
+        const int64_t idBase = dist ? part_.idOffset : 0;
+        for (LeafStart& st : numbering.start) {
+            st.node += idBase;
+            st.hex += idBase;
+        }
         int64_t localNodes = 0, localHexes = 0;
         {
             size_t k = 0;
@@ -488,22 +499,27 @@ public:
             }
         }
 
-        // 2. Each cell's first node id; a ghost cell's from the rank that owns it.
+        // 2. Each cell's first node index and (distributed) id; a ghost cell's id from the
+        //    rank that owns it. One rank: the index is the id.
         for (FinalLevel& lv : levels_) {
             lv.nodeBase.assign(size_t(lv.slots.size), kUnsetId);
+            if (dist) lv.globalBase.assign(size_t(lv.slots.size), -1);
             openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
             tbb::parallel_for(tbb::blocked_range<size_t>(0, lm.leafCount()), [&](const auto& r) {
                 for (size_t i = r.begin(); i != r.end(); ++i) {
                     if (!lv.ownedLeaf[i]) continue;
-                    int64_t next = lv.leafNodeStart[i];
+                    int64_t at = lv.leafNodeAt[i], id = lv.leafNodeStart[i];
                     for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) {
-                        lv.nodeBase[size_t(*it)] = uint32_t(next);
-                        next += int64_t(patternOf(lv, *it).claimed[flagsOf(it.getCoord(), lv.cells)].size());
+                        lv.nodeBase[size_t(*it)] = uint32_t(at);
+                        if (dist) lv.globalBase[size_t(*it)] = id;
+                        const int64_t n = int64_t(patternOf(lv, *it).claimed[flagsOf(it.getCoord(), lv.cells)].size());
+                        at += n;
+                        id += n;
                     }
                 }
             });
             // A node is owned at most one base cell away from the cells that use it.
-            exchangeCellValues(part_, lv.L, *lv.slots.tree, lv.nodeBase, 1);
+            if (dist) exchangeCellValues(part_, lv.L, *lv.slots.tree, lv.globalBase, 1);
         }
 
         // 3. Orphans: nodes whose box owner does not have them (around 3-template
@@ -539,15 +555,49 @@ public:
             for (auto& v : found) mine.insert(mine.end(), v.begin(), v.end());
             orphans_ = unionOfKeys(part_, std::move(mine));
         }
-        orphanBase_ = nodeTotal;
-        if (nodeTotal + int64_t(orphans_.size()) >= int64_t(UINT32_MAX))
-            throw InputError("the mesh would have more than 4 billion nodes; use a coarser cell size");
+        orphanBase_ = idBase + nodeTotal;
+        if (!dist && nodeTotal + int64_t(orphans_.size()) >= int64_t(UINT32_MAX))
+            throw InputError("the mesh would have more than 4 billion nodes; use a coarser cell size, or run on "
+                             "several ranks (mpirun)");
         out.totalNodes = nodeTotal + int64_t(orphans_.size());
         out.orphanBase = orphanBase_;
         out.totalHexes = hexTotal;
+        const bool holdsOrphans = part_.rank == 0;
+        // 3b. Indices after the rank's own nodes for the nodes other ranks number: the
+        //     ghost cells' (ids sent in step 2) and the orphans (rank 0 holds them). Only
+        //     those a hex here uses stay (step 6).
+        const int64_t ownEnd = localNodes + (holdsOrphans ? int64_t(orphans_.size()) : 0);
+        orphanAt_ = localNodes;
+        candidates_.clear();
+        int64_t localEnd = ownEnd;
+        if (dist) {
+            if (!holdsOrphans && !orphans_.empty()) {
+                orphanAt_ = localEnd;
+                candidates_.push_back({localEnd, orphanBase_, int64_t(orphans_.size()), -1, 0, Coord()});
+                localEnd += int64_t(orphans_.size());
+            }
+            for (FinalLevel& lv : levels_) {
+                openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
+                for (size_t i = 0; i < lm.leafCount(); ++i) {
+                    if (lv.ownedLeaf[i]) continue;
+                    for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) {
+                        const int64_t id = lv.globalBase[size_t(*it)];
+                        if (id < 0) continue;
+                        const int64_t n =
+                            int64_t(patternOf(lv, *it).claimed[flagsOf(it.getCoord(), lv.cells)].size());
+                        if (n == 0) continue;
+                        lv.nodeBase[size_t(*it)] = uint32_t(std::min<int64_t>(localEnd, kUnsetId));
+                        candidates_.push_back({localEnd, id, n, lv.L, *it, it.getCoord()});
+                        localEnd += n;
+                    }
+                }
+            }
+            if (localEnd >= int64_t(kUnsetId))
+                throw InputError("rank " + std::to_string(part_.rank) + "'s part of the mesh would have more than "
+                                 "4 billion nodes; run on more ranks, or use a coarser cell size");
+        }
 
         // 4. Node keys, written once in parallel; rank 0 holds the orphans.
-        const bool holdsOrphans = part_.rank == 0;
         mesh.nodes.resize(size_t(localNodes) + (holdsOrphans ? orphans_.size() : 0));
         if (holdsOrphans) {
             std::copy(orphans_.begin(), orphans_.end(), mesh.nodes.begin() + localNodes);
@@ -639,60 +689,68 @@ public:
         if (dist) buildHexes(std::true_type{});
         else buildHexes(std::false_type{});
         clock.lap("assembly: hexes");
-        if (part_.pieceNodes) findForeignNodes(out);
+        if (dist) keepForeignNodes(out, size_t(ownEnd), size_t(localEnd));
     }
 
-    // The nodes of this rank's hexes that another rank numbered, with their keys: from the
-    // ghost cells that claim them (their first ids came from the owners) or the orphans.
-    void findForeignNodes(RefineOutput& out) const {
-        const auto& runs = out.nodeRuns;
-        auto mine = [&](int64_t id) {
-            if (runs.empty()) return true;  // one rank: every node
-            auto it = std::upper_bound(runs.begin(), runs.end(), id,
-                                       [](int64_t v, const IdRun& r) { return v < r.global; });
-            if (it == runs.begin()) return false;
-            --it;
-            return id < it->global + it->count;
-        };
-        std::vector<int64_t> ids;
-        for (const auto& hex : out.mesh.hexes)
+    // 6. Of the other ranks' nodes indexed in step 3b, the ones this rank's hexes use:
+    //    their ids (ascending) and keys, indexed right after the rank's own nodes.
+    void keepForeignNodes(RefineOutput& out, size_t ownEnd, size_t localEnd) const {
+        std::vector<uint8_t> used(localEnd - ownEnd, 0);
+        for (const auto& hex : out.mesh.hexes)  // one pass, no atomics: the marks are bytes
             for (uint32_t n : hex)
-                if (!mine(int64_t(n))) ids.push_back(int64_t(n));
-        std::sort(ids.begin(), ids.end());
-        ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
-        std::vector<Key> keys(ids.size());
-        std::vector<uint8_t> found(ids.size(), 0);
-        auto record = [&](int64_t id, const Key& k) {
-            auto it = std::lower_bound(ids.begin(), ids.end(), id);
-            if (it != ids.end() && *it == id) {
-                keys[size_t(it - ids.begin())] = k;
-                found[size_t(it - ids.begin())] = 1;
-            }
-        };
-        for (size_t i = 0; i < orphans_.size(); ++i) record(orphanBase_ + int64_t(i), orphans_[i]);
-        for (const FinalLevel& lv : levels_) {
-            openvdb::tree::LeafManager<const Int32Tree> lm(*lv.slots.tree);
-            for (size_t i = 0; i < lm.leafCount(); ++i) {
-                if (lv.ownedLeaf[i]) continue;
-                for (auto it = lm.leaf(i).cbeginValueOn(); it; ++it) {
-                    const uint32_t base = lv.nodeBase[size_t(*it)];
-                    if (base == kUnsetId) continue;
-                    const Coord c = it.getCoord();
-                    const Pattern& P = patternOf(lv, *it);
-                    const auto& claimed = P.claimed[flagsOf(c, lv.cells)];
-                    for (size_t k = 0; k < claimed.size(); ++k)
-                        record(int64_t(base) + int64_t(k), globalKey(lv.L, c, P.nodes[claimed[k]]));
+                if (n >= ownEnd) {
+                    if (n >= localEnd) throw InternalError("assembly: a hex of rank " + std::to_string(part_.rank) +
+                                                           " uses a node index past its nodes");
+                    used[n - ownEnd] = 1;
                 }
+        struct Foreign {
+            int64_t id;
+            uint32_t index;  // step 3b's
+            Key key;
+        };
+        std::vector<Foreign> kept;
+        for (const Candidates& c : candidates_)
+            for (int64_t k = 0; k < c.count; ++k) {
+                const size_t at = size_t(c.local + k);
+                if (!used[at - ownEnd]) continue;
+                Key key;
+                if (c.level < 0) {
+                    key = orphans_[size_t(k)];
+                } else {
+                    const FinalLevel& lv = levels_[size_t(c.level)];
+                    const Pattern& P = patternOf(lv, c.slot);
+                    key = globalKey(lv.L, c.cell, P.nodes[P.claimed[flagsOf(c.cell, lv.cells)][size_t(k)]]);
+                }
+                kept.push_back({c.id + k, uint32_t(at), key});
             }
+        std::sort(kept.begin(), kept.end(), [](const Foreign& a, const Foreign& b) { return a.id < b.id; });
+        std::vector<uint32_t> to(localEnd - ownEnd, kUnsetId);
+        out.foreignIds.resize(kept.size());
+        out.foreignKeys.resize(kept.size());
+        for (size_t j = 0; j < kept.size(); ++j) {
+            if (j > 0 && kept[j].id == kept[j - 1].id)
+                throw InternalError("assembly: rank " + std::to_string(part_.rank) + " indexes node " +
+                                    std::to_string(kept[j].id) + " twice");
+            to[kept[j].index - ownEnd] = uint32_t(ownEnd + j);
+            out.foreignIds[j] = kept[j].id;
+            out.foreignKeys[j] = kept[j].key;
         }
-        for (size_t i = 0; i < ids.size(); ++i)
-            if (!found[i]) throw InternalError("assembly: node " + std::to_string(ids[i]) + " of a hex of rank " +
-                                               std::to_string(part_.rank) + " has no key on this rank");
-        out.foreignIds = std::move(ids);
-        out.foreignKeys = std::move(keys);
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, out.mesh.hexes.size()), [&](const auto& r) {
+            for (size_t h = r.begin(); h != r.end(); ++h)
+                for (uint32_t& n : out.mesh.hexes[h])
+                    if (n >= ownEnd) n = to[n - ownEnd];
+        });
     }
 
 private:
+    // A run of step 3b's indices: a ghost cell's claimed nodes, or (level -1) the orphans.
+    struct Candidates {
+        int64_t local, id, count;
+        int level;
+        int32_t slot;
+        Coord cell;
+    };
+
     static void addRun(std::vector<IdRun>& runs, int64_t global, int64_t local, int64_t count) {
         if (count == 0) return;
         if (!runs.empty() && runs.back().global + runs.back().count == global &&
@@ -708,7 +766,9 @@ private:
     const Partition& part_;
     std::vector<const Pattern*> byId_;
     std::vector<Key> orphans_;
-    int64_t orphanBase_ = 0;
+    int64_t orphanBase_ = 0;  // the first orphan's id in the whole mesh
+    int64_t orphanAt_ = 0;    // and its index on this rank
+    std::vector<Candidates> candidates_;
 };
 
 // The level stats of every rank added up (each counted its owned cells and nodes).

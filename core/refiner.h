@@ -37,17 +37,21 @@ struct IdRun {
 };
 
 struct RefineOutput {
-    HexMesh mesh;  // a rank's part: its owned cells' hexes and nodes, with global node ids
+    // A rank's part: its owned cells' hexes and nodes. The hexes index this rank's nodes:
+    // [0, nodes.size()) its own, then foreignIds' in their order. One rank: the whole
+    // mesh, indices = ids.
+    HexMesh mesh;
     BigVector<float> scaledJacobian;  // per hex
     RefineReport report;              // counts summed over every rank
-    // Where the part sits in the whole mesh; empty when the part is the whole mesh.
+    // Where the part sits in the whole mesh (64-bit ids); empty when the part is the whole
+    // mesh. The ids start at Partition::idOffset.
     std::vector<IdRun> nodeRuns, hexRuns;
     int64_t totalNodes = 0, totalHexes = 0;
     // Node ids from orphanBase up are the 3-template orphans (numbered last), which rank 0
     // holds wherever they are.
     int64_t orphanBase = 0;
-    // With Partition::pieceNodes: the other ranks' nodes that this rank's hexes use
-    // (global ids, sorted) and their keys, so that the part can stand alone as a file.
+    // Distributed: the other ranks' nodes that this rank's hexes use (global ids, sorted)
+    // and their keys, so that the part can stand alone as a file.
     std::vector<int64_t> foreignIds;
     std::vector<Key> foreignKeys;
 };

@@ -72,8 +72,8 @@ struct NonManifoldAll {
 };
 NonManifoldAll nonManifoldEdges(const Partition& part, const FePiece& piece);
 
-// `piece` is dist::pieceOf a rank's part (Partition::pieceNodes set for the refinement),
-// `inside` per piece hex as for buildFeModel; `foreign` are the part's foreignIds.
+// `piece` is dist::pieceOf a rank's part, `inside` per piece hex as for buildFeModel;
+// `foreign` are the part's foreignIds.
 FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::vector<int64_t>& foreign,
                      const std::vector<uint8_t>& inside, Keep keep, BlockMode blocks);
 

@@ -23,16 +23,43 @@ void putRuns(Bytes& b, const std::vector<IdRun>& runs) {
     for (const IdRun& r : runs) put(b, r);
 }
 
-Bytes packPart(const RefineOutput& out) {
+// The runs with the whole mesh's ids counted from 0.
+std::vector<IdRun> fromZero(std::vector<IdRun> runs, int64_t offset) {
+    for (IdRun& r : runs) r.global -= offset;
+    return runs;
+}
+
+// The part's hexes (which index the rank's nodes, core/refiner.h) with the whole mesh's
+// node ids counted from 0.
+BigVector<std::array<uint32_t, 8>> wholeMeshHexes(const Partition& part, const RefineOutput& out) {
+    const size_t own = out.mesh.nodes.size();
+    std::vector<int64_t> idOf(own + out.foreignIds.size());
+    for (const IdRun& r : out.nodeRuns)
+        for (int64_t k = 0; k < r.count; ++k) idOf[size_t(r.local + k)] = r.global + k - part.idOffset;
+    for (size_t j = 0; j < out.foreignIds.size(); ++j) idOf[own + j] = out.foreignIds[j] - part.idOffset;
+    BigVector<std::array<uint32_t, 8>> hexes(out.mesh.hexes.size());
+    for (size_t h = 0; h < hexes.size(); ++h)
+        for (int v = 0; v < 8; ++v) {
+            const uint32_t n = out.mesh.hexes[h][size_t(v)];
+            if (n >= idOf.size() || idOf[n] < 0 || idOf[n] >= int64_t(UINT32_MAX))
+                throw InternalError("join: a hex of rank " + std::to_string(part.rank) +
+                                    " uses a node the whole mesh cannot index");
+            hexes[h][size_t(v)] = uint32_t(idOf[n]);
+        }
+    return hexes;
+}
+
+Bytes packPart(const Partition& part, const RefineOutput& out) {
     Bytes b;
     // One allocation: growing a vector of this size copies it and touches its pages twice.
     const size_t nh = out.mesh.hexes.size();
     b.reserve(64 + (out.nodeRuns.size() + out.hexRuns.size()) * sizeof(IdRun) + out.mesh.nodes.size() * sizeof(Key) +
               nh * (sizeof(std::array<uint32_t, 8>) + 2 + sizeof(float)) + 5 * 8);
-    putRuns(b, out.nodeRuns);
-    putRuns(b, out.hexRuns);
+    putRuns(b, fromZero(out.nodeRuns, part.idOffset));
+    putRuns(b, fromZero(out.hexRuns, part.idOffset));
     putArray(b, out.mesh.nodes.data(), out.mesh.nodes.size());
-    putArray(b, out.mesh.hexes.data(), out.mesh.hexes.size());
+    const auto hexes = wholeMeshHexes(part, out);
+    putArray(b, hexes.data(), hexes.size());
     putArray(b, out.mesh.level.data(), out.mesh.level.size());
     putArray(b, out.mesh.origin.data(), out.mesh.origin.size());
     putArray(b, out.scaledJacobian.data(), out.scaledJacobian.size());
@@ -123,15 +150,17 @@ void joinOnRoot(const Partition& part, RefineOutput& out) {
             }
         };
         int64_t unused = 0;
-        place(out.mesh.nodes, whole.mesh.nodes, out.nodeRuns, nodesFilled);
-        place(out.mesh.hexes, whole.mesh.hexes, out.hexRuns, hexesFilled);
-        place(out.mesh.level, whole.mesh.level, out.hexRuns, unused);
-        place(out.mesh.origin, whole.mesh.origin, out.hexRuns, unused);
-        place(out.scaledJacobian, whole.scaledJacobian, out.hexRuns, unused);
+        const std::vector<IdRun> nodeRuns = fromZero(out.nodeRuns, part.idOffset),
+                                 hexRuns = fromZero(out.hexRuns, part.idOffset);
+        place(out.mesh.nodes, whole.mesh.nodes, nodeRuns, nodesFilled);
+        place(wholeMeshHexes(part, out), whole.mesh.hexes, hexRuns, hexesFilled);
+        place(out.mesh.level, whole.mesh.level, hexRuns, unused);
+        place(out.mesh.origin, whole.mesh.origin, hexRuns, unused);
+        place(out.scaledJacobian, whole.scaledJacobian, hexRuns, unused);
     }
     for (int r = 1; r < comm.size(); ++r) {
         std::vector<std::pair<int, Bytes>> sends;
-        if (comm.rank() == r) sends.emplace_back(0, packPart(out));
+        if (comm.rank() == r) sends.emplace_back(0, packPart(part, out));
         std::vector<int> from;
         if (root) from.push_back(r);
         const std::vector<Bytes> got = comm.exchange(sends, from);

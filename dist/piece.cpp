@@ -66,21 +66,13 @@ MeshPiece makePiece(const RefineOutput& part, RefineOutput* own) {
     order = {};
     ownIds = {};
     if (own) own->mesh.nodes = {};
-    const auto& runs = part.nodeRuns;
-    auto local = [&](size_t h, uint32_t gid) {
-        const int64_t g = int64_t(gid);
-        if (runs.empty()) {  // a whole mesh: its ids are its local indices
-            if (g < int64_t(own_)) return pos[size_t(g)];
-        } else {
-            auto r = std::upper_bound(runs.begin(), runs.end(), g, [](int64_t v, const IdRun& x) { return v < x.global; });
-            if (r != runs.begin() && g < (r - 1)->global + (r - 1)->count)
-                return pos[size_t((r - 1)->local + (g - (r - 1)->global))];
-        }
-        auto it = std::lower_bound(part.foreignIds.begin(), part.foreignIds.end(), g);
-        if (it == part.foreignIds.end() || *it != g)
-            throw InternalError("piece: hex " + std::to_string(p.hexIds[h]) + " uses node " + std::to_string(g) +
-                                ", which this rank neither owns nor knows");
-        return pos[own_ + size_t(it - part.foreignIds.begin())];
+    // The part's hexes index its own nodes, then its foreign ones (core/refiner.h).
+    const size_t known = pos.size();
+    auto local = [&](size_t h, uint32_t n) {
+        if (n >= known)
+            throw InternalError("piece: hex " + std::to_string(p.hexIds[h]) + " uses node index " + std::to_string(n) +
+                                " of " + std::to_string(known) + " this rank holds");
+        return pos[n];
     };
     if (own) {
         p.mesh.hexes = std::move(own->mesh.hexes);

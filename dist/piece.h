@@ -1,6 +1,6 @@
 // piece.h: one rank's part of the mesh as a mesh of its own, for per-rank files.
 //
-// A rank's hexes reference nodes by global id; some of those nodes belong to other ranks
+// A rank's hexes index its own nodes and, after them, nodes other ranks own
 // (RefineOutput::foreignIds). A piece holds the rank's hexes and every node they use,
 // renumbered locally in increasing global id, with each node's and hex's global id, so
 // that a solver (or a test) can put the pieces back together by id. No MPI here.

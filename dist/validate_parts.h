@@ -17,7 +17,7 @@
 
 namespace hexrefine::dist {
 
-// `out` is the rank's part (Partition::pieceNodes set for the refinement); the result
+// `out` is the rank's part; the result
 // is complete on rank 0.
 ValidationReport validateParts(const Partition& part, const RefineOutput& out, ValidateOptions options);
 

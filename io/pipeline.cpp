@@ -221,7 +221,6 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
     // A distributed run gathers no mesh: the report's figures come from the ranks' parts
     // by exact reductions.
     const bool whole = stage::writesFromWholeMesh(s, part.distributed());
-    part.pieceNodes = ownFiles || s.validate || !whole;
     if (comm) comm->inLockstep = true;
     RankSummary me;
     me.lo = part.owned().lo;

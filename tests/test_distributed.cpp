@@ -40,6 +40,9 @@ struct Case {
     RefinementTargets targets;
     std::vector<CellBox> boxes;
     int threads = 1;
+    // The refinement's first id (Partition::idOffset): past 2^32 on a third of the cases,
+    // so that every id of the distributed stages takes its 64-bit path on a small mesh.
+    int64_t idOffset = 0;
     std::string what;
 };
 
@@ -91,6 +94,10 @@ Case randomCase(uint64_t seed) {
         c.what = "decomp " + std::to_string(parts[0]) + "," + std::to_string(parts[1]) + "," + std::to_string(parts[2]);
     }
     c.threads = int(uni(1, 2));
+    if (seed % 3 == 1) {
+        c.idOffset = (int64_t(5) << 31) + int64_t(seed % 1000) * 7;
+        c.what += " ids from " + std::to_string(c.idOffset);
+    }
     c.what += " threads " + std::to_string(c.threads) + " dims " + std::to_string(c.grid.dims[0]) + "x" +
               std::to_string(c.grid.dims[1]) + "x" + std::to_string(c.grid.dims[2]) + " levels " +
               std::to_string(levels);
@@ -106,6 +113,7 @@ RefineOutput distributed(const Case& c, int64_t* bytesSent = nullptr) {
         part.rank = comm.rank();
         part.comm = &comm;
         part.dims = c.grid.dims;
+        part.idOffset = c.idOffset;
         RefineOptions ro;
         ro.threads = c.threads;
         RefineOutput out = refine(c.grid, c.targets, ro, nullptr, &part);
@@ -119,7 +127,7 @@ RefineOutput distributed(const Case& c, int64_t* bytesSent = nullptr) {
     return root;
 }
 
-// This rank's part of a case, with the nodes a piece needs (Partition::pieceNodes),
+// This rank's part of a case,
 // refined with the case's threads.
 RefineOutput refinePart(const Case& c, const Partition& part) {
     RefineOptions ro;
@@ -190,7 +198,7 @@ TEST(Distributed, LowQualityCellsFromThePartsAreTheWholeMeshs) {
         low += !want.empty();
         std::vector<std::pair<int64_t, float>> got;
         dist::runRanks(int(c.boxes.size()), [&](Comm& comm) {
-            Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
+            Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, c.idOffset};
             const RefineOutput out = refinePart(c, part);
             const dist::MeshPiece piece = dist::pieceOf(out);
             auto mine = lowQualityCells(piece.mesh, piece.scaledJacobian, c.grid.dims, part.owned());
@@ -252,7 +260,7 @@ TEST(Distributed, DisagreeingNeighboursAreAnInternalError) {
                                     part.comm = &comm;
                                     Int32Tree slots(-1);
                                     // Rank 1 sees one ghost cell more than rank 0 owns.
-                                    std::vector<uint32_t> values{0, 1};
+                                    std::vector<int64_t> values{0, 1};
                                     if (comm.rank() == 0) slots.setValue(Coord(7, 0, 0), 0);
                                     else {
                                         slots.setValue(Coord(7, 0, 0), 0);
@@ -407,6 +415,7 @@ void expectPiecesMakeTheModel(const FeModel& M, const std::vector<dist::FePiece>
 // one-rank piece is the serial model itself.
 TEST(Distributed, FePiecesMakeTheSerialFeModel) {
     int shared = 0, nonManifold = 0;
+    std::atomic<int> wide{0};  // pieces whose refinement ids passed 2^32
     for (uint64_t seed = 0; seed < uint64_t(scaled(120, 8)); ++seed) {
         const Case c = randomCase(seed + 1000);
         std::mt19937_64 rng(seed);
@@ -428,7 +437,7 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
         } catch (const InputError&) {  // keeps nothing: so must every rank say
             EXPECT_THROW(dist::runRanks(int(c.boxes.size()),
                                         [&](Comm& comm) {
-                                            Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
+                                            Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, c.idOffset};
                                             const RefineOutput out = refine(c.grid, c.targets, ro, nullptr, &part);
                                             const dist::MeshPiece piece = dist::pieceOf(out);
                                             dist::buildFePiece(part, piece, out.foreignIds,
@@ -449,9 +458,13 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
         std::vector<dist::FePiece> pieces(c.boxes.size());
         dist::NonManifoldAll edges;
         dist::runRanks(int(c.boxes.size()), [&](Comm& comm) {
-            Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
+            Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, c.idOffset};
             const RefineOutput out = refinePart(c, part);
             const dist::MeshPiece piece = dist::pieceOf(out);
+            if (!piece.nodeIds.empty()) {
+                EXPECT_GE(piece.nodeIds.front(), c.idOffset) << what;
+                wide += piece.nodeIds.back() > int64_t(UINT32_MAX);
+            }
             {  // the piece that takes the part's arrays over is the same
                 RefineOutput copy = out;
                 const dist::MeshPiece moved = dist::pieceOf(std::move(copy));
@@ -488,6 +501,7 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
         for (const dist::FePiece& p : pieces) shared += !p.share.nodeMaps.empty();
     }
     EXPECT_GT(shared, 0) << "no piece shared a node: the maps were never exercised";
+    EXPECT_GT(wide, 0) << "no case numbered past 2^32: the 64-bit ids were never exercised";
     EXPECT_GT(nonManifold, 0) << "no case had a non-manifold edge: their count was never checked";
 }
 
@@ -550,7 +564,7 @@ TEST(Distributed, JoinedFilesStreamedFromThePiecesAreTheSerialFiles) {
         SliceImage gotSlice;
         std::vector<int64_t> peak(5, 0);
         dist::runRanks(int(c.boxes.size()), [&](Comm& comm) {
-            Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
+            Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, c.idOffset};
             const RefineOutput out = refinePart(c, part);
             const dist::MeshPiece piece = dist::pieceOf(out);
             const dist::FePiece fe =
@@ -623,17 +637,16 @@ void expectValidationOfParts(const Case& c, bool breakHex, const std::string& wh
     int64_t brokenHex = -1;  // global id
     ValidationReport d;
     dist::runRanks(int(c.boxes.size()), [&](Comm& comm) {
-        Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, true};
+        Partition part{c.boxes, comm.rank(), &comm, c.grid.dims, c.idOffset};
         RefineOutput out = refine(c.grid, c.targets, ro, nullptr, &part);
         if (breakHex && comm.rank() == 1) {
             const dist::MeshPiece piece = dist::pieceOf(out);
-            auto foreign = [&](uint32_t n) {
-                return std::binary_search(out.foreignIds.begin(), out.foreignIds.end(), int64_t(n));
-            };
+            // The part's hexes index its own nodes, then the foreign ones.
+            auto foreign = [&](uint32_t n) { return n >= out.mesh.nodes.size(); };
             for (size_t h = 0; h < out.mesh.hexCount() && brokenHex < 0; ++h)
                 if (std::any_of(out.mesh.hexes[h].begin(), out.mesh.hexes[h].end(), foreign)) {
                     std::swap(out.mesh.hexes[h][0], out.mesh.hexes[h][6]);
-                    brokenHex = piece.hexIds[h];
+                    brokenHex = piece.hexIds[h] - c.idOffset;
                 }
         }
         ValidateOptions vo;
