@@ -299,6 +299,13 @@ FeModel buildFeModelPiece(const HexMesh& in, const BigVector<float>& sj, const s
     return build({in, sj}, inside, keep, mode, &piece);
 }
 
+FeModel buildFeModelPiece(HexMesh&& in, BigVector<float>&& sj, const std::vector<uint8_t>& inside, Keep keep,
+                          BlockMode mode, FePieceContext& piece) {
+    FeModel m = build({in, sj, &in, &sj}, inside, keep, mode, &piece);
+    in = HexMesh{};
+    return m;
+}
+
 NonManifoldEdges nonManifoldEdges(const FeModel& m) {
     NonManifoldEdges out;
     const SideSet* boundary = nullptr;

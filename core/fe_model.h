@@ -69,6 +69,9 @@ struct FePieceContext {
 };
 FeModel buildFeModelPiece(const HexMesh& mesh, const BigVector<float>& sj, const std::vector<uint8_t>& inside,
                           Keep keep, BlockMode blocks, FePieceContext& piece);
+// The same, freeing each of the mesh's arrays once copied (as the serial buildFeModel).
+FeModel buildFeModelPiece(HexMesh&& mesh, BigVector<float>&& sj, const std::vector<uint8_t>& inside, Keep keep,
+                          BlockMode blocks, FePieceContext& piece);
 
 const char* keepName(Keep k);
 

@@ -79,10 +79,10 @@ std::vector<int64_t> orderedScan(const Partition& part, const std::vector<int64_
     return out;
 }
 
-}  // namespace
-
-FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::vector<int64_t>& foreign,
-                     const std::vector<uint8_t>& inside, Keep keep, BlockMode mode) {
+// With `own` (the piece itself), the model takes the piece's mesh arrays over: nothing
+// below the model's build reads them.
+FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, const std::vector<int64_t>& foreign,
+              const std::vector<uint8_t>& inside, Keep keep, BlockMode mode) {
     const HexMesh& mesh = piece.mesh;
     const size_t nh = mesh.hexCount(), nn = mesh.nodes.size();
     const int me = part.rank, u = mesh.unitShift;
@@ -133,49 +133,31 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
     }
     std::sort(ctx.cutSurface.begin(), ctx.cutSurface.end());
 
-    FePiece out;
-    FeModel& m = out.model;
-    m = buildFeModelPiece(mesh, piece.scaledJacobian, inside, keep, mode, ctx);
-    FeShare& sh = out.share;
-    sh.rank = me;
-    sh.ranks = int(part.boxes.size());
-    const size_t mn = m.mesh.nodes.size(), mh = m.mesh.hexCount();
-
     // --- hex ids in the whole model: block start + kept hexes of that block before it -----
+    // Per piece hex, before the model takes the levels over.
+    std::vector<int64_t> hexIdOf(nh, -1);
     {
         std::vector<int64_t> keys, counts;  // per run of consecutive original ids
-        std::vector<size_t> runOf(nh);
+        auto runStarts = [&](size_t h) { return h == 0 || piece.hexIds[h] != piece.hexIds[h - 1] + 1; };
         for (size_t h = 0; h < nh; ++h) {
-            if (h == 0 || piece.hexIds[h] != piece.hexIds[h - 1] + 1) {
+            if (runStarts(h)) {
                 keys.push_back(piece.hexIds[h]);
                 counts.resize(counts.size() + nBlocks, 0);
             }
-            runOf[h] = keys.size() - 1;
-            if (isKept(h)) ++counts[runOf[h] * nBlocks + blockOf(h)];
+            if (isKept(h)) ++counts[(keys.size() - 1) * nBlocks + blockOf(h)];
         }
         std::vector<int64_t> totals;
-        const std::vector<int64_t> start = orderedScan(part, keys, counts, nBlocks, totals);
+        std::vector<int64_t> next = orderedScan(part, keys, counts, nBlocks, totals);  // per run and block
         std::vector<int64_t> blockBegin(nBlocks, 0);
         for (size_t b = 1; b < nBlocks; ++b) blockBegin[b] = blockBegin[b - 1] + totals[b - 1];
-        std::vector<int64_t> next = start;  // per run and block: the next hex's offset
-        std::vector<int64_t> idOf(nh, -1);
-        for (size_t h = 0; h < nh; ++h)
+        for (size_t h = 0, run = 0; h < nh; ++h) {
+            if (h > 0 && runStarts(h)) ++run;
             if (isKept(h)) {
                 const size_t b = blockOf(h);
-                idOf[h] = blockBegin[b] + next[runOf[h] * nBlocks + b]++;
+                hexIdOf[h] = blockBegin[b] + next[run * nBlocks + b]++;
             }
-        sh.hexIds.resize(mh);
-        for (size_t i = 0; i < mh; ++i) sh.hexIds[i] = idOf[ctx.hexOrder[i]];
-        sh.globalHexes = keptTotal;
-        for (const ElementBlock& b : m.blocks) sh.blockCounts.push_back(blockTotals[size_t(b.id - 1)]);
+        }
     }
-
-    // --- 2. kept nodes to their owners, with their node-set bits --------------------------
-    std::vector<uint8_t> bits(mn, 0);  // per model node
-    for (size_t k = 0; k < m.nodeSets.size() && k < 8; ++k)
-        for (uint32_t n : m.nodeSets[k].nodes) bits[n] |= uint8_t(1u << k);
-    const size_t nSets = m.nodeSets.size();
-    if (nSets > 8) throw InternalError("more node sets than a byte of bits");
     // Which piece nodes are other ranks': both lists ascend, so one merge pass.
     std::vector<uint8_t> foreignNode(nn, 0);
     for (size_t pn = 0, j = 0; pn < nn && j < foreign.size(); ++pn) {
@@ -183,24 +165,53 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
         foreignNode[pn] = j < foreign.size() && foreign[j] == piece.nodeIds[pn];
     }
     auto isForeign = [&](size_t pn) { return foreignNode[pn] != 0; };
-    // Owned piece nodes: whether this rank keeps them, the other ranks that do (sorted
-    // (node, rank) pairs: few), and their bits over all ranks.
-    std::vector<uint8_t> usedHere(nn, 0), allBits(nn, 0);
+    // The nodes of this rank's kept hexes (the model's nodes), and the keys of the owned
+    // nodes that none of them uses (another rank's hexes may: few), which the model drops.
+    std::vector<uint8_t> usedHere(nn, 0);
+    for (size_t h = 0; h < nh; ++h)
+        if (isKept(h))
+            for (uint32_t n : mesh.hexes[h]) usedHere[n] = 1;
+    std::vector<std::pair<uint32_t, Key>> unusedOwned;
+    for (size_t pn = 0; pn < nn; ++pn)
+        if (!usedHere[pn] && !isForeign(pn)) unusedOwned.push_back({uint32_t(pn), mesh.nodes[pn]});
+
+    FePiece out;
+    FeModel& m = out.model;
+    if (own) m = buildFeModelPiece(std::move(own->mesh), std::move(own->scaledJacobian), inside, keep, mode, ctx);
+    else m = buildFeModelPiece(mesh, piece.scaledJacobian, inside, keep, mode, ctx);
+    FeShare& sh = out.share;
+    sh.rank = me;
+    sh.ranks = int(part.boxes.size());
+    const size_t mn = m.mesh.nodes.size(), mh = m.mesh.hexCount();
+    sh.hexIds.resize(mh);
+    for (size_t i = 0; i < mh; ++i) sh.hexIds[i] = hexIdOf[ctx.hexOrder[i]];
+    hexIdOf = {};
+    sh.globalHexes = keptTotal;
+    for (const ElementBlock& b : m.blocks) sh.blockCounts.push_back(blockTotals[size_t(b.id - 1)]);
+
+    // --- 2. kept nodes to their owners, with their node-set bits --------------------------
+    std::vector<uint8_t> bits(mn, 0);  // per model node
+    for (size_t k = 0; k < m.nodeSets.size() && k < 8; ++k)
+        for (uint32_t n : m.nodeSets[k].nodes) bits[n] |= uint8_t(1u << k);
+    const size_t nSets = m.nodeSets.size();
+    if (nSets > 8) throw InternalError("more node sets than a byte of bits");
+    // Owned piece nodes: the other ranks that keep them (sorted (node, rank) pairs: few),
+    // and their bits over all ranks.
+    std::vector<uint8_t> allBits(nn, 0);
     std::vector<std::pair<uint32_t, int32_t>> remote;
-    std::vector<int> ownerOfModel(mn, me);
+    sh.nodeOwner.assign(mn, me);
     std::map<int, std::vector<uint32_t>> asked;  // owner -> model nodes asked, in order
     {
         std::map<int, Bytes> req;
         for (size_t i = 0; i < mn; ++i) {
             const uint32_t pn = ctx.nodeOrder[i];
             if (!isForeign(pn)) {
-                usedHere[pn] = 1;
                 allBits[pn] |= bits[i];
                 continue;
             }
-            const int o = ownerOfNode(part, mesh.nodes[pn], u, piece.nodeIds[pn], piece.orphanBase);
+            const int o = ownerOfNode(part, m.mesh.nodes[i], u, piece.nodeIds[pn], piece.orphanBase);
             if (o == me) throw InternalError("a node this rank owns is listed as another rank's");
-            ownerOfModel[i] = o;
+            sh.nodeOwner[i] = o;
             asked[o].push_back(uint32_t(i));
             put(req[o], piece.nodeIds[pn]);
             put(req[o], bits[i]);
@@ -240,32 +251,52 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
 
         // Owned nodes some rank keeps, numbered by runs of consecutive original ids.
         std::vector<int64_t> keys, counts;
-        std::vector<size_t> runOf(nn, 0);
-        int64_t last = -2;
-        for (size_t pn = 0; pn < nn; ++pn) {
-            if (isForeign(pn)) continue;
-            if (piece.nodeIds[pn] != last + 1) {
-                keys.push_back(piece.nodeIds[pn]);
-                counts.push_back(0);
+        {
+            int64_t last = -2;
+            for (size_t pn = 0; pn < nn; ++pn) {
+                if (isForeign(pn)) continue;
+                if (piece.nodeIds[pn] != last + 1) {
+                    keys.push_back(piece.nodeIds[pn]);
+                    counts.push_back(0);
+                }
+                last = piece.nodeIds[pn];
+                if (keptAnywhere(uint32_t(pn))) ++counts.back();
             }
-            last = piece.nodeIds[pn];
-            runOf[pn] = keys.size() - 1;
-            if (keptAnywhere(uint32_t(pn))) ++counts.back();
         }
         std::vector<int64_t> totals;
-        std::vector<int64_t> next = orderedScan(part, keys, counts, 1, totals);
+        std::vector<int64_t> next = orderedScan(part, keys, counts, 1, totals);  // per run
         sh.globalNodes = totals[0];
         std::vector<int64_t> idOf(nn, -1);
-        for (size_t pn = 0; pn < nn; ++pn)
-            if (!isForeign(pn) && keptAnywhere(uint32_t(pn))) idOf[pn] = next[runOf[pn]]++;
+        {
+            int64_t last = -2;
+            size_t run = 0;
+            for (size_t pn = 0, seen = 0; pn < nn; ++pn) {
+                if (isForeign(pn)) continue;
+                if (piece.nodeIds[pn] != last + 1 && seen++ > 0) ++run;
+                last = piece.nodeIds[pn];
+                if (keptAnywhere(uint32_t(pn))) idOf[pn] = next[run]++;
+            }
+        }
         const size_t owns = size_t(std::count_if(idOf.begin(), idOf.end(), [](int64_t v) { return v >= 0; }));
         sh.owned.ids.reserve(owns);
         sh.owned.keys.reserve(owns);
         sh.owned.setBits.reserve(owns);
+        // A node's key from the model (model nodes ascend with piece nodes) or, where no
+        // kept hex here uses it, from the keys kept aside.
+        size_t mi = 0, ui = 0;
         for (size_t pn = 0; pn < nn; ++pn)
             if (idOf[pn] >= 0) {
                 sh.owned.ids.push_back(idOf[pn]);
-                sh.owned.keys.push_back(mesh.nodes[pn]);
+                if (usedHere[pn]) {
+                    while (mi < mn && ctx.nodeOrder[mi] < pn) ++mi;
+                    if (mi == mn || ctx.nodeOrder[mi] != pn) throw InternalError("a kept node is not in the model");
+                    sh.owned.keys.push_back(m.mesh.nodes[mi]);
+                } else {
+                    while (ui < unusedOwned.size() && unusedOwned[ui].first < pn) ++ui;
+                    if (ui == unusedOwned.size() || unusedOwned[ui].first != pn)
+                        throw InternalError("an owned node's key is lost");
+                    sh.owned.keys.push_back(unusedOwned[ui].second);
+                }
                 sh.owned.setBits.push_back(allBits[pn]);
             }
         // Node sets' sizes in the whole model: counted by the owners.
@@ -305,7 +336,7 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
         };
         for (size_t i = 0; i < mn; ++i) {
             const uint32_t pn = ctx.nodeOrder[i];
-            if (ownerOfModel[i] != me) continue;
+            if (sh.nodeOwner[i] != me) continue;
             sh.nodeIds[i] = idOf[pn];
             if (remote.empty()) continue;
             for (int32_t r : usersOf(pn)) share(uint32_t(i), r);
@@ -319,7 +350,6 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
             }
             if (!rd.done()) throw InternalError("rank " + std::to_string(peers[i]) + " answered more nodes than asked");
         }
-        sh.nodeOwner.assign(ownerOfModel.begin(), ownerOfModel.end());
         for (auto& [r, nodes] : shared) {
             std::sort(nodes.begin(), nodes.end());
             sh.nodeMaps.push_back({r, std::move(nodes)});
@@ -337,6 +367,21 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
             sh.faceMaps.push_back({r, std::move(f)});
         }
     }
+    return out;
+}
+
+}  // namespace
+
+FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::vector<int64_t>& foreign,
+                     const std::vector<uint8_t>& inside, Keep keep, BlockMode blocks) {
+    return build(part, piece, nullptr, foreign, inside, keep, blocks);
+}
+
+FePiece buildFePiece(const Partition& part, MeshPiece&& piece, const std::vector<int64_t>& foreign,
+                     const std::vector<uint8_t>& inside, Keep keep, BlockMode blocks) {
+    FePiece out = build(part, piece, &piece, foreign, inside, keep, blocks);
+    piece.mesh = HexMesh{};  // what the model left of it
+    piece.scaledJacobian = {};
     return out;
 }
 

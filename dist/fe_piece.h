@@ -76,5 +76,9 @@ NonManifoldAll nonManifoldEdges(const Partition& part, const FePiece& piece);
 // `foreign` are the part's foreignIds.
 FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::vector<int64_t>& foreign,
                      const std::vector<uint8_t>& inside, Keep keep, BlockMode blocks);
+// The same, the model taking the piece's mesh and scaled Jacobians over (freed as they
+// are copied: the rank's peak holds one copy of its mesh, not two); its ids stay.
+FePiece buildFePiece(const Partition& part, MeshPiece&& piece, const std::vector<int64_t>& foreign,
+                     const std::vector<uint8_t>& inside, Keep keep, BlockMode blocks);
 
 }  // namespace hexrefine::dist

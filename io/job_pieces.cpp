@@ -157,7 +157,9 @@ std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in
     log.phase("rank's piece", t0);
     if (!sets.empty() || wantFe) {  // collective
         t0 = Clock::now();
-        fe = dist::buildFePiece(part, piece, out.foreignIds, inside, s.keep, s.blocks);
+        // The .pvtu pieces below read the piece; otherwise the model takes its mesh over.
+        fe = pvtus.empty() ? dist::buildFePiece(part, std::move(piece), out.foreignIds, inside, s.keep, s.blocks)
+                           : dist::buildFePiece(part, piece, out.foreignIds, inside, s.keep, s.blocks);
         log.phase("rank's FE piece", t0);
         const FeWriteInfo info = feWriteInfo(s, sum, in.grid);
         for (const std::string& o : sets) {

@@ -474,8 +474,20 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
                             moved.scaledJacobian == piece.scaledJacobian && copy.mesh.hexes.empty())
                     << what << " rank " << comm.rank();
             }
-            pieces[size_t(comm.rank())] =
-                dist::buildFePiece(part, piece, out.foreignIds, insideSphere(piece.mesh, centre8, r8), keep, mode);
+            const std::vector<uint8_t> in = insideSphere(piece.mesh, centre8, r8);
+            pieces[size_t(comm.rank())] = dist::buildFePiece(part, piece, out.foreignIds, in, keep, mode);
+            {  // the FE piece that takes the piece's mesh over is the same
+                dist::MeshPiece copy = piece;
+                const dist::FePiece moved = dist::buildFePiece(part, std::move(copy), out.foreignIds, in, keep, mode);
+                const dist::FePiece& p = pieces[size_t(comm.rank())];
+                EXPECT_TRUE(moved.model.mesh.nodes == p.model.mesh.nodes && moved.model.mesh.hexes == p.model.mesh.hexes &&
+                            moved.model.scaledJacobian == p.model.scaledJacobian &&
+                            moved.share.nodeIds == p.share.nodeIds && moved.share.hexIds == p.share.hexIds &&
+                            moved.share.owned.ids == p.share.owned.ids && moved.share.owned.keys == p.share.owned.keys &&
+                            moved.share.owned.setBits == p.share.owned.setBits &&
+                            moved.share.nodeOwner == p.share.nodeOwner && copy.mesh.hexes.empty())
+                    << what << " rank " << comm.rank();
+            }
             const dist::NonManifoldAll e = dist::nonManifoldEdges(part, pieces[size_t(comm.rank())]);
             if (comm.rank() == 0) edges = e;
         });
