@@ -279,10 +279,10 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
         }
         const size_t owns = size_t(std::count_if(idOf.begin(), idOf.end(), [](int64_t v) { return v >= 0; }));
         sh.owned.ids.reserve(owns);
-        sh.owned.keys.reserve(owns);
+        sh.owned.at.reserve(owns);
         sh.owned.setBits.reserve(owns);
-        // A node's key from the model (model nodes ascend with piece nodes) or, where no
-        // kept hex here uses it, from the keys kept aside.
+        // A node's key is the model's (model nodes ascend with piece nodes) or, where no
+        // kept hex here uses it, one of the keys kept aside.
         size_t mi = 0, ui = 0;
         for (size_t pn = 0; pn < nn; ++pn)
             if (idOf[pn] >= 0) {
@@ -290,12 +290,13 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
                 if (usedHere[pn]) {
                     while (mi < mn && ctx.nodeOrder[mi] < pn) ++mi;
                     if (mi == mn || ctx.nodeOrder[mi] != pn) throw InternalError("a kept node is not in the model");
-                    sh.owned.keys.push_back(m.mesh.nodes[mi]);
+                    sh.owned.at.push_back(uint32_t(mi));
                 } else {
                     while (ui < unusedOwned.size() && unusedOwned[ui].first < pn) ++ui;
                     if (ui == unusedOwned.size() || unusedOwned[ui].first != pn)
                         throw InternalError("an owned node's key is lost");
-                    sh.owned.keys.push_back(unusedOwned[ui].second);
+                    sh.owned.at.push_back(uint32_t(mn + sh.owned.extraKeys.size()));
+                    sh.owned.extraKeys.push_back(unusedOwned[ui].second);
                 }
                 sh.owned.setBits.push_back(allBits[pn]);
             }

@@ -47,11 +47,14 @@ struct FeShare {
     std::vector<uint8_t> borderNode;  // per model node: shared with another rank
     std::vector<int32_t> nodeOwner;   // per model node: the rank that numbers it
     // The nodes this rank numbers (owns, and some rank keeps; some only other ranks'
-    // hexes use): ids ascending, with their keys and their bits in the whole model's node
-    // sets. A joined file streamed from the pieces takes each node from its owner.
+    // hexes use): ids ascending, where their keys are and their bits in the whole model's
+    // node sets. A joined file streamed from the pieces takes each node from its owner.
     struct Owned {
         std::vector<int64_t> ids;
-        std::vector<Key> keys;
+        // Per node: its index in the model's nodes, or (past them) model nodes + j for
+        // extraKeys[j], a node no kept hex of this rank uses.
+        std::vector<uint32_t> at;
+        std::vector<Key> extraKeys;
         std::vector<uint8_t> setBits;  // bit k: in node set k
     } owned;
 };
@@ -60,6 +63,13 @@ struct FePiece {
     FeModel model;
     FeShare share;
 };
+
+// The key of owned node i (FeShare::Owned).
+inline const Key& ownedKey(const FePiece& p, size_t i) {
+    const uint32_t k = p.share.owned.at[i];
+    const size_t n = p.model.mesh.nodes.size();
+    return k < n ? p.model.mesh.nodes[k] : p.share.owned.extraKeys[k - n];
+}
 
 // Collective: the kept region's non-manifold boundary edges over all ranks
 // (core/fe_model.h: nonManifoldEdges), counted by the owner of each edge's lower node.

@@ -50,46 +50,49 @@ std::vector<SpreadArray> JoinedModel::arrays(const FePiece& p) {
     sideSetCounts = sh.sideSetCounts;
 
     std::vector<SpreadArray> out;
-    const auto nodeKeys = std::make_shared<const std::vector<uint64_t>>(sh.owned.ids.begin(), sh.owned.ids.end());
     for (int a = 0; a < 3; ++a)
-        out.push_back({nodeKeys, sizeof(int64_t), packEach(sizeof(int64_t), [&sh, a](size_t i, char* o) {
-                           const int64_t v = sh.owned.keys[i][a];
-                           std::memcpy(o, &v, sizeof v);
-                       })});
+        out.push_back(SpreadArray::borrowed(sh.owned.ids.data(), sh.owned.ids.size(), sizeof(int64_t),
+                                            packEach(sizeof(int64_t), [&p, a](size_t i, char* o) {
+                                                const int64_t v = ownedKey(p, i)[a];
+                                                std::memcpy(o, &v, sizeof v);
+                                            })));
     blockAt_ = out.size();
     const size_t idBytes = nodeIdBytes(wide_);
     const bool wide = wide_;
+    // A block's hexes keyed by their ids in the whole model (windows are asked from the
+    // block's first id on).
     for (size_t k = 0; k < m.blocks.size(); ++k) {
-        const uint64_t first = m.blocks[k].begin, whole = blocks[k].begin;
-        auto keys = std::make_shared<std::vector<uint64_t>>(m.blocks[k].count);
-        for (uint64_t i = 0; i < keys->size(); ++i) (*keys)[i] = uint64_t(sh.hexIds[first + i]) - whole;
-        out.push_back({keys, 8 * idBytes, packEach(8 * idBytes, [&mesh, &sh, first, idBytes, wide](size_t i, char* o) {
-                           const auto& hex = mesh.hexes[size_t(first + i)];
-                           for (int v = 0; v < 8; ++v) putNodeId(o + size_t(v) * idBytes, sh.nodeIds[hex[size_t(v)]], wide);
-                       })});
-        out.push_back({keys, 1, [&mesh, first](size_t i0, size_t i1, char* o) {
-                           for (size_t i = i0; i < i1; ++i) *o++ = char(mesh.level[size_t(first + i)]);
-                       }});
-        out.push_back({keys, 1, [&mesh, first](size_t i0, size_t i1, char* o) {
-                           for (size_t i = i0; i < i1; ++i) *o++ = char(uint8_t(mesh.origin[size_t(first + i)]));
-                       }});
-        out.push_back({keys, sizeof(float), [&m, first](size_t i0, size_t i1, char* o) {
-                           std::memcpy(o, &m.scaledJacobian[size_t(first + i0)], (i1 - i0) * sizeof(float));
-                       }});
+        const uint64_t first = m.blocks[k].begin, count = m.blocks[k].count;
+        const int64_t* ids = sh.hexIds.data() + first;
+        out.push_back(SpreadArray::borrowed(ids, count, 8 * idBytes,
+                                            packEach(8 * idBytes, [&mesh, &sh, first, idBytes, wide](size_t i, char* o) {
+                                                const auto& hex = mesh.hexes[size_t(first + i)];
+                                                for (int v = 0; v < 8; ++v)
+                                                    putNodeId(o + size_t(v) * idBytes, sh.nodeIds[hex[size_t(v)]], wide);
+                                            })));
+        out.push_back(SpreadArray::borrowed(ids, count, 1, [&mesh, first](size_t i0, size_t i1, char* o) {
+            for (size_t i = i0; i < i1; ++i) *o++ = char(mesh.level[size_t(first + i)]);
+        }));
+        out.push_back(SpreadArray::borrowed(ids, count, 1, [&mesh, first](size_t i0, size_t i1, char* o) {
+            for (size_t i = i0; i < i1; ++i) *o++ = char(uint8_t(mesh.origin[size_t(first + i)]));
+        }));
+        out.push_back(SpreadArray::borrowed(ids, count, sizeof(float), [&m, first](size_t i0, size_t i1, char* o) {
+            std::memcpy(o, &m.scaledJacobian[size_t(first + i0)], (i1 - i0) * sizeof(float));
+        }));
     }
     nodeSetAt_ = out.size();
     for (size_t k = 0; k < m.nodeSets.size(); ++k) {
         auto keys = std::make_shared<std::vector<uint64_t>>();
         for (size_t i = 0; i < sh.owned.ids.size(); ++i)
             if ((sh.owned.setBits[i] >> k) & 1) keys->push_back(uint64_t(sh.owned.ids[i]));
-        out.push_back({keys, 0, nullptr});
+        out.push_back(SpreadArray::held(std::move(keys), 0, nullptr));
     }
     sideSetAt_ = out.size();
     for (const SideSet& s : m.sideSets) {
         auto keys = std::make_shared<std::vector<uint64_t>>();
         for (const auto& [h, f] : s.sides) keys->push_back(uint64_t(sh.hexIds[h]) * 8 + f);
         std::sort(keys->begin(), keys->end());
-        out.push_back({keys, 0, nullptr});
+        out.push_back(SpreadArray::held(std::move(keys), 0, nullptr));
     }
     return out;
 }
@@ -110,21 +113,22 @@ void JoinedModel::nodePositions(int axis, uint64_t b0, uint64_t n, std::vector<d
 void JoinedModel::connectivity(size_t block, uint64_t b0, uint64_t n, std::vector<int64_t>& out) {
     const size_t idBytes = nodeIdBytes(wide_);
     raw_.resize(n * 8 * idBytes);
-    gather_.fetchDense(blockAt_ + 4 * block, b0, b0 + n, raw_.data());
+    const uint64_t at = blocks[block].begin + b0;
+    gather_.fetchDense(blockAt_ + 4 * block, at, at + n, raw_.data());
     out.resize(n * 8);
     for (uint64_t i = 0; i < n * 8; ++i) out[i] = getNodeId(raw_.data() + i * idBytes, wide_);
 }
 
 void JoinedModel::levels(size_t block, uint64_t b0, uint64_t n, std::vector<uint8_t>& out) {
-    dense(blockAt_ + 4 * block + 1, b0, n, out);
+    dense(blockAt_ + 4 * block + 1, blocks[block].begin + b0, n, out);
 }
 
 void JoinedModel::templates(size_t block, uint64_t b0, uint64_t n, std::vector<uint8_t>& out) {
-    dense(blockAt_ + 4 * block + 2, b0, n, out);
+    dense(blockAt_ + 4 * block + 2, blocks[block].begin + b0, n, out);
 }
 
 void JoinedModel::scaledJacobians(size_t block, uint64_t b0, uint64_t n, std::vector<float>& out) {
-    dense(blockAt_ + 4 * block + 3, b0, n, out);
+    dense(blockAt_ + 4 * block + 3, blocks[block].begin + b0, n, out);
 }
 
 // A set's entries come by windows of keys until n have come; a window grows while it

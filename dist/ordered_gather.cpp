@@ -15,7 +15,7 @@ namespace hexrefine::dist {
 OrderedGather::OrderedGather(Comm* comm, std::vector<SpreadArray> arrays)
     : comm_(comm && comm->size() > 1 ? comm : nullptr), arrays_(std::move(arrays)) {
     for (const SpreadArray& a : arrays_)
-        if (!std::is_sorted(a.keys->begin(), a.keys->end()))
+        if (!std::is_sorted(a.keys, a.keys + a.count))
             throw InternalError("ordered gather: a rank's keys are not ascending");
 }
 
@@ -24,16 +24,16 @@ OrderedGather::OrderedGather(Comm* comm, std::vector<SpreadArray> arrays)
 Bytes OrderedGather::reply(size_t a, uint64_t lo, uint64_t hi, bool dense) const {
     if (a >= arrays_.size()) throw InternalError("ordered gather: rank 0 asks for an array this rank does not have");
     const SpreadArray& s = arrays_[a];
-    const std::vector<uint64_t>& k = *s.keys;
-    const size_t i0 = size_t(std::lower_bound(k.begin(), k.end(), lo) - k.begin());
-    const size_t i1 = size_t(std::lower_bound(k.begin() + std::ptrdiff_t(i0), k.end(), hi) - k.begin());
+    const uint64_t* k = s.keys;
+    const size_t i0 = size_t(std::lower_bound(k, k + s.count, lo) - k);
+    const size_t i1 = size_t(std::lower_bound(k + i0, k + s.count, hi) - k);
     std::vector<uint64_t> head;
     if (dense) {
         for (size_t i = i0; i < i1; ++i)
             if (i == i0 || k[i] != k[i - 1] + 1) head.push_back(k[i]), head.push_back(1);
             else ++head.back();
     } else {
-        head.assign(k.begin() + std::ptrdiff_t(i0), k.begin() + std::ptrdiff_t(i1));
+        head.assign(k + i0, k + i1);
     }
     const uint64_t count = head.size();
     Bytes b(sizeof count + head.size() * sizeof(uint64_t) + (i1 - i0) * s.itemBytes);

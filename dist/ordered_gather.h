@@ -5,8 +5,8 @@
 // every rank lists the sort keys of its items (ascending, each key on one rank only) and
 // packs an item's bytes when asked. Rank 0 drives: for a key range [lo, hi) it asks every
 // rank at once (one broadcast), each answers with its items in the range (one gather),
-// and rank 0 gets them merged in key order. A dense array (keys 0, 1, ... with none
-// missing: nodes by id, a block's hexes) travels as runs of consecutive keys, a sparse
+// and rank 0 gets them merged in key order. A dense array (every key of the windows
+// asked on some rank: nodes by id, a block's hexes by id) travels as runs of consecutive keys, a sparse
 // one (a set) with every key. The other ranks serve the requests until rank
 // 0 says it is done. Memory on rank 0: one window's items, whatever the mesh's size; on
 // the others, the reply to one request. Collective: every rank builds the same list of
@@ -25,11 +25,35 @@
 namespace hexrefine::dist {
 
 struct SpreadArray {
-    std::shared_ptr<const std::vector<uint64_t>> keys;  // ascending; arrays may share them
+    using Pack = std::function<void(size_t i0, size_t i1, char* out)>;
+    // The items' keys, ascending: borrowed (the piece's own ids, no copy) or held here
+    // (arrays may share them).
+    const uint64_t* keys = nullptr;
+    size_t count = 0;
+    std::shared_ptr<const std::vector<uint64_t>> hold;
     size_t itemBytes = 0;
     // Packs items [i0, i1) (of keys), itemBytes each, from `out` on; called on disjoint
     // ranges from several threads at once.
-    std::function<void(size_t i0, size_t i1, char* out)> pack;
+    Pack pack;
+
+    static SpreadArray held(std::shared_ptr<const std::vector<uint64_t>> keys, size_t itemBytes, Pack pack) {
+        SpreadArray s;
+        s.keys = keys->data();
+        s.count = keys->size();
+        s.hold = std::move(keys);
+        s.itemBytes = itemBytes;
+        s.pack = std::move(pack);
+        return s;
+    }
+    // Ids of the whole model (>= 0) taken as keys where they lie.
+    static SpreadArray borrowed(const int64_t* ids, size_t count, size_t itemBytes, Pack pack) {
+        SpreadArray s;
+        s.keys = reinterpret_cast<const uint64_t*>(ids);  // the unsigned type may alias the signed
+        s.count = count;
+        s.itemBytes = itemBytes;
+        s.pack = std::move(pack);
+        return s;
+    }
 };
 
 // A pack from one item's: f(i, out) for each item of the range (one indirect call per
@@ -48,7 +72,7 @@ public:
     // one array are asked in increasing order.
     void fetch(size_t a, uint64_t lo, uint64_t hi, std::vector<uint64_t>& keys, std::vector<char>& items);
     // Rank 0: the items with keys lo, lo+1, ..., hi-1, each exactly once (a dense array:
-    // nodes by id, a block's hexes by place), into `items` ((hi - lo) * itemBytes bytes).
+    // nodes by id, a block's hexes by id), into `items` ((hi - lo) * itemBytes bytes).
     void fetchDense(size_t a, uint64_t lo, uint64_t hi, char* items);
     void finish();  // rank 0: releases the others
     void serve();   // the other ranks: answer until rank 0 finishes

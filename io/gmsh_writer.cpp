@@ -300,14 +300,15 @@ std::vector<dist::SpreadArray> quadArrays(const dist::FePiece& fe, const std::ve
     const FeModel& m = fe.model;
     const dist::FeShare& sh = fe.share;
     std::vector<dist::SpreadArray> quads(L.masks.size());
-    for (size_t e = 0; e < quads.size(); ++e) quads[e] = {std::make_shared<std::vector<uint64_t>>(), 4 * idBytes, nullptr};
+    for (size_t e = 0; e < quads.size(); ++e)
+        quads[e] = dist::SpreadArray::held(std::make_shared<std::vector<uint64_t>>(), 4 * idBytes, nullptr);
     for (const SurfaceEntity& e : local) {
         const size_t k = L.entityOf(e.sets);
         // A piece's hexes are in the whole model's order, so its sides' keys ascend as
         // they are (the gather checks it) and key i is side i.
         auto keys = std::make_shared<std::vector<uint64_t>>();
         for (const auto& [h, face] : e.sides) keys->push_back(uint64_t(sh.hexIds[h]) * 8 + face);
-        quads[k].keys = keys;
+        quads[k] = dist::SpreadArray::held(std::move(keys), 4 * idBytes, nullptr);
         quads[k].pack = dist::packEach(4 * idBytes, [&m, &sh, &e, idBytes, wide](size_t i, char* out) {
             const auto& [h, face] = e.sides[i];
             for (int c = 0; c < 4; ++c)

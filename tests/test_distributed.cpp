@@ -483,7 +483,8 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
                 EXPECT_TRUE(moved.model.mesh.nodes == p.model.mesh.nodes && moved.model.mesh.hexes == p.model.mesh.hexes &&
                             moved.model.scaledJacobian == p.model.scaledJacobian &&
                             moved.share.nodeIds == p.share.nodeIds && moved.share.hexIds == p.share.hexIds &&
-                            moved.share.owned.ids == p.share.owned.ids && moved.share.owned.keys == p.share.owned.keys &&
+                            moved.share.owned.ids == p.share.owned.ids && moved.share.owned.at == p.share.owned.at &&
+                            moved.share.owned.extraKeys == p.share.owned.extraKeys &&
                             moved.share.owned.setBits == p.share.owned.setBits &&
                             moved.share.nodeOwner == p.share.nodeOwner && copy.mesh.hexes.empty())
                     << what << " rank " << comm.rank();
