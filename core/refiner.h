@@ -38,8 +38,9 @@ struct IdRun {
 
 struct RefineOutput {
     // A rank's part: its owned cells' hexes and nodes. The hexes index this rank's nodes:
-    // [0, nodes.size()) its own, then foreignIds' in their order. One rank: the whole
-    // mesh, indices = ids.
+    // [0, nodes.size()) its own (their ids ascend with the index: leaves in the serial
+    // order, orphans last), then foreignIds' in their order. One rank: the whole mesh,
+    // indices = ids.
     HexMesh mesh;
     BigVector<float> scaledJacobian;  // per hex
     RefineReport report;              // counts summed over every rank

@@ -3,6 +3,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <cstdint>
 #include <numeric>
 #include <string>
 
@@ -20,51 +21,46 @@ MeshPiece makePiece(const RefineOutput& part, RefineOutput* own) {
     p.mesh.unitShift = part.mesh.unitShift;
     p.orphanBase = part.orphanBase;
     const size_t own_ = part.mesh.nodes.size(), nh = part.mesh.hexCount(), nf = part.foreignIds.size();
-    // Global ids of the owned nodes and hexes (identity for a whole mesh).
-    std::vector<int64_t> ownIds(own_);
-    if (part.nodeRuns.empty()) std::iota(ownIds.begin(), ownIds.end(), int64_t(0));
-    for (const IdRun& r : part.nodeRuns)
-        for (int64_t k = 0; k < r.count; ++k) ownIds[size_t(r.local + k)] = r.global + k;
     p.hexIds.resize(nh);
     if (part.hexRuns.empty()) std::iota(p.hexIds.begin(), p.hexIds.end(), int64_t(0));
     for (const IdRun& r : part.hexRuns)
         for (int64_t k = 0; k < r.count; ++k) p.hexIds[size_t(r.local + k)] = r.global + k;
-    // Every node, in increasing global id: owned ones are i < own_, foreign ones own_ + j.
-    // The owned ids are runs of consecutive ids and the foreign ones ascend: the owned
-    // nodes in the order of their runs, merged with the foreign ones (no sort of nodes).
-    auto idOf = [&](uint32_t i) { return i < own_ ? ownIds[i] : part.foreignIds[i - own_]; };
-    std::vector<uint32_t> owned;
-    owned.reserve(own_);
-    if (part.nodeRuns.empty()) {
-        for (size_t i = 0; i < own_; ++i) owned.push_back(uint32_t(i));
-    } else {
-        std::vector<IdRun> runs = part.nodeRuns;
-        std::sort(runs.begin(), runs.end(), [](const IdRun& a, const IdRun& b) { return a.global < b.global; });
-        for (const IdRun& r : runs)
-            for (int64_t k = 0; k < r.count; ++k) owned.push_back(uint32_t(r.local + k));
-        if (owned.size() != own_) throw InternalError("piece: the node runs do not cover the rank's nodes");
+    // The owned ids of the runs (identity for a whole mesh), which ascend with the local
+    // index (core/refiner.h).
+    std::vector<IdRun> runs = part.nodeRuns;
+    runs.erase(std::remove_if(runs.begin(), runs.end(), [](const IdRun& r) { return r.count <= 0; }), runs.end());
+    if (runs.empty() && own_) runs.push_back({0, 0, int64_t(own_)});
+    int64_t covered = 0;
+    for (size_t r = 0; r < runs.size(); ++r) {
+        if (runs[r].local != covered || (r > 0 && runs[r].global < runs[r - 1].global + runs[r - 1].count))
+            throw InternalError("piece: the node runs are not in the order of the rank's nodes");
+        covered += runs[r].count;
     }
-    std::vector<uint32_t> order;
-    order.reserve(own_ + nf);
-    for (size_t i = 0, j = 0; i < own_ || j < nf;) {
-        if (j == nf || (i < own_ && ownIds[owned[i]] < part.foreignIds[j])) order.push_back(owned[i++]);
-        else order.push_back(uint32_t(own_ + j++));
+    if (covered != int64_t(own_)) throw InternalError("piece: the node runs do not cover the rank's nodes");
+    // Every node, in increasing global id: the owned ones (in their order) merged with the
+    // foreign ones (ascending). pos: owned local index k -> pos[k], foreign j -> pos[own_ + j].
+    p.nodeIds.resize(own_ + nf);
+    p.mesh.nodes.resize(own_ + nf);
+    std::vector<uint32_t> pos(own_ + nf);
+    {
+        size_t i = 0, j = 0, r = 0;
+        int64_t k = 0;  // within run r
+        for (size_t o = 0; o < own_ + nf; ++o) {
+            const int64_t mine = i < own_ ? runs[r].global + k : INT64_MAX;
+            if (i < own_ && (j == nf || mine < part.foreignIds[j])) {
+                p.nodeIds[o] = mine;
+                p.mesh.nodes[o] = part.mesh.nodes[i];
+                pos[i++] = uint32_t(o);
+                if (++k == runs[r].count) ++r, k = 0;
+            } else {
+                p.nodeIds[o] = part.foreignIds[j];
+                p.mesh.nodes[o] = part.foreignKeys[j];
+                pos[own_ + j++] = uint32_t(o);
+            }
+            if (o > 0 && p.nodeIds[o] <= p.nodeIds[o - 1])
+                throw InternalError("piece: two nodes share a global id, or the foreign ids do not ascend");
+        }
     }
-    owned = {};
-    for (size_t i = 1; i < order.size(); ++i)
-        if (idOf(order[i]) <= idOf(order[i - 1])) throw InternalError("piece: two nodes share a global id, or runs overlap");
-    p.nodeIds.resize(order.size());
-    p.mesh.nodes.resize(order.size());
-    for (size_t i = 0; i < order.size(); ++i) {
-        const uint32_t k = order[i];
-        p.nodeIds[i] = idOf(k);
-        p.mesh.nodes[i] = k < own_ ? part.mesh.nodes[k] : part.foreignKeys[k - own_];
-    }
-    // Where each node went: owned local index k -> pos[k], foreign j -> pos[own_ + j].
-    std::vector<uint32_t> pos(order.size());
-    for (size_t i = 0; i < order.size(); ++i) pos[order[i]] = uint32_t(i);
-    order = {};
-    ownIds = {};
     if (own) own->mesh.nodes = {};
     // The part's hexes index its own nodes, then its foreign ones (core/refiner.h).
     const size_t known = pos.size();
