@@ -302,8 +302,8 @@ Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks
 
 // --- assembly ----------------------------------------------------------------------
 
-// A ghost cell's first node index before a neighbour sent its id (never a valid index: a
-// rank's nodes stay below UINT32_MAX).
+// A ghost cell's first node index where none is known: no neighbour sent its id, or it
+// claims no node (never a valid index: a rank's nodes stay below UINT32_MAX).
 constexpr uint32_t kUnsetId = UINT32_MAX;
 
 struct FinalLevel {
@@ -592,9 +592,10 @@ public:
                     }
                 }
             }
-            if (localEnd >= int64_t(kUnsetId))
+            // The FE stages index a rank's hexes in 32 bits too.
+            if (localEnd >= int64_t(kUnsetId) || localHexes >= int64_t(UINT32_MAX))
                 throw InputError("rank " + std::to_string(part_.rank) + "'s part of the mesh would have more than "
-                                 "4 billion nodes; run on more ranks, or use a coarser cell size");
+                                 "4 billion nodes or hexes; run on more ranks, or use a coarser cell size");
         }
 
         // 4. Node keys, written once in parallel; rank 0 holds the orphans.

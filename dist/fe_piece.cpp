@@ -166,14 +166,20 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
     }
     auto isForeign = [&](size_t pn) { return foreignNode[pn] != 0; };
     // The nodes of this rank's kept hexes (the model's nodes), and the keys of the owned
-    // nodes that none of them uses (another rank's hexes may: few), which the model drops.
+    // nodes that none of them uses, which the model drops: another rank's kept hexes may
+    // use them (usually few; most of the rank's nodes where it keeps little, but then its
+    // model is small). Freed once the owned nodes have their keys.
     std::vector<uint8_t> usedHere(nn, 0);
     for (size_t h = 0; h < nh; ++h)
         if (isKept(h))
             for (uint32_t n : mesh.hexes[h]) usedHere[n] = 1;
-    std::vector<std::pair<uint32_t, Key>> unusedOwned;
+    std::vector<uint32_t> unusedOwned;  // piece nodes, ascending
+    std::vector<Key> unusedKeys;
     for (size_t pn = 0; pn < nn; ++pn)
-        if (!usedHere[pn] && !isForeign(pn)) unusedOwned.push_back({uint32_t(pn), mesh.nodes[pn]});
+        if (!usedHere[pn] && !isForeign(pn)) {
+            unusedOwned.push_back(uint32_t(pn));
+            unusedKeys.push_back(mesh.nodes[pn]);
+        }
 
     FePiece out;
     FeModel& m = out.model;
@@ -292,14 +298,16 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
                     if (mi == mn || ctx.nodeOrder[mi] != pn) throw InternalError("a kept node is not in the model");
                     sh.owned.at.push_back(uint32_t(mi));
                 } else {
-                    while (ui < unusedOwned.size() && unusedOwned[ui].first < pn) ++ui;
-                    if (ui == unusedOwned.size() || unusedOwned[ui].first != pn)
+                    while (ui < unusedOwned.size() && unusedOwned[ui] < pn) ++ui;
+                    if (ui == unusedOwned.size() || unusedOwned[ui] != pn)
                         throw InternalError("an owned node's key is lost");
                     sh.owned.at.push_back(uint32_t(mn + sh.owned.extraKeys.size()));
-                    sh.owned.extraKeys.push_back(unusedOwned[ui].second);
+                    sh.owned.extraKeys.push_back(unusedKeys[ui]);
                 }
                 sh.owned.setBits.push_back(allBits[pn]);
             }
+        unusedOwned = {};
+        unusedKeys = {};
         // Node sets' sizes in the whole model: counted by the owners.
         std::vector<int64_t> setCounts(nSets, 0);
         for (size_t pn = 0; pn < nn; ++pn)

@@ -33,7 +33,7 @@ std::vector<IdRun> fromZero(std::vector<IdRun> runs, int64_t offset) {
 // node ids counted from 0.
 BigVector<std::array<uint32_t, 8>> wholeMeshHexes(const Partition& part, const RefineOutput& out) {
     const size_t own = out.mesh.nodes.size();
-    std::vector<int64_t> idOf(own + out.foreignIds.size());
+    std::vector<int64_t> idOf(own + out.foreignIds.size(), -1);
     for (const IdRun& r : out.nodeRuns)
         for (int64_t k = 0; k < r.count; ++k) idOf[size_t(r.local + k)] = r.global + k - part.idOffset;
     for (size_t j = 0; j < out.foreignIds.size(); ++j) idOf[own + j] = out.foreignIds[j] - part.idOffset;
@@ -128,6 +128,9 @@ std::vector<T> gatherOnRoot(Comm& comm, const std::vector<T>& mine) {
 
 void joinOnRoot(const Partition& part, RefineOutput& out) {
     if (!part.distributed()) return;
+    // The whole mesh indexes its nodes in 32 bits (every rank knows the total: all refuse).
+    if (out.totalNodes >= int64_t(UINT32_MAX) || out.totalHexes >= int64_t(UINT32_MAX))
+        throw InputError("the joined mesh would have more than 4 billion nodes or hexes; write --per-rank files");
     Comm& comm = *part.comm;
     const bool root = comm.rank() == 0;
     RefineOutput whole;

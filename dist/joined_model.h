@@ -6,7 +6,7 @@
 // keyed by their place in the whole model. Rank 0 then reads the model's arrays in
 // order (coordinates by node id, each block's hexes and cell fields by place, the sets
 // entry by entry) while the others serve(). Rank 0 holds one window at a time; every
-// other rank its piece's keys (8 bytes per node and hex). Collective: rank 0 calls
+// rank the sets' keys (the nodes' and hexes' are the share's ids, borrowed). Collective: rank 0 calls
 // finish() when its file is written.
 #pragma once
 
