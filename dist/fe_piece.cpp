@@ -138,9 +138,8 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
     std::vector<int64_t> hexIdOf(nh, -1);
     {
         std::vector<int64_t> keys, counts;  // per run of consecutive original ids
-        auto runStarts = [&](size_t h) { return h == 0 || piece.hexIds[h] != piece.hexIds[h - 1] + 1; };
         for (size_t h = 0; h < nh; ++h) {
-            if (runStarts(h)) {
+            if (h == 0 || piece.hexIds[h] != piece.hexIds[h - 1] + 1) {
                 keys.push_back(piece.hexIds[h]);
                 counts.resize(counts.size() + nBlocks, 0);
             }
@@ -151,7 +150,7 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
         std::vector<int64_t> blockBegin(nBlocks, 0);
         for (size_t b = 1; b < nBlocks; ++b) blockBegin[b] = blockBegin[b - 1] + totals[b - 1];
         for (size_t h = 0, run = 0; h < nh; ++h) {
-            if (h > 0 && runStarts(h)) ++run;
+            if (run + 1 < keys.size() && piece.hexIds[h] == keys[run + 1]) ++run;
             if (isKept(h)) {
                 const size_t b = blockOf(h);
                 hexIdOf[h] = blockBegin[b] + next[run * nBlocks + b]++;
@@ -273,15 +272,10 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
         std::vector<int64_t> next = orderedScan(part, keys, counts, 1, totals);  // per run
         sh.globalNodes = totals[0];
         std::vector<int64_t> idOf(nn, -1);
-        {
-            int64_t last = -2;
-            size_t run = 0;
-            for (size_t pn = 0, seen = 0; pn < nn; ++pn) {
-                if (isForeign(pn)) continue;
-                if (piece.nodeIds[pn] != last + 1 && seen++ > 0) ++run;
-                last = piece.nodeIds[pn];
-                if (keptAnywhere(uint32_t(pn))) idOf[pn] = next[run]++;
-            }
+        for (size_t pn = 0, run = 0; pn < nn; ++pn) {
+            if (isForeign(pn)) continue;
+            if (run + 1 < keys.size() && piece.nodeIds[pn] == keys[run + 1]) ++run;
+            if (keptAnywhere(uint32_t(pn))) idOf[pn] = next[run]++;
         }
         const size_t owns = size_t(std::count_if(idOf.begin(), idOf.end(), [](int64_t v) { return v >= 0; }));
         sh.owned.ids.reserve(owns);
@@ -388,10 +382,7 @@ FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::v
 
 FePiece buildFePiece(const Partition& part, MeshPiece&& piece, const std::vector<int64_t>& foreign,
                      const std::vector<uint8_t>& inside, Keep keep, BlockMode blocks) {
-    FePiece out = build(part, piece, &piece, foreign, inside, keep, blocks);
-    piece.mesh = HexMesh{};  // what the model left of it
-    piece.scaledJacobian = {};
-    return out;
+    return build(part, piece, &piece, foreign, inside, keep, blocks);  // the model frees the piece's mesh
 }
 
 NonManifoldAll nonManifoldEdges(const Partition& part, const FePiece& p) {

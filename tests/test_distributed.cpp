@@ -127,8 +127,7 @@ RefineOutput distributed(const Case& c, int64_t* bytesSent = nullptr) {
     return root;
 }
 
-// This rank's part of a case,
-// refined with the case's threads.
+// This rank's part of a case, refined with the case's threads.
 RefineOutput refinePart(const Case& c, const Partition& part) {
     RefineOptions ro;
     ro.threads = c.threads;
