@@ -82,6 +82,7 @@ add_library(hexrefine_core STATIC
   core/fe_model.cpp
   core/surface_check.cpp
   core/level_set.cpp
+  core/surface_level_set.cpp
   core/criteria.cpp
   core/slice.cpp
 )

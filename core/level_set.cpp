@@ -1,7 +1,6 @@
 #include "core/level_set.h"
 
 #include <openvdb/tools/Interpolation.h>
-#include <openvdb/tools/MeshToVolume.h>
 #include <openvdb/tree/LeafManager.h>
 #include <tbb/blocked_range.h>
 #include <tbb/combinable.h>
@@ -12,6 +11,7 @@
 
 #include "core/errors.h"
 #include "core/surface_check.h"
+#include "core/surface_level_set.h"
 
 namespace hexrefine {
 
@@ -33,7 +33,8 @@ std::string vec(const openvdb::Vec3d& v) {
 
 openvdb::FloatGrid::Ptr levelSetFromTriangles(const std::vector<std::array<double, 3>>& points,
                                               const std::vector<std::array<uint32_t, 3>>& triangles,
-                                              double voxelSize, double exteriorVoxels, double interiorVoxels) {
+                                              double voxelSize, double exteriorVoxels, double interiorVoxels,
+                                              const SlabPlan* plan) {
     openvdb::initialize();
     if (!(voxelSize > 0) || !std::isfinite(voxelSize))
         throw InternalError("levelSetFromTriangles: voxel size " + std::to_string(voxelSize) + " is not positive and finite");
@@ -88,10 +89,29 @@ openvdb::FloatGrid::Ptr levelSetFromTriangles(const std::vector<std::array<doubl
     tris.reserve(triangles.size());
     for (size_t i = 0; i < triangles.size(); ++i)
         if (!repeated[i]) tris.push_back(openvdb::Vec3I(triangles[i][0], triangles[i][1], triangles[i][2]));
-    openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec3I> mesh(pts, tris);
+    std::optional<SurfaceSlabs> slabs;
+    if (plan) {
+        // The index box the band can reach (3 voxels and OpenVDB's flood of 1 more) and
+        // the leaves the triangles' centroids fall in, which balance the slabs.
+        openvdb::CoordBBox active;
+        std::vector<std::array<int32_t, 3>> leaves;
+        leaves.reserve(tris.size());
+        for (const auto& t : tris) {
+            openvdb::Vec3d c(0.0);
+            for (int v = 0; v < 3; ++v) {
+                const openvdb::Vec3d p(pts[t[v]]);
+                active.expand(openvdb::Coord::floor(p) - openvdb::Coord(4));
+                active.expand(openvdb::Coord::ceil(p) + openvdb::Coord(4));
+                c += p / 3.0;
+            }
+            const openvdb::Coord l = openvdb::Coord::floor(c) & ~7;
+            leaves.push_back({l.x(), l.y(), l.z()});
+        }
+        slabs = (*plan)(active, leaves);
+    }
     openvdb::FloatGrid::Ptr grid;
     try {
-        grid = openvdb::tools::meshToVolume<openvdb::FloatGrid>(mesh, *xform, float(exteriorVoxels), float(interiorVoxels));
+        grid = surfaceLevelSet(pts, tris, *xform, float(exteriorVoxels), float(interiorVoxels), slabs ? &*slabs : nullptr);
     } catch (const openvdb::Exception& e) {
         throw InternalError(std::string("OpenVDB's mesh-to-volume failed: ") + e.what());
     }

@@ -9,6 +9,8 @@
 
 #include <algorithm>
 #include <array>
+#include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -16,6 +18,7 @@
 
 #include "core/mesh.h"
 #include "core/slice.h"
+#include "core/surface_level_set.h"
 
 namespace hexrefine {
 
@@ -55,9 +58,15 @@ void forEachZeroCrossing(const Accessor& acc, const openvdb::Coord& c, float v0,
 // (same corners) are made once. Throws InputError when the voxel is below OpenVDB's
 // smallest transform scale (about 1.44e-5), the surface spans more than 2^28 voxels, or
 // it lies more than 2^40 voxels from the origin (beyond double precision's reach).
+// A distributed build (core/surface_level_set.h) asks `plan`, given the index box the band
+// can reach and the leaves the triangles' centroids fall in, for every rank's slab; with
+// none (no plan, or it returns none) the level set is made whole.
+using SlabPlan = std::function<std::optional<SurfaceSlabs>(const openvdb::CoordBBox& active,
+                                                           const std::vector<std::array<int32_t, 3>>& leaves)>;
 openvdb::FloatGrid::Ptr levelSetFromTriangles(const std::vector<std::array<double, 3>>& points,
                                               const std::vector<std::array<uint32_t, 3>>& triangles,
-                                              double voxelSize, double exteriorVoxels, double interiorVoxels);
+                                              double voxelSize, double exteriorVoxels, double interiorVoxels,
+                                              const SlabPlan* plan = nullptr);
 
 // Throws InputError unless the grid's transform is uniform and axis-aligned.
 void checkUniformTransform(const openvdb::GridBase& grid, const std::string& what);

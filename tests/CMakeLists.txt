@@ -66,3 +66,6 @@ gtest_discover_tests(test_surface DISCOVERY_TIMEOUT 60)
 add_test(NAME IndependentReaders
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/readers/check_outputs.py
                  $<TARGET_FILE:hexrefine> ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/readers)
+hexrefine_test(test_surface_level_set test_surface_level_set.cpp)
+target_link_libraries(test_surface_level_set PRIVATE hexrefine_io hexrefine_dist)
+target_compile_definitions(test_surface_level_set PRIVATE HEXREFINE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
