@@ -191,9 +191,45 @@ void readVolume(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log
         if (lsScale != 1.0)
             for (auto& q : surface.points)
                 for (double& c : q) c *= lsScale;
-        levelSet = levelSetFromTriangles(surface.points, surface.triangles, voxel * lsScale, 3.0, interior);
+        // In slabs when only the criteria read it (core/surface_level_set.h); whole when a
+        // later stage reads it over the rank's box or the whole grid (the inside test, the
+        // slices), which a mesh cannot be re-read for as a .vdb file is.
+        const int P = comm ? comm->size() : 1;
+        const bool slabs = P > 1 && !plan.needsLevelSet && !hasSlices(s);
+        std::optional<SurfaceSlabs> chosen;
+        SlabPlan slabPlan = [&](const openvdb::CoordBBox& active, const std::vector<std::array<int32_t, 3>>& leaves) {
+            SurfaceSlabs sl;
+            sl.comm = comm;
+            sl.axis = int(active.maxExtent());
+            const int ghost = dist::levelSetGhostVoxels(s.curvature, s.thickness, s.thicknessCells,
+                                                        grid.cellSize * 1.01 + voxel, voxel);
+            for (int r = 0; r < P; ++r) {
+                const dist::VolumeShare share = dist::volumeShare(active, r, P, ghost, &leaves);
+                sl.owned.push_back(share.owned);
+                sl.read.push_back(share.read);
+            }
+            chosen = sl;
+            return chosen;
+        };
+        if (slabs) comm->inLockstep = true;  // collective: a rank failing alone must end them all
+        levelSet = levelSetFromTriangles(surface.points, surface.triangles, voxel * lsScale, 3.0, interior,
+                                         slabs ? &slabPlan : nullptr);
         levelSetSource = "from " + s.input + ", voxel " + fmt(voxel);
-        if (levelSet->activeVoxelCount() == 0 || zeroCrossing(*levelSet).bounds.empty()) {  // made here: no NaN to fear
+        bool empty = false;
+        if (chosen) {
+            const size_t me = size_t(comm->rank());
+            in.levelSetShare.owned = chosen->owned[me];
+            in.levelSetShare.read = chosen->read[me];
+            in.levelSetClipped = true;  // read by the criteria only
+            const ZeroCrossing z = dist::zeroCrossingOverRanks(
+                comm, zeroCrossingOwned(*levelSet, in.levelSetShare.owned), levelSet->voxelSize()[0]);
+            empty = dist::defectsOverRanks(comm, levelSetDefects(*levelSet, &in.levelSetShare.owned)).activeVoxels == 0 ||
+                    z.bounds.empty();
+            comm->inLockstep = false;
+        } else {
+            empty = levelSet->activeVoxelCount() == 0 || zeroCrossing(*levelSet).bounds.empty();
+        }
+        if (empty) {  // made here: no NaN to fear
             double across = 0;
             for (int a = 0; a < 3; ++a) across = std::max(across, sr.hi[size_t(a)] - sr.lo[size_t(a)]);
             if (across < 4 * voxel)
@@ -232,7 +268,7 @@ void readVolume(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log
         feature = readFeatureGrid(s.featureGrid, "");
         in.featureShare = shareOf(*feature, comm);
     }
-    if (fromMesh) in.levelSetShare = shareOf(*levelSet, comm);  // whole here: shared by the criteria only
+    if (fromMesh && !in.levelSetClipped) in.levelSetShare = shareOf(*levelSet, comm);  // whole: shared by the criteria
     if (levelSet && !in.vdb) sum.notes.push_back({"level set", levelSetSource});
     if (plan.needsLevelSet && !levelSet)
         throw InputError(plan.levelSetOption + " needs a level set to tell inside from outside, and " + s.input +
@@ -319,8 +355,15 @@ void vdbBaseGrid(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& lo
     log.phase("base grid", t0);
 }
 
+bool hasSlices(const JobSpec& s) {
+    return std::any_of(s.outputs.begin(), s.outputs.end(),
+                       [](const std::string& o) { return extensionOf(o) == ".exr" || extensionOf(o) == ".png"; });
+}
+
 openvdb::FloatGrid::Ptr levelSetOver(const JobInput& in, const WorldBox* box) {
     if (!in.levelSetClipped) return in.levelSet;
+    if (in.levelSetPath.empty())  // a surface's, in slabs: made only when no later stage reads it
+        throw InternalError("a later stage reads the level set of a surface made in slabs");
     ReadBoxFn part = [box](const openvdb::math::Transform& xf, const openvdb::CoordBBox&,
                            const std::vector<std::array<int32_t, 3>>&) -> std::optional<openvdb::CoordBBox> {
         if (!box) return std::nullopt;

@@ -94,6 +94,8 @@ void vdbBaseGrid(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& lo
 // Collective in a distributed run (the criteria's counts and targets are combined, in
 // lockstep): every rank ends with the whole run's targets.
 void criteriaStage(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log, Comm* comm);
+// Whether an output is a slice image (.exr, .png), which reads the level set over its plane.
+bool hasSlices(const JobSpec& s);
 // The level set over a world box (in the user's units; null: all of it), read again when
 // this rank holds only its share; otherwise the one in `in`.
 openvdb::FloatGrid::Ptr levelSetOver(const JobInput& in, const WorldBox* box);

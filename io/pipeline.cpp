@@ -310,9 +310,7 @@ void finishOnRoot(const JobSpec& s, const stage::JobPlan& plan, const stage::Job
     const GridSpec& grid = in.grid;
     const RefinementTargets& targets = in.targets;
     // Rank 0 holds the whole mesh here, and now the whole level set too if it reads it.
-    const bool slices = std::any_of(s.outputs.begin(), s.outputs.end(), [](const std::string& o) {
-        return extensionOf(o) == ".exr" || extensionOf(o) == ".png";
-    });
+    const bool slices = stage::hasSlices(s);
     const openvdb::FloatGrid::Ptr levelSet = plan.needsLevelSet || slices ? stage::levelSetOver(in, nullptr) : nullptr;
     const double lsScale = in.lsScale;
     const bool needsLevelSet = plan.needsLevelSet;

@@ -90,6 +90,14 @@ TEST_F(Mpi, SurfaceMeshEveryFormat) {
                        {{1, ""}, {2, "--threads 1"}, {2, "--threads 2"}, {3, "--threads 1"}, {4, "--decomp 1,2,2"}});
 }
 
+// With all hexes kept the ranks make the bunny's level set in slabs
+// (core/surface_level_set.h): the criteria read only their slab.
+TEST_F(Mpi, SurfaceMeshLevelSetInSlabs) {
+    expectSameAsSerial("refine " + std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj --levels 2 --cells 20 "
+                       "--criterion surface,curvature,thickness --validate",
+                       {{2, "--threads 1"}, {3, "--threads 2"}, {5, "--decomp 1,5,1 --threads 1"}}, {"exo", "vtu"});
+}
+
 TEST_F(Mpi, LevelSetWithCurvatureAndThickness) {
     auto ls = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(10.f, openvdb::Vec3f(0.3f, -0.2f, 0.1f), 0.25f);
     ls->setName("ball");
