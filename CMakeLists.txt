@@ -100,6 +100,7 @@ add_library(hexrefine_dist STATIC
   dist/cut_faces.cpp
   dist/validate_parts.cpp
   dist/volume_share.cpp
+  dist/slab_fetch.cpp
   dist/thread_comm.cpp
   dist/mpi_comm.cpp
 )

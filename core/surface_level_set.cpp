@@ -512,7 +512,7 @@ openvdb::FloatGrid::Ptr surfaceLevelSet(const std::vector<openvdb::Vec3s>& point
     grid->setTransform(xform.copy());
     grid->setGridClass(openvdb::GRID_LEVEL_SET);
     FloatTree& dist = grid->tree();
-    IndexTree index(Int32(openvdb::util::INVALID_IDX));
+    IndexTree index{Int32(openvdb::util::INVALID_IDX)};
     const int me = split ? slabs->comm->rank() : 0;
     const CoordBBox built = split ? builtBox(*slabs, me) : CoordBBox::inf();
     std::vector<uint8_t> use;

@@ -73,7 +73,9 @@ void criteriaStage(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& 
                          " voxels at or above the thresholds)";
     sum.notes.push_back({"criteria", crit});
     feature.reset();  // read by the criteria only: its memory goes to the refinement
-    if (in.levelSetClipped) in.levelSet.reset();  // a share: later stages read the part they need
+    // A share: later stages read the part they need, from the file or (a surface's) from
+    // every rank's slab, which is kept for them.
+    if (in.levelSetClipped && !(in.levelSetSlabs && (plan.needsLevelSet || hasSlices(s)))) in.levelSet.reset();
     sum.targetCellsPerLevel = baseCellsPerLevel(targets);
     log.phase("criteria", t0);
     checkFeasible(grid, targets.levels(), estimateFromTargets(grid, targets), s.maxMemory);

@@ -15,6 +15,7 @@
 #include "io/paths.h"
 #include "io/surface_mesh.h"
 #include "io/vdb_io.h"
+#include "dist/slab_fetch.h"
 
 namespace hexrefine::io::stage {
 
@@ -191,11 +192,10 @@ void readVolume(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log
         if (lsScale != 1.0)
             for (auto& q : surface.points)
                 for (double& c : q) c *= lsScale;
-        // In slabs when only the criteria read it (core/surface_level_set.h); whole when a
-        // later stage reads it over the rank's box or the whole grid (the inside test, the
-        // slices), which a mesh cannot be re-read for as a .vdb file is.
+        // In slabs (core/surface_level_set.h); later readers ask the slabs for their part
+        // (dist/slab_fetch.h), as a .vdb's share reads its file again.
         const int P = comm ? comm->size() : 1;
-        const bool slabs = P > 1 && !plan.needsLevelSet && !hasSlices(s);
+        const bool slabs = P > 1;
         std::optional<SurfaceSlabs> chosen;
         SlabPlan slabPlan = [&](const openvdb::CoordBBox& active, const std::vector<std::array<int32_t, 3>>& leaves) {
             SurfaceSlabs sl;
@@ -220,7 +220,8 @@ void readVolume(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log
             const size_t me = size_t(comm->rank());
             in.levelSetShare.owned = chosen->owned[me];
             in.levelSetShare.read = chosen->read[me];
-            in.levelSetClipped = true;  // read by the criteria only
+            in.levelSetClipped = true;
+            in.levelSetSlabs = chosen;
             const ZeroCrossing z = dist::zeroCrossingOverRanks(
                 comm, zeroCrossingOwned(*levelSet, in.levelSetShare.owned), levelSet->voxelSize()[0]);
             empty = dist::defectsOverRanks(comm, levelSetDefects(*levelSet, &in.levelSetShare.owned)).activeVoxels == 0 ||
@@ -360,20 +361,41 @@ bool hasSlices(const JobSpec& s) {
                        [](const std::string& o) { return extensionOf(o) == ".exr" || extensionOf(o) == ".png"; });
 }
 
+namespace {
+// The index box a world box's samples read: the trilinear sampler's neighbours and a
+// voxel for rounding, in whole leaves.
+openvdb::CoordBBox samplesBox(const openvdb::math::Transform& xf, const WorldBox& box) {
+    const openvdb::Vec3d lo = xf.worldToIndex(openvdb::Vec3d(box.lo[0], box.lo[1], box.lo[2]));
+    const openvdb::Vec3d hi = xf.worldToIndex(openvdb::Vec3d(box.hi[0], box.hi[1], box.hi[2]));
+    return dist::leafAligned(
+        openvdb::CoordBBox(openvdb::Coord::floor(lo) - openvdb::Coord(2), openvdb::Coord::ceil(hi) + openvdb::Coord(2)));
+}
+}  // namespace
+
 openvdb::FloatGrid::Ptr levelSetOver(const JobInput& in, const WorldBox* box) {
     if (!in.levelSetClipped) return in.levelSet;
-    if (in.levelSetPath.empty())  // a surface's, in slabs: made only when no later stage reads it
-        throw InternalError("a later stage reads the level set of a surface made in slabs");
+    if (in.levelSetSlabs) throw InternalError("a surface's level set in slabs is read by every rank together");
     ReadBoxFn part = [box](const openvdb::math::Transform& xf, const openvdb::CoordBBox&,
                            const std::vector<std::array<int32_t, 3>>&) -> std::optional<openvdb::CoordBBox> {
         if (!box) return std::nullopt;
-        const openvdb::Vec3d lo = xf.worldToIndex(openvdb::Vec3d(box->lo[0], box->lo[1], box->lo[2]));
-        const openvdb::Vec3d hi = xf.worldToIndex(openvdb::Vec3d(box->hi[0], box->hi[1], box->hi[2]));
-        // The trilinear sampler's neighbours and a voxel for rounding, in whole leaves.
-        const openvdb::CoordBBox b(openvdb::Coord::floor(lo) - openvdb::Coord(2), openvdb::Coord::ceil(hi) + openvdb::Coord(2));
-        return dist::leafAligned(b);
+        return samplesBox(xf, *box);
     };
     return readLevelSet(in.levelSetPath, in.levelSetGrid, true, part);
+}
+
+openvdb::FloatGrid::Ptr levelSetOverAll(const JobInput& in, const WorldBox* box, bool wanted) {
+    if (!in.levelSetSlabs) return wanted ? levelSetOver(in, box) : nullptr;
+    const SurfaceSlabs& sl = *in.levelSetSlabs;
+    openvdb::CoordBBox want;
+    if (wanted && box) want = samplesBox(in.levelSet->transform(), *box);
+    else if (wanted)
+        for (size_t q = 0; q < sl.owned.size(); ++q)
+            if (!sl.owned[q].empty()) want.expand(sl.read[q]);
+    const int64_t sent = sl.comm->bytesSent, received = sl.comm->bytesReceived;
+    openvdb::FloatGrid::Ptr g = dist::levelSetOverBox(*sl.comm, *in.levelSet, sl, want);
+    in.fetchedSent += sl.comm->bytesSent - sent;
+    in.fetchedReceived += sl.comm->bytesReceived - received;
+    return wanted ? g : nullptr;
 }
 
 }  // namespace hexrefine::io::stage

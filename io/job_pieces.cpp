@@ -66,10 +66,8 @@ SliceImage slicedPieces(const JobSpec& s, const JobInput& in, const Partition& p
     int finest = finestLevel(mesh);
     if (part.distributed()) finest = int(part.comm->max(int64_t(finest)));
     SliceImage img = sliceFrame(in.grid, mesh.unitShift, sliceSpecOf(s, in.grid), finest);
-    drawSlice(img, mesh, fe.model.scaledJacobian, &fe.share.hexIds);
-    dist::joinSliceOnRoot(part, img);
-    if (part.rank != 0) return img;
-    // The level set where the image samples it: the plane, over the image's extent.
+    // The level set where the image samples it: the plane, over the image's extent (the
+    // same frame on every rank).
     const int a = img.axis, ua = a == 0 ? 1 : 0, va = a == 2 ? 1 : 2;
     WorldBox plane;
     plane.lo[size_t(a)] = plane.hi[size_t(a)] = img.value;
@@ -77,7 +75,11 @@ SliceImage slicedPieces(const JobSpec& s, const JobInput& in, const Partition& p
     plane.hi[size_t(ua)] = img.u0 + double(img.width) * img.pixel;
     plane.lo[size_t(va)] = img.v0;
     plane.hi[size_t(va)] = img.v0 + double(img.height) * img.pixel;
-    if (const openvdb::FloatGrid::Ptr ls = levelSetOver(in, &plane)) overlaySurface(img, *ls, in.lsScale);
+    drawSlice(img, mesh, fe.model.scaledJacobian, &fe.share.hexIds);
+    dist::joinSliceOnRoot(part, img);
+    const openvdb::FloatGrid::Ptr ls = levelSetOverAll(in, &plane, part.rank == 0);  // collective
+    if (part.rank != 0) return img;
+    if (ls) overlaySurface(img, *ls, in.lsScale);
     return img;
 }
 
@@ -150,7 +152,7 @@ std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in
             box.lo[a] = in.grid.origin[a] + double(part.owned().lo[a]) * in.grid.cellSize;
             box.hi[a] = in.grid.origin[a] + double(part.owned().hi[a]) * in.grid.cellSize;
         }
-        const openvdb::FloatGrid::Ptr ls = piece.mesh.hexCount() ? levelSetOver(in, &box) : nullptr;
+        const openvdb::FloatGrid::Ptr ls = levelSetOverAll(in, &box, piece.mesh.hexCount() > 0);  // collective
         if (piece.mesh.hexCount() && !ls) throw InternalError("inside test without a level set (refused before reading)");
         if (ls) inside = insideAtCentroids(piece.mesh, *ls, in.lsScale);
     }

@@ -80,6 +80,10 @@ struct JobInput {
     dist::VolumeShare levelSetShare, featureShare;
     bool vdb = false;             // from a .vdb: the base grid comes from the shares (vdbBaseGrid)
     bool levelSetClipped = false;  // levelSet holds only its share: later stages read their part
+    std::optional<SurfaceSlabs> levelSetSlabs;  // a surface's, made in slabs: read through them
+    // What reading it through the slabs later sent and received: the report counts it
+    // with the input's bytes.
+    mutable int64_t fetchedSent = 0, fetchedReceived = 0;
     std::string levelSetPath, levelSetGrid;
     int64_t heldBytes = 0;  // of the level set and feature grid once read, for the report
 };
@@ -99,6 +103,9 @@ bool hasSlices(const JobSpec& s);
 // The level set over a world box (in the user's units; null: all of it), read again when
 // this rank holds only its share; otherwise the one in `in`.
 openvdb::FloatGrid::Ptr levelSetOver(const JobInput& in, const WorldBox* box);
+// The same where every rank calls it: collective when a surface's level set is held in
+// slabs (dist/slab_fetch.h); a rank that wants none passes `wanted` false and gets null.
+openvdb::FloatGrid::Ptr levelSetOverAll(const JobInput& in, const WorldBox* box, bool wanted);
 Partition rankBoxes(const JobSpec& s, const GridSpec& grid, const RefinementTargets& targets, Comm* comm);
 // Each rank's piece of every .pvtu output, and with --per-rank its file of every Exodus
 // output (dist/fe_piece.h), into temporaries of `files`. Collective when there is an

@@ -270,6 +270,8 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
                                                            stage::VdbSources{artifacts, lowCells}, streamed, log);
     }
     if (part.distributed()) {
+        me.sentInput += in.fetchedSent;  // the level set read through the slabs is input
+        me.receivedInput += in.fetchedReceived;
         me.sentOutput = comm->bytesSent - me.sentRefine - me.sentInput;
         me.receivedOutput = comm->bytesReceived - me.receivedRefine - me.receivedInput;
         me.peakBytes = stage::peakResidentBytes();

@@ -13,6 +13,7 @@
 #include <random>
 
 #include "core/level_set.h"
+#include "dist/slab_fetch.h"
 #include "dist/thread_comm.h"
 #include "dist/volume_share.h"
 #include "io/surface_mesh.h"
@@ -234,6 +235,7 @@ void expectSlabsEqualWhole(const Shape& s, int P, int ghost) {
     int64_t activeOwned = 0, nonEmpty = 0;
     dist::runRanks(P, [&](Comm& comm) {
         dist::VolumeShare mine;
+        std::optional<SurfaceSlabs> chosen;
         SlabPlan plan = [&](const CoordBBox& active, const std::vector<std::array<int32_t, 3>>& leaves) {
             SurfaceSlabs sl;
             sl.comm = &comm;
@@ -244,11 +246,25 @@ void expectSlabsEqualWhole(const Shape& s, int P, int ghost) {
                 sl.read.push_back(sh.read);
                 if (r == comm.rank()) mine = sh;
             }
-            return std::optional<SurfaceSlabs>(sl);
+            chosen = sl;
+            return chosen;
         };
         const auto part = levelSetFromTriangles(s.mesh.points, s.mesh.triangles, s.voxel, 3, 3, &plan);
         std::string first;
         const int64_t bad = mine.owned.empty() ? 0 : mismatches(*whole, *part, mine.read, first);
+        // Any box, read through the slabs (dist/slab_fetch.h): a rank in three asks none.
+        CoordBBox span;
+        whole->tree().evalLeafBoundingBox(span);
+        std::mt19937 rng(uint32_t(comm.rank() * 7919 + P * 31 + ghost));
+        CoordBBox want;
+        if (comm.rank() % 3 != 2) {
+            Coord c;
+            for (int i = 0; i < 3; ++i) c[i] = span.min()[i] + int(rng() % uint32_t(span.dim()[i] + 16)) - 8;
+            want = dist::leafAligned(CoordBBox(c, c.offsetBy(int(rng() % 60))));
+        }
+        const auto fetched = dist::levelSetOverBox(comm, *part, *chosen, want);
+        std::string firstFetched;
+        const int64_t badFetched = want.empty() ? 0 : mismatches(*whole, *fetched, want, firstFetched);
         int64_t owned = 0;
         for (auto it = part->tree().cbeginValueOn(); it; ++it)
             if (mine.owned.isInside(it.getCoord())) ++owned;
@@ -256,6 +272,8 @@ void expectSlabsEqualWhole(const Shape& s, int P, int ghost) {
         activeOwned += owned;
         nonEmpty += part->activeVoxelCount() > 0;
         auto bs = [](const CoordBBox& b) { return "(" + std::to_string(b.min().x()) + "," + std::to_string(b.min().y()) + "," + std::to_string(b.min().z()) + ")-(" + std::to_string(b.max().x()) + "," + std::to_string(b.max().y()) + "," + std::to_string(b.max().z()) + ")"; };
+        if (badFetched) failures.push_back("rank " + std::to_string(comm.rank()) + " fetched " + bs(want) + ": " +
+                                           std::to_string(badFetched) + " voxels differ, first " + firstFetched);
         if (bad) failures.push_back("rank " + std::to_string(comm.rank()) + " read " + bs(mine.read) + ": " + std::to_string(bad) + " voxels differ, first " + first);
     });
     for (const std::string& f : failures) ADD_FAILURE() << f;
