@@ -180,11 +180,9 @@ void exteriorOverSlabs(FloatTree& dist, const SurfaceSlabs& s) {
         if (q != me) from.push_back(q);
     for (;;) {
         Bytes msg;
-        msg.reserve(rows.size() * 32);
+        msg.reserve(rows.size() * 24);
         for (const auto& [k, w] : rows) {
             put(msg, k);
-            put(msg, w.first);
-            put(msg, w.last);
             put(msg, w.sentFirst);
             put(msg, w.sentLast);
         }
@@ -198,7 +196,6 @@ void exteriorOverSlabs(FloatTree& dist, const SurfaceSlabs& s) {
             const bool before = from[i] < me;
             while (!rd.done()) {
                 const auto k = rd.get<uint64_t>();
-                rd.get<int32_t>(), rd.get<int32_t>();
                 const auto f = rd.get<uint64_t>(), l = rd.get<uint64_t>();
                 auto it = rows.find(k);
                 if (it == rows.end()) continue;
@@ -499,6 +496,14 @@ int64_t ownedActiveVoxels(const FloatTree& dist, const SurfaceSlabs& s) {
 }
 
 }  // namespace
+
+void unboundLastSlab(SurfaceSlabs& s) {
+    for (size_t q = s.owned.size(); q-- > 0;)
+        if (!s.owned[q].empty()) {
+            s.owned[q].max()[s.axis] = std::numeric_limits<int32_t>::max();
+            return;
+        }
+}
 
 openvdb::FloatGrid::Ptr surfaceLevelSet(const std::vector<openvdb::Vec3s>& points,
                                         const std::vector<openvdb::Vec3I>& triangles, const openvdb::math::Transform& xform,

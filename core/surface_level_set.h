@@ -12,10 +12,8 @@
 //     voxel by its first voxel's sign.
 // With slabs (cut along one axis at leaf boundaries, ranked in order), a rank voxelises
 // the triangles near its slab, keeps the leaves of its read box grown by kSlabMargin, and
-// runs the local stages there; each stage's stencil reaches 1 voxel (the sign of the
-// surface's voxels, their validation, the removal of stray voxels, the 2 rounds of band
-// growth, the renormalisation): the margin covers them and a leaf. The global stages are
-// exchanged:
+// runs the local stages there (kSlabMargin says how far their stencils carry an error
+// from the margin's faces). The global stages are exchanged:
 //   exterior sign, in rounds: a rank sweeps its own leaves with a "cap" leaf at each end
 //     of its slab standing for the nearest leaf of that row on the ranks before and after
 //     (the cap's face carries that leaf's exterior voxels, the rest blocks), then sends
@@ -29,7 +27,8 @@
 //     pruned node's first voxel, from the rank that owns that voxel.
 // The values and active states are then the whole build's in the rank's read box, which
 // is all it keeps. Memory per rank: its slab with margins, the whole surface's triangles,
-// and 13 bytes per leaf of the whole grid for the tile signs.
+// and, while the tile signs are redone, 13 bytes per leaf of the whole grid and 8 kB per
+// internal node of 128^3 voxels (64 kB per node of 4096^3).
 #pragma once
 
 #include <vector>
@@ -40,8 +39,12 @@
 
 namespace hexrefine {
 
-// Voxels beyond a rank's read box that it builds too (a multiple of the leaf size).
-constexpr int kSlabMargin = 16;
+// Voxels beyond a rank's read box that it builds too (a multiple of the leaf size): the
+// error at the built box's faces spreads 3 voxels through the surface voxels' sign stages,
+// a leaf through the leaves' flood fill, up to 6 a round through the band's growth (its
+// new voxels measure the triangles of neighbours up to 6 away; OpenVDB runs at most 4
+// rounds for bands of 3), and 1 through the renormalisation: 3 + 8 + 24 + 1 < 40.
+constexpr int kSlabMargin = 40;
 
 // Every rank's slab: owned (unbounded across the axis; the first and last unbounded
 // along it too) and read boxes, in the level set's index space, leaf-aligned along `axis`.
@@ -51,6 +54,11 @@ struct SurfaceSlabs {
     int axis = 0;
     std::vector<openvdb::CoordBBox> owned, read;
 };
+
+// volumeShare leaves ranks beyond the grid's extent empty and the last one with a part
+// bounded at the active box: that one is made unbounded along the axis, so that every
+// voxel has an owner.
+void unboundLastSlab(SurfaceSlabs& slabs);
 
 // The level set of the triangles (index-space points), with OpenVDB's mesh-to-volume
 // default flags and bands in voxels; `slabs` null: the whole grid. With slabs, this

@@ -1,5 +1,6 @@
 #include "dist/slab_fetch.h"
 
+#include <memory>
 #include <vector>
 
 namespace hexrefine::dist {
@@ -82,7 +83,7 @@ openvdb::FloatGrid::Ptr levelSetOverBox(Comm& comm, const openvdb::FloatGrid& sl
     out->setName(slab.getName());
     if (want.empty()) return out;
     // Tiles first: the parts are disjoint, a leaf replaces what a tile filled under it.
-    std::vector<Leaf*> leaves;
+    std::vector<std::unique_ptr<Leaf>> leaves;
     for (const Bytes& b : parts) {
         if (b.empty()) continue;
         Reader rd(b);
@@ -95,16 +96,16 @@ openvdb::FloatGrid::Ptr levelSetOverBox(Comm& comm, const openvdb::FloatGrid& sl
         while (!rd.done()) {
             Coord o;
             for (int i = 0; i < 3; ++i) o[i] = rd.get<int32_t>();
-            auto* l = new Leaf(o, slab.background());
+            auto l = std::make_unique<Leaf>(o, slab.background());
             auto& mask = l->getValueMask();
             for (openvdb::Index w = 0; w < Leaf::NodeMaskType::WORD_COUNT; ++w)
                 mask.template getWord<uint64_t>(w) = rd.get<uint64_t>();
             const Bytes values = rd.bytes(sizeof(float) * Leaf::SIZE);
             std::copy(values.begin(), values.end(), reinterpret_cast<char*>(l->buffer().data()));
-            leaves.push_back(l);
+            leaves.push_back(std::move(l));
         }
     }
-    for (Leaf* l : leaves) out->tree().addLeaf(l);
+    for (auto& l : leaves) out->tree().addLeaf(l.release());
     return out;
 }
 

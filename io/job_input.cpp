@@ -208,10 +208,13 @@ void readVolume(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log
                 sl.owned.push_back(share.owned);
                 sl.read.push_back(share.read);
             }
+            unboundLastSlab(sl);
             chosen = sl;
+            // From here the build is collective: a rank failing alone must end them all
+            // (the input's own checks came before, alike on every rank).
+            comm->inLockstep = true;
             return chosen;
         };
-        if (slabs) comm->inLockstep = true;  // collective: a rank failing alone must end them all
         levelSet = levelSetFromTriangles(surface.points, surface.triangles, voxel * lsScale, 3.0, interior,
                                          slabs ? &slabPlan : nullptr);
         levelSetSource = "from " + s.input + ", voxel " + fmt(voxel);

@@ -50,6 +50,9 @@ void together(Comm* comm, const std::function<void()>& stageFn) {
     } catch (const std::exception& e) {
         kind = kInternal, message = e.what(), mine = std::current_exception();
     }
+    // In lockstep the others may wait in an exchange, not here: only ending every rank
+    // stops them (tools/hexrefine.cpp aborts).
+    if (kind != kNone && comm->inLockstep) std::rethrow_exception(mine);
     if (comm->max(kind != kNone) == 0) return;
     // Which rank failed first, and how: on every rank, so that all stop alike.
     Bytes b;

@@ -17,6 +17,7 @@
 #include "dist/thread_comm.h"
 #include "dist/volume_share.h"
 #include "io/surface_mesh.h"
+#include "tests/test_scale.h"
 
 using namespace hexrefine;
 using io::TriangleMesh;
@@ -246,6 +247,9 @@ void expectSlabsEqualWhole(const Shape& s, int P, int ghost) {
                 sl.read.push_back(sh.read);
                 if (r == comm.rank()) mine = sh;
             }
+            unboundLastSlab(sl);
+            for (int r = 0; r < P; ++r)
+                if (r == comm.rank()) mine.owned = sl.owned[size_t(r)];
             chosen = sl;
             return chosen;
         };
@@ -284,8 +288,12 @@ void expectSlabsEqualWhole(const Shape& s, int P, int ghost) {
 TEST(SurfaceLevelSet, SlabsEqualTheWholeBuild) {
     std::mt19937 rng(7);
     const std::vector<int> ghosts = {1, 6, 20};
+    // The sanitizer build takes every other shape, split two and three ways.
+    size_t k = 0;
     for (const Shape& s : shapes())
-        for (int P : {2, 3, 5}) expectSlabsEqualWhole(s, P, ghosts[rng() % ghosts.size()]);
+        if (!hexrefine::testing::kReducedTests || k++ % 2 == 0)
+            for (int P : {2, 3, 5})
+                if (!hexrefine::testing::kReducedTests || P < 5) expectSlabsEqualWhole(s, P, ghosts[rng() % ghosts.size()]);
 }
 
 // A cube of 256 voxels in 4 slabs: the middle ones hold the inside of nodes of 128^3
@@ -293,7 +301,7 @@ TEST(SurfaceLevelSet, SlabsEqualTheWholeBuild) {
 // the whole tree's decision.
 TEST(SurfaceLevelSet, NodesPrunedAcrossSlabs) {
     expectSlabsEqualWhole({"large cube", cube(1.0, false), 1.0 / 128}, 4, 1);
-    expectSlabsEqualWhole({"large cube", cube(1.0, false), 1.0 / 100}, 5, 6);
+    if (!hexrefine::testing::kReducedTests) expectSlabsEqualWhole({"large cube", cube(1.0, false), 1.0 / 100}, 5, 6);
 }
 
 // More ranks than leaf columns: most own nothing, and still take part in every exchange.
