@@ -52,6 +52,30 @@ std::vector<Bytes> exchangeWithPeers(Comm& comm, const std::vector<int>& peers, 
     return comm.exchange(sends, peers);
 }
 
+bool nearCut(const Partition& part, const Key& k, int u) {
+    const CellBox& box = part.owned();
+    const int64_t near = int64_t(1) << u;
+    for (int a = 0; a < 3; ++a) {
+        if (box.lo[size_t(a)] > 0 && k[a] - (box.lo[size_t(a)] << u) <= near) return true;
+        if (box.hi[size_t(a)] < part.dims[size_t(a)] && (box.hi[size_t(a)] << u) - k[a] <= near) return true;
+    }
+    return false;
+}
+
+namespace {
+// Every face of a hex holds corner 0 or corner 6, so a hex with neither near the cut has
+// no face there.
+constexpr bool everyFaceHoldsCorner0Or6() {
+    for (const auto& f : kFace) {
+        bool has = false;
+        for (int v : f) has = has || v == 0 || v == 6;
+        if (!has) return false;
+    }
+    return true;
+}
+static_assert(everyFaceHoldsCorner0Or6());
+}  // namespace
+
 std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece, const std::function<bool(size_t)>& kept) {
     const HexMesh& mesh = piece.mesh;
     const size_t nh = mesh.hexCount(), nn = mesh.nodes.size();
@@ -66,25 +90,18 @@ std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece
     // rank whose box meets its nodes' cells grown by 2, which includes the rank of the hex
     // across and, by the same rule, makes that rank send its copy back.
     const CellBox& box = part.owned();
-    const int64_t near = int64_t(1) << u;
-    auto nearCut = [&](const Key& k) {
-        for (int a = 0; a < 3; ++a) {
-            if (box.lo[size_t(a)] > 0 && k[a] - (box.lo[size_t(a)] << u) <= near) return true;
-            if (box.hi[size_t(a)] < part.dims[size_t(a)] && (box.hi[size_t(a)] << u) - k[a] <= near) return true;
-        }
-        return false;
-    };
     std::vector<CutFace> cut;
     if (comm && !box.empty()) {
         std::vector<uint8_t> nearNode(nn);
-        for (size_t n = 0; n < nn; ++n) nearNode[n] = nearCut(mesh.nodes[n]);
+        for (size_t n = 0; n < nn; ++n) nearNode[n] = nearCut(part, mesh.nodes[n], u);
         struct LocalFace {
             std::array<uint32_t, 4> first;  // local ids, sorted
             std::pair<uint32_t, uint8_t> second;
             bool operator<(const LocalFace& o) const { return first < o.first; }
         };
         std::vector<LocalFace> faces;
-        for (size_t h = 0; h < nh; ++h)
+        for (size_t h = 0; h < nh; ++h) {
+            if (!nearNode[mesh.hexes[h][0]] && !nearNode[mesh.hexes[h][6]]) continue;
             for (int f = 0; f < 6; ++f) {
                 std::array<uint32_t, 4> q;
                 bool all = true;
@@ -96,6 +113,7 @@ std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece
                 std::sort(q.begin(), q.end());
                 faces.push_back({q, {uint32_t(h), uint8_t(f)}});
             }
+        }
         std::sort(faces.begin(), faces.end());
         for (size_t i = 0; i < faces.size();) {
             size_t j = i;

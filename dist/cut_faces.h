@@ -42,6 +42,10 @@ std::vector<Bytes> exchangeWithPeers(Comm& comm, const std::vector<int>& peers, 
 int ownerOfCell(const Partition& part, const std::array<int64_t, 3>& c);
 int ownerOfNode(const Partition& part, const Key& k, int unitShift, int64_t id, int64_t orphanBase);
 
+// Whether a node lies within 1 base cell of a face of the rank's box towards another
+// rank: only such a node can be used by another rank's hexes, or be on a shared face.
+bool nearCut(const Partition& part, const Key& k, int unitShift);
+
 struct CutFace {
     Quad q;
     uint32_t hex;  // piece hex

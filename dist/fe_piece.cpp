@@ -1,5 +1,7 @@
 #include "dist/fe_piece.h"
 
+#include <tbb/parallel_sort.h>
+
 #include <functional>
 
 #include <algorithm>
@@ -166,8 +168,8 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
     auto isForeign = [&](size_t pn) { return foreignNode[pn] != 0; };
     // The nodes of this rank's kept hexes (the model's nodes), and the keys of the owned
     // nodes that none of them uses, which the model drops: another rank's kept hexes may
-    // use them (usually few; most of the rank's nodes where it keeps little, but then its
-    // model is small). Freed once the owned nodes have their keys.
+    // use them. Only a node near the cut can be another rank's (nearCut) or an orphan,
+    // which rank 0 owns wherever it is: few. Freed once the owned nodes have their keys.
     std::vector<uint8_t> usedHere(nn, 0);
     for (size_t h = 0; h < nh; ++h)
         if (isKept(h))
@@ -175,7 +177,8 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
     std::vector<uint32_t> unusedOwned;  // piece nodes, ascending
     std::vector<Key> unusedKeys;
     for (size_t pn = 0; pn < nn; ++pn)
-        if (!usedHere[pn] && !isForeign(pn)) {
+        if (!usedHere[pn] && !isForeign(pn) &&
+            (piece.nodeIds[pn] >= piece.orphanBase || nearCut(part, mesh.nodes[pn], u))) {
             unusedOwned.push_back(uint32_t(pn));
             unusedKeys.push_back(mesh.nodes[pn]);
         }
@@ -391,33 +394,49 @@ NonManifoldAll nonManifoldEdges(const Partition& part, const FePiece& p) {
     const SideSet* boundary = nullptr;
     for (const SideSet& s : m.sideSets)
         if (s.name == "boundary") boundary = &s;
-    // Each boundary face's four edges, to the owner of the edge's lower node (by global id).
+    // Each boundary face's four edges (by global ids, lower first) go to the owner of the
+    // lower node, which so sees every copy. Nearly all are this rank's own: those carry
+    // their model nodes (24 bytes), the few sent here their keys, for the warning's
+    // position (`la` UINT32_MAX, `lb` the index in `keys`).
     struct Edge {
+        int64_t a, b;
+        uint32_t la, lb;
+    };
+    struct Sent {
         int64_t a, b;
         Key ka, kb;
     };
-    std::map<int, std::vector<Edge>> byOwner;
-    if (boundary)
+    std::vector<Edge> mine;
+    std::map<int, std::vector<Sent>> theirs;
+    if (boundary) {
+        mine.reserve(boundary->sides.size() * 4);
         for (const auto& [h, f] : boundary->sides)
             for (int k = 0; k < 4; ++k) {
                 uint32_t la = m.mesh.hexes[h][size_t(kFace[f][k])], lb = m.mesh.hexes[h][size_t(kFace[f][(k + 1) % 4])];
                 if (sh.nodeIds[la] > sh.nodeIds[lb]) std::swap(la, lb);
-                byOwner[sh.nodeOwner[la]].push_back({sh.nodeIds[la], sh.nodeIds[lb], m.mesh.nodes[la], m.mesh.nodes[lb]});
+                if (sh.nodeOwner[la] == part.rank) mine.push_back({sh.nodeIds[la], sh.nodeIds[lb], la, lb});
+                else theirs[sh.nodeOwner[la]].push_back({sh.nodeIds[la], sh.nodeIds[lb], m.mesh.nodes[la], m.mesh.nodes[lb]});
             }
-    std::vector<Edge> mine = std::move(byOwner[part.rank]);
-    const std::vector<int> peers = piecePeers(part);
+    }
+    std::vector<std::pair<Key, Key>> keys;  // of the edges sent here
     if (part.distributed()) {
         std::map<int, Bytes> out;
-        for (const auto& [r, edges] : byOwner)
-            for (const Edge& e : edges) put(out[r], e);
-        for (const Bytes& b : exchangeWithPeers(*part.comm, peers, out, "the boundary edges to their owners")) {
+        for (const auto& [r, edges] : theirs)
+            for (const Sent& e : edges) put(out[r], e);
+        theirs.clear();
+        for (const Bytes& b : exchangeWithPeers(*part.comm, piecePeers(part), out, "the boundary edges to their owners")) {
             Reader rd(b);
-            while (!rd.done()) mine.push_back(rd.get<Edge>());
+            while (!rd.done()) {
+                const Sent e = rd.get<Sent>();
+                mine.push_back({e.a, e.b, UINT32_MAX, uint32_t(keys.size())});
+                keys.push_back({e.ka, e.kb});
+            }
         }
-    } else if (byOwner.size() > 1) {
+    } else if (!theirs.empty()) {
         throw InternalError("a one-rank piece has edges another rank owns");
     }
-    std::sort(mine.begin(), mine.end(), [](const Edge& x, const Edge& y) { return x.a != y.a ? x.a < y.a : x.b < y.b; });
+    tbb::parallel_sort(mine.begin(), mine.end(),
+                       [](const Edge& x, const Edge& y) { return x.a != y.a ? x.a < y.a : x.b < y.b; });
     // A manifold edge is seen twice, one where kept hexes touch along it only four times.
     int64_t count = 0;
     const Edge* first = nullptr;
@@ -432,8 +451,9 @@ NonManifoldAll nonManifoldEdges(const Partition& part, const FePiece& p) {
     if (first) {
         out.where[0] = first->a;
         out.where[1] = first->b;
-        out.at[0] = m.mesh.positionOf(first->ka);
-        out.at[1] = m.mesh.positionOf(first->kb);
+        const bool here = first->la != UINT32_MAX;
+        out.at[0] = m.mesh.positionOf(here ? m.mesh.nodes[first->la] : keys[first->lb].first);
+        out.at[1] = m.mesh.positionOf(here ? m.mesh.nodes[first->lb] : keys[first->lb].second);
     }
     if (!part.distributed()) return out;
     Bytes b;

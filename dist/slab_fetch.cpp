@@ -22,10 +22,16 @@ CoordBBox getBox(Reader& r) {
     return box;
 }
 
-// What of `part` (inside this rank's slab) the slab holds: tiles cut to it, then leaves.
-Bytes partOf(const openvdb::FloatGrid& slab, const CoordBBox& part) {
-    Bytes b;
-    if (part.empty()) return b;
+// `box` cut to [lo, hi] along axis a.
+CoordBBox along(CoordBBox box, int a, int lo, int hi) {
+    box.min()[a] = std::max(box.min()[a], lo);
+    box.max()[a] = std::min(box.max()[a], hi);
+    return box;
+}
+
+// What of `part` (inside this rank's owned slab) the slab holds: tiles cut to it, then
+// leaves, each list with its count.
+void putPart(Bytes& b, const openvdb::FloatGrid& slab, const CoordBBox& part) {
     std::vector<std::pair<CoordBBox, std::pair<float, bool>>> tiles;
     auto it = slab.tree().cbeginValueAll();
     it.setMaxDepth(openvdb::FloatTree::ValueAllCIter::LEAF_DEPTH - 1);  // tiles only
@@ -41,72 +47,79 @@ Bytes partOf(const openvdb::FloatGrid& slab, const CoordBBox& part) {
         put(b, v.first);
         put(b, uint8_t(v.second));
     }
-    for (auto l = slab.tree().cbeginLeaf(); l; ++l) {
-        if (!part.hasOverlap(l->getNodeBoundingBox())) continue;
+    std::vector<const Leaf*> leaves;
+    for (auto l = slab.tree().cbeginLeaf(); l; ++l)
+        if (part.hasOverlap(l->getNodeBoundingBox())) leaves.push_back(l.getLeaf());
+    put(b, uint64_t(leaves.size()));
+    for (const Leaf* l : leaves) {
         for (int i = 0; i < 3; ++i) put(b, int32_t(l->origin()[i]));
         const auto& mask = l->getValueMask();
         for (openvdb::Index w = 0; w < Leaf::NodeMaskType::WORD_COUNT; ++w) put(b, mask.template getWord<uint64_t>(w));
         const float* d = l->buffer().data();
         b.insert(b.end(), reinterpret_cast<const char*>(d), reinterpret_cast<const char*>(d + Leaf::SIZE));
     }
-    return b;
 }
 
 }  // namespace
 
-openvdb::FloatGrid::Ptr levelSetOverBox(Comm& comm, const openvdb::FloatGrid& slab, const SurfaceSlabs& slabs,
-                                        const CoordBBox& want) {
+void growSlabOver(Comm& comm, openvdb::FloatGrid& slab, const SurfaceSlabs& slabs, const CoordBBox& want) {
     const int me = comm.rank(), P = comm.size(), a = slabs.axis;
     std::vector<int> all;
     for (int q = 0; q < P; ++q) all.push_back(q);
+    // The parts of `want` beyond the read box along the axis: below it and above it.
+    const CoordBBox& read = slabs.read[size_t(me)];
     Bytes mine;
-    putBox(mine, want);
+    if (!want.empty()) {
+        const CoordBBox below = along(want, a, want.min()[a], read.min()[a] - 1);
+        const CoordBBox above = along(want, a, read.max()[a] + 1, want.max()[a]);
+        for (const CoordBBox& b : {below, above})
+            if (!b.empty()) putBox(mine, b);
+    }
     std::vector<std::pair<int, Bytes>> sends;
     for (int q = 0; q < P; ++q) sends.emplace_back(q, mine);
     const std::vector<Bytes> wants = comm.exchange(sends, all);
     sends.clear();
+    // Each owner answers with what of those boxes lies in its owned slab.
     const CoordBBox& own = slabs.owned[size_t(me)];
     for (int q = 0; q < P; ++q) {
+        Bytes answer;
         Reader rd(wants[size_t(q)]);
-        CoordBBox part = getBox(rd);
-        if (own.empty()) part = CoordBBox();
-        else if (!part.empty()) {
-            part.min()[a] = std::max(part.min()[a], own.min()[a]);
-            part.max()[a] = std::min(part.max()[a], own.max()[a]);
+        while (!rd.done()) {
+            const CoordBBox asked = getBox(rd);
+            if (own.empty()) continue;
+            const CoordBBox part = along(asked, a, own.min()[a], own.max()[a]);
+            if (!part.empty()) putPart(answer, slab, part);
         }
-        sends.emplace_back(q, partOf(slab, part));
+        sends.emplace_back(q, std::move(answer));
     }
     const std::vector<Bytes> parts = comm.exchange(sends, all);
-    openvdb::FloatGrid::Ptr out = openvdb::FloatGrid::create(slab.background());
-    out->setTransform(slab.transform().copy());
-    out->setGridClass(slab.getGridClass());
-    out->setName(slab.getName());
-    if (want.empty()) return out;
-    // Tiles first: the parts are disjoint, a leaf replaces what a tile filled under it.
+    // Tiles first: the parts are disjoint and lie outside the read box, where a leaf
+    // replaces what a tile filled under it.
     std::vector<std::unique_ptr<Leaf>> leaves;
     for (const Bytes& b : parts) {
-        if (b.empty()) continue;
         Reader rd(b);
-        const auto tiles = rd.get<uint64_t>();
-        for (uint64_t t = 0; t < tiles; ++t) {
-            const CoordBBox box = getBox(rd);
-            const float v = rd.get<float>();
-            out->tree().fill(box, v, rd.get<uint8_t>() != 0);
-        }
         while (!rd.done()) {
-            Coord o;
-            for (int i = 0; i < 3; ++i) o[i] = rd.get<int32_t>();
-            auto l = std::make_unique<Leaf>(o, slab.background());
-            auto& mask = l->getValueMask();
-            for (openvdb::Index w = 0; w < Leaf::NodeMaskType::WORD_COUNT; ++w)
-                mask.template getWord<uint64_t>(w) = rd.get<uint64_t>();
-            const Bytes values = rd.bytes(sizeof(float) * Leaf::SIZE);
-            std::copy(values.begin(), values.end(), reinterpret_cast<char*>(l->buffer().data()));
-            leaves.push_back(std::move(l));
+            const auto tiles = rd.get<uint64_t>();
+            for (uint64_t t = 0; t < tiles; ++t) {
+                const CoordBBox box = getBox(rd);
+                const float v = rd.get<float>();
+                slab.tree().fill(box, v, rd.get<uint8_t>() != 0);
+            }
+            const auto count = rd.get<uint64_t>();
+            for (uint64_t k = 0; k < count; ++k) {
+                Coord o;
+                for (int i = 0; i < 3; ++i) o[i] = rd.get<int32_t>();
+                auto l = std::make_unique<Leaf>(o, slab.background());
+                auto& mask = l->getValueMask();
+                for (openvdb::Index w = 0; w < Leaf::NodeMaskType::WORD_COUNT; ++w)
+                    mask.template getWord<uint64_t>(w) = rd.get<uint64_t>();
+                const Bytes values = rd.bytes(sizeof(float) * Leaf::SIZE);
+                std::copy(values.begin(), values.end(), reinterpret_cast<char*>(l->buffer().data()));
+                leaves.push_back(std::move(l));
+            }
         }
     }
-    for (auto& l : leaves) out->tree().addLeaf(l.release());
-    return out;
+    for (auto& l : leaves) slab.tree().addLeaf(l.release());
 }
 
 }  // namespace hexrefine::dist

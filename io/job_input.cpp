@@ -395,10 +395,10 @@ openvdb::FloatGrid::Ptr levelSetOverAll(const JobInput& in, const WorldBox* box,
         for (size_t q = 0; q < sl.owned.size(); ++q)
             if (!sl.owned[q].empty()) want.expand(sl.read[q]);
     const int64_t sent = sl.comm->bytesSent, received = sl.comm->bytesReceived;
-    openvdb::FloatGrid::Ptr g = dist::levelSetOverBox(*sl.comm, *in.levelSet, sl, want);
+    dist::growSlabOver(*sl.comm, *in.levelSet, sl, want);  // the slab grows: its read box stays exact
     in.fetchedSent += sl.comm->bytesSent - sent;
     in.fetchedReceived += sl.comm->bytesReceived - received;
-    return wanted ? g : nullptr;
+    return wanted ? in.levelSet : nullptr;
 }
 
 }  // namespace hexrefine::io::stage

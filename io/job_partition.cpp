@@ -42,6 +42,30 @@ std::vector<RankSummary> gatherRankSummaries(Comm& comm, const RankSummary& mine
     return out;
 }
 
+std::vector<std::vector<Phase>> gatherRankPhases(Comm& comm, const std::vector<Phase>& mine) {
+    Bytes b;
+    for (const Phase& p : mine) {
+        put(b, uint32_t(p.name.size()));
+        b.insert(b.end(), p.name.begin(), p.name.end());
+        put(b, p.seconds);
+        put(b, p.cpuSeconds);
+    }
+    std::vector<std::vector<Phase>> out;
+    for (const Bytes& x : comm.gather(std::move(b), 0)) {  // rank 0 only
+        Reader rd(x);
+        std::vector<Phase>& list = out.emplace_back();
+        while (!rd.done()) {
+            Phase p;
+            const Bytes name = rd.bytes(rd.get<uint32_t>());
+            p.name.assign(name.begin(), name.end());
+            p.seconds = rd.get<double>();
+            p.cpuSeconds = rd.get<double>();
+            list.push_back(std::move(p));
+        }
+    }
+    return out;
+}
+
 int64_t peakResidentBytes() {
     rusage u{};
     getrusage(RUSAGE_SELF, &u);

@@ -143,6 +143,7 @@ std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in
     // With no join to follow, the piece takes the part's arrays over: only its levels and
     // templates are read after this (summarizeParts).
     dist::MeshPiece piece = wantFe ? dist::pieceOf(std::move(out)) : dist::pieceOf(out);
+    log.phase("TMP pieceOf", t0); t0 = Clock::now();
     if (lowCells) *lowCells = lowQualityCells(piece.mesh, piece.scaledJacobian, in.grid.dims, part.owned());
     std::vector<uint8_t> inside;
     if (s.keep != Keep::All || s.blocks == BlockMode::Region) {
@@ -154,6 +155,7 @@ std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in
         }
         const openvdb::FloatGrid::Ptr ls = levelSetOverAll(in, &box, piece.mesh.hexCount() > 0);  // collective
         if (piece.mesh.hexCount() && !ls) throw InternalError("inside test without a level set (refused before reading)");
+        log.phase("TMP fetch", t0); t0 = Clock::now();
         if (ls) inside = insideAtCentroids(piece.mesh, *ls, in.lsScale);
     }
     log.phase("rank's piece", t0);

@@ -104,7 +104,8 @@ bool hasSlices(const JobSpec& s);
 // this rank holds only its share; otherwise the one in `in`.
 openvdb::FloatGrid::Ptr levelSetOver(const JobInput& in, const WorldBox* box);
 // The same where every rank calls it: collective when a surface's level set is held in
-// slabs (dist/slab_fetch.h); a rank that wants none passes `wanted` false and gets null.
+// slabs (dist/slab_fetch.h), which then grows the rank's slab over the box and returns
+// it; a rank that wants none passes `wanted` false and gets null.
 openvdb::FloatGrid::Ptr levelSetOverAll(const JobInput& in, const WorldBox* box, bool wanted);
 Partition rankBoxes(const JobSpec& s, const GridSpec& grid, const RefinementTargets& targets, Comm* comm);
 // Each rank's piece of every .pvtu output, and with --per-rank its file of every Exodus
@@ -160,6 +161,8 @@ void together(Comm* comm, const std::function<void()>& stageFn);
 void injectFault(Comm* comm, const std::string& stageName);
 // Every rank's summary on rank 0 (by rank; the others get an empty list). Collective.
 std::vector<RankSummary> gatherRankSummaries(Comm& comm, const RankSummary& mine);
+// Every rank's timed stages on rank 0 (collective; empty elsewhere).
+std::vector<std::vector<Phase>> gatherRankPhases(Comm& comm, const std::vector<Phase>& mine);
 int64_t peakResidentBytes();  // of this process so far
 
 // Shared by the stages' messages and estimates.

@@ -276,6 +276,9 @@ JobResult runJobHere(const JobSpec& s, const ProgressFn& progressIn, const std::
         me.receivedOutput = comm->bytesReceived - me.receivedRefine - me.receivedInput;
         me.peakBytes = stage::peakResidentBytes();
         sum.ranks = stage::gatherRankSummaries(*comm, me);
+        std::vector<Phase> mine = sum.refine.phases;
+        mine.insert(mine.end(), sum.extraPhases.begin(), sum.extraPhases.end());
+        sum.rankPhases = stage::gatherRankPhases(*comm, mine);
     }
     if (comm) comm->inLockstep = false;
     const bool waitsForRoot = part.distributed() && ownFiles;

@@ -203,7 +203,11 @@ std::string toJson(const RunSummary& s, const ValidationReport* v) {
     j["seconds"] = seconds;
     if (!s.ranks.empty()) {
         Json ranks = Json::array();
-        for (const RankSummary& r : s.ranks)
+        for (size_t k = 0; k < s.ranks.size(); ++k) {
+            const RankSummary& r = s.ranks[k];
+            Json own = Json::object();
+            if (k < s.rankPhases.size())
+                for (const Phase& p : s.rankPhases[k]) own[p.name] = {{"wall", p.seconds}, {"cpu", p.cpuSeconds}};
             ranks.push_back({{"box", {{"lo", r.lo}, {"hi", r.hi}}},
                              {"hexes", r.hexes},
                              {"nodes", r.nodes},
@@ -212,7 +216,9 @@ std::string toJson(const RunSummary& s, const ValidationReport* v) {
                              {"output_window_bytes", r.outputWindowBytes},
                              {"bytes_sent", {{"input", r.sentInput}, {"refine", r.sentRefine}, {"output", r.sentOutput}}},
                              {"bytes_received",
-                              {{"input", r.receivedInput}, {"refine", r.receivedRefine}, {"output", r.receivedOutput}}}});
+                              {{"input", r.receivedInput}, {"refine", r.receivedRefine}, {"output", r.receivedOutput}}},
+                             {"seconds", own}});
+        }
         j["ranks"] = ranks;
     }
     j["outputs"] = s.outputs;

@@ -52,6 +52,9 @@ struct RunSummary {
     std::vector<std::pair<std::string, std::string>> notes;  // "level set", "criteria", ...
     std::vector<std::string> warnings;
     std::vector<RankSummary> ranks;  // distributed runs only, by rank
+    // Each rank's own timed stages (the same names as the time table's, which are rank
+    // 0's): a stage that waits in a collective for a slower rank shows it here.
+    std::vector<std::vector<Phase>> rankPhases;
 };
 
 // Counts of the refined mesh (hexes per level and per template). The quality figures

@@ -55,15 +55,17 @@ protected:
 
     // The plain run once, then each distributed variant: every file the same.
     void expectSameAsSerial(const std::string& args, const std::vector<std::pair<int, std::string>>& variants,
-                            std::vector<std::string> formats = {std::begin(kFormats), std::end(kFormats)}) {
+                            std::vector<std::string> formats = {std::begin(kFormats), std::end(kFormats)},
+                            size_t reducedCount = 2) {
         Result s = runHere("", args, formats);
         ASSERT_EQ(s.status, 0) << s.err;
         std::vector<std::string> serial;
         for (const std::string& f : formats) serial.push_back(readFile(path("run." + f)));
         const std::string report = reportOf(path("run.json"), 1);
-        // The sanitizer build runs the first two variants: its job is memory errors and
-        // undefined behaviour on every path, which the Release run's full list then covers.
-        const size_t count = kReducedTests ? std::min<size_t>(2, variants.size()) : variants.size();
+        // The sanitizer build runs the first variants (two unless told): its job is memory
+        // errors and undefined behaviour on every path, which the Release run's full list
+        // then covers.
+        const size_t count = kReducedTests ? std::min(reducedCount, variants.size()) : variants.size();
         for (size_t v = 0; v < count; ++v) {
             const auto& [np, extra] = variants[v];
             SCOPED_TRACE("mpirun -np " + std::to_string(np) + " " + extra);
@@ -219,18 +221,22 @@ TEST_F(Mpi, JoinedFeFilesAreStreamedFromThePieces) {
     ball->setName("ball");
     writeGrid("ball.vdb", ball);
     const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
-    const std::pair<std::string, std::vector<std::pair<int, std::string>>> cases[] = {
+    // The sanitizer build runs the first variants of each: the bunny's inside test over
+    // every piece takes minutes there, eight ranks of the ball more.
+    const struct {
+        std::string args;
+        std::vector<std::pair<int, std::string>> variants;
+        size_t reduced;
+    } cases[] = {
         {"refine " + bunny + " --levels 2 --cells 16 --keep inside",
-         {{2, "--threads 2"}, {3, "--threads 1"}, {4, "--decomp 1,2,2"}}},
-        // (The sanitizer build runs the first two variants: eight ranks of it on two cores
-        // take minutes.)
+         {{3, "--threads 1"}, {2, "--threads 2"}, {4, "--decomp 1,2,2"}}, 1},
         {"refine ball.vdb --levels 3 --cells 20 --criterion surface,curvature --keep outside --blocks region",
-         {{3, ""}, {2, "--threads 2"}, {8, "--threads 1"}}},
-        {"refine --dims 17,9,23 --refine-box 2,1,3:9,5,20=2 --refine-box 11,4,0:17,9,2=3", {{5, ""}, {2, "--decomp 1,1,2"}}},
+         {{3, ""}, {2, "--threads 2"}, {8, "--threads 1"}}, 2},
+        {"refine --dims 17,9,23 --refine-box 2,1,3:9,5,20=2 --refine-box 11,4,0:17,9,2=3", {{5, ""}, {2, "--decomp 1,1,2"}}, 2},
     };
-    for (const auto& [args, variants] : cases) {
+    for (const auto& [args, variants, reduced] : cases) {
         SCOPED_TRACE(args);
-        expectSameAsSerial(args, variants, {"exo", "vtu", "inp", "msh", "vdb"});
+        expectSameAsSerial(args, variants, {"exo", "vtu", "inp", "msh", "vdb"}, reduced);
         if (HasFatalFailure()) break;
         // The last variant's report: rank 0 held a window, far less than the mesh.
         const auto j = nlohmann::json::parse(readFile(path("run.json")));

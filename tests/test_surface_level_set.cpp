@@ -266,9 +266,11 @@ void expectSlabsEqualWhole(const Shape& s, int P, int ghost) {
             for (int i = 0; i < 3; ++i) c[i] = span.min()[i] + int(rng() % uint32_t(span.dim()[i] + 16)) - 8;
             want = dist::leafAligned(CoordBBox(c, c.offsetBy(int(rng() % 60))));
         }
-        const auto fetched = dist::levelSetOverBox(comm, *part, *chosen, want);
+        // The slab grows over the box and stays exact over its read box.
+        dist::growSlabOver(comm, *part, *chosen, want);
         std::string firstFetched;
-        const int64_t badFetched = want.empty() ? 0 : mismatches(*whole, *fetched, want, firstFetched);
+        const int64_t badFetched = (want.empty() ? 0 : mismatches(*whole, *part, want, firstFetched)) +
+                                   (mine.owned.empty() ? 0 : mismatches(*whole, *part, mine.read, firstFetched));
         int64_t owned = 0;
         for (auto it = part->tree().cbeginValueOn(); it; ++it)
             if (mine.owned.isInside(it.getCoord())) ++owned;
