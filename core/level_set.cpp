@@ -6,6 +6,7 @@
 #include <tbb/combinable.h>
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -92,20 +93,30 @@ openvdb::FloatGrid::Ptr levelSetFromTriangles(const std::vector<std::array<doubl
     std::optional<SurfaceSlabs> slabs;
     if (plan) {
         // The index box the band can reach (3 voxels and OpenVDB's flood of 1 more) and
-        // the leaves the triangles' centroids fall in, which balance the slabs.
+        // the leaves that balance the slabs: the work is the band's voxels, which follow
+        // the surface's area, so each triangle is cut into k^2 equal parts of at most a
+        // leaf's face (64 voxels^2) and each part's centroid counts (a small triangle once).
         openvdb::CoordBBox active;
         std::vector<std::array<int32_t, 3>> leaves;
         leaves.reserve(tris.size());
         for (const auto& t : tris) {
-            openvdb::Vec3d c(0.0);
+            const openvdb::Vec3d p0(pts[t[0]]), e1 = openvdb::Vec3d(pts[t[1]]) - p0, e2 = openvdb::Vec3d(pts[t[2]]) - p0;
             for (int v = 0; v < 3; ++v) {
                 const openvdb::Vec3d p(pts[t[v]]);
                 active.expand(openvdb::Coord::floor(p) - openvdb::Coord(4));
                 active.expand(openvdb::Coord::ceil(p) + openvdb::Coord(4));
-                c += p / 3.0;
             }
-            const openvdb::Coord l = openvdb::Coord::floor(c) & ~7;
-            leaves.push_back({l.x(), l.y(), l.z()});
+            const double area = 0.5 * e1.cross(e2).length();
+            const int k = int(std::clamp(std::ceil(std::sqrt(area / 64.0)), 1.0, 1024.0));
+            auto add = [&](double u, double v) {
+                const openvdb::Coord l = openvdb::Coord::floor(p0 + e1 * (u / k) + e2 * (v / k)) & ~7;
+                leaves.push_back({l.x(), l.y(), l.z()});
+            };
+            for (int i = 0; i < k; ++i)
+                for (int j = 0; i + j < k; ++j) {
+                    add(i + 1.0 / 3, j + 1.0 / 3);
+                    if (i + j < k - 1) add(i + 2.0 / 3, j + 2.0 / 3);
+                }
         }
         slabs = (*plan)(active, leaves);
     }

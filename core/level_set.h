@@ -59,7 +59,8 @@ void forEachZeroCrossing(const Accessor& acc, const openvdb::Coord& c, float v0,
 // smallest transform scale (about 1.44e-5), the surface spans more than 2^28 voxels, or
 // it lies more than 2^40 voxels from the origin (beyond double precision's reach).
 // A distributed build (core/surface_level_set.h) asks `plan`, given the index box the band
-// can reach and the leaves the triangles' centroids fall in, for every rank's slab; with
+// can reach and the leaves the surface's area falls in (a point per part of a triangle of
+// at most 64 voxels^2: the band's work follows the area), for every rank's slab; with
 // none (no plan, or it returns none) the level set is made whole.
 using SlabPlan = std::function<std::optional<SurfaceSlabs>(const openvdb::CoordBBox& active,
                                                            const std::vector<std::array<int32_t, 3>>& leaves)>;

@@ -143,10 +143,11 @@ std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in
     // With no join to follow, the piece takes the part's arrays over: only its levels and
     // templates are read after this (summarizeParts).
     dist::MeshPiece piece = wantFe ? dist::pieceOf(std::move(out)) : dist::pieceOf(out);
-    log.phase("TMP pieceOf", t0); t0 = Clock::now();
     if (lowCells) *lowCells = lowQualityCells(piece.mesh, piece.scaledJacobian, in.grid.dims, part.owned());
+    log.phase("rank's piece", t0);
     std::vector<uint8_t> inside;
     if (s.keep != Keep::All || s.blocks == BlockMode::Region) {
+        t0 = Clock::now();
         // Every centroid of the piece lies in the rank's box: only that part is read.
         WorldBox box;
         for (size_t a = 0; a < 3; ++a) {
@@ -155,10 +156,9 @@ std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in
         }
         const openvdb::FloatGrid::Ptr ls = levelSetOverAll(in, &box, piece.mesh.hexCount() > 0);  // collective
         if (piece.mesh.hexCount() && !ls) throw InternalError("inside test without a level set (refused before reading)");
-        log.phase("TMP fetch", t0); t0 = Clock::now();
         if (ls) inside = insideAtCentroids(piece.mesh, *ls, in.lsScale);
+        log.phase("inside test", t0);
     }
-    log.phase("rank's piece", t0);
     if (!sets.empty() || wantFe) {  // collective
         t0 = Clock::now();
         // The .pvtu pieces below read the piece; otherwise the model takes its mesh over.
