@@ -344,8 +344,10 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
             const uint32_t pn = ctx.nodeOrder[i];
             if (sh.nodeOwner[i] != me) continue;
             sh.nodeIds[i] = idOf[pn];
-            if (remote.empty()) continue;
-            for (int32_t r : usersOf(pn)) share(uint32_t(i), r);
+            // The other ranks that keep it (usersOf without this rank, and without a list
+            // made for each of the rank's nodes).
+            auto it = std::lower_bound(remote.begin(), remote.end(), std::make_pair(pn, INT32_MIN));
+            for (; it != remote.end() && it->first == pn; ++it) share(uint32_t(i), it->second);
         }
         for (size_t i = 0; i < peers.size(); ++i) {
             Reader rd(back[i]);
