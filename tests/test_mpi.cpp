@@ -42,13 +42,21 @@ protected:
     // and bytes sent (only distributed runs have "ranks"; checked to be there).
     static std::string reportOf(const std::string& file, int np) {
         auto j = nlohmann::json::parse(readFile(file));
-        j.erase("seconds");
         if (np > 1) {
             EXPECT_EQ(j["ranks"].size(), size_t(np));
             int64_t hexes = 0;
             for (const auto& r : j["ranks"]) hexes += r["hexes"].get<int64_t>();
             EXPECT_EQ(hexes, j["hexes"].get<int64_t>()) << "the ranks' hexes do not add up to the mesh";
+            // Each rank's own stage times: rank 0's are the time table's, and every rank
+            // timed the refinement's stages.
+            for (const auto& [stage, t] : j["seconds"].items())
+                if (stage != "total") EXPECT_EQ(j["ranks"][0]["seconds"][stage]["wall"], t["wall"]) << stage;
+            for (const auto& r : j["ranks"]) {
+                EXPECT_TRUE(r["seconds"].contains("marking")) << r["seconds"].dump();
+                EXPECT_EQ(r["seconds"].size(), j["ranks"][0]["seconds"].size()) << r["seconds"].dump();
+            }
         }
+        j.erase("seconds");
         j.erase("ranks");
         return j.dump(1);
     }
