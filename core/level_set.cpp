@@ -107,7 +107,7 @@ openvdb::FloatGrid::Ptr levelSetFromTriangles(const std::vector<std::array<doubl
                 active.expand(openvdb::Coord::ceil(p) + openvdb::Coord(4));
             }
             const double area = 0.5 * e1.cross(e2).length();
-            const int k = int(std::clamp(std::ceil(std::sqrt(area / 64.0)), 1.0, 1024.0));
+            const int k = std::isfinite(area) ? int(std::clamp(std::ceil(std::sqrt(area / 64.0)), 1.0, 1024.0)) : 1;
             auto add = [&](double u, double v) {
                 const openvdb::Coord l = openvdb::Coord::floor(p0 + e1 * (u / k) + e2 * (v / k)) & ~7;
                 leaves.push_back({l.x(), l.y(), l.z()});

@@ -70,10 +70,9 @@ void growSlabOver(Comm& comm, openvdb::FloatGrid& slab, const SurfaceSlabs& slab
     const CoordBBox& read = slabs.read[size_t(me)];
     Bytes mine;
     if (!want.empty()) {
-        const CoordBBox below = along(want, a, want.min()[a], read.min()[a] - 1);
-        const CoordBBox above = along(want, a, read.max()[a] + 1, want.max()[a]);
-        for (const CoordBBox& b : {below, above})
-            if (!b.empty()) putBox(mine, b);
+        // (Compared first: a read box unbounded along the axis has no voxel beyond it.)
+        if (want.min()[a] < read.min()[a]) putBox(mine, along(want, a, want.min()[a], read.min()[a] - 1));
+        if (want.max()[a] > read.max()[a]) putBox(mine, along(want, a, read.max()[a] + 1, want.max()[a]));
     }
     std::vector<std::pair<int, Bytes>> sends;
     for (int q = 0; q < P; ++q) sends.emplace_back(q, mine);
