@@ -130,6 +130,19 @@ VolumeShare volumeShare(const CoordBBox& active, int rank, int ranks, int ghostV
     return s;
 }
 
+SurfaceSlabs surfaceSlabs(Comm& comm, const CoordBBox& active, int ghostVoxels, const LeafOrigins& leaves) {
+    SurfaceSlabs sl;
+    sl.comm = &comm;
+    sl.axis = active.empty() ? 0 : int(active.maxExtent());  // volumeShare's axis
+    for (int r = 0; r < comm.size(); ++r) {
+        const VolumeShare share = volumeShare(active, r, comm.size(), ghostVoxels, &leaves);
+        sl.owned.push_back(share.owned);
+        sl.read.push_back(share.read);
+    }
+    unboundLastSlab(sl);
+    return sl;
+}
+
 CoordBBox leafAligned(const CoordBBox& b) {
     auto down = [](int32_t x) { return x & ~7; };
     return CoordBBox(Coord(down(b.min().x()), down(b.min().y()), down(b.min().z())),

@@ -43,6 +43,7 @@
 
 #include "core/comm.h"
 #include "core/level_set.h"
+#include "core/surface_level_set.h"
 #include "core/targets.h"
 
 namespace hexrefine::dist {
@@ -65,6 +66,10 @@ using LeafOrigins = std::vector<std::array<int32_t, 3>>;
 VolumeShare volumeShare(const openvdb::CoordBBox& active, int rank, int ranks, int ghostVoxels,
                         const LeafOrigins* leaves = nullptr);
 LeafOrigins leafOriginsOf(const openvdb::FloatGrid& grid);
+// Every rank's share as the slabs a surface's level set is made in (core/
+// surface_level_set.h): the same cuts along the same axis, the last one with a part
+// unbounded along it.
+SurfaceSlabs surfaceSlabs(Comm& comm, const openvdb::CoordBBox& active, int ghostVoxels, const LeafOrigins& leaves);
 // The ghost depth above for the level set's criteria; `cellSize` bounds the base cell
 // from above (the thickness rays' depth), in the level set's world units.
 int levelSetGhostVoxels(bool curvature, bool thickness, double thicknessCells, double cellSize, double voxel);

@@ -198,18 +198,9 @@ void readVolume(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log
         const bool slabs = P > 1;
         std::optional<SurfaceSlabs> chosen;
         SlabPlan slabPlan = [&](const openvdb::CoordBBox& active, const std::vector<std::array<int32_t, 3>>& leaves) {
-            SurfaceSlabs sl;
-            sl.comm = comm;
-            sl.axis = int(active.maxExtent());
             const int ghost = dist::levelSetGhostVoxels(s.curvature, s.thickness, s.thicknessCells,
                                                         grid.cellSize * 1.01 + voxel, voxel);
-            for (int r = 0; r < P; ++r) {
-                const dist::VolumeShare share = dist::volumeShare(active, r, P, ghost, &leaves);
-                sl.owned.push_back(share.owned);
-                sl.read.push_back(share.read);
-            }
-            unboundLastSlab(sl);
-            chosen = sl;
+            chosen = dist::surfaceSlabs(*comm, active, ghost, leaves);
             // From here the build is collective: a rank failing alone must end them all
             // (the input's own checks came before, alike on every rank).
             comm->inLockstep = true;

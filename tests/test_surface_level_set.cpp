@@ -238,19 +238,9 @@ void expectSlabsEqualWhole(const Shape& s, int P, int ghost) {
         dist::VolumeShare mine;
         std::optional<SurfaceSlabs> chosen;
         SlabPlan plan = [&](const CoordBBox& active, const std::vector<std::array<int32_t, 3>>& leaves) {
-            SurfaceSlabs sl;
-            sl.comm = &comm;
-            sl.axis = int(active.maxExtent());
-            for (int r = 0; r < P; ++r) {
-                const dist::VolumeShare sh = dist::volumeShare(active, r, P, ghost, &leaves);
-                sl.owned.push_back(sh.owned);
-                sl.read.push_back(sh.read);
-                if (r == comm.rank()) mine = sh;
-            }
-            unboundLastSlab(sl);
-            for (int r = 0; r < P; ++r)
-                if (r == comm.rank()) mine.owned = sl.owned[size_t(r)];
-            chosen = sl;
+            chosen = dist::surfaceSlabs(comm, active, ghost, leaves);
+            mine.owned = chosen->owned[size_t(comm.rank())];
+            mine.read = chosen->read[size_t(comm.rank())];
             return chosen;
         };
         const auto part = levelSetFromTriangles(s.mesh.points, s.mesh.triangles, s.voxel, 3, 3, &plan);
