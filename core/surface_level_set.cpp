@@ -15,6 +15,7 @@
 #include <map>
 #include <memory>
 #include <set>
+#include <type_traits>
 
 #include "core/errors.h"
 
@@ -374,26 +375,24 @@ void floodTilesOverSlabs(FloatTree& dist, IndexTree& index, const SurfaceSlabs& 
         dist.addTile(level, o, v, false);
         index.addTile(level, o, noIndex, false);
     };
-    for (const auto& [k, f] : flooded1) {
-        if (!meetsAlong(built, x.a, k, Node1::DIM)) continue;
-        for (size_t i = 0; i < f.state.size(); ++i) {
-            if (f.state[i] == 2) continue;
-            const Coord o = tableOrigin(k, i, 3, 4);
-            if (!meetsAlong(built, x.a, o, Leaf::DIM)) continue;
-            const float v = value(f.state[i] == 1);
-            if (dist.probeConstLeaf(o) || dist.getValue(o) != v) setTile(1, o, v);
+    // Each internal node's flooded table (of ParentT, passed as a null pointer for its
+    // type): a slot the whole tree floods becomes that tile here unless it is one already.
+    auto apply = [&](const std::map<Coord, FloodedNode>& flooded, const auto* parent) {
+        using ParentT = std::remove_cv_t<std::remove_pointer_t<decltype(parent)>>;
+        using ChildT = typename ParentT::ChildNodeType;
+        for (const auto& [k, f] : flooded) {
+            if (!meetsAlong(built, x.a, k, ParentT::DIM)) continue;
+            for (size_t i = 0; i < f.state.size(); ++i) {
+                if (f.state[i] == 2) continue;
+                const Coord o = tableOrigin(k, i, int(ChildT::TOTAL), int(ParentT::LOG2DIM));
+                if (!meetsAlong(built, x.a, o, ChildT::DIM)) continue;
+                const float v = value(f.state[i] == 1);
+                if (dist.template probeConstNode<ChildT>(o) || dist.getValue(o) != v) setTile(ParentT::LEVEL, o, v);
+            }
         }
-    }
-    for (const auto& [k, f] : flooded2) {
-        if (!meetsAlong(built, x.a, k, Node2::DIM)) continue;
-        for (size_t i = 0; i < f.state.size(); ++i) {
-            if (f.state[i] == 2) continue;
-            const Coord o = tableOrigin(k, i, 7, 5);
-            if (!meetsAlong(built, x.a, o, Node1::DIM)) continue;
-            const float v = value(f.state[i] == 1);
-            if (dist.probeConstNode<Node1>(o) || dist.getValue(o) != v) setTile(2, o, v);
-        }
-    }
+    };
+    apply(flooded1, static_cast<const Node1*>(nullptr));
+    apply(flooded2, static_cast<const Node2*>(nullptr));
     // The root's entries that are no child of the whole tree's, and its inside gaps.
     std::vector<std::pair<Coord, float>> rootTiles;
     for (auto it = dist.root().cbeginChildAll(); it; ++it) {
