@@ -437,9 +437,7 @@ void pruneOverSlabs(FloatTree& dist, const SurfaceSlabs& s, float outside, float
         }
     }
     // Every read box lies in the domain; a pruned node's first voxel is read by its owner.
-    CoordBBox domain;
-    for (size_t q = 0; q < s.owned.size(); ++q)
-        if (!s.owned[q].empty()) domain.expand(s.read[q]);
+    const CoordBBox domain = readBoxesOfParts(s);
     Bytes signs;
     auto publish = [&](const Coord& k, uint8_t level) {
         if (!ownsAlong(own, x.a, k[x.a])) return;
@@ -495,6 +493,13 @@ int64_t ownedActiveVoxels(const FloatTree& dist, const SurfaceSlabs& s) {
 }
 
 }  // namespace
+
+CoordBBox readBoxesOfParts(const SurfaceSlabs& s) {
+    CoordBBox all;
+    for (size_t q = 0; q < s.owned.size(); ++q)
+        if (!s.owned[q].empty()) all.expand(s.read[q]);
+    return all;
+}
 
 void unboundLastSlab(SurfaceSlabs& s) {
     for (size_t q = s.owned.size(); q-- > 0;)

@@ -59,6 +59,9 @@ struct SurfaceSlabs {
 // bounded at the active box: that one is made unbounded along the axis, so that every
 // voxel has an owner.
 void unboundLastSlab(SurfaceSlabs& slabs);
+// The union of the read boxes of the ranks with a part (ranks beyond the grid's extent
+// own nothing and read one far voxel).
+openvdb::CoordBBox readBoxesOfParts(const SurfaceSlabs& slabs);
 
 // The level set of the triangles (index-space points), with OpenVDB's mesh-to-volume
 // default flags and bands in voxels; `slabs` null: the whole grid. With slabs, this

@@ -382,9 +382,7 @@ openvdb::FloatGrid::Ptr levelSetOverAll(const JobInput& in, const WorldBox* box,
     const SurfaceSlabs& sl = *in.levelSetSlabs;
     openvdb::CoordBBox want;
     if (wanted && box) want = samplesBox(in.levelSet->transform(), *box);
-    else if (wanted)
-        for (size_t q = 0; q < sl.owned.size(); ++q)
-            if (!sl.owned[q].empty()) want.expand(sl.read[q]);
+    else if (wanted) want = readBoxesOfParts(sl);
     const int64_t sent = sl.comm->bytesSent, received = sl.comm->bytesReceived;
     dist::growSlabOver(*sl.comm, *in.levelSet, sl, want);  // the slab grows: its read box stays exact
     in.fetchedSent += sl.comm->bytesSent - sent;
