@@ -196,9 +196,11 @@ std::string toJson(const RunSummary& s, const ValidationReport* v) {
                             {"below_0.2", q.below02},
                             {"below_0.4", q.below04},
                             {"histogram", {{"bin_width", 0.1}, {"counts", q.histogram}}}};
+    auto addPhases = [](Json& to, const std::vector<Phase>& phases) {
+        for (const Phase& p : phases) to[p.name] = {{"wall", p.seconds}, {"cpu", p.cpuSeconds}};
+    };
     Json seconds = Json::object();
-    for (const auto* list : {&s.refine.phases, &s.extraPhases})
-        for (const Phase& p : *list) seconds[p.name] = {{"wall", p.seconds}, {"cpu", p.cpuSeconds}};
+    for (const auto* list : {&s.refine.phases, &s.extraPhases}) addPhases(seconds, *list);
     seconds["total"] = s.totalSeconds;
     j["seconds"] = seconds;
     if (!s.ranks.empty()) {
@@ -206,8 +208,7 @@ std::string toJson(const RunSummary& s, const ValidationReport* v) {
         for (size_t k = 0; k < s.ranks.size(); ++k) {
             const RankSummary& r = s.ranks[k];
             Json own = Json::object();
-            if (k < s.rankPhases.size())
-                for (const Phase& p : s.rankPhases[k]) own[p.name] = {{"wall", p.seconds}, {"cpu", p.cpuSeconds}};
+            if (k < s.rankPhases.size()) addPhases(own, s.rankPhases[k]);
             ranks.push_back({{"box", {{"lo", r.lo}, {"hi", r.hi}}},
                              {"hexes", r.hexes},
                              {"nodes", r.nodes},
