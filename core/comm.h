@@ -14,11 +14,14 @@
 #include <utility>
 #include <vector>
 
+#include "core/big_vector.h"
 #include "core/errors.h"
 
 namespace hexrefine {
 
-using Bytes = std::vector<char>;
+// A message: large ones (the joined files' windows) come in huge pages and are not
+// zero-filled before they are written over (core/big_vector.h).
+using Bytes = BigVector<char>;
 
 class Comm {
 public:
@@ -50,11 +53,19 @@ public:
         return x[0];
     }
     // Rank `root` receives every rank's bytes (in rank order); the others get nothing.
+    // The root keeps its own bytes rather than sending them to itself (a copy: the
+    // joined files' windows are megabytes each).
     std::vector<Bytes> gather(Bytes mine, int root) {
+        if (rank() != root) {
+            exchange({{root, std::move(mine)}}, {});
+            return {};
+        }
         std::vector<int> from;
-        if (rank() == root)
-            for (int r = 0; r < size(); ++r) from.push_back(r);
-        return exchange({{root, std::move(mine)}}, from);
+        for (int r = 0; r < size(); ++r)
+            if (r != root) from.push_back(r);
+        std::vector<Bytes> got = exchange({}, from);
+        got.insert(got.begin() + root, std::move(mine));
+        return got;
     }
     // Every rank gets `root`'s bytes.
     Bytes broadcast(Bytes bytes, int root) {

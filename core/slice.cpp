@@ -47,7 +47,7 @@ SliceImage sliceMesh(const HexMesh& m, const BigVector<float>& sj, const SliceSp
     return img;
 }
 
-void drawSlice(SliceImage& img, const HexMesh& m, const BigVector<float>& sj, const std::vector<int64_t>* ids) {
+void drawSlice(SliceImage& img, const HexMesh& m, const BigVector<float>& sj, const BigVector<int64_t>* ids) {
     if (ids && (ids->size() != m.hexes.size() || !std::is_sorted(ids->begin(), ids->end())))
         throw InternalError("slice: the hexes' ids are not one per hex, ascending");
     const int a = img.axis, ua = a == 0 ? 1 : 0, va = a == 2 ? 1 : 2;

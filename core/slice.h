@@ -55,7 +55,7 @@ int finestLevel(const HexMesh& mesh);
 SliceImage sliceFrame(const GridSpec& grid, int unitShift, const SliceSpec& spec, int finestLevel);
 // Draws the mesh's hexes into a frame (which gets its per-pixel arrays). `ids`: each
 // hex's id in the whole model, ascending with the index (null: the index itself).
-void drawSlice(SliceImage& img, const HexMesh& mesh, const BigVector<float>& sj, const std::vector<int64_t>* ids);
+void drawSlice(SliceImage& img, const HexMesh& mesh, const BigVector<float>& sj, const BigVector<int64_t>* ids);
 // Both, for a whole mesh.
 SliceImage sliceMesh(const HexMesh& mesh, const BigVector<float>& sj, const SliceSpec& spec);
 

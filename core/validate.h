@@ -146,7 +146,7 @@ struct ValidateOptions {
     // on another rank (sorted (hex, face)), neither open nor on the boundary; and each
     // hex's id in the whole mesh, for the messages and their order.
     const std::vector<std::pair<uint32_t, uint8_t>>* acrossCut = nullptr;
-    const std::vector<int64_t>* hexIds = nullptr;
+    const BigVector<int64_t>* hexIds = nullptr;
 };
 
 ValidationReport validate(const HexMesh& mesh, const ValidateOptions& options);

@@ -1,5 +1,7 @@
 #include "dist/cut_faces.h"
 
+#include <tbb/parallel_sort.h>
+
 #include <algorithm>
 #include <map>
 #include <string>
@@ -92,7 +94,7 @@ std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece
     const CellBox& box = part.owned();
     std::vector<CutFace> cut;
     if (comm && !box.empty()) {
-        std::vector<uint8_t> nearNode(nn);
+        BigVector<uint8_t> nearNode(nn);  // written in full below
         for (size_t n = 0; n < nn; ++n) nearNode[n] = nearCut(part, mesh.nodes[n], u);
         struct LocalFace {
             std::array<uint32_t, 4> first;  // local ids, sorted
@@ -114,7 +116,7 @@ std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece
                 faces.push_back({q, {uint32_t(h), uint8_t(f)}});
             }
         }
-        std::sort(faces.begin(), faces.end());
+        tbb::parallel_sort(faces.begin(), faces.end());
         for (size_t i = 0; i < faces.size();) {
             size_t j = i;
             while (j < faces.size() && faces[j].first == faces[i].first) ++j;
@@ -163,16 +165,17 @@ std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece
     const std::vector<Bytes> in = exchangeWithPeers(*comm, peers, out, "the faces on the cut");
     // The copies sent here of faces this rank also has. Faces sent here that this rank
     // does not have were for another rank near them.
-    std::map<Quad, size_t> mine;
-    for (size_t i = 0; i < cut.size(); ++i) mine[cut[i].q] = i;
+    std::vector<std::pair<Quad, size_t>> mine(cut.size());
+    for (size_t i = 0; i < cut.size(); ++i) mine[i] = {cut[i].q, i};
+    tbb::parallel_sort(mine.begin(), mine.end());
     for (size_t i = 0; i < peers.size(); ++i) {
         Reader rd(in[i]);
         while (!rd.done()) {
             Quad q;
             for (int64_t& id : q) id = rd.get<int64_t>();
             const uint8_t k = rd.get<uint8_t>();
-            auto it = mine.find(q);
-            if (it == mine.end()) continue;
+            auto it = std::lower_bound(mine.begin(), mine.end(), std::make_pair(q, size_t(0)));
+            if (it == mine.end() || it->first != q) continue;
             CutFace& c = cut[it->second];
             if (c.across >= 0)
                 throw InternalError("a face of rank " + std::to_string(me) + " is also a face of ranks " +

@@ -137,7 +137,7 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
 
     // --- hex ids in the whole model: block start + kept hexes of that block before it -----
     // Per piece hex, before the model takes the levels over.
-    std::vector<int64_t> hexIdOf(nh, -1);
+    BigVector<int64_t> hexIdOf(nh, -1);
     {
         std::vector<int64_t> keys, counts;  // per run of consecutive original ids
         for (size_t h = 0; h < nh; ++h) {
@@ -160,7 +160,7 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
         }
     }
     // Which piece nodes are other ranks': both lists ascend, so one merge pass.
-    std::vector<uint8_t> foreignNode(nn, 0);
+    BigVector<uint8_t> foreignNode(nn, 0);
     for (size_t pn = 0, j = 0; pn < nn && j < foreign.size(); ++pn) {
         while (j < foreign.size() && foreign[j] < piece.nodeIds[pn]) ++j;
         foreignNode[pn] = j < foreign.size() && foreign[j] == piece.nodeIds[pn];
@@ -170,7 +170,7 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
     // nodes that none of them uses, which the model drops: another rank's kept hexes may
     // use them. Only a node near the cut can be another rank's (nearCut) or an orphan,
     // which rank 0 owns wherever it is: few. Freed once the owned nodes have their keys.
-    std::vector<uint8_t> usedHere(nn, 0);
+    BigVector<uint8_t> usedHere(nn, 0);
     for (size_t h = 0; h < nh; ++h)
         if (isKept(h))
             for (uint32_t n : mesh.hexes[h]) usedHere[n] = 1;
@@ -198,14 +198,14 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
     for (const ElementBlock& b : m.blocks) sh.blockCounts.push_back(blockTotals[size_t(b.id - 1)]);
 
     // --- 2. kept nodes to their owners, with their node-set bits --------------------------
-    std::vector<uint8_t> bits(mn, 0);  // per model node
+    BigVector<uint8_t> bits(mn, 0);  // per model node
     for (size_t k = 0; k < m.nodeSets.size() && k < 8; ++k)
         for (uint32_t n : m.nodeSets[k].nodes) bits[n] |= uint8_t(1u << k);
     const size_t nSets = m.nodeSets.size();
     if (nSets > 8) throw InternalError("more node sets than a byte of bits");
     // Owned piece nodes: the other ranks that keep them (sorted (node, rank) pairs: few),
     // and their bits over all ranks.
-    std::vector<uint8_t> allBits(nn, 0);
+    BigVector<uint8_t> allBits(nn, 0);
     std::vector<std::pair<uint32_t, int32_t>> remote;
     sh.nodeOwner.assign(mn, me);
     std::map<int, std::vector<uint32_t>> asked;  // owner -> model nodes asked, in order
@@ -274,7 +274,7 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
         std::vector<int64_t> totals;
         std::vector<int64_t> next = orderedScan(part, keys, counts, 1, totals);  // per run
         sh.globalNodes = totals[0];
-        std::vector<int64_t> idOf(nn, -1);
+        BigVector<int64_t> idOf(nn, -1);
         for (size_t pn = 0, run = 0; pn < nn; ++pn) {
             if (isForeign(pn)) continue;
             if (run + 1 < keys.size() && piece.nodeIds[pn] == keys[run + 1]) ++run;
@@ -366,7 +366,7 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
 
     // Element communication maps, in model numbering.
     {
-        std::vector<uint32_t> modelOf(nh, UINT32_MAX);
+        BigVector<uint32_t> modelOf(nh, UINT32_MAX);
         for (size_t i = 0; i < mh; ++i) modelOf[ctx.hexOrder[i]] = uint32_t(i);
         std::map<int, std::vector<std::pair<uint32_t, uint8_t>>> faces;
         for (const CutFace* c : keptAcross) faces[c->across].push_back({modelOf[c->hex], c->face});

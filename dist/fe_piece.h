@@ -31,7 +31,7 @@ namespace hexrefine::dist {
 struct FeShare {
     int rank = 0, ranks = 1;
     int64_t globalNodes = 0, globalHexes = 0;
-    std::vector<int64_t> nodeIds, hexIds;  // per model node and hex: id in the whole model (0-based)
+    BigVector<int64_t> nodeIds, hexIds;  // per model node and hex: id in the whole model (0-based)
     // Per block and set of the model (all of the whole model's): its size in the whole.
     std::vector<int64_t> blockCounts, nodeSetCounts, sideSetCounts;
     struct NodeMap {
@@ -44,18 +44,18 @@ struct FeShare {
     };
     std::vector<NodeMap> nodeMaps;  // by rank
     std::vector<FaceMap> faceMaps;  // by rank
-    std::vector<uint8_t> borderNode;  // per model node: shared with another rank
-    std::vector<int32_t> nodeOwner;   // per model node: the rank that numbers it
+    BigVector<uint8_t> borderNode;  // per model node: shared with another rank
+    BigVector<int32_t> nodeOwner;   // per model node: the rank that numbers it
     // The nodes this rank numbers (owns, and some rank keeps; some only other ranks'
     // hexes use): ids ascending, where their keys are and their bits in the whole model's
     // node sets. A joined file streamed from the pieces takes each node from its owner.
     struct Owned {
-        std::vector<int64_t> ids;
+        BigVector<int64_t> ids;
         // Per node: its index in the model's nodes, or (past them) model nodes + j for
         // extraKeys[j], a node no kept hex of this rank uses.
-        std::vector<uint32_t> at;
+        BigVector<uint32_t> at;
         std::vector<Key> extraKeys;
-        std::vector<uint8_t> setBits;  // bit k: in node set k
+        BigVector<uint8_t> setBits;  // bit k: in node set k
     } owned;
 };
 

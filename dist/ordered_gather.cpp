@@ -14,14 +14,22 @@ namespace hexrefine::dist {
 
 OrderedGather::OrderedGather(Comm* comm, std::vector<SpreadArray> arrays)
     : comm_(comm && comm->size() > 1 ? comm : nullptr), arrays_(std::move(arrays)) {
-    for (const SpreadArray& a : arrays_)
+    std::vector<int64_t> end;
+    for (const SpreadArray& a : arrays_) {
         if (!std::is_sorted(a.keys, a.keys + a.count))
             throw InternalError("ordered gather: a rank's keys are not ascending");
+        end.push_back(a.count ? int64_t(a.keys[a.count - 1] + 1) : 0);
+    }
+    if (comm_) comm_->max(end);  // collective: every rank builds the same list of arrays
+    keyEnd_.assign(end.begin(), end.end());
 }
 
 // This rank's items of array a in [lo, hi): for a dense fetch its runs of consecutive
 // keys (start, count), else every key; then the packed items.
-Bytes OrderedGather::reply(size_t a, uint64_t lo, uint64_t hi, bool dense) const {
+Bytes OrderedGather::reply(const Request& q) const {
+    const size_t a = size_t(q.a);
+    const uint64_t lo = q.lo, hi = q.hi;
+    const bool dense = q.dense;
     if (a >= arrays_.size()) throw InternalError("ordered gather: rank 0 asks for an array this rank does not have");
     const SpreadArray& s = arrays_[a];
     const uint64_t* k = s.keys;
@@ -49,16 +57,41 @@ Bytes OrderedGather::reply(size_t a, uint64_t lo, uint64_t hi, bool dense) const
     return b;
 }
 
-std::vector<Bytes> OrderedGather::ask(size_t a, uint64_t lo, uint64_t hi, bool dense) {
-    if (!comm_) return {reply(a, lo, hi, dense)};
-    if (comm_->rank() != 0) throw InternalError("ordered gather: only rank 0 fetches");
+void OrderedGather::announce(const Request& q) {
     Bytes req;
-    put(req, uint64_t(a));
-    put(req, lo);
-    put(req, hi);
-    put(req, uint8_t(dense));
+    put(req, q.a);
+    put(req, q.lo);
+    put(req, q.hi);
+    put(req, uint8_t(q.dense));
     comm_->broadcast(std::move(req), 0);
-    return comm_->gather(reply(a, lo, hi, dense), 0);
+}
+
+// A request announced ahead and not asked after all: its replies are taken and dropped.
+void OrderedGather::dropAhead() {
+    if (!hasAhead_) return;
+    hasAhead_ = false;
+    comm_->gather({}, 0);
+}
+
+std::vector<Bytes> OrderedGather::ask(const Request& q) {
+    if (!comm_) return {reply(q)};
+    if (comm_->rank() != 0) throw InternalError("ordered gather: only rank 0 fetches");
+    const bool announced = hasAhead_ && ahead_ == q;
+    if (!announced) {
+        dropAhead();
+        announce(q);
+    }
+    hasAhead_ = false;
+    // The window after this one, when this one follows the array's previous window.
+    const bool streak = q.dense && hasLast_ && last_.a == q.a && last_.hi == q.lo;
+    hasLast_ = q.dense;
+    last_ = q;
+    if (streak && q.hi < keyEnd_[size_t(q.a)]) {
+        ahead_ = {q.a, q.hi, std::min(keyEnd_[size_t(q.a)], q.hi + (q.hi - q.lo)), true};
+        announce(ahead_);
+        hasAhead_ = true;
+    }
+    return comm_->gather(reply(q), 0);
 }
 
 namespace {
@@ -90,7 +123,7 @@ Parsed parse(const Bytes& b, size_t itemBytes, bool dense) {
 }  // namespace
 
 void OrderedGather::fetch(size_t a, uint64_t lo, uint64_t hi, std::vector<uint64_t>& keys, std::vector<char>& items) {
-    const std::vector<Bytes> got = ask(a, lo, hi, false);
+    const std::vector<Bytes> got = ask({a, lo, hi, false});
     const size_t w = arrays_[a].itemBytes;
     struct From {
         uint64_t key;
@@ -122,7 +155,7 @@ void OrderedGather::fetch(size_t a, uint64_t lo, uint64_t hi, std::vector<uint64
 }
 
 void OrderedGather::fetchDense(size_t a, uint64_t lo, uint64_t hi, char* items) {
-    const std::vector<Bytes> got = ask(a, lo, hi, true);
+    const std::vector<Bytes> got = ask({a, lo, hi, true});
     const size_t w = arrays_[a].itemBytes;
     std::vector<uint8_t> seen(size_t(hi - lo), 0);  // each id exactly once
     uint64_t filled = 0;
@@ -148,7 +181,9 @@ void OrderedGather::fetchDense(size_t a, uint64_t lo, uint64_t hi, char* items) 
 }
 
 void OrderedGather::finish() {
-    if (comm_) comm_->broadcast({}, 0);
+    if (!comm_) return;
+    dropAhead();
+    comm_->broadcast({}, 0);
 }
 
 void OrderedGather::serve() {
@@ -157,9 +192,12 @@ void OrderedGather::serve() {
         const Bytes req = comm_->broadcast({}, 0);
         if (req.empty()) return;
         Reader rd(req);
-        const uint64_t a = rd.get<uint64_t>(), lo = rd.get<uint64_t>(), hi = rd.get<uint64_t>();
-        const bool dense = rd.get<uint8_t>() != 0;
-        comm_->gather(reply(size_t(a), lo, hi, dense), 0);
+        Request q;
+        q.a = rd.get<uint64_t>();
+        q.lo = rd.get<uint64_t>();
+        q.hi = rd.get<uint64_t>();
+        q.dense = rd.get<uint8_t>() != 0;
+        comm_->gather(reply(q), 0);
     }
 }
 

@@ -11,7 +11,9 @@
 // 0 says it is done. Memory on rank 0: one window's items, whatever the mesh's size; on
 // the others, the reply to one request. Collective: every rank builds the same list of
 // arrays (the same count and item sizes), rank 0 calls fetch() and finish(), the others
-// serve(). A plain run (no Comm) fetches from its own lists.
+// serve(). A plain run (no Comm) fetches from its own lists. Reading an array window
+// after window (as every writer does) overlaps the others' packing with rank 0's write:
+// rank 0 asks for the next window before it takes this one's replies.
 #pragma once
 
 #include <cstddef>
@@ -80,10 +82,23 @@ public:
     int64_t peakWindowBytes() const { return peak_; }
 
 private:
-    Bytes reply(size_t a, uint64_t lo, uint64_t hi, bool dense) const;
-    std::vector<Bytes> ask(size_t a, uint64_t lo, uint64_t hi, bool dense);
+    struct Request {
+        uint64_t a = 0, lo = 0, hi = 0;
+        bool dense = false;
+        bool operator==(const Request& o) const { return a == o.a && lo == o.lo && hi == o.hi && dense == o.dense; }
+    };
+    Bytes reply(const Request& q) const;
+    std::vector<Bytes> ask(const Request& q);
+    void announce(const Request& q);
+    void dropAhead();
     Comm* comm_;
     std::vector<SpreadArray> arrays_;
+    std::vector<uint64_t> keyEnd_;  // per array: past the largest key on any rank
+    // Rank 0 announces the next window of an array read window after window before it
+    // gathers this one's replies, so the others pack it while rank 0 writes this one.
+    // `ahead_` is that request, not yet gathered; `last_` the previous dense one.
+    bool hasAhead_ = false, hasLast_ = false;
+    Request ahead_, last_;
     int64_t peak_ = 0;
 };
 

@@ -41,7 +41,7 @@ MeshPiece makePiece(const RefineOutput& part, RefineOutput* own) {
     // foreign ones (ascending). pos: owned local index k -> pos[k], foreign j -> pos[own_ + j].
     p.nodeIds.resize(own_ + nf);
     p.mesh.nodes.resize(own_ + nf);
-    std::vector<uint32_t> pos(own_ + nf);
+    BigVector<uint32_t> pos(own_ + nf);
     {
         size_t i = 0, j = 0, r = 0;
         int64_t k = 0;  // within run r
@@ -104,7 +104,7 @@ MeshPiece keptPiece(const MeshPiece& in, const std::vector<uint8_t>& keep) {
     p.mesh.grid = in.mesh.grid;
     p.mesh.unitShift = in.mesh.unitShift;
     p.orphanBase = in.orphanBase;
-    std::vector<uint32_t> newId(in.mesh.nodes.size(), UINT32_MAX);
+    BigVector<uint32_t> newId(in.mesh.nodes.size(), UINT32_MAX);
     size_t nh = 0;
     for (size_t h = 0; h < in.mesh.hexCount(); ++h)
         if (keep[h]) {

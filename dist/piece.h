@@ -16,7 +16,7 @@ namespace hexrefine::dist {
 struct MeshPiece {
     HexMesh mesh;  // local connectivity
     BigVector<float> scaledJacobian;
-    std::vector<int64_t> nodeIds, hexIds;  // global id of each local node and hex
+    BigVector<int64_t> nodeIds, hexIds;  // global id of each local node and hex
     int64_t orphanBase = 0;                // RefineOutput::orphanBase
 };
 

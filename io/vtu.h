@@ -39,8 +39,8 @@ using SplitCell = std::array<int32_t, 4>;  // (L, i, j, k): level-L cell (i,j,k)
 // A piece of a distributed mesh (io/pvtu) also carries each node's and hex's id in the
 // whole mesh, as point data GlobalNodeId and cell data GlobalCellId (Int64).
 struct VtuGlobalIds {
-    const std::vector<int64_t>* nodes = nullptr;
-    const std::vector<int64_t>* hexes = nullptr;
+    const BigVector<int64_t>* nodes = nullptr;
+    const BigVector<int64_t>* hexes = nullptr;
 };
 void writeVtu(const std::string& path, const HexMesh& mesh, const BigVector<float>& scaledJacobian,
               const std::vector<SplitCell>& targets, const Progress& progress = {}, bool wholeDomain = true,

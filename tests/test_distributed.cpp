@@ -291,7 +291,7 @@ std::vector<uint8_t> insideSphere(const HexMesh& mesh, const std::array<int64_t,
 }
 
 using Quad = std::array<int64_t, 4>;
-Quad faceQuad(const FeModel& m, const std::vector<int64_t>& nodeIds, uint32_t h, int f) {
+Quad faceQuad(const FeModel& m, const BigVector<int64_t>& nodeIds, uint32_t h, int f) {
     Quad q;
     for (int v = 0; v < 4; ++v) q[size_t(v)] = nodeIds[m.mesh.hexes[h][size_t(kFace[f][v])]];
     std::sort(q.begin(), q.end());
