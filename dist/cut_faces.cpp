@@ -101,9 +101,15 @@ std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece
             std::pair<uint32_t, uint8_t> second;
             bool operator<(const LocalFace& o) const { return first < o.first; }
         };
-        std::vector<LocalFace> faces;
+        // Sized first: grown by doubling, the list would be copied and its pages touched
+        // anew several times over.
+        auto candidate = [&](size_t h) { return nearNode[mesh.hexes[h][0]] || nearNode[mesh.hexes[h][6]]; };
+        size_t candidates = 0;
+        for (size_t h = 0; h < nh; ++h) candidates += candidate(h);
+        BigVector<LocalFace> faces;
+        faces.reserve(candidates * 6);
         for (size_t h = 0; h < nh; ++h) {
-            if (!nearNode[mesh.hexes[h][0]] && !nearNode[mesh.hexes[h][6]]) continue;
+            if (!candidate(h)) continue;
             for (int f = 0; f < 6; ++f) {
                 std::array<uint32_t, 4> q;
                 bool all = true;
