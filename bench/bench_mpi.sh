@@ -25,6 +25,9 @@ run() {  # name ranks threads args...  (PER_RANK=1: a --per-rank set, no join)
   [ "${PER_RANK:-0}" = 1 ] && extra=(--per-rank)
   if [ "$np" = 1 ]; then "$hx" "$@" "${extra[@]}" --threads "$t" -q --report "$out/$name.json" -o "$out/$name.exo"
   else "${mpi[@]}" -np "$np" "$hx" "$@" "${extra[@]}" --threads "$t" -q --report "$out/$name.json" -o "$out/$name.exo"; fi
+  # Only the report is kept: gigabytes of meshes left in the page cache would have the
+  # kernel write them back during the later runs' writes.
+  rm -f "$out/$name".exo*
 }
 
 shell=(refine --dims 96,96,96 --target-levels "$out/shell.vdb")

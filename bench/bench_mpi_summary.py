@@ -4,6 +4,7 @@ ranks x threads, peak memory and bytes sent per rank, and the weak-scaling count
 import glob
 import json
 import os
+import re
 import statistics
 import sys
 
@@ -23,6 +24,7 @@ for case in ("shell", "bunny"):
         stages = {}
         for rep in reps:
             for k, v in rep["seconds"].items():
+                k = re.sub(r"^write .*?([^/]*?)_\d+(_pr_\d+)?(\.[a-z.]+)$", r"write \3", k)  # one row for every run's file
                 stages.setdefault(k, []).append(v if isinstance(v, (int, float)) else v["wall"])
         rows[cfg] = {k: statistics.median(v) for k, v in stages.items()}
         rows[cfg]["_ranks"] = reps[0].get("ranks", [])
