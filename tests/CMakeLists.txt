@@ -17,6 +17,8 @@ hexrefine_test(test_ghost_depth test_ghost_depth.cpp)
 target_link_libraries(test_ghost_depth PRIVATE hexrefine_dist)
 hexrefine_test(test_volume_share test_volume_share.cpp)
 target_link_libraries(test_volume_share PRIVATE hexrefine_dist)
+hexrefine_test(test_ordered_gather test_ordered_gather.cpp)
+target_link_libraries(test_ordered_gather PRIVATE hexrefine_dist)
 hexrefine_test(test_distributed test_distributed.cpp)
 target_link_libraries(test_distributed PRIVATE hexrefine_dist hexrefine_io)
 

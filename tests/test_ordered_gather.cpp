@@ -1,0 +1,133 @@
+// The ordered gather (dist/ordered_gather.h) brings rank 0 every array's items in key
+// order, whatever the order rank 0 asks in: on random arrays spread over 2 to 5 thread
+// "ranks" (dense ones, each key on one random rank, and sparse ones), rank 0 reads them in
+// random windows, sometimes one array window after window (the next window is then asked
+// for ahead), sometimes jumping between arrays or back (a window asked ahead is then
+// dropped), and stops at a random point (with a window still asked ahead). Every window
+// must be the items that the serial arrays hold there.
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <mutex>
+#include <random>
+
+#include "dist/ordered_gather.h"
+#include "dist/thread_comm.h"
+
+using namespace hexrefine;
+using namespace hexrefine::dist;
+
+namespace {
+
+struct Whole {
+    // Per array: every key (ascending), its item (itemBytes each), the rank holding it.
+    std::vector<std::vector<uint64_t>> keys;
+    std::vector<std::vector<char>> items;
+    std::vector<std::vector<int>> rankOf;
+    std::vector<size_t> itemBytes;
+    std::vector<bool> dense;
+};
+
+Whole randomWhole(std::mt19937& rng, int P) {
+    Whole w;
+    const int arrays = 1 + int(rng() % 5);
+    for (int a = 0; a < arrays; ++a) {
+        const bool dense = rng() % 3 != 0;
+        const size_t n = rng() % 4 == 0 ? 0 : rng() % 3000;
+        const size_t bytes = dense ? 1 + rng() % 12 : rng() % 2 * (1 + rng() % 8);
+        std::vector<uint64_t> k;
+        uint64_t next = 0;
+        for (size_t i = 0; i < n; ++i) k.push_back(dense ? next++ : (next += 1 + rng() % 9));
+        std::vector<char> items(n * bytes);
+        for (char& c : items) c = char(rng());
+        std::vector<int> rank(n);
+        // Runs of one rank, as a decomposition gives, with some single items between.
+        for (size_t i = 0; i < n; ++i) rank[i] = (i && rng() % 8) ? rank[i - 1] : int(rng() % unsigned(P));
+        w.keys.push_back(std::move(k));
+        w.items.push_back(std::move(items));
+        w.rankOf.push_back(std::move(rank));
+        w.itemBytes.push_back(bytes);
+        w.dense.push_back(dense);
+    }
+    return w;
+}
+
+}  // namespace
+
+TEST(OrderedGather, RankZeroGetsTheSerialItemsWhateverItAsksAndInWhatOrder) {
+    int64_t windows = 0;
+    for (uint32_t seed = 1; seed <= 60; ++seed) {
+        std::mt19937 rng(seed);
+        const int P = 2 + int(rng() % 4);
+        const Whole w = randomWhole(rng, P);
+        const uint32_t plan = uint32_t(rng());
+        std::mutex m;
+        int64_t failures = 0;
+        runRanks(P, [&](Comm& comm) {
+            // This rank's part of each array.
+            std::vector<std::shared_ptr<std::vector<uint64_t>>> keys;
+            std::vector<std::vector<char>> items(w.keys.size());
+            std::vector<SpreadArray> arrays;
+            for (size_t a = 0; a < w.keys.size(); ++a) {
+                auto k = std::make_shared<std::vector<uint64_t>>();
+                for (size_t i = 0; i < w.keys[a].size(); ++i)
+                    if (w.rankOf[a][i] == comm.rank()) {
+                        k->push_back(w.keys[a][i]);
+                        items[a].insert(items[a].end(), w.items[a].begin() + std::ptrdiff_t(i * w.itemBytes[a]),
+                                        w.items[a].begin() + std::ptrdiff_t((i + 1) * w.itemBytes[a]));
+                    }
+                const size_t b = w.itemBytes[a];
+                const std::vector<char>* mine = &items[a];
+                arrays.push_back(SpreadArray::held(k, b, [mine, b](size_t i0, size_t i1, char* out) {
+                    if (b) std::memcpy(out, mine->data() + i0 * b, (i1 - i0) * b);
+                }));
+            }
+            OrderedGather g(&comm, std::move(arrays));
+            if (comm.rank() != 0) {
+                g.serve();
+                return;
+            }
+            std::mt19937 r(plan);
+            std::vector<uint64_t> at(w.keys.size(), 0);  // a sparse array's next key
+            int64_t mine = 0, bad = 0;
+            const int steps = int(r() % 40);
+            for (int s = 0; s < steps; ++s) {
+                const size_t a = r() % w.keys.size();
+                const uint64_t end = w.keys[a].empty() ? 0 : w.keys[a].back() + 1;
+                // Mostly window after window; now and then a jump (dense arrays only: a
+                // sparse one is asked in increasing ranges).
+                uint64_t lo = at[a];
+                if (w.dense[a] && r() % 4 == 0) lo = end ? r() % end : 0;
+                const uint64_t hi = std::min<uint64_t>(end, lo + 1 + r() % 700);
+                if (lo >= hi) continue;
+                std::vector<uint64_t> gotKeys;
+                std::vector<char> got;
+                if (w.dense[a]) {
+                    got.resize((hi - lo) * w.itemBytes[a]);
+                    g.fetchDense(a, lo, hi, got.data());
+                    for (uint64_t k = lo; k < hi; ++k) gotKeys.push_back(k);
+                } else {
+                    g.fetch(a, lo, hi, gotKeys, got);
+                }
+                std::vector<uint64_t> wantKeys;
+                std::vector<char> want;
+                for (size_t i = 0; i < w.keys[a].size(); ++i)
+                    if (w.keys[a][i] >= lo && w.keys[a][i] < hi) {
+                        wantKeys.push_back(w.keys[a][i]);
+                        want.insert(want.end(), w.items[a].begin() + std::ptrdiff_t(i * w.itemBytes[a]),
+                                    w.items[a].begin() + std::ptrdiff_t((i + 1) * w.itemBytes[a]));
+                    }
+                bad += gotKeys != wantKeys || got != want;
+                ++mine;
+                at[a] = hi;
+            }
+            g.finish();
+            std::lock_guard<std::mutex> lock(m);
+            windows += mine;
+            failures += bad;
+        });
+        EXPECT_EQ(failures, 0) << "seed " << seed;
+        if (::testing::Test::HasFailure()) return;
+    }
+    EXPECT_GT(windows, 600);  // the plans asked for something
+}
