@@ -251,11 +251,9 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
             if (usedHere[pn]) us.insert(std::lower_bound(us.begin(), us.end(), me), me);
             return us;
         };
-        auto keptAnywhere = [&](uint32_t pn) {
-            if (usedHere[pn]) return true;
-            auto it = std::lower_bound(remote.begin(), remote.end(), std::make_pair(pn, INT32_MIN));
-            return it != remote.end() && it->first == pn;
-        };
+        BigVector<uint8_t> keptSomewhere(usedHere.begin(), usedHere.end());  // here or by a rank that asked
+        for (const auto& [pn, r] : remote) keptSomewhere[pn] = 1;
+        auto keptAnywhere = [&](uint32_t pn) { return keptSomewhere[pn] != 0; };
 
         // Owned nodes some rank keeps, numbered by runs of consecutive original ids.
         std::vector<int64_t> keys, counts;
@@ -340,13 +338,14 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
             shared[r].push_back(mnode);
             sh.borderNode[mnode] = 1;
         };
+        // The other ranks that keep each owned node: model nodes ascend with piece nodes,
+        // and `remote` by piece node, so one walk along both.
+        auto it = remote.begin();
         for (size_t i = 0; i < mn; ++i) {
             const uint32_t pn = ctx.nodeOrder[i];
             if (sh.nodeOwner[i] != me) continue;
             sh.nodeIds[i] = idOf[pn];
-            // The other ranks that keep it (usersOf without this rank, and without a list
-            // made for each of the rank's nodes).
-            auto it = std::lower_bound(remote.begin(), remote.end(), std::make_pair(pn, INT32_MIN));
+            while (it != remote.end() && it->first < pn) ++it;
             for (; it != remote.end() && it->first == pn; ++it) share(uint32_t(i), it->second);
         }
         for (size_t i = 0; i < peers.size(); ++i) {
