@@ -102,6 +102,14 @@ public:
         at_ += n;
         return out;
     }
+    // The next n bytes where they lie in the message (valid while it lives): no copy.
+    const char* view(size_t n) {
+        if (at_ + n > b_.size())
+            throw InternalError("a message from another rank ends early (" + std::to_string(b_.size()) + " bytes)");
+        const char* p = b_.data() + at_;
+        at_ += n;
+        return p;
+    }
     bool done() const { return at_ >= b_.size(); }
 
 private:

@@ -116,10 +116,10 @@ std::vector<T> gatherOnRoot(Comm& comm, const std::vector<T>& mine) {
     for (const Bytes& r : comm.gather(std::move(b), 0)) {
         Reader rd(r);
         const size_t n = size_t(rd.get<uint64_t>());
-        const Bytes p = rd.bytes(n * sizeof(T));
+        const char* p = rd.view(n * sizeof(T));
         const size_t at = out.size();
         out.resize(at + n);
-        if (n) std::memcpy(static_cast<void*>(out.data() + at), p.data(), p.size());
+        if (n) std::memcpy(static_cast<void*>(out.data() + at), p, n * sizeof(T));
     }
     return out;
 }

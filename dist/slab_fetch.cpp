@@ -1,5 +1,6 @@
 #include "dist/slab_fetch.h"
 
+#include <cstring>
 #include <memory>
 #include <vector>
 
@@ -112,8 +113,8 @@ void growSlabOver(Comm& comm, openvdb::FloatGrid& slab, const SurfaceSlabs& slab
                 auto& mask = l->getValueMask();
                 for (openvdb::Index w = 0; w < Leaf::NodeMaskType::WORD_COUNT; ++w)
                     mask.template getWord<uint64_t>(w) = rd.get<uint64_t>();
-                const Bytes values = rd.bytes(sizeof(float) * Leaf::SIZE);
-                std::copy(values.begin(), values.end(), reinterpret_cast<char*>(l->buffer().data()));
+                std::memcpy(static_cast<void*>(l->buffer().data()), rd.view(sizeof(float) * Leaf::SIZE),
+                            sizeof(float) * Leaf::SIZE);
                 leaves.push_back(std::move(l));
             }
         }
