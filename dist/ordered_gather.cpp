@@ -82,7 +82,11 @@ std::vector<Bytes> OrderedGather::ask(const Request& q) {
         announce(q);
     }
     hasAhead_ = false;
-    // The window after this one, when this one follows the array's previous window.
+    std::vector<Bytes> got = comm_->gather(reply(q), 0);
+    // The window after this one, when this one follows the array's previous window: the
+    // others pack it while this rank writes this one. Asked only now that their replies
+    // are in, so that every rank this request goes to is waiting for it (a send that
+    // MPI does not buffer cannot wait on a rank that is itself sending).
     const bool streak = q.dense && hasLast_ && last_.a == q.a && last_.hi == q.lo;
     hasLast_ = q.dense;
     last_ = q;
@@ -91,7 +95,7 @@ std::vector<Bytes> OrderedGather::ask(const Request& q) {
         announce(ahead_);
         hasAhead_ = true;
     }
-    return comm_->gather(reply(q), 0);
+    return got;
 }
 
 namespace {

@@ -11,9 +11,10 @@
 // 0 says it is done. Memory on rank 0: one window's items, whatever the mesh's size; on
 // the others, the reply to one request. Collective: every rank builds the same list of
 // arrays (the same count and item sizes), rank 0 calls fetch() and finish(), the others
-// serve(). A plain run (no Comm) fetches from its own lists. Reading an array window
-// after window (as every writer does) overlaps the others' packing with rank 0's write:
-// rank 0 asks for the next window before it takes this one's replies.
+// serve(). A plain run (no Comm) fetches from its own lists. Reading a dense array window
+// after window overlaps the others' packing with rank 0's write: rank 0 asks for the next
+// window as soon as it has this one's replies. The Exodus writer reads every array so;
+// the others read the three coordinates in turn, which gets no look-ahead.
 #pragma once
 
 #include <cstddef>
@@ -94,9 +95,11 @@ private:
     Comm* comm_;
     std::vector<SpreadArray> arrays_;
     std::vector<uint64_t> keyEnd_;  // per array: past the largest key on any rank
-    // Rank 0 announces the next window of an array read window after window before it
-    // gathers this one's replies, so the others pack it while rank 0 writes this one.
-    // `ahead_` is that request, not yet gathered; `last_` the previous dense one.
+    // Rank 0 announces the next window of an array read window after window once it has
+    // this one's replies, so the others pack it while rank 0 writes this one. `ahead_`
+    // is that request, its replies not yet taken (small ones may already wait in MPI's
+    // buffers, beside the window that peakWindowBytes counts); `last_` the previous
+    // dense request.
     bool hasAhead_ = false, hasLast_ = false;
     Request ahead_, last_;
     int64_t peak_ = 0;

@@ -23,8 +23,16 @@ MeshPiece makePiece(const RefineOutput& part, RefineOutput* own) {
     const size_t own_ = part.mesh.nodes.size(), nh = part.mesh.hexCount(), nf = part.foreignIds.size();
     p.hexIds.resize(nh);
     if (part.hexRuns.empty()) std::iota(p.hexIds.begin(), p.hexIds.end(), int64_t(0));
-    for (const IdRun& r : part.hexRuns)
+    // The runs cover the hexes once each, in order (the ids are not zero-filled first).
+    int64_t hexesCovered = 0;
+    for (const IdRun& r : part.hexRuns) {
+        if (r.count < 0 || r.local != hexesCovered || r.local + r.count > int64_t(nh))
+            throw InternalError("piece: the hex runs are not in the order of the rank's hexes");
         for (int64_t k = 0; k < r.count; ++k) p.hexIds[size_t(r.local + k)] = r.global + k;
+        hexesCovered += r.count;
+    }
+    if (!part.hexRuns.empty() && hexesCovered != int64_t(nh))
+        throw InternalError("piece: the hex runs do not cover the rank's hexes");
     // The owned ids of the runs (identity for a whole mesh), which ascend with the local
     // index (core/refiner.h).
     std::vector<IdRun> runs = part.nodeRuns;

@@ -1,9 +1,10 @@
 // The ordered gather (dist/ordered_gather.h) brings rank 0 every array's items in key
 // order, whatever the order rank 0 asks in: on random arrays spread over 2 to 5 thread
 // "ranks" (dense ones, each key on one random rank, and sparse ones), rank 0 reads them in
-// random windows, sometimes one array window after window (the next window is then asked
-// for ahead), sometimes jumping between arrays or back (a window asked ahead is then
-// dropped), and stops at a random point (with a window still asked ahead). Every window
+// random windows, mostly one array window after window in windows of one length (the
+// next window is then asked for ahead and asked next), sometimes another length or a
+// jump to another array or back (a window asked ahead is then dropped), and stops at a
+// random point (with a window still asked ahead). Every window
 // must be the items that the serial arrays hold there.
 #include <gtest/gtest.h>
 
@@ -89,16 +90,21 @@ TEST(OrderedGather, RankZeroGetsTheSerialItemsWhateverItAsksAndInWhatOrder) {
             }
             std::mt19937 r(plan);
             std::vector<uint64_t> at(w.keys.size(), 0);  // a sparse array's next key
+            // Each array mostly read in windows of one length, as the writers read: the
+            // window asked ahead is then the one asked next.
+            std::vector<uint64_t> len(w.keys.size());
+            for (uint64_t& l : len) l = 1 + r() % 300;
             int64_t mine = 0, bad = 0;
-            const int steps = int(r() % 40);
+            const int steps = int(r() % 60);
+            size_t a = 0;
             for (int s = 0; s < steps; ++s) {
-                const size_t a = r() % w.keys.size();
+                if (s == 0 || r() % 4 == 0) a = r() % w.keys.size();  // runs of one array
                 const uint64_t end = w.keys[a].empty() ? 0 : w.keys[a].back() + 1;
                 // Mostly window after window; now and then a jump (dense arrays only: a
                 // sparse one is asked in increasing ranges).
                 uint64_t lo = at[a];
                 if (w.dense[a] && r() % 4 == 0) lo = end ? r() % end : 0;
-                const uint64_t hi = std::min<uint64_t>(end, lo + 1 + r() % 700);
+                const uint64_t hi = std::min<uint64_t>(end, lo + (r() % 5 ? len[a] : 1 + r() % 700));
                 if (lo >= hi) continue;
                 std::vector<uint64_t> gotKeys;
                 std::vector<char> got;
