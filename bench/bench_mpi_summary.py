@@ -24,7 +24,7 @@ for case in ("shell", "bunny"):
         stages = {}
         for rep in reps:
             for k, v in rep["seconds"].items():
-                k = re.sub(r"^write .*?([^/]*?)_\d+(_pr_\d+)?(\.[a-z.]+)$", r"write \3", k)  # one row for every run's file
+                k = re.sub(r"^write .*?(\.[a-z.]+)$", r"write \1", k)  # one row for every run's file
                 stages.setdefault(k, []).append(v if isinstance(v, (int, float)) else v["wall"])
         rows[cfg] = {k: statistics.median(v) for k, v in stages.items()}
         rows[cfg]["_ranks"] = reps[0].get("ranks", [])

@@ -88,19 +88,14 @@ public:
     explicit Reader(const Bytes& b) : b_(b) {}
     template <typename T>
     T get() {
-        if (at_ + sizeof(T) > b_.size())
-            throw InternalError("a message from another rank ends early (" + std::to_string(b_.size()) + " bytes)");
+        const char* p = view(sizeof(T));
         T v;
-        std::copy(b_.begin() + std::ptrdiff_t(at_), b_.begin() + std::ptrdiff_t(at_ + sizeof(T)), reinterpret_cast<char*>(&v));
-        at_ += sizeof(T);
+        std::copy(p, p + sizeof(T), reinterpret_cast<char*>(&v));
         return v;
     }
     Bytes bytes(size_t n) {
-        if (at_ + n > b_.size())
-            throw InternalError("a message from another rank ends early (" + std::to_string(b_.size()) + " bytes)");
-        Bytes out(b_.begin() + std::ptrdiff_t(at_), b_.begin() + std::ptrdiff_t(at_ + n));
-        at_ += n;
-        return out;
+        const char* p = view(n);
+        return Bytes(p, p + n);
     }
     // The next n bytes where they lie in the message (valid while it lives): no copy.
     const char* view(size_t n) {

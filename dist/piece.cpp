@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <cstdint>
-#include <numeric>
 #include <string>
 
 #include "core/errors.h"
@@ -12,6 +11,27 @@
 namespace hexrefine::dist {
 
 namespace {
+
+// A part's runs of ids (core/refiner.h) without the empty ones, checked to cover its n
+// items once each in the order of the local index; none (a whole mesh): the identity.
+// `ascending`: the global ids must ascend with the local index too.
+std::vector<IdRun> coveringRuns(const std::vector<IdRun>& given, int64_t n, bool ascending, const char* item,
+                                const char* items) {
+    std::vector<IdRun> runs;
+    for (const IdRun& r : given) {
+        if (r.count < 0) throw InternalError(std::string("piece: a run of ") + items + " has a negative count");
+        if (r.count > 0) runs.push_back(r);
+    }
+    if (runs.empty() && n) runs.push_back({0, 0, n});
+    int64_t covered = 0;
+    for (size_t r = 0; r < runs.size(); ++r) {
+        if (runs[r].local != covered || (ascending && r > 0 && runs[r].global < runs[r - 1].global + runs[r - 1].count))
+            throw InternalError(std::string("piece: the ") + item + " runs are not in the order of the rank's " + items);
+        covered += runs[r].count;
+    }
+    if (covered != n) throw InternalError(std::string("piece: the ") + item + " runs do not cover the rank's " + items);
+    return runs;
+}
 
 // From a part's arrays; with `own`, the part's node keys, hexes and scaled Jacobians are
 // taken over (the hexes renumbered in place) instead of copied.
@@ -21,30 +41,12 @@ MeshPiece makePiece(const RefineOutput& part, RefineOutput* own) {
     p.mesh.unitShift = part.mesh.unitShift;
     p.orphanBase = part.orphanBase;
     const size_t own_ = part.mesh.nodes.size(), nh = part.mesh.hexCount(), nf = part.foreignIds.size();
+    // The hexes' ids (written in full: they are not zero-filled first).
     p.hexIds.resize(nh);
-    if (part.hexRuns.empty()) std::iota(p.hexIds.begin(), p.hexIds.end(), int64_t(0));
-    // The runs cover the hexes once each, in order (the ids are not zero-filled first).
-    int64_t hexesCovered = 0;
-    for (const IdRun& r : part.hexRuns) {
-        if (r.count < 0 || r.local != hexesCovered || r.local + r.count > int64_t(nh))
-            throw InternalError("piece: the hex runs are not in the order of the rank's hexes");
+    for (const IdRun& r : coveringRuns(part.hexRuns, int64_t(nh), false, "hex", "hexes"))
         for (int64_t k = 0; k < r.count; ++k) p.hexIds[size_t(r.local + k)] = r.global + k;
-        hexesCovered += r.count;
-    }
-    if (!part.hexRuns.empty() && hexesCovered != int64_t(nh))
-        throw InternalError("piece: the hex runs do not cover the rank's hexes");
-    // The owned ids of the runs (identity for a whole mesh), which ascend with the local
-    // index (core/refiner.h).
-    std::vector<IdRun> runs = part.nodeRuns;
-    runs.erase(std::remove_if(runs.begin(), runs.end(), [](const IdRun& r) { return r.count <= 0; }), runs.end());
-    if (runs.empty() && own_) runs.push_back({0, 0, int64_t(own_)});
-    int64_t covered = 0;
-    for (size_t r = 0; r < runs.size(); ++r) {
-        if (runs[r].local != covered || (r > 0 && runs[r].global < runs[r - 1].global + runs[r - 1].count))
-            throw InternalError("piece: the node runs are not in the order of the rank's nodes");
-        covered += runs[r].count;
-    }
-    if (covered != int64_t(own_)) throw InternalError("piece: the node runs do not cover the rank's nodes");
+    // The owned nodes' ids, which ascend with the local index (core/refiner.h).
+    const std::vector<IdRun> runs = coveringRuns(part.nodeRuns, int64_t(own_), true, "node", "nodes");
     // Every node, in increasing global id: the owned ones (in their order) merged with the
     // foreign ones (ascending). pos: owned local index k -> pos[k], foreign j -> pos[own_ + j].
     p.nodeIds.resize(own_ + nf);
