@@ -109,6 +109,7 @@ target_link_libraries(hexrefine_dist PUBLIC hexrefine_core PRIVATE MPI::MPI_CXX)
 # --- io: file formats and run reports ------------------------------------------------
 add_library(hexrefine_io STATIC
   io/atomic_file.cpp
+  io/huge_page_malloc.cpp
   io/vtu.cpp
   io/vdb_io.cpp
   io/vdb_check.cpp

@@ -432,3 +432,41 @@ TEST_F(Cli, PerRankWithoutAnExodusOutputIsRefused) {
     ASSERT_EQ(r.status, 0) << r.err;
     EXPECT_EQ(leftovers({}), std::vector<std::string>{"m.exo.1.0"});
 }
+
+// The tool starts itself again with glibc's malloc in transparent huge pages where that
+// exists (io/huge_page_malloc.h), unless told not to; a user's own setting is kept.
+TEST_F(Cli, MallocIsInHugePagesUnlessTheUserSaysOtherwise) {
+    std::ifstream thp("/sys/kernel/mm/transparent_hugepage/enabled");
+    std::string mode;
+    std::getline(thp, mode);
+    bool possible = mode.find("[always]") != std::string::npos || mode.find("[madvise]") != std::string::npos;
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+    possible = false;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || __has_feature(memory_sanitizer)
+    possible = false;
+#endif
+#endif
+    auto state = [&](const std::string& env) {
+        Result r = runUnder("exec env -u GLIBC_TUNABLES -u HEXREFINE_HUGE_PAGES " + env, "--version");
+        EXPECT_EQ(r.status, 0) << r.err;
+        const size_t at = r.out.find("malloc: ");
+        return at == std::string::npos ? r.out : r.out.substr(at, r.out.find('\n', at) - at);
+    };
+    const std::string on = "malloc: transparent huge pages (GLIBC_TUNABLES glibc.malloc.hugetlb=1)";
+    if (possible) {
+        EXPECT_EQ(state(""), on);
+        EXPECT_EQ(state("GLIBC_TUNABLES=glibc.malloc.check=0"), on);  // added to the user's tunables
+    } else {
+        EXPECT_EQ(state("").rfind("malloc: default pages (", 0), 0u) << state("");
+    }
+    EXPECT_EQ(state("HEXREFINE_HUGE_PAGES=0"), possible ? "malloc: default pages (HEXREFINE_HUGE_PAGES=0)"
+                                                        : state(""));
+    EXPECT_EQ(state("GLIBC_TUNABLES=glibc.malloc.hugetlb=0"), "malloc: default pages (GLIBC_TUNABLES glibc.malloc.hugetlb=0)");
+    // The pages malloc uses change no byte of the output.
+    const std::string args = "refine --dims 24,24,24 --refine-box 4,4,4:15,12,18=2 --threads 2 -q -o ";
+    ASSERT_EQ(runUnder("exec env -u GLIBC_TUNABLES", args + path("a.exo")).status, 0);
+    ASSERT_EQ(runUnder("exec env -u GLIBC_TUNABLES HEXREFINE_HUGE_PAGES=0", args + path("b.exo")).status, 0);
+    EXPECT_GT(readFile(path("a.exo")).size(), 10000u);
+    EXPECT_TRUE(readFile(path("a.exo")) == readFile(path("b.exo")));
+}

@@ -20,6 +20,7 @@
 #include "core/validate.h"
 #include "io/atomic_file.h"
 #include "io/check_mesh.h"
+#include "io/huge_page_malloc.h"
 #include "io/cli_args.h"
 #include "io/pipeline.h"
 #include "io/report.h"
@@ -103,7 +104,7 @@ int run(std::vector<std::string> args, Comm* comm) {
             return 0;
         }
         if (cmd == "--version") {
-            if (rank == 0) std::cout << "hexrefine 0.1.0\n";
+            if (rank == 0) std::cout << "hexrefine 0.1.0\n" << io::hugePageMallocState() << "\n";
             return 0;
         }
         if (cmd == "refine") return cmdRefine(args, comm);
@@ -145,6 +146,9 @@ int run(std::vector<std::string> args, Comm* comm) {
 }  // namespace
 
 int main(int argc, char** argv) {
+    // Before anything starts: the same process again with malloc in huge pages (a mesh's
+    // first touch of its memory is a fault per 4 KiB otherwise; io/huge_page_malloc.h).
+    io::restartWithHugePageMalloc(argv);
     // Past a file-size limit (ulimit -f) a write should fail with EFBIG, reported like a
     // full disk, with the temporaries removed, instead of the signal killing the run.
     std::signal(SIGXFSZ, SIG_IGN);

@@ -1,0 +1,31 @@
+// huge_page_malloc.h: glibc's malloc in transparent huge pages, for the command line.
+//
+// A mesh is built in large arrays, each touched once. With 4 KiB pages every 4 KiB of
+// them costs a page fault (on the VM this project is measured on, 8 us each: 2 s per
+// GiB); 2 MiB pages take 512 times fewer. The mesh's own big arrays ask for huge pages
+// (core/big_vector.h), but OpenVDB's trees, HDF5's chunk buffers and every smaller
+// vector come from malloc, and glibc's malloc asks for them only when the environment
+// says GLIBC_TUNABLES=glibc.malloc.hugetlb=1 (glibc 2.35 and later), which it reads once,
+// as the process starts. So the tool starts itself again, once, with that set: measured
+// on the 96^3 shell case, 1.35 s to 0.94 s at 2 threads and 2.0 s to 1.6 s at 1, for the
+// ~60 ms of loading the binary twice. Peak memory is the same.
+//
+// Not done when the user's GLIBC_TUNABLES already says glibc.malloc.hugetlb (theirs is
+// kept), when HEXREFINE_HUGE_PAGES=0, when the kernel's transparent huge pages are off,
+// under valgrind (the new process would leave it), in a sanitizer build (its allocator
+// replaces malloc), or with any other libc.
+#pragma once
+
+#include <string>
+
+namespace hexrefine::io {
+
+// First thing in main, before MPI or threads start: does not return when it starts the
+// process again; returns when there is nothing to do or the exec failed (the run then
+// goes on with malloc's default pages).
+void restartWithHugePageMalloc(char** argv);
+
+// One line for --version: whether this process's malloc uses huge pages, and why not.
+std::string hugePageMallocState();
+
+}  // namespace hexrefine::io
