@@ -11,13 +11,7 @@
 #include <fstream>
 #include <string>
 
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-#define HEXREFINE_OWN_MALLOC 1
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || __has_feature(memory_sanitizer)
-#define HEXREFINE_OWN_MALLOC 1
-#endif
-#endif
+#include "core/sanitizer.h"
 
 namespace hexrefine::io {
 
@@ -58,7 +52,7 @@ bool underValgrind() {
 
 // Why malloc keeps its default pages here; empty when a restart would give it huge ones.
 std::string obstacle() {
-#if defined(HEXREFINE_OWN_MALLOC)
+#if HEXREFINE_SANITIZER_ALLOCATOR
     return "a sanitizer's allocator replaces malloc";
 #elif !defined(__GLIBC__)
     return "not glibc";

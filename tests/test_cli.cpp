@@ -17,6 +17,7 @@
 #include <sstream>
 #include <string>
 
+#include "core/sanitizer.h"
 #include "tests/cli_fixture.h"
 #include "tests/test_files.h"
 #include "tests/test_scale.h"
@@ -439,14 +440,8 @@ TEST_F(Cli, MallocIsInHugePagesUnlessTheUserSaysOtherwise) {
     std::ifstream thp("/sys/kernel/mm/transparent_hugepage/enabled");
     std::string mode;
     std::getline(thp, mode);
-    bool possible = mode.find("[always]") != std::string::npos || mode.find("[madvise]") != std::string::npos;
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-    possible = false;
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || __has_feature(memory_sanitizer)
-    possible = false;
-#endif
-#endif
+    const bool possible = !HEXREFINE_SANITIZER_ALLOCATOR &&
+                          (mode.find("[always]") != std::string::npos || mode.find("[madvise]") != std::string::npos);
     auto state = [&](const std::string& env) {
         Result r = runUnder("exec env -u GLIBC_TUNABLES -u HEXREFINE_HUGE_PAGES " + env, "--version");
         EXPECT_EQ(r.status, 0) << r.err;
