@@ -108,6 +108,11 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
     BigVector<uint32_t> order;  // kept hexes by block: new hex i is old hex order[i]
     const std::vector<uint64_t> start = stableGroups(nh, nBlocks, blockOf, order);
     const uint64_t kept = order.size();
+    // Every hex kept, already grouped by block (--keep all with blocks by level: the
+    // refined mesh lists its hexes level by level): model hex i is hex i, and an owned
+    // mesh's hex arrays are taken over below instead of copied.
+    bool inOrder = kept == nh;
+    for (size_t i = 0; inOrder && i < kept; ++i) inOrder = order[i] == i;
     if (kept == 0 && !piece)
         throw InputError(std::string("--keep ") + keepName(keep) + " keeps no hex: the object is not in the grid "
                          "(check --origin/--dims, or the level set's sign)");
@@ -143,35 +148,39 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
         enum : uint8_t { kDropped = 1, kKept = 2, kBox = 4 };
         BigVector<uint32_t> droppedHexes;
         stableGroups(nh, 1, [&](size_t h) { return blockOf(h) < 0 ? 0 : -1; }, droppedHexes);
-        Flags dropped = zeroFlags(nn);
+        // With no hex dropped there is no frontier: no dropped flags, no node -> hexes map.
+        const bool anyDropped = !droppedHexes.empty();
+        Flags dropped = zeroFlags(anyDropped ? nn : 0);
         tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
             for (uint32_t n : in.hexes[droppedHexes[i]]) dropped[n].store(1, std::memory_order_relaxed);
         });
         BigVector<uint8_t> flag(nn);
         tbb::parallel_for(size_t(0), nn, [&](size_t n) {
             uint8_t f = (used[n].load(std::memory_order_relaxed) ? kKept : 0) |
-                        (dropped[n].load(std::memory_order_relaxed) ? kDropped : 0);
+                        (anyDropped && dropped[n].load(std::memory_order_relaxed) ? kDropped : 0);
             for (int a = 0; a < 3; ++a) f |= (in.nodes[n][a] == 0 || in.nodes[n][a] == extent[size_t(a)]) ? kBox : 0;
             flag[n] = f;
         });
         release(&dropped);
         // node -> dropped hexes, for nodes where kept and dropped hexes meet (CSR).
         auto frontierNode = [&](uint32_t n) { return (flag[n] & (kKept | kDropped)) == (kKept | kDropped); };
-        AtomicArray<uint32_t> degree = atomicsFilled<uint32_t>(nn, 0);
-        tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
-            for (uint32_t n : in.hexes[droppedHexes[i]])
-                if (frontierNode(n)) degree[n].fetch_add(1, std::memory_order_relaxed);
-        });
-        const BigVector<uint64_t> first =
-            prefixSums(nn, [&](size_t n) { return uint64_t(degree[n].load(std::memory_order_relaxed)); });
-        BigVector<uint32_t> around(first[nn]);
-        tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
-            const uint32_t h = droppedHexes[i];
-            for (uint32_t n : in.hexes[h])
-                if (frontierNode(n)) around[first[n] + degree[n].fetch_sub(1, std::memory_order_relaxed) - 1] = h;
-        });
+        BigVector<uint64_t> first;  // read only at frontier nodes
+        BigVector<uint32_t> around;
+        if (anyDropped) {
+            AtomicArray<uint32_t> degree = atomicsFilled<uint32_t>(nn, 0);
+            tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
+                for (uint32_t n : in.hexes[droppedHexes[i]])
+                    if (frontierNode(n)) degree[n].fetch_add(1, std::memory_order_relaxed);
+            });
+            first = prefixSums(nn, [&](size_t n) { return uint64_t(degree[n].load(std::memory_order_relaxed)); });
+            around.resize(first[nn]);
+            tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
+                const uint32_t h = droppedHexes[i];
+                for (uint32_t n : in.hexes[h])
+                    if (frontierNode(n)) around[first[n] + degree[n].fetch_sub(1, std::memory_order_relaxed) - 1] = h;
+            });
+        }
         release(&droppedHexes);
-        release(&degree);
         tbb::enumerable_thread_specific<std::array<std::vector<std::pair<uint32_t, uint8_t>>, 7>> found;
         tbb::parallel_for(tbb::blocked_range<size_t>(0, size_t(kept), 4096), [&](const auto& rg) {
             auto& out = found.local();
@@ -232,35 +241,63 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
 
     // The kept hexes' cell fields, then their nodes renumbered in their original order,
     // then the hexes: each refined array is freed (when given up) once copied.
-    m.mesh.level.resize(kept);
-    m.mesh.origin.resize(kept);
-    m.scaledJacobian.resize(kept);
-    tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
-        const uint32_t h = order[i];
-        m.mesh.level[i] = in.level[h];
-        m.mesh.origin[i] = in.origin[h];
-        m.scaledJacobian[i] = r.sj[h];
-    });
-    if (r.own) release(&r.own->level), release(&r.own->origin);
-    release(r.ownSj);
+    // Taken over where the mesh is given up and nothing moves: no new memory touched (on a
+    // VM whose host takes freed pages back, a new page costs more than the copy).
+    const bool takeOver = inOrder && r.own && r.ownSj;
+    if (takeOver) {
+        m.mesh.level = std::move(r.own->level);
+        m.mesh.origin = std::move(r.own->origin);
+        m.scaledJacobian = std::move(*r.ownSj);
+    } else {
+        m.mesh.level.resize(kept);
+        m.mesh.origin.resize(kept);
+        m.scaledJacobian.resize(kept);
+        tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
+            const uint32_t h = order[i];
+            m.mesh.level[i] = in.level[h];
+            m.mesh.origin[i] = in.origin[h];
+            m.scaledJacobian[i] = r.sj[h];
+        });
+        if (r.own) release(&r.own->level), release(&r.own->origin);
+        release(r.ownSj);
+    }
     BigVector<uint32_t> keptNodes;
     stableGroups(nn, 1, [&](size_t n) { return used[n].load(std::memory_order_relaxed) ? 0 : -1; }, keptNodes);
     release(&used);
     if (piece) piece->nodeOrder = keptNodes;
-    BigVector<uint32_t> renumber(nn);  // written for kept nodes, read only for them
-    m.mesh.nodes.resize(keptNodes.size());
-    tbb::parallel_for(size_t(0), keptNodes.size(), [&](size_t i) {
-        renumber[keptNodes[i]] = uint32_t(i);
-        m.mesh.nodes[i] = in.nodes[keptNodes[i]];
-    });
+    const bool allNodes = keptNodes.size() == nn;  // then node i of the model is node i
+    BigVector<uint32_t> renumber(allNodes ? 0 : nn);  // written for kept nodes, read only for them
+    tbb::parallel_for(size_t(0), allNodes ? 0 : keptNodes.size(), [&](size_t i) { renumber[keptNodes[i]] = uint32_t(i); });
+    if (takeOver) {
+        // Kept nodes moved down in place (keptNodes ascends, so node keptNodes[i] >= i is
+        // read before anything is written over it; in order, hence one thread).
+        BigVector<Key>& nodes = r.own->nodes;
+        if (!allNodes)
+            for (size_t i = 0; i < keptNodes.size(); ++i) nodes[i] = nodes[keptNodes[i]];
+        nodes.resize(keptNodes.size());
+        m.mesh.nodes = std::move(nodes);
+    } else {
+        m.mesh.nodes.resize(keptNodes.size());
+        tbb::parallel_for(size_t(0), keptNodes.size(), [&](size_t i) { m.mesh.nodes[i] = in.nodes[keptNodes[i]]; });
+        if (r.own) release(&r.own->nodes);
+    }
     release(&keptNodes);
-    if (r.own) release(&r.own->nodes);
-    m.mesh.hexes.resize(kept);
-    tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
-        const uint32_t h = order[i];
-        for (int v = 0; v < 8; ++v) m.mesh.hexes[i][size_t(v)] = renumber[in.hexes[h][size_t(v)]];
-    });
-    if (r.own) release(&r.own->hexes);
+    if (takeOver) {
+        BigVector<std::array<uint32_t, 8>>& hexes = r.own->hexes;
+        if (!allNodes)
+            tbb::parallel_for(size_t(0), size_t(kept), [&](size_t h) {
+                for (uint32_t& n : hexes[h]) n = renumber[n];
+            });
+        m.mesh.hexes = std::move(hexes);
+    } else {
+        m.mesh.hexes.resize(kept);
+        tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
+            const uint32_t h = order[i];
+            for (int v = 0; v < 8; ++v)
+                m.mesh.hexes[i][size_t(v)] = allNodes ? in.hexes[h][size_t(v)] : renumber[in.hexes[h][size_t(v)]];
+        });
+        if (r.own) release(&r.own->hexes);
+    }
     release(&renumber);
     if (piece) piece->hexOrder = std::move(order);
     release(&order);

@@ -480,6 +480,8 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
                 const dist::FePiece moved = dist::buildFePiece(part, std::move(copy), out.foreignIds, in, keep, mode);
                 const dist::FePiece& p = pieces[size_t(comm.rank())];
                 EXPECT_TRUE(moved.model.mesh.nodes == p.model.mesh.nodes && moved.model.mesh.hexes == p.model.mesh.hexes &&
+                            moved.model.mesh.level == p.model.mesh.level &&
+                            moved.model.mesh.origin == p.model.mesh.origin &&
                             moved.model.scaledJacobian == p.model.scaledJacobian &&
                             moved.share.nodeIds == p.share.nodeIds && moved.share.hexIds == p.share.hexIds &&
                             moved.share.owned.ids == p.share.owned.ids && moved.share.owned.at == p.share.owned.at &&
