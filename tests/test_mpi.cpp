@@ -22,6 +22,10 @@ const char* const kFormats[] = {"exo", "vtu", "msh", "inp", "vdb", "png", "exr"}
 class Mpi : public Cli {
 protected:
     // The launcher; root needs --allow-run-as-root, more ranks than cores --oversubscribe.
+    // A run's limit: a hang fails instead of stalling the suite. The sanitizer build's
+    // ranks run several times slower, oversubscribed beside another test (ctest -j2).
+    static inline const std::string kRunTimeout = kReducedTests ? "600" : "300";
+
     static std::string mpirun(int np) {
         std::string m = "mpirun --oversubscribe";
         if (geteuid() == 0) m += " --allow-run-as-root";
@@ -35,7 +39,7 @@ protected:
     Result runHere(const std::string& launcher, const std::string& args, const std::vector<std::string>& formats) {
         std::string outs;
         for (const std::string& f : formats) outs += " -o run." + f;
-        return runUnder("cd " + dir_ + " && exec timeout 300 " + launcher, args + outs + " --report run.json -q");
+        return runUnder("cd " + dir_ + " && exec timeout " + kRunTimeout + " " + launcher, args + outs + " --report run.json -q");
     }
 
     // The report without the run's measurements: timings, and per rank its box, memory
@@ -49,8 +53,9 @@ protected:
             EXPECT_EQ(hexes, j["hexes"].get<int64_t>()) << "the ranks' hexes do not add up to the mesh";
             // Each rank's own stage times: rank 0's are the time table's, and every rank
             // timed the refinement's stages.
-            for (const auto& [stage, t] : j["seconds"].items())
+            for (const auto& [stage, t] : j["seconds"].items()) {
                 if (stage != "total") EXPECT_EQ(j["ranks"][0]["seconds"][stage]["wall"], t["wall"]) << stage;
+            }
             for (const auto& r : j["ranks"]) {
                 EXPECT_TRUE(r["seconds"].contains("marking")) << r["seconds"].dump();
                 EXPECT_EQ(r["seconds"].size(), j["ranks"][0]["seconds"].size()) << r["seconds"].dump();
@@ -287,7 +292,7 @@ TEST_F(Mpi, PerRankPiecesReassembleToTheSerialMesh) {
         const std::string args = "refine " + bunny + " --levels 2 --cells 16 --keep " + keep + " -q";
         Result s = run(args + " -o " + path("whole.vtu"));
         ASSERT_EQ(s.status, 0) << s.err;
-        Result p = runUnder("exec timeout 300 " + mpirun(np), args + " -o " + path("m.pvtu"));
+        Result p = runUnder("exec timeout " + kRunTimeout + " " + mpirun(np), args + " -o " + path("m.pvtu"));
         ASSERT_EQ(p.status, 0) << p.err;
         const std::string pvtu = readFile(path("m.pvtu"));
         EXPECT_EQ(occurrences(pvtu, "<Piece Source="), np);
@@ -316,7 +321,7 @@ TEST_F(Mpi, PerRankExodusSetsReassembleToTheSerialMesh) {
         const std::string args = "refine " + bunny + " --levels 2 --cells 16 " + v.options + " -q";
         Result s = run(args + " -o " + path("whole.exo"));
         ASSERT_EQ(s.status, 0) << s.err;
-        Result p = runUnder("exec timeout 300 " + mpirun(v.np), args + " " + v.ranks + " --per-rank -o " + path("m.exo"));
+        Result p = runUnder("exec timeout " + kRunTimeout + " " + mpirun(v.np), args + " " + v.ranks + " --per-rank -o " + path("m.exo"));
         ASSERT_EQ(p.status, 0) << p.err;
         EXPECT_NE(access(path("m.exo").c_str(), F_OK), 0) << "the joined file was written too";
         Result c = capture(check + path("m.exo") + " " + std::to_string(v.np) + " " + path("whole.exo"));
@@ -328,7 +333,7 @@ TEST_F(Mpi, PerRankExodusSetsReassembleToTheSerialMesh) {
         if (v.np == 3) {  // the same bytes with other threads
             std::vector<std::string> before;
             for (int r = 0; r < 3; ++r) before.push_back(readFile(path("m.exo.3." + std::to_string(r))));
-            Result t = runUnder("exec timeout 300 " + mpirun(3), args + " --threads 1 --per-rank -o " + path("m.exo"));
+            Result t = runUnder("exec timeout " + kRunTimeout + " " + mpirun(3), args + " --threads 1 --per-rank -o " + path("m.exo"));
             ASSERT_EQ(t.status, 0) << t.err;
             for (int r = 0; r < 3; ++r)
                 EXPECT_EQ(readFile(path("m.exo.3." + std::to_string(r))), before[size_t(r)]) << "rank " << r;
@@ -359,7 +364,7 @@ TEST_F(Mpi, VdbLevelSetIsReadInSharesWithTheSerialResult) {
     Result s = run(args + " -o " + path("whole.exo") + " --report " + path("whole.json"));
     ASSERT_EQ(s.status, 0) << s.err;
     {
-        Result p = runUnder("exec timeout 300 " + mpirun(np),
+        Result p = runUnder("exec timeout " + kRunTimeout + " " + mpirun(np),
                             args + " --per-rank -o " + path("m.exo") + " --report " + path("p.json"));
         ASSERT_EQ(p.status, 0) << p.err;
         Result c = capture(check + path("m.exo") + " " + std::to_string(np) + " " + path("whole.exo"));
@@ -401,7 +406,7 @@ TEST_F(Mpi, PerRankOnlyRunsReportTheSerialFiguresWithoutAJoin) {
         Result s = run(args + " -o " + path("j.exo") + " --report " + path("j.json"));
         ASSERT_EQ(s.status, 0) << s.err;
         for (int np : {1, 3}) {
-            Result p = runUnder("exec timeout 300 " + mpirun(np),
+            Result p = runUnder("exec timeout " + kRunTimeout + " " + mpirun(np),
                                 args + " --per-rank -o " + path("p.exo") + " -o " + path("p.pvtu") + " --report " +
                                     path("p.json"));
             ASSERT_EQ(p.status, 0) << p.err;
