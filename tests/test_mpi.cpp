@@ -54,7 +54,9 @@ protected:
             // Each rank's own stage times: rank 0's are the time table's, and every rank
             // timed the refinement's stages.
             for (const auto& [stage, t] : j["seconds"].items()) {
-                if (stage != "total") EXPECT_EQ(j["ranks"][0]["seconds"][stage]["wall"], t["wall"]) << stage;
+                if (stage != "total") {
+                    EXPECT_EQ(j["ranks"][0]["seconds"][stage]["wall"], t["wall"]) << stage;
+                }
             }
             for (const auto& r : j["ranks"]) {
                 EXPECT_TRUE(r["seconds"].contains("marking")) << r["seconds"].dump();
