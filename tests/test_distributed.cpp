@@ -179,6 +179,40 @@ TEST(Distributed, RandomTargetsAndDecompositionsGiveTheSerialMesh) {
     EXPECT_GT(exchanged, 0) << "no case sent anything between ranks: the test cannot see an exchange";
 }
 
+// Deep levels beside a cut: a few cells asking 4 or 5 levels, a few base cells either side
+// of a cut through the grid (x = 8 or 16), so that the padding of every level's region
+// reaches across it as far as it ever does (core/partition.h: up to 5 base cells, the
+// ghost's deepest need). The random cases above stop at 3 levels.
+TEST(Distributed, DeepLevelsBesideACutGiveTheSerialMesh) {
+    for (uint64_t seed = 0; seed < uint64_t(scaled(64, 8)); ++seed) {
+        std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + 29);
+        auto uni = [&](int64_t lo, int64_t hi) { return std::uniform_int_distribution<int64_t>(lo, hi)(rng); };
+        Case c;
+        c.grid.dims = {uni(0, 1) ? 16 : 24, uni(4, 8), uni(4, 8)};
+        const int levels = int(uni(4, 5));
+        const int64_t cut = c.grid.dims[0] == 16 || uni(0, 1) ? 8 : 16;
+        auto t = std::make_shared<Int32Tree>(0);
+        const int cells = int(uni(1, 3));
+        for (int k = 0; k < cells; ++k) {
+            const int64_t x = std::clamp<int64_t>(cut + uni(-7, 6), 0, c.grid.dims[0] - 1);
+            const Coord q{int(x), int(uni(0, c.grid.dims[1] - 1)), int(uni(0, c.grid.dims[2] - 1))};
+            t->setValueOn(q, std::max(k == 0 ? levels : int(uni(1, levels)), t->getValue(q)));
+        }
+        c.targets = targetsFromBaseLevels(*t);
+        c.boxes = dist::regularDecomposition(c.grid.dims, {int(c.grid.dims[0] / 8), 1, 1});
+        c.threads = int(uni(1, 2));
+        c.what = "seed " + std::to_string(seed) + ": dims " + std::to_string(c.grid.dims[0]) + "x" +
+                 std::to_string(c.grid.dims[1]) + "x" + std::to_string(c.grid.dims[2]) + " levels " +
+                 std::to_string(levels) + " cut at x = " + std::to_string(cut);
+        RefineOptions ro;
+        ro.threads = 1;
+        const RefineOutput serial = refine(c.grid, c.targets, ro);
+        ASSERT_EQ(int(serial.report.levels.size()), levels + 1) << c.what;
+        expectSame(serial, distributed(c), c.what);
+        if (::testing::Test::HasFatalFailure()) return;
+    }
+}
+
 // The .vdb's quality grid from the parts (core/cell_quality.h, dist/join.h): each rank's
 // low cells over its box, merged on rank 0, are the whole mesh's, including cells whose
 // hexes come from two ranks (a transition hex's centroid across a cut).
