@@ -240,9 +240,9 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
     tbb::parallel_sort(sides[7].sides.begin(), sides[7].sides.end());
 
     // The kept hexes' cell fields, then their nodes renumbered in their original order,
-    // then the hexes: each refined array is freed (when given up) once copied.
-    // Taken over where the mesh is given up and nothing moves: no new memory touched (on a
-    // VM whose host takes freed pages back, a new page costs more than the copy).
+    // then the hexes: each refined array given up is freed once copied, or taken over
+    // where nothing moves (no new memory touched: on a VM whose host takes freed pages
+    // back, a new page costs more than the copy).
     const bool takeOver = inOrder && r.own && r.ownSj;
     if (takeOver) {
         m.mesh.level = std::move(r.own->level);

@@ -7,8 +7,9 @@
 // vector come from malloc, and glibc's malloc asks for them only when the environment
 // says GLIBC_TUNABLES=glibc.malloc.hugetlb=1 (glibc 2.35 and later), which it reads once,
 // as the process starts. So the tool starts itself again, once, with that set: measured
-// on the 96^3 shell case, 1.35 s to 0.94 s at 2 threads and 2.0 s to 1.6 s at 1, for the
-// ~60 ms of loading the binary twice. Peak memory is the same.
+// on the 96^3 shell case (median of 5, the README's table), 1.30 s to 0.94 s at 2 threads
+// and 2.03 s to 1.62 s at 1, for the ~60 ms of loading the binary twice. Peak memory is
+// about the same.
 //
 // Not done when the user's GLIBC_TUNABLES already says glibc.malloc.hugetlb (theirs is
 // kept), when HEXREFINE_HUGE_PAGES=0, when the kernel's transparent huge pages are off,
