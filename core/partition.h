@@ -5,21 +5,31 @@
 // cells, so no OpenVDB leaf of any level is split between ranks) and holds a ghost of
 // kGhostCells base cells around it. Ghost depth, stage by stage (in base cells):
 //   targets    the whole ghost: every rank gets T_L over its ghost box;
-//   regions    R_L is exact 5 cells in from the ghost's outer face: the cascade pads by
-//              3 cells of level L+1 and rounds up to parents, sum over L < 2.5 * 2;
+//   regions    R_L is exact from 3 cells of level L in from the ghost's outer face (3 base
+//              cells at level 0, fewer at finer levels): R_{N-1} = T_{N-1} is exact, and a
+//              cell of R_L = T_L + parents of R_{L+1} grown by 3 cells, j cells in, has
+//              children 2j cells in, which read R_{L+1} from 2j - 3 cells in; so
+//              u_L = ceil((u_{L+1} + 3) / 2): 0, 2, 3, 3, ... cells of each level;
 //   marks      exchanged, not computed, in the ghost: after the sheet marks and after
 //              every Jacobi round of fix-ups, each rank sends the marks it added on its
 //              owned nodes to the ranks whose ghost holds them, and a global "no rank
 //              added a mark" ends the pass. Marks travel along sheets across a cut for
 //              up to 16 base cells (tests/test_ghost_depth), so no fixed ghost would do;
 //              with the exchange, a rank's marks equal the serial marks on its owned and
-//              ghost nodes after every round;
-//   synthesis  a cell's pattern reads its own marks and its neighbours' (1 cell of its
-//              level per pass, 3 passes), exact 4 cells in at level 0;
+//              ghost nodes after every round (an owned node's rules read the regions one
+//              cell around it);
+//   synthesis  a cell's pattern reads its neighbours' regions, marks and patterns of the
+//              pass before, one cell of its level per pass, 3 passes: 3 cells of its level
+//              around it, and the regions there (R_L, and R_{L-1} for the parents);
 //   assembly   a node is owned by the final cell whose half-open box holds it, at most
 //              1 base cell away from any cell that uses it: ranks send the first node id
-//              of their final cells within 1 base cell of a neighbour's box.
-// 8 base cells (one block) covers all of it.
+//              of their final cells within 1 base cell of a neighbour's box, and a rank
+//              needs the patterns of those ghost cells.
+// So the owned cells and the ghost cells within 1 base cell of them are exact with a
+// ghost of 1 + 3 + 3 = 7 base cells at level 0 (at level L > 0, 1 + 3 / 2^L + 3 / 2^(L-1)
+// rounded up: at most 6). 8 base cells (one block) covers all of it. The tests' cases
+// needed at most 4, and 3 broke some (Distributed.AGhostThinnerThanItsStagesNeedBreaksTheMesh):
+// the bound is for chains of stencils that random targets rarely line up.
 //
 // Node and hex ids follow the serial order (level, then OpenVDB leaf order, then cell
 // order in the leaf; 3-template orphans last in key order): rank 0 receives every rank's
@@ -67,12 +77,15 @@ struct Partition {
     // The refinement's first node and hex id of the whole mesh (0 but in tests: ids past
     // 2^32 without a mesh that large). Distributed runs only.
     int64_t idOffset = 0;
+    // The ghost's depth in base cells: kGhostCells but in tests, which show that a
+    // thinner one breaks the mesh. Every rank must have the same.
+    int64_t ghostCells = kGhostCells;
 
     // The one-rank partition of a grid: the serial run.
     static Partition whole(const std::array<int64_t, 3>& dims);
     bool distributed() const { return comm != nullptr && boxes.size() > 1; }
     const CellBox& owned() const { return boxes[size_t(rank)]; }
-    CellBox ghostOf(int r) const { return grown(boxes[size_t(r)], kGhostCells, dims); }
+    CellBox ghostOf(int r) const { return grown(boxes[size_t(r)], ghostCells, dims); }
     CellBox ghost() const { return ghostOf(rank); }
     // Ranks other than this one whose owned box meets `box` (base cells).
     std::vector<int> ranksMeeting(const CellBox& box) const;

@@ -43,6 +43,7 @@ struct Case {
     // The refinement's first id (Partition::idOffset): past 2^32 on a third of the cases,
     // so that every id of the distributed stages takes its 64-bit path on a small mesh.
     int64_t idOffset = 0;
+    int64_t ghost = kGhostCells;  // Partition::ghostCells
     std::string what;
 };
 
@@ -114,6 +115,7 @@ RefineOutput distributed(const Case& c, int64_t* bytesSent = nullptr) {
         part.comm = &comm;
         part.dims = c.grid.dims;
         part.idOffset = c.idOffset;
+        part.ghostCells = c.ghost;
         RefineOptions ro;
         ro.threads = c.threads;
         RefineOutput out = refine(c.grid, c.targets, ro, nullptr, &part);
@@ -179,38 +181,91 @@ TEST(Distributed, RandomTargetsAndDecompositionsGiveTheSerialMesh) {
     EXPECT_GT(exchanged, 0) << "no case sent anything between ranks: the test cannot see an exchange";
 }
 
+namespace {
+
 // Deep levels beside a cut: a few cells asking 4 or 5 levels, a few base cells either side
 // of a cut through the grid (x = 8 or 16), so that the padding of every level's region
-// reaches across it as far as it ever does (core/partition.h: up to 5 base cells, the
-// ghost's deepest need). The random cases above stop at 3 levels.
+// reaches across it as far as it ever does (core/partition.h). The random cases stop at
+// 3 levels.
+Case deepCase(uint64_t seed) {
+    std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + 29);
+    auto uni = [&](int64_t lo, int64_t hi) { return std::uniform_int_distribution<int64_t>(lo, hi)(rng); };
+    Case c;
+    c.grid.dims = {uni(0, 1) ? 16 : 24, uni(4, 8), uni(4, 8)};
+    const int levels = int(uni(4, 5));
+    const int64_t cut = c.grid.dims[0] == 16 || uni(0, 1) ? 8 : 16;
+    auto t = std::make_shared<Int32Tree>(0);
+    const int cells = int(uni(1, 3));
+    for (int k = 0; k < cells; ++k) {
+        const int64_t x = std::clamp<int64_t>(cut + uni(-7, 6), 0, c.grid.dims[0] - 1);
+        const Coord q{int(x), int(uni(0, c.grid.dims[1] - 1)), int(uni(0, c.grid.dims[2] - 1))};
+        t->setValueOn(q, std::max(k == 0 ? levels : int(uni(1, levels)), t->getValue(q)));
+    }
+    c.targets = targetsFromBaseLevels(*t);
+    c.boxes = dist::regularDecomposition(c.grid.dims, {int(c.grid.dims[0] / 8), 1, 1});
+    c.threads = int(uni(1, 2));
+    c.what = "seed " + std::to_string(seed) + ": dims " + std::to_string(c.grid.dims[0]) + "x" +
+             std::to_string(c.grid.dims[1]) + "x" + std::to_string(c.grid.dims[2]) + " levels " +
+             std::to_string(levels) + " cut at x = " + std::to_string(cut);
+    return c;
+}
+
+// The joined mesh is the serial one, entry for entry (no assertion: for measuring).
+bool sameMesh(const RefineOutput& serial, const RefineOutput& d) {
+    return d.mesh.unitShift == serial.mesh.unitShift && d.mesh.nodes == serial.mesh.nodes &&
+           d.mesh.hexes == serial.mesh.hexes && d.mesh.level == serial.mesh.level &&
+           d.mesh.origin == serial.mesh.origin && d.scaledJacobian == serial.scaledJacobian;
+}
+
+}  // namespace
+
 TEST(Distributed, DeepLevelsBesideACutGiveTheSerialMesh) {
     for (uint64_t seed = 0; seed < uint64_t(scaled(64, 8)); ++seed) {
-        std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + 29);
-        auto uni = [&](int64_t lo, int64_t hi) { return std::uniform_int_distribution<int64_t>(lo, hi)(rng); };
-        Case c;
-        c.grid.dims = {uni(0, 1) ? 16 : 24, uni(4, 8), uni(4, 8)};
-        const int levels = int(uni(4, 5));
-        const int64_t cut = c.grid.dims[0] == 16 || uni(0, 1) ? 8 : 16;
-        auto t = std::make_shared<Int32Tree>(0);
-        const int cells = int(uni(1, 3));
-        for (int k = 0; k < cells; ++k) {
-            const int64_t x = std::clamp<int64_t>(cut + uni(-7, 6), 0, c.grid.dims[0] - 1);
-            const Coord q{int(x), int(uni(0, c.grid.dims[1] - 1)), int(uni(0, c.grid.dims[2] - 1))};
-            t->setValueOn(q, std::max(k == 0 ? levels : int(uni(1, levels)), t->getValue(q)));
-        }
-        c.targets = targetsFromBaseLevels(*t);
-        c.boxes = dist::regularDecomposition(c.grid.dims, {int(c.grid.dims[0] / 8), 1, 1});
-        c.threads = int(uni(1, 2));
-        c.what = "seed " + std::to_string(seed) + ": dims " + std::to_string(c.grid.dims[0]) + "x" +
-                 std::to_string(c.grid.dims[1]) + "x" + std::to_string(c.grid.dims[2]) + " levels " +
-                 std::to_string(levels) + " cut at x = " + std::to_string(cut);
+        const Case c = deepCase(seed);
         RefineOptions ro;
         ro.threads = 1;
         const RefineOutput serial = refine(c.grid, c.targets, ro);
-        ASSERT_EQ(int(serial.report.levels.size()), levels + 1) << c.what;
+        ASSERT_EQ(serial.report.levels.size(), c.targets.split.size() + 1) << c.what;
+        ASSERT_GE(serial.report.levels.size(), 5u) << c.what;
         expectSame(serial, distributed(c), c.what);
         if (::testing::Test::HasFatalFailure()) return;
     }
+}
+
+// The ghost is needed as deep as core/partition.h says, and the tests above see it: with
+// G base cells of ghost instead of kGhostCells, the smallest G that gives the serial mesh
+// is measured on the deep cases and on random ones. A thinner ghost than the stages need
+// must break some of them (a run that fails inside counts as broken), and kGhostCells
+// must be enough for all. Measured (2026-12-24): the smallest was 1, 2, 3 and 4 base
+// cells for 38, 13, 16 and 13 of the 80 cases; the bound the stages' stencils give is 7.
+TEST(Distributed, AGhostThinnerThanItsStagesNeedBreaksTheMesh) {
+    std::vector<int> needed(size_t(kGhostCells + 2), 0);  // seeds by smallest working ghost; last: none
+    int64_t deepest = 0;
+    std::string example;
+    auto measure = [&](Case c) {
+        RefineOptions ro;
+        ro.threads = 1;
+        const RefineOutput serial = refine(c.grid, c.targets, ro);
+        int64_t g = 0;
+        for (; g <= kGhostCells; ++g) {
+            c.ghost = g;
+            bool same = false;
+            try {
+                same = sameMesh(serial, distributed(c));
+            } catch (const std::exception&) {  // a ghost cell nobody numbered, say
+            }
+            if (same) break;
+        }
+        ++needed[size_t(g)];
+        if (g > deepest) deepest = g, example = c.what;
+    };
+    for (uint64_t seed = 0; seed < uint64_t(scaled(32, 6)); ++seed) measure(deepCase(seed));
+    for (uint64_t seed = 0; seed < uint64_t(scaled(48, 8)); ++seed) measure(randomCase(seed));
+    for (size_t g = 0; g + 1 < needed.size(); ++g)
+        std::printf("smallest ghost giving the serial mesh: %zu base cells for %d cases\n", g, needed[g]);
+    std::printf("the deepest, %lld base cells: %s\n", (long long)deepest, example.c_str());
+    EXPECT_EQ(needed.back(), 0) << "a case differs from the serial mesh even with the full ghost";
+    EXPECT_GE(deepest, 4) << "no case needed a ghost deeper than 3 base cells: the tests cannot tell a thin ghost";
 }
 
 // The .vdb's quality grid from the parts (core/cell_quality.h, dist/join.h): each rank's

@@ -12,7 +12,10 @@
 #include <random>
 #include <set>
 
+#include "core/partition.h"
 #include "core/refiner.h"
+#include "core/regions.h"
+#include "core/targets.h"
 #include "dist/decomposition.h"
 #include "tests/test_scale.h"
 
@@ -137,4 +140,54 @@ TEST(GhostDepth, BoxesRefinedAloneWithAGhostGiveTheSerialMesh) {
                     needed[d]);
     EXPECT_GT(std::accumulate(needed.begin() + 1, needed.end(), 0), 0) << "no seed needed a ghost: the test cannot fail";
     EXPECT_EQ(needed.back(), 0) << "a box refined with the whole grid as its ghost differs from the serial mesh";
+}
+
+// The regions' part of the ghost (core/partition.h): R_L computed from the targets of a
+// box only (as a rank clips them to its ghost box) is the whole grid's R_L on every cell
+// at least u_L cells of level L in from the box's faces inside the grid, with
+// u_{N-1} = 0 and u_L = ceil((u_{L+1} + 3) / 2). On some seeds a cell one cell nearer
+// differs, so the bound is the cascade's own, not a loose one.
+TEST(GhostDepth, RegionsFromAClippedBoxAreExactFromTheCascadesDepthIn) {
+    std::mt19937 rng(31);
+    const int pad = RefineOptions{}.paddingFineLayers;
+    int tight = 0;
+    for (int seed = 0; seed < scaled(120, 12); ++seed) {
+        GridSpec grid;
+        for (auto& d : grid.dims) d = std::uniform_int_distribution<int64_t>(12, 24)(rng);
+        const int levels = 1 + seed % 5;
+        const RefinementTargets all = targetsFromBaseLevels(*randomLevels(rng, grid.dims, levels));
+        CellBox box;
+        for (size_t a = 0; a < 3; ++a) {
+            box.lo[a] = std::uniform_int_distribution<int64_t>(0, grid.dims[a] / 2)(rng);
+            box.hi[a] = std::uniform_int_distribution<int64_t>(box.lo[a] + 4, grid.dims[a])(rng);
+        }
+        RefinementTargets clipped;
+        for (int L = 0; L < all.levels(); ++L) clipped.split.push_back(clippedTo(*all.split[size_t(L)], cellBoxAt(box, L)));
+        const LevelRegions whole = computeRegions(grid, all, pad), part = computeRegions(grid, clipped, pad);
+        const int N = whole.levels;
+        int64_t u = 0;  // u_L, from L = N - 1 down
+        for (int L = N - 1; L >= 0; --L) {
+            if (L < N - 1) u = (u + pad + 1) / 2;
+            // Depth of a level-L cell in from the box's faces that cut the grid.
+            auto depth = [&](const Coord& c) {
+                int64_t d = INT64_MAX;
+                for (size_t a = 0; a < 3; ++a) {
+                    if (box.lo[a] > 0) d = std::min(d, int64_t(c[int(a)]) - (box.lo[a] << L));
+                    if (box.hi[a] < grid.dims[a]) d = std::min(d, (box.hi[a] << L) - 1 - int64_t(c[int(a)]));
+                }
+                return d;
+            };
+            const CoordBBox cells = cellBoxAt(box, L);
+            openvdb::tree::ValueAccessor<const MaskTree> w(*whole.split[size_t(L)]), p(*part.split[size_t(L)]);
+            for (auto it = cells.begin(); it; ++it) {
+                const Coord c = *it;
+                if (w.isValueOn(c) == p.isValueOn(c)) continue;
+                const int64_t d = depth(c);
+                ASSERT_LT(d, u) << "seed " << seed << ": level " << L << " of " << N << ", cell " << c << " is "
+                                << d << " cells in from the box's faces and differs (the bound is " << u << ")";
+                tight += d == u - 1;
+            }
+        }
+    }
+    EXPECT_GT(tight, 0) << "no cell one cell nearer than the bound differed: the bound may be loose";
 }
