@@ -8,6 +8,7 @@
 #include <openvdb/tools/LevelSetSphere.h>
 #include <unistd.h>
 
+#include <iterator>
 #include <random>
 
 #include "tests/cli_fixture.h"
@@ -18,6 +19,16 @@ using namespace hexrefine::testing;
 namespace {
 
 const char* const kFormats[] = {"exo", "vtu", "msh", "inp", "vdb", "png", "exr"};
+
+// A ball level set of radius 10 (40 voxels), named "ball".
+openvdb::FloatGrid::Ptr ball() {
+    auto ls = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(10.f, openvdb::Vec3f(0.3f, -0.2f, 0.1f), 0.25f);
+    ls->setName("ball");
+    return ls;
+}
+// Base cells across the ball at 3 levels: 20 make 0.9 million hexes, 54 s a run in the
+// sanitizer build, which takes 10 (the same code paths, a quarter of the hexes).
+const std::string kBallCells = kReducedTests ? "10" : "20";
 
 class Mpi : public Cli {
 protected:
@@ -116,10 +127,8 @@ TEST_F(Mpi, SurfaceMeshLevelSetInSlabs) {
 }
 
 TEST_F(Mpi, LevelSetWithCurvatureAndThickness) {
-    auto ls = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(10.f, openvdb::Vec3f(0.3f, -0.2f, 0.1f), 0.25f);
-    ls->setName("ball");
-    writeGrid("ball.vdb", ls);
-    expectSameAsSerial("refine ball.vdb --levels 3 --cells 20 --criterion surface,curvature,thickness --keep outside "
+    writeGrid("ball.vdb", ball());
+    expectSameAsSerial("refine ball.vdb --levels 3 --cells " + kBallCells + " --criterion surface,curvature,thickness --keep outside "
                        "--blocks region",
                        {{2, "--decomp 2,1,1"}, {4, ""}, {8, "--threads 1"}}, {"exo", "vtu", "vdb", "exr"});
     // Slices across cuts, with the level set read by rank 0 over the plane only.
@@ -232,12 +241,10 @@ TEST_F(Mpi, FailuresStopEveryRankWithOneMessageAndNoFiles) {
 TEST_F(Mpi, JoinedFeFilesAreStreamedFromThePieces) {
     const int chunk = 397;
     setenv("HEXREFINE_WRITE_CHUNK", std::to_string(chunk).c_str(), 1);  // mpirun passes its environment on to the ranks
-    auto ball = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(10.f, openvdb::Vec3f(0.3f, -0.2f, 0.1f), 0.25f);
-    ball->setName("ball");
-    writeGrid("ball.vdb", ball);
+    writeGrid("ball.vdb", ball());
     const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
-    // The sanitizer build runs the first variants of each: the bunny's inside test over
-    // every piece takes minutes there, eight ranks of the ball more.
+    // The sanitizer build runs the first variants of each (eight ranks of the ball take
+    // minutes there).
     const struct {
         std::string args;
         std::vector<std::pair<int, std::string>> variants;
@@ -245,7 +252,7 @@ TEST_F(Mpi, JoinedFeFilesAreStreamedFromThePieces) {
     } cases[] = {
         {"refine " + bunny + " --levels 2 --cells 16 --keep inside",
          {{3, "--threads 1"}, {2, "--threads 2"}, {4, "--decomp 1,2,2"}}, 1},
-        {"refine ball.vdb --levels 3 --cells 20 --criterion surface,curvature --keep outside --blocks region",
+        {"refine ball.vdb --levels 3 --cells " + kBallCells + " --criterion surface,curvature --keep outside --blocks region",
          {{3, ""}, {2, "--threads 2"}, {8, "--threads 1"}}, 2},
         {"refine --dims 17,9,23 --refine-box 2,1,3:9,5,20=2 --refine-box 11,4,0:17,9,2=3", {{5, ""}, {2, "--decomp 1,1,2"}}, 2},
     };
@@ -318,7 +325,11 @@ TEST_F(Mpi, PerRankExodusSetsReassembleToTheSerialMesh) {
     };
     const Variant variants[] = {{3, "--keep inside", ""}, {2, "--keep all --blocks region", "--decomp 1,2,1"},
                                 {4, "--keep outside", "--threads 2"}, {1, "--keep inside", ""}};
-    for (const Variant& v : variants) {
+    // The sanitizer build takes the first two (each is a plain and a distributed run, and
+    // VTK's reader over the pieces).
+    const size_t count = kReducedTests ? 2 : std::size(variants);
+    for (size_t k = 0; k < count; ++k) {
+        const Variant& v = variants[k];
         SCOPED_TRACE("np " + std::to_string(v.np) + " " + v.options + " " + v.ranks);
         const std::string args = "refine " + bunny + " --levels 2 --cells 16 " + v.options + " -q";
         Result s = run(args + " -o " + path("whole.exo"));
