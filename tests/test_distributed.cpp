@@ -232,8 +232,8 @@ TEST(Distributed, DeepLevelsBesideACutGiveTheSerialMesh) {
     }
 }
 
-// The ghost is needed as deep as core/partition.h says, and the tests above see it: with
-// G base cells of ghost instead of kGhostCells, the smallest G that gives the serial mesh
+// The ghost matters, and the tests above would see one too thin: with G base cells of
+// ghost instead of kGhostCells (core/partition.h), the smallest G that gives the serial mesh
 // is measured on the deep cases and on random ones. A thinner ghost than the stages need
 // must break some of them (a run that fails inside counts as broken), and kGhostCells
 // must be enough for all. Measured (2026-12-24): the smallest was 1, 2, 3 and 4 base
