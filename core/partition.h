@@ -4,12 +4,11 @@
 // A rank owns a box of base cells (dist/decomposition.h: faces on multiples of 8 base
 // cells, so no OpenVDB leaf of any level is split between ranks) and holds a ghost of
 // kGhostCells base cells around it. Ghost depth, stage by stage (in base cells):
-//   targets    the whole ghost: every rank gets T_L over its ghost box;
-//   regions    R_L is exact from 3 cells of level L in from the ghost's outer face (3 base
-//              cells at level 0, fewer at finer levels): R_{N-1} = T_{N-1} is exact, and a
-//              cell of R_L = T_L + parents of R_{L+1} grown by 3 cells, j cells in, has
-//              children 2j cells in, which read R_{L+1} from 2j - 3 cells in; so
-//              u_L = ceil((u_{L+1} + 3) / 2): 0, 2, 3, 3, ... cells of each level;
+//   targets    every rank has the whole run's targets, and computes the regions from
+//              those of its ghost box grown by regionsExactDepth (core/regions.h);
+//   regions    R_L from targets clipped to a box is exact from u_L cells of level L in
+//              from the box's faces, u_L = 0, 2, 3, 3, ... from the finest level up (3
+//              base cells at most): so R_L is exact over the whole ghost, which keeps it;
 //   marks      exchanged, not computed, in the ghost: after the sheet marks and after
 //              every Jacobi round of fix-ups, each rank sends the marks it added on its
 //              owned nodes to the ranks whose ghost holds them, and a global "no rank
@@ -26,10 +25,11 @@
 //              of their final cells within 1 base cell of a neighbour's box, and a rank
 //              needs the patterns of those ghost cells.
 // So the owned cells and the ghost cells within 1 base cell of them are exact with a
-// ghost of 1 + 3 + 3 = 7 base cells at level 0 (at level L > 0, 1 + 3 / 2^L + 3 / 2^(L-1)
-// rounded up: at most 6). 8 base cells (one block) covers all of it. The tests' cases
-// needed at most 4, and 3 broke some (Distributed.AGhostThinnerThanItsStagesNeedBreaksTheMesh):
-// the bound is for chains of stencils that random targets rarely line up.
+// ghost of 1 + 3 = 4 base cells at level 0 (at level L > 0, 1 + 3 / 2^L rounded up), the
+// regions' targets reaching 3 more. The tests' cases needed a ghost of 1, and with the
+// regions' targets reaching 2 beyond it some broke
+// (Distributed.AGhostThinnerThanItsStagesNeedBreaksTheMesh): the regions' 3 are tight,
+// the stages' 4 a bound for chains of stencils that random targets rarely line up.
 //
 // Node and hex ids follow the serial order (level, then OpenVDB leaf order, then cell
 // order in the leaf; 3-template orphans last in key order): rank 0 receives every rank's
@@ -50,7 +50,7 @@
 
 namespace hexrefine {
 
-constexpr int64_t kGhostCells = 8;
+constexpr int64_t kGhostCells = 4;
 
 // A box of base cells [lo, hi) in the base grid's index space.
 struct CellBox {
@@ -80,6 +80,10 @@ struct Partition {
     // The ghost's depth in base cells: kGhostCells but in tests, which show that a
     // thinner one breaks the mesh. Every rank must have the same.
     int64_t ghostCells = kGhostCells;
+    // How far beyond the ghost the targets that the regions are computed from reach, in
+    // base cells: -1 (the default) for regionsExactDepth (core/regions.h), which makes
+    // R_L exact over the whole ghost. Tests set 0 to show that it is needed.
+    int64_t regionsBeyondGhost = -1;
 
     // The one-rank partition of a grid: the serial run.
     static Partition whole(const std::array<int64_t, 3>& dims);

@@ -798,13 +798,25 @@ RefineOutput refineImpl(const GridSpec& grid, const RefinementTargets& targetsIn
     RefineReport& rep = out.report;
     PhaseClock clock(rep);
     const bool dist = part.distributed();
-    // A rank sees the targets of its ghost box only (core/partition.h).
+    // A rank computes the regions from the targets of its ghost box grown by the
+    // regions' own depth, so that they are exact over the whole ghost, and then keeps
+    // them over the ghost only (core/partition.h).
     RefinementTargets clipped;
-    if (dist)
+    if (dist) {
+        const int64_t beyond = part.regionsBeyondGhost >= 0
+                                   ? part.regionsBeyondGhost
+                                   : regionsExactDepth(targetsIn.levels(), opt.paddingFineLayers);
+        const CellBox seen = grown(part.ghost(), beyond, part.dims);
         for (int L = 0; L < targetsIn.levels(); ++L)
-            clipped.split.push_back(clippedTo(*targetsIn.split[size_t(L)], cellBoxAt(part.ghost(), L)));
-    const RefinementTargets& targets = dist ? clipped : targetsIn;
-    LevelRegions regions = computeRegions(grid, targets, opt.paddingFineLayers);
+            clipped.split.push_back(clippedTo(*targetsIn.split[size_t(L)], cellBoxAt(seen, L)));
+    }
+    LevelRegions regions = computeRegions(grid, dist ? clipped : targetsIn, opt.paddingFineLayers);
+    if (dist)
+        for (int L = 0; L < regions.levels; ++L) {
+            const CoordBBox ghost = cellBoxAt(part.ghost(), L);
+            regions.split[size_t(L)] = clippedTo(*regions.split[size_t(L)], ghost);
+            regions.required[size_t(L)] = clippedTo(*regions.required[size_t(L)], ghost);
+        }
     const int N = regions.levels;
     clock.lap("regions");
 

@@ -120,4 +120,13 @@ LevelRegions computeRegions(const GridSpec& grid, const RefinementTargets& targe
     return out;
 }
 
+int64_t regionsExactDepth(int N, int pad) {
+    int64_t u = 0, depth = 0;  // u_L from L = N - 1 down
+    for (int L = N - 2; L >= 0; --L) {
+        u = (u + pad + 1) / 2;
+        depth = std::max(depth, (u + (int64_t(1) << L) - 1) >> L);
+    }
+    return depth;
+}
+
 }  // namespace hexrefine

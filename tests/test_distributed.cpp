@@ -18,6 +18,7 @@
 #include "core/slice.h"
 #include "core/hex_topology.h"
 #include "core/refiner.h"
+#include "core/regions.h"
 #include "core/targets.h"
 #include "core/validate.h"
 #include "dist/decomposition.h"
@@ -44,6 +45,7 @@ struct Case {
     // so that every id of the distributed stages takes its 64-bit path on a small mesh.
     int64_t idOffset = 0;
     int64_t ghost = kGhostCells;  // Partition::ghostCells
+    int64_t regionsBeyondGhost = -1;  // Partition::regionsBeyondGhost
     std::string what;
 };
 
@@ -116,6 +118,7 @@ RefineOutput distributed(const Case& c, int64_t* bytesSent = nullptr) {
         part.dims = c.grid.dims;
         part.idOffset = c.idOffset;
         part.ghostCells = c.ghost;
+        part.regionsBeyondGhost = c.regionsBeyondGhost;
         RefineOptions ro;
         ro.threads = c.threads;
         RefineOutput out = refine(c.grid, c.targets, ro, nullptr, &part);
@@ -232,16 +235,24 @@ TEST(Distributed, DeepLevelsBesideACutGiveTheSerialMesh) {
     }
 }
 
-// The ghost matters, and the tests above would see one too thin: with G base cells of
-// ghost instead of kGhostCells (core/partition.h), the smallest G that gives the serial mesh
-// is measured on the deep cases and on random ones. A thinner ghost than the stages need
-// must break some of them (a run that fails inside counts as broken), and kGhostCells
-// must be enough for all. Measured (2026-12-24): the smallest was 1, 2, 3 and 4 base
-// cells for 38, 13, 16 and 13 of the 80 cases; the bound the stages' stencils give is 7.
+// The ghost's depth (core/partition.h): with the regions exact over the whole ghost
+// (their targets reach regionsExactDepth beyond it), synthesis and assembly need
+// 3 + 1 = 4 base cells. On each case, the smallest ghost (0 to kGhostCells) that gives
+// the serial mesh: none may need more, and some must need one (so a ghost too thin is
+// seen). At that smallest ghost, regions whose targets reach one base cell less beyond
+// it must break some cases: the regions' depth is needed too, all of it.
 TEST(Distributed, AGhostThinnerThanItsStagesNeedBreaksTheMesh) {
-    std::vector<int> needed(size_t(kGhostCells + 2), 0);  // seeds by smallest working ghost; last: none
+    std::vector<int> needed(size_t(kGhostCells + 2), 0);  // cases by smallest working ghost; last: none
     int64_t deepest = 0;
+    int regionsShort = 0, measured = 0;
     std::string example;
+    auto serialMesh = [](const Case& c, const RefineOutput& serial) {
+        try {
+            return sameMesh(serial, distributed(c));
+        } catch (const std::exception&) {  // a ghost cell nobody numbered, say
+            return false;
+        }
+    };
     auto measure = [&](Case c) {
         RefineOptions ro;
         ro.threads = 1;
@@ -249,23 +260,26 @@ TEST(Distributed, AGhostThinnerThanItsStagesNeedBreaksTheMesh) {
         int64_t g = 0;
         for (; g <= kGhostCells; ++g) {
             c.ghost = g;
-            bool same = false;
-            try {
-                same = sameMesh(serial, distributed(c));
-            } catch (const std::exception&) {  // a ghost cell nobody numbered, say
-            }
-            if (same) break;
+            if (serialMesh(c, serial)) break;
         }
         ++needed[size_t(g)];
         if (g > deepest) deepest = g, example = c.what;
+        const int64_t depth = regionsExactDepth(c.targets.levels(), ro.paddingFineLayers);
+        if (g > kGhostCells || depth == 0) return;
+        c.regionsBeyondGhost = depth - 1;
+        ++measured;
+        regionsShort += !serialMesh(c, serial);
     };
     for (uint64_t seed = 0; seed < uint64_t(scaled(32, 6)); ++seed) measure(deepCase(seed));
     for (uint64_t seed = 0; seed < uint64_t(scaled(48, 8)); ++seed) measure(randomCase(seed));
     for (size_t g = 0; g + 1 < needed.size(); ++g)
         std::printf("smallest ghost giving the serial mesh: %zu base cells for %d cases\n", g, needed[g]);
     std::printf("the deepest, %lld base cells: %s\n", (long long)deepest, example.c_str());
+    std::printf("with that ghost and the regions' targets one cell short: %d of %d cases differ\n", regionsShort,
+                measured);
     EXPECT_EQ(needed.back(), 0) << "a case differs from the serial mesh even with the full ghost";
-    EXPECT_GE(deepest, 4) << "no case needed a ghost deeper than 3 base cells: the tests cannot tell a thin ghost";
+    EXPECT_GE(deepest, 1) << "every case gave the serial mesh with no ghost: the tests cannot tell a thin ghost";
+    EXPECT_GT(regionsShort, 0) << "no case needed all of regionsExactDepth: the tests cannot tell it is too thin";
 }
 
 // The .vdb's quality grid from the parts (core/cell_quality.h, dist/join.h): each rank's

@@ -146,7 +146,8 @@ TEST(GhostDepth, BoxesRefinedAloneWithAGhostGiveTheSerialMesh) {
 // box only (as a rank clips them to its ghost box) is the whole grid's R_L on every cell
 // at least u_L cells of level L in from the box's faces inside the grid, with
 // u_{N-1} = 0 and u_L = ceil((u_{L+1} + 3) / 2). On some seeds a cell one cell nearer
-// differs, so the bound is the cascade's own, not a loose one.
+// differs, so the bound is the cascade's own, not a loose one. regionsExactDepth, which
+// a rank's regions reach beyond its ghost, is the largest u_L in base cells.
 TEST(GhostDepth, RegionsFromAClippedBoxAreExactFromTheCascadesDepthIn) {
     std::mt19937 rng(31);
     const int pad = RefineOptions{}.paddingFineLayers;
@@ -165,9 +166,10 @@ TEST(GhostDepth, RegionsFromAClippedBoxAreExactFromTheCascadesDepthIn) {
         for (int L = 0; L < all.levels(); ++L) clipped.split.push_back(clippedTo(*all.split[size_t(L)], cellBoxAt(box, L)));
         const LevelRegions whole = computeRegions(grid, all, pad), part = computeRegions(grid, clipped, pad);
         const int N = whole.levels;
-        int64_t u = 0;  // u_L, from L = N - 1 down
+        int64_t u = 0, baseCells = 0;  // u_L, from L = N - 1 down; the most base cells it takes
         for (int L = N - 1; L >= 0; --L) {
             if (L < N - 1) u = (u + pad + 1) / 2;
+            baseCells = std::max(baseCells, (u + (int64_t(1) << L) - 1) / (int64_t(1) << L));
             // Depth of a level-L cell in from the box's faces that cut the grid.
             auto depth = [&](const Coord& c) {
                 int64_t d = INT64_MAX;
@@ -188,6 +190,8 @@ TEST(GhostDepth, RegionsFromAClippedBoxAreExactFromTheCascadesDepthIn) {
                 tight += d == u - 1;
             }
         }
+        // What a rank's regions reach beyond its ghost (core/refiner.cpp) is this bound.
+        ASSERT_EQ(regionsExactDepth(N, pad), baseCells) << "seed " << seed << ": " << N << " levels";
     }
     EXPECT_GT(tight, 0) << "no cell one cell nearer than the bound differed: the bound may be loose";
 }
