@@ -332,6 +332,25 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
                                      "side set " + s.name, path);
                            }});
     }
+    // The element variables are HDF5-chunked (they run over time steps), a chunk per
+    // block and step of up to about 10 MB. With a chunk cache, HDF5 builds each chunk in
+    // a new buffer that it first zeroes, from the windows written into it, and writes it
+    // when evicted: 113 MB of new memory for the 96^3 shell, and half of a one-thread
+    // write's time. With none, each window goes straight to its place in the file. The
+    // values are the same; where HDF5 puts the chunks differs, and is the same again for
+    // the same calls.
+    {
+        auto nc = [&](int rc, const char* what) {
+            if (rc != NC_NOERR) throw IoError(std::string("Exodus: ") + what + " of " + path + ": " + nc_strerror(rc));
+        };
+        int nvars = 0;
+        nc(nc_inq_nvars(exo, &nvars), "cannot count the variables");
+        for (int id = 0; id < nvars; ++id) {
+            int storage = NC_CONTIGUOUS;
+            nc(nc_inq_var_chunking(exo, id, &storage, nullptr), "cannot read a variable's storage");
+            if (storage == NC_CHUNKED) nc(nc_set_var_chunk_cache(exo, id, 0, 0, 0.0f), "cannot set a chunk cache");
+        }
+    }
     const double time = 0.0;
     check(ex_put_time(exo, 1, &time), "time", path);
     for (size_t k = 0; k < L.blocks.size(); ++k)
