@@ -32,6 +32,13 @@ public:
     // of those ranks sent to this one. A rank in `from` must send exactly one message to
     // this rank in the same round (possibly empty); self-sends are allowed.
     virtual std::vector<Bytes> exchange(const std::vector<std::pair<int, Bytes>>& sends, const std::vector<int>& from) = 0;
+    // The same, received into `got` (one per rank of `from`), whose buffers keep their
+    // memory: a stage that receives window after window (the joined files) would take
+    // new pages for every window otherwise.
+    virtual void exchangeInto(const std::vector<std::pair<int, Bytes>>& sends, const std::vector<int>& from,
+                              std::vector<Bytes>& got) {
+        got = exchange(sends, from);
+    }
     // Element-wise over all ranks, the same result on every rank.
     virtual void sum(std::vector<int64_t>& values) = 0;
     virtual void max(std::vector<int64_t>& values) = 0;
@@ -66,6 +73,22 @@ public:
         std::vector<Bytes> got = exchange({}, from);
         got.insert(got.begin() + root, std::move(mine));
         return got;
+    }
+    // A gather that keeps memory for the next one: `mine` is sent and left to the caller,
+    // and the root receives the other ranks' bytes (in rank order, without its own) into
+    // `got`, reusing its buffers.
+    void gatherInto(Bytes& mine, int root, std::vector<Bytes>& got) {
+        if (rank() != root) {
+            std::vector<std::pair<int, Bytes>> sends;
+            sends.emplace_back(root, std::move(mine));
+            exchange(sends, {});
+            mine = std::move(sends[0].second);
+            return;
+        }
+        std::vector<int> from;
+        for (int r = 0; r < size(); ++r)
+            if (r != root) from.push_back(r);
+        exchangeInto({}, from, got);
     }
     // Every rank gets `root`'s bytes.
     Bytes broadcast(Bytes bytes, int root) {

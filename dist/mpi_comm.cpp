@@ -30,6 +30,12 @@ public:
     int size() const override { return size_; }
 
     std::vector<Bytes> exchange(const std::vector<std::pair<int, Bytes>>& sends, const std::vector<int>& from) override {
+        std::vector<Bytes> got;
+        exchangeInto(sends, from, got);
+        return got;
+    }
+    void exchangeInto(const std::vector<std::pair<int, Bytes>>& sends, const std::vector<int>& from,
+                      std::vector<Bytes>& got) override {
         std::vector<MPI_Request> reqs;
         std::vector<uint64_t> sizes(sends.size());
         const Bytes* self = nullptr;
@@ -51,7 +57,7 @@ public:
                       "send");
             }
         }
-        std::vector<Bytes> got(from.size());
+        got.resize(from.size());
         for (size_t k = 0; k < from.size(); ++k) {
             if (from[k] == rank_) {
                 if (!self) throw InternalError("exchange: a rank expected a message from itself");
@@ -60,6 +66,7 @@ public:
             }
             uint64_t n = 0;
             check(MPI_Recv(&n, 1, MPI_UINT64_T, from[k], kSizeTag, c_, MPI_STATUS_IGNORE), "receive");
+            if (n > got[k].capacity()) Bytes().swap(got[k]);  // grown anew, not copied
             got[k].resize(size_t(n));
             for (size_t at = 0; at < n; at += kChunk)
                 check(MPI_Recv(got[k].data() + at, int(std::min<size_t>(kChunk, n - at)), MPI_BYTE, from[k], kDataTag,
@@ -68,7 +75,6 @@ public:
             bytesReceived += int64_t(n);
         }
         if (!reqs.empty()) check(MPI_Waitall(int(reqs.size()), reqs.data(), MPI_STATUSES_IGNORE), "send");
-        return got;
     }
     void sum(std::vector<int64_t>& v) override {
         check(MPI_Allreduce(MPI_IN_PLACE, v.data(), int(v.size()), MPI_INT64_T, MPI_SUM, c_), "sum");

@@ -26,7 +26,7 @@ OrderedGather::OrderedGather(Comm* comm, std::vector<SpreadArray> arrays)
 
 // This rank's items of array a in [lo, hi): for a dense fetch its runs of consecutive
 // keys (start, count), else every key; then the packed items.
-Bytes OrderedGather::reply(const Request& q) const {
+void OrderedGather::reply(const Request& q, Bytes& b) const {
     const size_t a = size_t(q.a);
     const uint64_t lo = q.lo, hi = q.hi;
     const bool dense = q.dense;
@@ -44,7 +44,9 @@ Bytes OrderedGather::reply(const Request& q) const {
         head.assign(k + i0, k + i1);
     }
     const uint64_t count = head.size();
-    Bytes b(sizeof count + head.size() * sizeof(uint64_t) + (i1 - i0) * s.itemBytes);
+    const size_t bytes = sizeof count + head.size() * sizeof(uint64_t) + (i1 - i0) * s.itemBytes;
+    if (bytes > b.capacity()) Bytes().swap(b);  // grown anew, not copied
+    b.resize(bytes);
     char* p = b.data();
     std::memcpy(p, &count, sizeof count);
     p += sizeof count;
@@ -54,7 +56,6 @@ Bytes OrderedGather::reply(const Request& q) const {
         tbb::parallel_for(tbb::blocked_range<size_t>(i0, i1, 8192), [&](const tbb::blocked_range<size_t>& r) {
             s.pack(r.begin(), r.end(), p + (r.begin() - i0) * s.itemBytes);
         });
-    return b;
 }
 
 void OrderedGather::announce(const Request& q) {
@@ -70,11 +71,13 @@ void OrderedGather::announce(const Request& q) {
 void OrderedGather::dropAhead() {
     if (!hasAhead_) return;
     hasAhead_ = false;
-    comm_->gather({}, 0);
+    Bytes none;
+    comm_->gatherInto(none, 0, recv_);
 }
 
-std::vector<Bytes> OrderedGather::ask(const Request& q) {
-    if (!comm_) return {reply(q)};
+void OrderedGather::ask(const Request& q) {
+    recv_.clear();
+    if (!comm_) return;
     if (comm_->rank() != 0) throw InternalError("ordered gather: only rank 0 fetches");
     const bool announced = hasAhead_ && ahead_ == q;
     if (!announced) {
@@ -82,7 +85,8 @@ std::vector<Bytes> OrderedGather::ask(const Request& q) {
         announce(q);
     }
     hasAhead_ = false;
-    std::vector<Bytes> got = comm_->gather(reply(q), 0);
+    Bytes none;  // this rank's own items are taken from its arrays by the caller
+    comm_->gatherInto(none, 0, recv_);
     // The window after this one, when this one follows the array's previous window: the
     // others pack it while this rank writes this one. Asked only now that their replies
     // are in, so that every rank this request goes to is waiting for it (a send that
@@ -95,7 +99,6 @@ std::vector<Bytes> OrderedGather::ask(const Request& q) {
         announce(ahead_);
         hasAhead_ = true;
     }
-    return got;
 }
 
 namespace {
@@ -127,7 +130,9 @@ Parsed parse(const Bytes& b, size_t itemBytes, bool dense) {
 }  // namespace
 
 void OrderedGather::fetch(size_t a, uint64_t lo, uint64_t hi, std::vector<uint64_t>& keys, std::vector<char>& items) {
-    const std::vector<Bytes> got = ask({a, lo, hi, false});
+    const Request q{a, lo, hi, false};
+    ask(q);
+    reply(q, mine_);
     const size_t w = arrays_[a].itemBytes;
     struct From {
         uint64_t key;
@@ -135,8 +140,11 @@ void OrderedGather::fetch(size_t a, uint64_t lo, uint64_t hi, std::vector<uint64
     };
     std::vector<From> all;
     int64_t held = 0;
-    for (const Bytes& b : got) {
-        held += int64_t(b.size());
+    std::vector<const Bytes*> got{&mine_};
+    for (const Bytes& b : recv_) got.push_back(&b);
+    for (const Bytes* bp : got) {
+        const Bytes& b = *bp;
+        held += int64_t(b.capacity());  // kept for the next window
         const Parsed r = parse(b, w, false);
         for (uint64_t i = 0; i < r.count; ++i) {
             if (r.head[i] < lo || r.head[i] >= hi || (i && r.head[i] <= r.head[i - 1]))
@@ -159,13 +167,30 @@ void OrderedGather::fetch(size_t a, uint64_t lo, uint64_t hi, std::vector<uint64
 }
 
 void OrderedGather::fetchDense(size_t a, uint64_t lo, uint64_t hi, char* items) {
-    const std::vector<Bytes> got = ask({a, lo, hi, true});
-    const size_t w = arrays_[a].itemBytes;
+    ask({a, lo, hi, true});
+    const SpreadArray& s = arrays_[a];
+    const size_t w = s.itemBytes;
     std::vector<uint8_t> seen(size_t(hi - lo), 0);  // each id exactly once
-    uint64_t filled = 0;
+    // This rank's own items are packed where they go, run by run of consecutive ids:
+    // no reply of its own to copy from.
+    const uint64_t* k = s.keys;
+    const size_t i0 = size_t(std::lower_bound(k, k + s.count, lo) - k);
+    const size_t i1 = size_t(std::lower_bound(k + i0, k + s.count, hi) - k);
+    for (size_t i = i0; i < i1; ++i)
+        if (seen[size_t(k[i] - lo)]++) throw InternalError("ordered gather: a rank gives the item of id " + std::to_string(k[i]) + " twice");
+    uint64_t filled = i1 - i0;
+    if (w && i1 > i0)
+        tbb::parallel_for(tbb::blocked_range<size_t>(i0, i1, 8192), [&](const tbb::blocked_range<size_t>& r) {
+            for (size_t j = r.begin(); j < r.end();) {
+                size_t e = j + 1;
+                while (e < r.end() && k[e] == k[e - 1] + 1) ++e;
+                s.pack(j, e, items + (k[j] - lo) * w);
+                j = e;
+            }
+        });
     int64_t held = 0;
-    for (const Bytes& b : got) {
-        held += int64_t(b.size());
+    for (const Bytes& b : recv_) {
+        held += int64_t(b.capacity());  // kept for the next window
         const Parsed r = parse(b, w, true);
         const char* it = r.items;
         for (uint64_t i = 0; i < r.count; i += 2) {
@@ -201,7 +226,8 @@ void OrderedGather::serve() {
         q.lo = rd.get<uint64_t>();
         q.hi = rd.get<uint64_t>();
         q.dense = rd.get<uint8_t>() != 0;
-        comm_->gather(reply(q), 0);
+        reply(q, mine_);
+        comm_->gatherInto(mine_, 0, recv_);
     }
 }
 

@@ -88,8 +88,10 @@ private:
         bool dense = false;
         bool operator==(const Request& o) const { return a == o.a && lo == o.lo && hi == o.hi && dense == o.dense; }
     };
-    Bytes reply(const Request& q) const;
-    std::vector<Bytes> ask(const Request& q);
+    // This rank's items of the request, into b (its memory reused).
+    void reply(const Request& q, Bytes& b) const;
+    // Rank 0: asks every rank for q; the other ranks' replies land in recv_.
+    void ask(const Request& q);
     void announce(const Request& q);
     void dropAhead();
     Comm* comm_;
@@ -103,6 +105,10 @@ private:
     bool hasAhead_ = false, hasLast_ = false;
     Request ahead_, last_;
     int64_t peak_ = 0;
+    // Kept from window to window, so that no window takes new pages: the replies rank 0
+    // receives (the other ranks', in rank order) and the reply a rank packs.
+    std::vector<Bytes> recv_;
+    Bytes mine_;
 };
 
 }  // namespace hexrefine::dist
