@@ -177,7 +177,8 @@ void OrderedGather::fetchDense(size_t a, uint64_t lo, uint64_t hi, char* items) 
     const size_t i0 = size_t(std::lower_bound(k, k + s.count, lo) - k);
     const size_t i1 = size_t(std::lower_bound(k + i0, k + s.count, hi) - k);
     for (size_t i = i0; i < i1; ++i)
-        if (seen[size_t(k[i] - lo)]++) throw InternalError("ordered gather: a rank gives the item of id " + std::to_string(k[i]) + " twice");
+        if (seen[size_t(k[i] - lo)]++)
+            throw InternalError("ordered gather: a rank gives the item of id " + std::to_string(k[i]) + " twice");
     uint64_t filled = i1 - i0;
     if (w && i1 > i0)
         tbb::parallel_for(tbb::blocked_range<size_t>(i0, i1, 8192), [&](const tbb::blocked_range<size_t>& r) {
