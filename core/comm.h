@@ -33,8 +33,8 @@ public:
     // this rank in the same round (possibly empty); self-sends are allowed.
     virtual std::vector<Bytes> exchange(const std::vector<std::pair<int, Bytes>>& sends, const std::vector<int>& from) = 0;
     // The same, received into `got` (one per rank of `from`), whose buffers keep their
-    // memory: a stage that receives window after window (the joined files) would take
-    // new pages for every window otherwise.
+    // memory: a caller that keeps `got` from one round to the next takes no new pages
+    // for its messages.
     virtual void exchangeInto(const std::vector<std::pair<int, Bytes>>& sends, const std::vector<int>& from,
                               std::vector<Bytes>& got) {
         got = exchange(sends, from);

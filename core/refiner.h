@@ -58,7 +58,8 @@ struct RefineOutput {
 };
 
 // With a distributed partition, every rank calls this together with targets covering at
-// least its ghost box (core/partition.h); each gets its part of the serial mesh.
+// least its ghost box grown by regionsExactDepth (core/partition.h, core/regions.h; the
+// whole run's targets do); each gets its part of the serial mesh.
 RefineOutput refine(const GridSpec& grid, const RefinementTargets& targets, const RefineOptions& options,
                     RefineArtifacts* artifacts = nullptr, const Partition* part = nullptr);
 

@@ -105,8 +105,10 @@ private:
     bool hasAhead_ = false, hasLast_ = false;
     Request ahead_, last_;
     int64_t peak_ = 0;
-    // Kept from window to window, so that no window takes new pages: the replies rank 0
-    // receives (the other ranks', in rank order) and the reply a rank packs.
+    // The other ranks' replies to the last request, on rank 0 (in rank order; dropped
+    // before the next request: kept, each rank's buffer would stay at its largest reply,
+    // and rank 0's memory would grow with the rank count), and the reply a rank packs,
+    // kept from window to window.
     std::vector<Bytes> recv_;
     Bytes mine_;
 };
