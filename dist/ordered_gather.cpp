@@ -76,8 +76,10 @@ void OrderedGather::dropAhead() {
 }
 
 void OrderedGather::ask(const Request& q) {
-    recv_.clear();
-    if (!comm_) return;
+    if (!comm_) {  // a plain run: no other ranks' replies
+        recv_.clear();
+        return;
+    }
     if (comm_->rank() != 0) throw InternalError("ordered gather: only rank 0 fetches");
     const bool announced = hasAhead_ && ahead_ == q;
     if (!announced) {

@@ -105,10 +105,10 @@ private:
     bool hasAhead_ = false, hasLast_ = false;
     Request ahead_, last_;
     int64_t peak_ = 0;
-    // The other ranks' replies to the last request, on rank 0 (in rank order; dropped
-    // before the next request: kept, each rank's buffer would stay at its largest reply,
-    // and rank 0's memory would grow with the rank count), and the reply a rank packs,
-    // kept from window to window.
+    // Kept from window to window, so that a window takes no new pages: the other ranks'
+    // replies on rank 0 (in rank order; Comm::exchangeInto lets a buffer go once it is
+    // twice its message's size, so that rank 0 does not keep one per rank at its largest
+    // reply) and the reply a rank packs.
     std::vector<Bytes> recv_;
     Bytes mine_;
 };
