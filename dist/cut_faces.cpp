@@ -99,7 +99,6 @@ std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece
         struct LocalFace {
             std::array<uint32_t, 4> first;  // local ids, sorted
             std::pair<uint32_t, uint8_t> second;
-            bool operator<(const LocalFace& o) const { return first < o.first; }
         };
         // Sized first: grown by doubling, the list would be copied and its pages touched
         // anew several times over.
@@ -122,42 +121,64 @@ std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece
                 faces.push_back({q, {uint32_t(h), uint8_t(f)}});
             }
         }
-        tbb::parallel_sort(faces.begin(), faces.end());
-        for (size_t i = 0; i < faces.size();) {
-            size_t j = i;
-            while (j < faces.size() && faces[j].first == faces[i].first) ++j;
-            if (j - i > 2) throw InternalError("a face of rank " + std::to_string(me) + " is shared by more than two hexes");
-            if (j - i == 1) {
-                const std::array<uint32_t, 4>& q = faces[i].first;
-                bool onGrid = false;
-                for (int a = 0; a < 3 && !onGrid; ++a)
-                    for (int64_t plane : {int64_t(0), part.dims[size_t(a)] << u}) {
-                        bool on = true;
-                        for (int64_t n : q) on = on && mesh.nodes[size_t(n)][a] == plane;
-                        onGrid = onGrid || on;
-                    }
-                if (!onGrid) {
-                    CellBox around;
-                    for (int a = 0; a < 3; ++a) {
-                        around.lo[size_t(a)] = INT64_MAX;
-                        around.hi[size_t(a)] = INT64_MIN;
-                    }
-                    for (int64_t n : q)
-                        for (int a = 0; a < 3; ++a) {
-                            const int64_t c = std::min(mesh.nodes[size_t(n)][a] >> u, part.dims[size_t(a)] - 1);
-                            around.lo[size_t(a)] = std::min(around.lo[size_t(a)], c);
-                            around.hi[size_t(a)] = std::max(around.hi[size_t(a)], c + 1);
-                        }
-                    CutFace c;
-                    for (int v = 0; v < 4; ++v) c.q[size_t(v)] = piece.nodeIds[size_t(q[size_t(v)])];
-                    std::sort(c.q.begin(), c.q.end());
-                    c.hex = faces[i].second.first;
-                    c.face = faces[i].second.second;
-                    c.ranks = part.ranksMeeting(grown(around, 2, part.dims));
-                    cut.push_back(std::move(c));
+        // Paired by their sorted nodes in an open-addressing table (a sort of the half a
+        // million faces near the shell's cut took 33 ms, a third of matching). The faces
+        // left unpaired are visited in the order they were listed (by hex and face), so
+        // the result does not depend on the table.
+        const size_t nf = faces.size();
+        size_t cap = 16;
+        while (cap < 2 * nf) cap *= 2;
+        const int shift = 64 - __builtin_ctzll(cap);
+        BigVector<uint32_t> slot(cap, UINT32_MAX), partner(nf, UINT32_MAX);
+        for (size_t i = 0; i < nf; ++i) {
+            const std::array<uint32_t, 4>& q = faces[i].first;
+            const uint64_t x = ((uint64_t(q[0]) << 32 | q[1]) * 0x9E3779B97F4A7C15ull) ^
+                               ((uint64_t(q[2]) << 32 | q[3]) * 0xC2B2AE3D27D4EB4Full);
+            for (size_t at = size_t((x ^ (x >> 29)) * 0xBF58476D1CE4E5B9ull >> shift);; at = (at + 1) & (cap - 1)) {
+                const uint32_t k = slot[at];
+                if (k == UINT32_MAX) {
+                    slot[at] = uint32_t(i);
+                    break;
                 }
+                if (faces[k].first != q) continue;
+                if (partner[k] != UINT32_MAX)
+                    throw InternalError("a face of rank " + std::to_string(me) + " is shared by more than two hexes");
+                partner[k] = uint32_t(i);
+                partner[i] = k;
+                break;
             }
-            i = j;
+        }
+        slot = {};
+        for (size_t i = 0; i < nf; ++i) {
+            if (partner[i] != UINT32_MAX) continue;
+            const std::array<uint32_t, 4>& q = faces[i].first;
+            bool onGrid = false;
+            for (int a = 0; a < 3 && !onGrid; ++a)
+                for (int64_t plane : {int64_t(0), part.dims[size_t(a)] << u}) {
+                    bool on = true;
+                    for (int64_t n : q) on = on && mesh.nodes[size_t(n)][a] == plane;
+                    onGrid = onGrid || on;
+                }
+            if (!onGrid) {
+                CellBox around;
+                for (int a = 0; a < 3; ++a) {
+                    around.lo[size_t(a)] = INT64_MAX;
+                    around.hi[size_t(a)] = INT64_MIN;
+                }
+                for (int64_t n : q)
+                    for (int a = 0; a < 3; ++a) {
+                        const int64_t c = std::min(mesh.nodes[size_t(n)][a] >> u, part.dims[size_t(a)] - 1);
+                        around.lo[size_t(a)] = std::min(around.lo[size_t(a)], c);
+                        around.hi[size_t(a)] = std::max(around.hi[size_t(a)], c + 1);
+                    }
+                CutFace c;
+                for (int v = 0; v < 4; ++v) c.q[size_t(v)] = piece.nodeIds[size_t(q[size_t(v)])];
+                std::sort(c.q.begin(), c.q.end());
+                c.hex = faces[i].second.first;
+                c.face = faces[i].second.second;
+                c.ranks = part.ranksMeeting(grown(around, 2, part.dims));
+                cut.push_back(std::move(c));
+            }
         }
     }
     if (!comm) return cut;

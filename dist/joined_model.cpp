@@ -104,17 +104,25 @@ void JoinedModel::dense(size_t array, uint64_t b0, uint64_t n, std::vector<T>& o
 }
 
 void JoinedModel::nodePositions(int axis, uint64_t b0, uint64_t n, std::vector<double>& out) {
+    out.resize(n);
+    nodePositions(axis, b0, n, out.data());
+}
+
+void JoinedModel::nodePositions(int axis, uint64_t b0, uint64_t n, double* out) {
     dense(size_t(axis), b0, n, keys_);
     const double s = grid_.cellSize / double(int64_t(1) << unitShift_);
-    out.resize(n);
     for (uint64_t i = 0; i < n; ++i) out[i] = grid_.origin[size_t(axis)] + double(keys_[i]) * s;
+}
+
+void JoinedModel::connectivityRaw(size_t block, uint64_t b0, uint64_t n, char* out) {
+    const uint64_t at = blocks[block].begin + b0;
+    gather_.fetchDense(blockAt_ + 4 * block, at, at + n, out);
 }
 
 void JoinedModel::connectivity(size_t block, uint64_t b0, uint64_t n, std::vector<int64_t>& out) {
     const size_t idBytes = nodeIdBytes(wide_);
     raw_.resize(n * 8 * idBytes);
-    const uint64_t at = blocks[block].begin + b0;
-    gather_.fetchDense(blockAt_ + 4 * block, at, at + n, raw_.data());
+    connectivityRaw(block, b0, n, raw_.data());
     out.resize(n * 8);
     for (uint64_t i = 0; i < n * 8; ++i) out[i] = getNodeId(raw_.data() + i * idBytes, wide_);
 }

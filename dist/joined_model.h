@@ -72,7 +72,11 @@ public:
     // Rank 0, windows [b0, b0 + n) in increasing order per array.
     // Node positions along an axis, as HexMesh::positionOf gives them.
     void nodePositions(int axis, uint64_t b0, uint64_t n, std::vector<double>& out);
+    void nodePositions(int axis, uint64_t b0, uint64_t n, double* out);
     void connectivity(size_t block, uint64_t b0, uint64_t n, std::vector<int64_t>& out);  // 8 node ids (0-based) per hex
+    // The same ids as they travel (nodeIdBytes(wide) each: int32_t, or int64_t when the
+    // run is wide), straight into `out`, 8 * n of them: no copy on rank 0.
+    void connectivityRaw(size_t block, uint64_t b0, uint64_t n, char* out);
     void levels(size_t block, uint64_t b0, uint64_t n, std::vector<uint8_t>& out);
     void templates(size_t block, uint64_t b0, uint64_t n, std::vector<uint8_t>& out);
     void scaledJacobians(size_t block, uint64_t b0, uint64_t n, std::vector<float>& out);

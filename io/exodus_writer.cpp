@@ -469,18 +469,19 @@ int64_t writeExodusJoined(const std::string& path, const dist::FePiece& fe, cons
 
     // The values as writeExodus makes them from a model in memory, to the bit. Prepare
     // calls follow each other, so one set of buffers serves them all.
-    std::vector<int64_t> ints;
     std::vector<uint8_t> bytes;
     std::vector<float> floats;
-    std::vector<double> reals;
     ExodusArrays arrays;
-    arrays.coords = [&](int a, uint64_t b0, uint64_t n, double* out) {
-        j.nodePositions(a, b0, n, reals);
-        std::copy(reals.begin(), reals.end(), out);
-    };
+    arrays.coords = [&](int a, uint64_t b0, uint64_t n, double* out) { j.nodePositions(a, b0, n, out); };
+    // The ids arrive in the buffer's own width (both follow `wide`), made 1-based in place.
     arrays.conn = [&](size_t k, uint64_t b0, uint64_t n, Ints out) {
-        j.connectivity(k, b0, n, ints);
-        for (uint64_t i = 0; i < n * 8; ++i) out.set(i, ints[i] + 1);
+        if (out.wide) {
+            j.connectivityRaw(k, b0, n, reinterpret_cast<char*>(out.wide));
+            for (uint64_t i = 0; i < n * 8; ++i) ++out.wide[i];
+        } else {
+            j.connectivityRaw(k, b0, n, reinterpret_cast<char*>(out.narrow));
+            for (uint64_t i = 0; i < n * 8; ++i) ++out.narrow[i];
+        }
     };
     arrays.var = [&](size_t k, int var, uint64_t b0, uint64_t n, double* out) {
         if (var == 2) {
