@@ -8,6 +8,7 @@
 #include <atomic>
 
 #include <algorithm>
+#include <utility>
 
 #include "core/big_vector.h"
 #include "core/parallel_arrays.h"
@@ -59,6 +60,31 @@ std::vector<uint64_t> stableGroups(size_t n, int groups, Pick pick, Out& out) {
         }
     });
     return start;
+}
+
+// Per mask k, the indices i in [0, n) with bits(i) & masks[k], ascending, into *outs[k]:
+// one pass counts and one fills for every mask (a node is in several node sets; a pass
+// per set took a quarter of a rank's model).
+template <typename Bits>
+void stableMembers(size_t n, const std::vector<uint8_t>& masks, Bits bits, const std::vector<std::vector<uint32_t>*>& outs) {
+    const size_t chunks = (n + kChunk - 1) / kChunk, K = masks.size();
+    std::vector<uint64_t> at(chunks * K, 0);
+    tbb::parallel_for(size_t(0), chunks, [&](size_t c) {
+        for (size_t i = c * kChunk; i < std::min(n, (c + 1) * kChunk); ++i)
+            if (const uint8_t b = bits(i))
+                for (size_t k = 0; k < K; ++k) at[c * K + k] += (b & masks[k]) != 0;
+    });
+    for (size_t k = 0; k < K; ++k) {
+        uint64_t running = 0;
+        for (size_t c = 0; c < chunks; ++c) running += std::exchange(at[c * K + k], running);
+        outs[k]->resize(running);
+    }
+    tbb::parallel_for(size_t(0), chunks, [&](size_t c) {
+        for (size_t i = c * kChunk; i < std::min(n, (c + 1) * kChunk); ++i)
+            if (const uint8_t b = bits(i))
+                for (size_t k = 0; k < K; ++k)
+                    if (b & masks[k]) (*outs[k])[at[c * K + k]++] = uint32_t(i);
+    });
 }
 
 // Per-node flags, set by plain (relaxed) stores from many threads: no read-modify-write.
@@ -186,6 +212,10 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
             auto& out = found.local();
             for (size_t i = rg.begin(); i != rg.end(); ++i) {
                 const auto& c = in.hexes[order[i]];
+                // Most hexes touch neither the box nor a dropped hex: 8 flags, not 24.
+                uint8_t any = 0;
+                for (uint32_t n : c) any |= flag[n];
+                if (!(any & (kBox | kDropped))) continue;
                 for (int f = 0; f < 6; ++f) {
                     uint32_t q[4];
                     uint8_t all = 0xFF;
@@ -310,16 +340,17 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
             for (int v = 0; v < 4; ++v)
                 member[m.mesh.hexes[h][size_t(kFace[f][v])]].fetch_or(uint8_t(1u << k), std::memory_order_relaxed);
         });
+    std::vector<uint8_t> masks;
+    m.nodeSets.resize(sides.size());
+    std::vector<std::vector<uint32_t>*> outs;
     for (size_t i = 0; i < sides.size(); ++i) {
         sides[i].id = int(i) + 1;
-        NodeSet ns;
-        ns.id = sides[i].id;
-        ns.name = sides[i].name;
-        const uint8_t bits = i == 7 ? uint8_t(0x7F) : uint8_t(1u << i);
-        stableGroups(member.size(), 1, [&](size_t n) { return (member[n].load(std::memory_order_relaxed) & bits) ? 0 : -1; },
-                     ns.nodes);
-        m.nodeSets.push_back(std::move(ns));
+        m.nodeSets[i].id = sides[i].id;
+        m.nodeSets[i].name = sides[i].name;
+        masks.push_back(i == 7 ? uint8_t(0x7F) : uint8_t(1u << i));  // "boundary": any of them
+        outs.push_back(&m.nodeSets[i].nodes);
     }
+    stableMembers(member.size(), masks, [&](size_t n) { return member[n].load(std::memory_order_relaxed); }, outs);
     m.sideSets = std::move(sides);
     return m;
 }
