@@ -68,4 +68,11 @@ struct BigAllocator {
 template <typename T>
 using BigVector = std::vector<T, BigAllocator<T>>;
 
+// Frees a vector's memory now. clear() keeps it, and so does `v = {}`: that assigns an
+// empty initializer list, which keeps the buffer.
+template <typename V>
+void release(V* v) {
+    if (v) V().swap(*v);
+}
+
 }  // namespace hexrefine

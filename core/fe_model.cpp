@@ -96,12 +96,6 @@ Flags zeroFlags(size_t n) { return atomicsFilled<uint8_t>(n, 0); }
 
 namespace {
 
-// Frees a vector's memory now (clear() keeps it).
-template <typename V>
-void release(V* v) {
-    if (v) V().swap(*v);
-}
-
 // The refined mesh's arrays, with their owners when the caller gave them up: then each is
 // freed as soon as the model no longer reads it, so the model's arrays reuse that memory
 // rather than adding to it.
@@ -294,7 +288,6 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
     BigVector<uint32_t> keptNodes;
     stableGroups(nn, 1, [&](size_t n) { return used[n].load(std::memory_order_relaxed) ? 0 : -1; }, keptNodes);
     release(&used);
-    if (piece) piece->nodeOrder = keptNodes;
     const bool allNodes = keptNodes.size() == nn;  // then node i of the model is node i
     BigVector<uint32_t> renumber(allNodes ? 0 : nn);  // written for kept nodes, read only for them
     tbb::parallel_for(size_t(0), allNodes ? 0 : keptNodes.size(), [&](size_t i) { renumber[keptNodes[i]] = uint32_t(i); });
@@ -311,6 +304,7 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
         tbb::parallel_for(size_t(0), keptNodes.size(), [&](size_t i) { m.mesh.nodes[i] = in.nodes[keptNodes[i]]; });
         if (r.own) release(&r.own->nodes);
     }
+    if (piece) piece->nodeOrder = std::move(keptNodes);
     release(&keptNodes);
     if (takeOver) {
         BigVector<std::array<uint32_t, 8>>& hexes = r.own->hexes;
@@ -329,7 +323,8 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
         if (r.own) release(&r.own->hexes);
     }
     release(&renumber);
-    if (piece) piece->hexOrder = std::move(order);
+    if (piece) piece->sameHexes = inOrder;
+    if (piece && !inOrder) piece->hexOrder = std::move(order);
     release(&order);
 
     // Node sets: each kept node carries one bit per set it belongs to.

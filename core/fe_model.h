@@ -65,7 +65,10 @@ FeModel buildFeModel(HexMesh&& mesh, BigVector<float>&& sj, const std::vector<ui
 struct FePieceContext {
     std::vector<uint8_t> blocks;                            // per block (id - 1): 1 if the whole model has it
     std::vector<std::pair<uint32_t, uint8_t>> cutSurface;  // (mesh hex, local face)
-    BigVector<uint32_t> hexOrder, nodeOrder;                // out: model hex/node i is mesh hex/node [i]
+    // Out: model hex/node i is mesh hex/node [i]; with sameHexes, model hex i is mesh hex
+    // i (every hex kept, in block order) and hexOrder is left empty: no copy of the identity.
+    BigVector<uint32_t> hexOrder, nodeOrder;
+    bool sameHexes = false;
 };
 FeModel buildFeModelPiece(const HexMesh& mesh, const BigVector<float>& sj, const std::vector<uint8_t>& inside,
                           Keep keep, BlockMode blocks, FePieceContext& piece);

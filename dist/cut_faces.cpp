@@ -148,7 +148,7 @@ std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece
                 break;
             }
         }
-        slot = {};
+        release(&slot);
         for (size_t i = 0; i < nf; ++i) {
             if (partner[i] != UINT32_MAX) continue;
             const std::array<uint32_t, 4>& q = faces[i].first;

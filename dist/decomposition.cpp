@@ -78,7 +78,7 @@ void bisect(const std::array<int64_t, 3>& dims, const BlockBox& box, std::vector
     b.lo[ax] = a.hi[ax];
     std::vector<BlockWeight> wa, wb;
     for (const BlockWeight& e : w) (e.block[ax] < a.hi[ax] ? wa : wb).push_back(e);
-    w = {};
+    release(&w);
     bisect(dims, a, std::move(wa), P1, out);
     bisect(dims, b, std::move(wb), P2, out);
 }

@@ -191,9 +191,16 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
     sh.rank = me;
     sh.ranks = int(part.boxes.size());
     const size_t mn = m.mesh.nodes.size(), mh = m.mesh.hexCount();
-    sh.hexIds.resize(mh);
-    for (size_t i = 0; i < mh; ++i) sh.hexIds[i] = hexIdOf[ctx.hexOrder[i]];
-    hexIdOf = {};
+    // Model hex i is piece hex i (sameHexes) or piece hex hexOrder[i].
+    const bool sameHexes = ctx.sameHexes;
+    if (sameHexes && mh != nh) throw InternalError("a rank's model drops hexes but keeps their order");
+    if (sameHexes) {
+        sh.hexIds = std::move(hexIdOf);
+    } else {
+        sh.hexIds.resize(mh);
+        for (size_t i = 0; i < mh; ++i) sh.hexIds[i] = hexIdOf[ctx.hexOrder[i]];
+    }
+    release(&hexIdOf);
     sh.globalHexes = keptTotal;
     for (const ElementBlock& b : m.blocks) sh.blockCounts.push_back(blockTotals[size_t(b.id - 1)]);
 
@@ -301,8 +308,8 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
                 }
                 sh.owned.setBits.push_back(allBits[pn]);
             }
-        unusedOwned = {};
-        unusedKeys = {};
+        release(&unusedOwned);
+        release(&unusedKeys);
         // Node sets' sizes in the whole model: counted by the owners.
         std::vector<int64_t> setCounts(nSets, 0);
         for (size_t pn = 0; pn < nn; ++pn)
@@ -365,10 +372,11 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
 
     // Element communication maps, in model numbering.
     {
-        BigVector<uint32_t> modelOf(nh, UINT32_MAX);
-        for (size_t i = 0; i < mh; ++i) modelOf[ctx.hexOrder[i]] = uint32_t(i);
+        BigVector<uint32_t> modelOf(sameHexes ? 0 : nh, UINT32_MAX);
+        if (!sameHexes)
+            for (size_t i = 0; i < mh; ++i) modelOf[ctx.hexOrder[i]] = uint32_t(i);
         std::map<int, std::vector<std::pair<uint32_t, uint8_t>>> faces;
-        for (const CutFace* c : keptAcross) faces[c->across].push_back({modelOf[c->hex], c->face});
+        for (const CutFace* c : keptAcross) faces[c->across].push_back({sameHexes ? c->hex : modelOf[c->hex], c->face});
         for (auto& [r, f] : faces) {
             std::sort(f.begin(), f.end());
             sh.faceMaps.push_back({r, std::move(f)});

@@ -71,7 +71,7 @@ MeshPiece makePiece(const RefineOutput& part, RefineOutput* own) {
                 throw InternalError("piece: two nodes share a global id, or the foreign ids do not ascend");
         }
     }
-    if (own) own->mesh.nodes = {};
+    if (own) release(&own->mesh.nodes);
     // The part's hexes index its own nodes, then its foreign ones (core/refiner.h).
     const size_t known = pos.size();
     auto local = [&](size_t h, uint32_t n) {
@@ -83,8 +83,6 @@ MeshPiece makePiece(const RefineOutput& part, RefineOutput* own) {
     if (own) {
         p.mesh.hexes = std::move(own->mesh.hexes);
         p.scaledJacobian = std::move(own->scaledJacobian);
-        own->mesh.hexes = {};
-        own->scaledJacobian = {};
         tbb::parallel_for(size_t(0), nh, [&](size_t h) {
             for (uint32_t& n : p.mesh.hexes[h]) n = local(h, n);
         });
