@@ -172,25 +172,25 @@ void OrderedGather::fetchDense(size_t a, uint64_t lo, uint64_t hi, char* items) 
     ask({a, lo, hi, true});
     const SpreadArray& s = arrays_[a];
     const size_t w = s.itemBytes;
-    std::vector<uint8_t> seen(size_t(hi - lo), 0);  // each id exactly once
+    // Every id of the window exactly once: the runs of every rank, sorted by their start,
+    // must follow each other from lo to hi (checked on the runs, not id by id).
+    struct Run {
+        uint64_t start, n;
+        const char* from;  // the items of a received run; null for this rank's own
+        size_t i;          // this rank's own: the index of its first key
+    };
+    std::vector<Run> runs;
     // This rank's own items are packed where they go, run by run of consecutive ids:
     // no reply of its own to copy from.
     const uint64_t* k = s.keys;
     const size_t i0 = size_t(std::lower_bound(k, k + s.count, lo) - k);
     const size_t i1 = size_t(std::lower_bound(k + i0, k + s.count, hi) - k);
-    for (size_t i = i0; i < i1; ++i)
-        if (seen[size_t(k[i] - lo)]++)
-            throw InternalError("ordered gather: a rank gives the item of id " + std::to_string(k[i]) + " twice");
-    uint64_t filled = i1 - i0;
-    if (w && i1 > i0)
-        tbb::parallel_for(tbb::blocked_range<size_t>(i0, i1, 8192), [&](const tbb::blocked_range<size_t>& r) {
-            for (size_t j = r.begin(); j < r.end();) {
-                size_t e = j + 1;
-                while (e < r.end() && k[e] == k[e - 1] + 1) ++e;
-                s.pack(j, e, items + (k[j] - lo) * w);
-                j = e;
-            }
-        });
+    for (size_t i = i0; i < i1;) {
+        size_t e = i + 1;
+        while (e < i1 && k[e] == k[e - 1] + 1) ++e;
+        runs.push_back({k[i], e - i, nullptr, i});
+        i = e;
+    }
     int64_t held = 0;
     for (const Bytes& b : recv_) {
         held += int64_t(b.capacity());  // kept for the next window
@@ -199,17 +199,38 @@ void OrderedGather::fetchDense(size_t a, uint64_t lo, uint64_t hi, char* items) 
         for (uint64_t i = 0; i < r.count; i += 2) {
             const uint64_t start = r.head[i], n = r.head[i + 1];
             if (start < lo || n > hi - start) throw InternalError("ordered gather: a rank's run lies outside the window");
-            for (uint64_t j = start - lo; j < start - lo + n; ++j)
-                if (seen[size_t(j)]++) throw InternalError("ordered gather: two ranks give the item of id " + std::to_string(lo + j));
-            std::memcpy(items + (start - lo) * w, it, n * w);
+            runs.push_back({start, n, it, 0});
             it += n * w;
-            filled += n;
         }
     }
-    if (filled != hi - lo)
-        throw InternalError("ordered gather: the ranks give " + std::to_string(filled) + " items for the " +
-                            std::to_string(hi - lo) + " ids " + std::to_string(lo) + " to " + std::to_string(hi - 1));
-    peak_ = std::max(peak_, held + int64_t(hi - lo) * int64_t(w + 1));
+    std::sort(runs.begin(), runs.end(), [](const Run& x, const Run& y) { return x.start < y.start; });
+    uint64_t next = lo;
+    for (const Run& r : runs) {
+        if (r.start != next)
+            throw InternalError(r.start < next ? "ordered gather: the item of id " + std::to_string(r.start) + " comes twice"
+                                               : "ordered gather: no rank gives the items of ids " + std::to_string(next) +
+                                                     " to " + std::to_string(r.start - 1));
+        next += r.n;
+    }
+    if (next != hi)
+        throw InternalError("ordered gather: no rank gives the items of ids " + std::to_string(next) + " to " +
+                            std::to_string(hi - 1));
+    // Copied and packed in parallel, long runs in parts.
+    std::vector<Run> parts;
+    constexpr uint64_t kPart = 8192;
+    for (const Run& r : runs)
+        for (uint64_t at = 0; at < r.n; at += kPart)
+            parts.push_back({r.start + at, std::min(kPart, r.n - at), r.from ? r.from + at * w : nullptr, r.i + at});
+    if (w)
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, parts.size(), 1), [&](const tbb::blocked_range<size_t>& rg) {
+            for (size_t j = rg.begin(); j < rg.end(); ++j) {
+                const Run& r = parts[j];
+                char* to = items + (r.start - lo) * w;
+                if (r.from) std::memcpy(to, r.from, r.n * w);
+                else s.pack(r.i, r.i + r.n, to);
+            }
+        });
+    peak_ = std::max(peak_, held + int64_t(hi - lo) * int64_t(w) + int64_t((runs.size() + parts.size()) * sizeof(Run)));
 }
 
 void OrderedGather::finish() {

@@ -12,6 +12,7 @@
 #include <mutex>
 #include <random>
 
+#include "core/errors.h"
 #include "dist/ordered_gather.h"
 #include "dist/thread_comm.h"
 
@@ -136,4 +137,44 @@ TEST(OrderedGather, RankZeroGetsTheSerialItemsWhateverItAsksAndInWhatOrder) {
         if (::testing::Test::HasFailure()) return;
     }
     EXPECT_GT(windows, 600);  // the plans asked for something
+}
+
+// A dense array must bring each id of a window exactly once: an id two ranks both give,
+// or ids no rank gives, are an internal error on rank 0 (named), not a window of stale
+// or doubled items. Rank 0 then releases the others as usual.
+TEST(OrderedGather, ADenseWindowWithAnIdTwiceOrMissingIsAnInternalError) {
+    struct Case {
+        std::vector<uint64_t> keys0, keys1;
+        uint64_t hi;
+        const char* says;
+    };
+    const std::vector<Case> cases = {
+        {{0, 1, 2, 3}, {3, 4, 5}, 6, "item of id 3 comes twice"},
+        {{0, 1}, {3}, 4, "no rank gives the items of ids 2 to 2"},
+        {{0, 1}, {2}, 4, "no rank gives the items of ids 3 to 3"},
+        {{0, 1, 1}, {2}, 3, "item of id 1 comes twice"},
+    };
+    for (const Case& c : cases) {
+        std::string message;
+        runRanks(2, [&](Comm& comm) {
+            auto k = std::make_shared<std::vector<uint64_t>>(comm.rank() == 0 ? c.keys0 : c.keys1);
+            std::vector<SpreadArray> arrays;
+            arrays.push_back(SpreadArray::held(k, 4, [](size_t i0, size_t i1, char* out) {
+                std::memset(out, 7, (i1 - i0) * 4);
+            }));
+            OrderedGather g(&comm, std::move(arrays));
+            if (comm.rank() != 0) {
+                g.serve();
+                return;
+            }
+            std::vector<char> got(c.hi * 4);
+            try {
+                g.fetchDense(0, 0, c.hi, got.data());
+            } catch (const InternalError& e) {
+                message = e.what();
+            }
+            g.finish();
+        });
+        EXPECT_NE(message.find(c.says), std::string::npos) << "got: \"" << message << "\", want: " << c.says;
+    }
 }
