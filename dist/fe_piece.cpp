@@ -313,7 +313,7 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
         // Node sets' sizes in the whole model: counted by the owners.
         std::vector<int64_t> setCounts(nSets, 0);
         for (size_t pn = 0; pn < nn; ++pn)
-            if (!isForeign(pn))
+            if (allBits[pn] && !isForeign(pn))  // most nodes are in no set
                 for (size_t k = 0; k < nSets; ++k) setCounts[k] += (allBits[pn] >> k) & 1;
         std::vector<int64_t> sideCounts;
         for (const SideSet& s : m.sideSets) sideCounts.push_back(int64_t(s.sides.size()));
