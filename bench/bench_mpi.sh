@@ -8,6 +8,10 @@
 # peak memory and bytes sent per rank (from --report); 1 x 2 and 2 x 1 again with
 # --per-rank (no join). Weak scaling: P = 1, 2, 4, 8 ranks
 # (oversubscribed, so counts and per-rank work, not times) on a grid that grows with P.
+#
+# BENCH_WARM=1: before each run, two processes touch 2 GB of new memory each
+# (bench/warm_memory.cpp says why: on a VM whose host takes freed pages back, a run's first
+# touch of memory costs more than its work), so that the run's pages come backed.
 set -euo pipefail
 build=$(cd "$1" && pwd)
 out=${2:-$(mktemp -d)}
@@ -23,6 +27,11 @@ run() {  # name ranks threads args...  (PER_RANK=1: a --per-rank set, no join)
   shift 3
   local extra=()
   [ "${PER_RANK:-0}" = 1 ] && extra=(--per-rank)
+  if [ "${BENCH_WARM:-0}" = 1 ]; then
+    "$build/bench/warm_memory" 2048 >/dev/null &
+    "$build/bench/warm_memory" 2048 >/dev/null
+    wait
+  fi
   if [ "$np" = 1 ]; then "$hx" "$@" "${extra[@]}" --threads "$t" -q --report "$out/$name.json" -o "$out/$name.exo"
   else "${mpi[@]}" -np "$np" "$hx" "$@" "${extra[@]}" --threads "$t" -q --report "$out/$name.json" -o "$out/$name.exo"; fi
   # Only the report is kept: gigabytes of meshes left in the page cache would have the

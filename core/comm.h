@@ -23,6 +23,14 @@ namespace hexrefine {
 // zero-filled before they are written over (core/big_vector.h).
 using Bytes = BigVector<char>;
 
+// Sizes a buffer kept from message to message for n bytes. It grows anew rather than by
+// reallocating, which would copy what it held; with `letGo`, it is also let go once past
+// twice n, so that one kept per sender does not stay at that sender's largest message.
+inline void sizeKept(Bytes& b, size_t n, bool letGo) {
+    if (n > b.capacity() || (letGo && b.capacity() > 2 * n)) Bytes().swap(b);
+    b.resize(n);
+}
+
 class Comm {
 public:
     virtual ~Comm() = default;

@@ -66,10 +66,7 @@ public:
             }
             uint64_t n = 0;
             check(MPI_Recv(&n, 1, MPI_UINT64_T, from[k], kSizeTag, c_, MPI_STATUS_IGNORE), "receive");
-            // Grown anew, not copied; and let go once twice the message's size: a rank
-            // that keeps one buffer per sender must not keep each at its largest message.
-            if (n > got[k].capacity() || got[k].capacity() > 2 * n) Bytes().swap(got[k]);
-            got[k].resize(size_t(n));
+            sizeKept(got[k], size_t(n), true);  // one per sender: let go past twice n
             for (size_t at = 0; at < n; at += kChunk)
                 check(MPI_Recv(got[k].data() + at, int(std::min<size_t>(kChunk, n - at)), MPI_BYTE, from[k], kDataTag,
                                c_, MPI_STATUS_IGNORE),

@@ -24,6 +24,17 @@ OrderedGather::OrderedGather(Comm* comm, std::vector<SpreadArray> arrays)
     keyEnd_.assign(end.begin(), end.end());
 }
 
+namespace {
+
+// The indices [i0, i1) of this rank's items of s whose keys lie in [lo, hi).
+std::pair<size_t, size_t> keyRange(const SpreadArray& s, uint64_t lo, uint64_t hi) {
+    const uint64_t* k = s.keys;
+    const size_t i0 = size_t(std::lower_bound(k, k + s.count, lo) - k);
+    return {i0, size_t(std::lower_bound(k + i0, k + s.count, hi) - k)};
+}
+
+}  // namespace
+
 // This rank's items of array a in [lo, hi): for a dense fetch its runs of consecutive
 // keys (start, count), else every key; then the packed items.
 void OrderedGather::reply(const Request& q, Bytes& b) const {
@@ -33,8 +44,7 @@ void OrderedGather::reply(const Request& q, Bytes& b) const {
     if (a >= arrays_.size()) throw InternalError("ordered gather: rank 0 asks for an array this rank does not have");
     const SpreadArray& s = arrays_[a];
     const uint64_t* k = s.keys;
-    const size_t i0 = size_t(std::lower_bound(k, k + s.count, lo) - k);
-    const size_t i1 = size_t(std::lower_bound(k + i0, k + s.count, hi) - k);
+    const auto [i0, i1] = keyRange(s, lo, hi);
     std::vector<uint64_t> head;
     if (dense) {
         for (size_t i = i0; i < i1; ++i)
@@ -45,8 +55,7 @@ void OrderedGather::reply(const Request& q, Bytes& b) const {
     }
     const uint64_t count = head.size();
     const size_t bytes = sizeof count + head.size() * sizeof(uint64_t) + (i1 - i0) * s.itemBytes;
-    if (bytes > b.capacity()) Bytes().swap(b);  // grown anew, not copied
-    b.resize(bytes);
+    sizeKept(b, bytes, false);
     char* p = b.data();
     std::memcpy(p, &count, sizeof count);
     p += sizeof count;
@@ -183,8 +192,7 @@ void OrderedGather::fetchDense(size_t a, uint64_t lo, uint64_t hi, char* items) 
     // This rank's own items are packed where they go, run by run of consecutive ids:
     // no reply of its own to copy from.
     const uint64_t* k = s.keys;
-    const size_t i0 = size_t(std::lower_bound(k, k + s.count, lo) - k);
-    const size_t i1 = size_t(std::lower_bound(k + i0, k + s.count, hi) - k);
+    const auto [i0, i1] = keyRange(s, lo, hi);
     for (size_t i = i0; i < i1;) {
         size_t e = i + 1;
         while (e < i1 && k[e] == k[e - 1] + 1) ++e;
