@@ -125,14 +125,20 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
         if (keep != Keep::All && (keep == Keep::Inside) != in_) return -1;
         return mode == BlockMode::Level ? int(in.level[h]) : (in_ ? 0 : 1);
     };
-    BigVector<uint32_t> order;  // kept hexes by block: new hex i is old hex order[i]
-    const std::vector<uint64_t> start = stableGroups(nh, nBlocks, blockOf, order);
-    const uint64_t kept = order.size();
     // Every hex kept, already grouped by block (--keep all with blocks by level: the
-    // refined mesh lists its hexes level by level): model hex i is hex i, and an owned
-    // mesh's hex arrays are taken over below instead of copied.
-    bool inOrder = kept == nh;
-    for (size_t i = 0; inOrder && i < kept; ++i) inOrder = order[i] == i;
+    // refined mesh lists its hexes level by level): model hex i is hex i, no order is
+    // made, and an owned mesh's hex arrays are taken over below instead of copied.
+    const bool inOrder = keep == Keep::All && mode == BlockMode::Level && std::is_sorted(in.level.begin(), in.level.end());
+    BigVector<uint32_t> order;  // otherwise kept hexes by block: new hex i is old hex order[i]
+    std::vector<uint64_t> start(size_t(nBlocks) + 1, 0);
+    if (inOrder) {
+        for (uint8_t L : in.level) ++start[size_t(L) + 1];
+        for (int b = 0; b < nBlocks; ++b) start[size_t(b) + 1] += start[size_t(b)];
+    } else {
+        start = stableGroups(nh, nBlocks, blockOf, order);
+    }
+    const uint64_t kept = inOrder ? nh : order.size();
+    auto hexAt = [&](size_t i) { return inOrder ? uint32_t(i) : order[i]; };
     if (kept == 0 && !piece)
         throw InputError(std::string("--keep ") + keepName(keep) + " keeps no hex: the object is not in the grid "
                          "(check --origin/--dims, or the level set's sign)");
@@ -155,7 +161,7 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
     // dropped hexes needs looking at.
     Flags used = zeroFlags(nn);
     tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
-        for (uint32_t n : in.hexes[order[i]]) used[n].store(1, std::memory_order_relaxed);
+        for (uint32_t n : in.hexes[hexAt(i)]) used[n].store(1, std::memory_order_relaxed);
     });
     const char* faceNames[6] = {"xmin", "xmax", "ymin", "ymax", "zmin", "zmax"};
     std::vector<SideSet> sides(8);
@@ -205,7 +211,7 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
         tbb::parallel_for(tbb::blocked_range<size_t>(0, size_t(kept), 4096), [&](const auto& rg) {
             auto& out = found.local();
             for (size_t i = rg.begin(); i != rg.end(); ++i) {
-                const auto& c = in.hexes[order[i]];
+                const auto& c = in.hexes[hexAt(i)];
                 // Most hexes touch neither the box nor a dropped hex: 8 flags, not 24.
                 uint8_t any = 0;
                 for (uint32_t n : c) any |= flag[n];
@@ -253,6 +259,10 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
             const uint32_t h = hex;
             const int b = blockOf(h);
             if (b < 0) throw InternalError("a cut face of the kept surface belongs to a dropped hex");
+            if (inOrder) {
+                sides[6].sides.emplace_back(h, f);
+                continue;
+            }
             const uint32_t* lo = order.data() + start[size_t(b)];
             const uint32_t* at = std::lower_bound(lo, static_cast<const uint32_t*>(order.data() + start[size_t(b) + 1]), h);
             sides[6].sides.emplace_back(uint32_t(at - order.data()), f);
@@ -277,7 +287,7 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
         m.mesh.origin.resize(kept);
         m.scaledJacobian.resize(kept);
         tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
-            const uint32_t h = order[i];
+            const uint32_t h = hexAt(i);
             m.mesh.level[i] = in.level[h];
             m.mesh.origin[i] = in.origin[h];
             m.scaledJacobian[i] = r.sj[h];
@@ -316,7 +326,7 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
     } else {
         m.mesh.hexes.resize(kept);
         tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
-            const uint32_t h = order[i];
+            const uint32_t h = hexAt(i);
             for (int v = 0; v < 8; ++v)
                 m.mesh.hexes[i][size_t(v)] = allNodes ? in.hexes[h][size_t(v)] : renumber[in.hexes[h][size_t(v)]];
         });
