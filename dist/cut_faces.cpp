@@ -54,14 +54,15 @@ std::vector<Bytes> exchangeWithPeers(Comm& comm, const std::vector<int>& peers, 
     return comm.exchange(sends, peers);
 }
 
-bool nearCut(const Partition& part, const Key& k, int u) {
+NearCut nearCut(const Partition& part, int u) {
     const CellBox& box = part.owned();
     const int64_t near = int64_t(1) << u;
-    for (int a = 0; a < 3; ++a) {
-        if (box.lo[size_t(a)] > 0 && k[a] - (box.lo[size_t(a)] << u) <= near) return true;
-        if (box.hi[size_t(a)] < part.dims[size_t(a)] && (box.hi[size_t(a)] << u) - k[a] <= near) return true;
+    NearCut t;
+    for (size_t a = 0; a < 3; ++a) {  // only the faces towards other ranks
+        t.below[a] = box.lo[a] > 0 ? (box.lo[a] << u) + near : INT64_MIN;
+        t.above[a] = box.hi[a] < part.dims[a] ? (box.hi[a] << u) - near : INT64_MAX;
     }
-    return false;
+    return t;
 }
 
 namespace {
@@ -95,7 +96,8 @@ std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece
     std::vector<CutFace> cut;
     if (comm && !box.empty()) {
         BigVector<uint8_t> nearNode(nn);  // written in full below
-        for (size_t n = 0; n < nn; ++n) nearNode[n] = nearCut(part, mesh.nodes[n], u);
+        const NearCut near = nearCut(part, u);
+        for (size_t n = 0; n < nn; ++n) nearNode[n] = near(mesh.nodes[n]);
         struct LocalFace {
             std::array<uint32_t, 4> first;  // local ids, sorted
             std::pair<uint32_t, uint8_t> second;

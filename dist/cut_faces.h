@@ -44,7 +44,15 @@ int ownerOfNode(const Partition& part, const Key& k, int unitShift, int64_t id, 
 
 // Whether a node lies within 1 base cell of a face of the rank's box towards another
 // rank: only such a node can be used by another rank's hexes, or be on a shared face.
-bool nearCut(const Partition& part, const Key& k, int unitShift);
+// Made once per rank (its bounds in key units), for the loops over every node.
+struct NearCut {
+    std::array<int64_t, 3> below, above;  // near iff k[a] <= below[a] or k[a] >= above[a]
+    bool operator()(const Key& k) const {
+        return k.x <= below[0] || k.x >= above[0] || k.y <= below[1] || k.y >= above[1] || k.z <= below[2] ||
+               k.z >= above[2];
+    }
+};
+NearCut nearCut(const Partition& part, int unitShift);
 
 struct CutFace {
     Quad q;

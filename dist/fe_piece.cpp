@@ -176,9 +176,9 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
             for (uint32_t n : mesh.hexes[h]) usedHere[n] = 1;
     std::vector<uint32_t> unusedOwned;  // piece nodes, ascending
     std::vector<Key> unusedKeys;
+    const NearCut near = nearCut(part, u);
     for (size_t pn = 0; pn < nn; ++pn)
-        if (!usedHere[pn] && !isForeign(pn) &&
-            (piece.nodeIds[pn] >= piece.orphanBase || nearCut(part, mesh.nodes[pn], u))) {
+        if (!usedHere[pn] && !isForeign(pn) && (piece.nodeIds[pn] >= piece.orphanBase || near(mesh.nodes[pn]))) {
             unusedOwned.push_back(uint32_t(pn));
             unusedKeys.push_back(mesh.nodes[pn]);
         }
