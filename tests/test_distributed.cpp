@@ -21,6 +21,7 @@
 #include "core/regions.h"
 #include "core/targets.h"
 #include "core/validate.h"
+#include "dist/cut_faces.h"
 #include "dist/decomposition.h"
 #include "dist/fe_piece.h"
 #include "dist/validate_parts.h"
@@ -371,6 +372,53 @@ TEST(Distributed, DisagreeingNeighboursAreAnInternalError) {
                                     exchangeCellValues(part, 0, slots, values, 1);
                                 }),
                  InternalError);
+}
+
+// A face near the cut that three hexes of one rank share (rank 0 lists a hex near the
+// cut twice) is an internal error naming the rank, not a face matched across the cut.
+// Before it, the same pieces match their faces across the cut, every one of them.
+TEST(Distributed, ACutFaceOfThreeHexesIsAnInternalError) {
+    GridSpec grid;
+    grid.dims = {16, 8, 8};
+    auto t = std::make_shared<Int32Tree>(0);
+    for (int z = 2; z < 6; ++z)
+        for (int y = 2; y < 6; ++y)
+            for (int x = 5; x < 11; ++x) t->setValueOn(Coord(x, y, z), 2);  // across the cut at x = 8
+    const RefinementTargets targets = targetsFromBaseLevels(*t);
+    const std::vector<CellBox> boxes = {CellBox{{0, 0, 0}, {8, 8, 8}}, CellBox{{8, 0, 0}, {16, 8, 8}}};
+    for (const bool broken : {false, true}) {
+        std::string message;
+        std::atomic<int64_t> matched{0}, unmatched{0};
+        try {
+            dist::runRanks(2, [&](Comm& comm) {
+                Partition part{boxes, comm.rank(), &comm, grid.dims, 0};
+                const RefineOutput out = refine(grid, targets, RefineOptions{}, nullptr, &part);
+                dist::MeshPiece piece = dist::pieceOf(out);
+                if (broken && comm.rank() == 0) {
+                    // The hex whose corner 6 lies furthest along x: on the cut.
+                    size_t h = 0;
+                    for (size_t i = 0; i < piece.mesh.hexCount(); ++i)
+                        if (piece.mesh.nodes[piece.mesh.hexes[i][6]].x > piece.mesh.nodes[piece.mesh.hexes[h][6]].x) h = i;
+                    piece.mesh.hexes.push_back(piece.mesh.hexes[h]);
+                    piece.mesh.level.push_back(piece.mesh.level[h]);
+                    piece.mesh.origin.push_back(piece.mesh.origin[h]);
+                    piece.scaledJacobian.push_back(piece.scaledJacobian[h]);
+                    piece.hexIds.push_back(piece.hexIds.back() + 1);
+                }
+                for (const dist::CutFace& c : dist::matchCutFaces(part, piece, [](size_t) { return true; }))
+                    ++(c.across >= 0 ? matched : unmatched);
+            });
+        } catch (const InternalError& e) {
+            message = e.what();
+        }
+        if (!broken) {
+            EXPECT_EQ(message, "");
+            EXPECT_GT(matched.load(), 0);
+            EXPECT_EQ(unmatched.load(), 0);
+        } else {
+            EXPECT_NE(message.find("a face of rank 0 is shared by more than two hexes"), std::string::npos) << message;
+        }
+    }
 }
 
 // --- the FE model's per-rank pieces (dist/fe_piece.h) --------------------------------------
