@@ -7,6 +7,7 @@
 #include <cstring>
 #include <numeric>
 #include <string>
+#include <utility>
 
 #include "core/errors.h"
 
@@ -44,7 +45,8 @@ void OrderedGather::reply(const Request& q, Bytes& b) const {
     if (a >= arrays_.size()) throw InternalError("ordered gather: rank 0 asks for an array this rank does not have");
     const SpreadArray& s = arrays_[a];
     const uint64_t* k = s.keys;
-    const auto [i0, i1] = keyRange(s, lo, hi);
+    const std::pair<size_t, size_t> range = keyRange(s, lo, hi);
+    const size_t i0 = range.first, i1 = range.second;  // plain names: lambdas capture them
     std::vector<uint64_t> head;
     if (dense) {
         for (size_t i = i0; i < i1; ++i)
@@ -192,7 +194,8 @@ void OrderedGather::fetchDense(size_t a, uint64_t lo, uint64_t hi, char* items) 
     // This rank's own items are packed where they go, run by run of consecutive ids:
     // no reply of its own to copy from.
     const uint64_t* k = s.keys;
-    const auto [i0, i1] = keyRange(s, lo, hi);
+    const std::pair<size_t, size_t> range = keyRange(s, lo, hi);
+    const size_t i0 = range.first, i1 = range.second;  // plain names: lambdas capture them
     for (size_t i = i0; i < i1;) {
         size_t e = i + 1;
         while (e < i1 && k[e] == k[e - 1] + 1) ++e;
