@@ -475,13 +475,12 @@ int64_t writeExodusJoined(const std::string& path, const dist::FePiece& fe, cons
     arrays.coords = [&](int a, uint64_t b0, uint64_t n, double* out) { j.nodePositions(a, b0, n, out); };
     // The ids arrive in the buffer's own width (both follow `wide`), made 1-based in place.
     arrays.conn = [&](size_t k, uint64_t b0, uint64_t n, Ints out) {
-        if (out.wide) {
-            j.connectivityRaw(k, b0, n, reinterpret_cast<char*>(out.wide));
-            for (uint64_t i = 0; i < n * 8; ++i) ++out.wide[i];
-        } else {
-            j.connectivityRaw(k, b0, n, reinterpret_cast<char*>(out.narrow));
-            for (uint64_t i = 0; i < n * 8; ++i) ++out.narrow[i];
-        }
+        auto oneBased = [&](auto* ids) {
+            j.connectivityRaw(k, b0, n, reinterpret_cast<char*>(ids));
+            for (uint64_t i = 0; i < n * 8; ++i) ++ids[i];
+        };
+        if (out.wide) oneBased(out.wide);
+        else oneBased(out.narrow);
     };
     arrays.var = [&](size_t k, int var, uint64_t b0, uint64_t n, double* out) {
         if (var == 2) {
