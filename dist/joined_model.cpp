@@ -8,11 +8,12 @@
 
 namespace hexrefine::dist {
 
-JoinedModel::JoinedModel(const FePiece& piece, Comm* comm, bool wideIds)
+JoinedModel::JoinedModel(const FePiece& piece, Comm* comm, bool wideIds, int idBase)
     : grid_(piece.model.mesh.grid),
       unitShift_(piece.model.mesh.unitShift),
       root_(!comm || comm->rank() == 0),
       wide_(wideIds),
+      idBase_(idBase),
       gather_(comm, arrays(piece)) {
     pending_.resize(sideSetAt_ + sideSetCounts.size());
     std::vector<int64_t> faces;
@@ -28,6 +29,19 @@ JoinedModel::JoinedModel(const FePiece& piece, Comm* comm, bool wideIds)
 }
 
 void JoinedModel::restartSideSet(size_t set) { pending_[sideSetAt_ + set] = Pending{}; }
+
+void JoinedModel::plan(const std::vector<std::pair<Field, size_t>>& reads, uint64_t window) {
+    std::vector<OrderedGather::DenseRead> r;
+    for (const auto& [f, k] : reads) {
+        if (f == Field::Position) {
+            r.push_back({k, 0, uint64_t(nodes)});
+            continue;
+        }
+        const size_t a = blockAt_ + 4 * k + (f == Field::Connectivity ? 0 : f == Field::Level ? 1 : f == Field::Template ? 2 : 3);
+        r.push_back({a, blocks[k].begin, blocks[k].begin + blocks[k].count});
+    }
+    gather_.plan(std::move(r), window);
+}
 
 // The piece's items, array by array in the same order on every rank: the three
 // coordinates, per block its connectivity, levels, templates and scaled Jacobians, then
@@ -50,25 +64,29 @@ std::vector<SpreadArray> JoinedModel::arrays(const FePiece& p) {
     sideSetCounts = sh.sideSetCounts;
 
     std::vector<SpreadArray> out;
+    // Positions are made where the nodes are, as HexMesh::positionOf makes them (the same
+    // double on any rank): rank 0 only places them.
+    const double s = grid_.cellSize / double(int64_t(1) << unitShift_);
     for (int a = 0; a < 3; ++a)
-        out.push_back(SpreadArray::borrowed(sh.owned.ids.data(), sh.owned.ids.size(), sizeof(int64_t),
-                                            packEach(sizeof(int64_t), [&p, a](size_t i, char* o) {
-                                                const int64_t v = ownedKey(p, i)[a];
+        out.push_back(SpreadArray::borrowed(sh.owned.ids.data(), sh.owned.ids.size(), sizeof(double),
+                                            packEach(sizeof(double), [&p, a, s, o0 = grid_.origin[size_t(a)]](size_t i, char* o) {
+                                                const double v = o0 + double(ownedKey(p, i)[a]) * s;
                                                 std::memcpy(o, &v, sizeof v);
                                             })));
     blockAt_ = out.size();
     const size_t idBytes = nodeIdBytes(wide_);
     const bool wide = wide_;
+    const int64_t base = idBase_;
     // A block's hexes keyed by their ids in the whole model (windows are asked from the
     // block's first id on).
     for (size_t k = 0; k < m.blocks.size(); ++k) {
         const uint64_t first = m.blocks[k].begin, count = m.blocks[k].count;
         const int64_t* ids = sh.hexIds.data() + first;
         out.push_back(SpreadArray::borrowed(ids, count, 8 * idBytes,
-                                            packEach(8 * idBytes, [&mesh, &sh, first, idBytes, wide](size_t i, char* o) {
+                                            packEach(8 * idBytes, [&mesh, &sh, first, idBytes, wide, base](size_t i, char* o) {
                                                 const auto& hex = mesh.hexes[size_t(first + i)];
                                                 for (int v = 0; v < 8; ++v)
-                                                    putNodeId(o + size_t(v) * idBytes, sh.nodeIds[hex[size_t(v)]], wide);
+                                                    putNodeId(o + size_t(v) * idBytes, sh.nodeIds[hex[size_t(v)]] + base, wide);
                                             })));
         out.push_back(SpreadArray::borrowed(ids, count, 1, [&mesh, first](size_t i0, size_t i1, char* o) {
             for (size_t i = i0; i < i1; ++i) *o++ = char(mesh.level[size_t(first + i)]);
@@ -80,13 +98,23 @@ std::vector<SpreadArray> JoinedModel::arrays(const FePiece& p) {
             std::memcpy(o, &m.scaledJacobian[size_t(first + i0)], (i1 - i0) * sizeof(float));
         }));
     }
+    // The node sets' keys in one pass over the owned nodes (most are in no set).
     nodeSetAt_ = out.size();
-    for (size_t k = 0; k < m.nodeSets.size(); ++k) {
-        auto keys = std::make_shared<std::vector<uint64_t>>();
+    const size_t nSets = m.nodeSets.size();
+    std::vector<std::shared_ptr<std::vector<uint64_t>>> setKeys(nSets);
+    for (auto& k : setKeys) k = std::make_shared<std::vector<uint64_t>>();
+    if (nSets) {
+        std::vector<size_t> sizes(nSets, 0);
+        for (const uint8_t b : sh.owned.setBits)
+            if (b)
+                for (size_t k = 0; k < nSets; ++k) sizes[k] += (b >> k) & 1;
+        for (size_t k = 0; k < nSets; ++k) setKeys[k]->reserve(sizes[k]);
         for (size_t i = 0; i < sh.owned.ids.size(); ++i)
-            if ((sh.owned.setBits[i] >> k) & 1) keys->push_back(uint64_t(sh.owned.ids[i]));
-        out.push_back(SpreadArray::held(std::move(keys), 0, nullptr));
+            if (const uint8_t b = sh.owned.setBits[i])
+                for (size_t k = 0; k < nSets; ++k)
+                    if ((b >> k) & 1) setKeys[k]->push_back(uint64_t(sh.owned.ids[i]));
     }
+    for (auto& k : setKeys) out.push_back(SpreadArray::held(std::move(k), 0, nullptr));
     sideSetAt_ = out.size();
     for (const SideSet& s : m.sideSets) {
         auto keys = std::make_shared<std::vector<uint64_t>>();
@@ -109,9 +137,7 @@ void JoinedModel::nodePositions(int axis, uint64_t b0, uint64_t n, std::vector<d
 }
 
 void JoinedModel::nodePositions(int axis, uint64_t b0, uint64_t n, double* out) {
-    dense(size_t(axis), b0, n, keys_);
-    const double s = grid_.cellSize / double(int64_t(1) << unitShift_);
-    for (uint64_t i = 0; i < n; ++i) out[i] = grid_.origin[size_t(axis)] + double(keys_[i]) * s;
+    gather_.fetchDense(size_t(axis), b0, b0 + n, reinterpret_cast<char*>(out));
 }
 
 void JoinedModel::connectivityRaw(size_t block, uint64_t b0, uint64_t n, char* out) {

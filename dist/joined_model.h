@@ -53,8 +53,10 @@ void forEachWindow(uint64_t count, uint64_t window, F f) {
 
 class JoinedModel {
 public:
-    // wideIds: node ids travel in 64 bits (a model past 2^31 nodes needs it).
-    JoinedModel(const FePiece& piece, Comm* comm, bool wideIds);
+    // wideIds: node ids travel in 64 bits (a model past 2^31 nodes needs it). idBase is
+    // added to every node id of the connectivity where it is packed (1 for a format that
+    // counts from 1), so that rank 0 writes the ids as they come.
+    JoinedModel(const FePiece& piece, Comm* comm, bool wideIds, int idBase = 0);
     bool root() const { return root_; }
     void serve() { gather_.serve(); }
     void finish() { gather_.finish(); }
@@ -73,7 +75,7 @@ public:
     // Node positions along an axis, as HexMesh::positionOf gives them.
     void nodePositions(int axis, uint64_t b0, uint64_t n, std::vector<double>& out);
     void nodePositions(int axis, uint64_t b0, uint64_t n, double* out);
-    void connectivity(size_t block, uint64_t b0, uint64_t n, std::vector<int64_t>& out);  // 8 node ids (0-based) per hex
+    void connectivity(size_t block, uint64_t b0, uint64_t n, std::vector<int64_t>& out);  // 8 node ids (+ idBase) per hex
     // The same ids as they travel (nodeIdBytes(wide) each: int32_t, or int64_t when the
     // run is wide), straight into `out`, 8 * n of them: no copy on rank 0.
     void connectivityRaw(size_t block, uint64_t b0, uint64_t n, char* out);
@@ -86,6 +88,12 @@ public:
     const uint64_t* sideSet(size_t set, uint64_t n);
     void restartSideSet(size_t set);  // read it again from its first entry
 
+    // Rank 0: the dense reads to come, in order, each in full by windows of `window`
+    // items, so that the others pack each next window, across arrays, while rank 0
+    // writes (OrderedGather::plan). The index is the axis or the block.
+    enum class Field { Position, Connectivity, Level, Template, ScaledJacobian };
+    void plan(const std::vector<std::pair<Field, size_t>>& reads, uint64_t window);
+
 private:
     std::vector<SpreadArray> arrays(const FePiece& p);
     const uint64_t* next(size_t array, int64_t count, uint64_t keyEnd, uint64_t n);
@@ -95,10 +103,10 @@ private:
     GridSpec grid_;
     int unitShift_ = 0;
     bool root_ = true, wide_ = false;
+    int64_t idBase_ = 0;
     size_t blockAt_ = 0, nodeSetAt_ = 0, sideSetAt_ = 0;
     OrderedGather gather_;
     std::vector<char> raw_;
-    std::vector<int64_t> keys_;
     struct Pending {  // a set's entries fetched and not yet handed out
         std::vector<uint64_t> keys;
         size_t used = 0;

@@ -93,6 +93,7 @@ void OrderedGather::ask(const Request& q) {
     }
     if (comm_->rank() != 0) throw InternalError("ordered gather: only rank 0 fetches");
     const bool announced = hasAhead_ && ahead_ == q;
+    askedAhead_ += announced;
     if (!announced) {
         dropAhead();
         announce(q);
@@ -100,18 +101,50 @@ void OrderedGather::ask(const Request& q) {
     hasAhead_ = false;
     Bytes none;  // this rank's own items are taken from its arrays by the caller
     comm_->gatherInto(none, 0, recv_);
-    // The window after this one, when this one follows the array's previous window: the
-    // others pack it while this rank writes this one. Asked only now that their replies
-    // are in, so that every rank this request goes to is waiting for it (a send that
-    // MPI does not buffer cannot wait on a rank that is itself sending).
-    const bool streak = q.dense && hasLast_ && last_.a == q.a && last_.hi == q.lo;
+    // The request after this one: the others pack it while this rank writes this one.
+    // Asked only now that their replies are in, so that every rank this request goes to
+    // is waiting for it (a send that MPI does not buffer cannot wait on a rank that is
+    // itself sending).
+    Request next;
+    const bool known = successor(q, next);
     hasLast_ = q.dense;
     last_ = q;
-    if (streak && q.hi < keyEnd_[size_t(q.a)]) {
-        ahead_ = {q.a, q.hi, std::min(keyEnd_[size_t(q.a)], q.hi + (q.hi - q.lo)), true};
+    if (known) {
+        ahead_ = next;
         announce(ahead_);
         hasAhead_ = true;
     }
+}
+
+void OrderedGather::plan(std::vector<DenseRead> reads, uint64_t window) {
+    plan_ = std::move(reads);
+    planWindow_ = std::max<uint64_t>(window, 1);
+    planAt_ = 0;
+}
+
+// By the plan: the next window of q's read, or the first of the next read. Off the plan:
+// the next window of q's array when q follows the array's previous window.
+bool OrderedGather::successor(const Request& q, Request& next) {
+    if (!q.dense) return false;
+    for (size_t i = planAt_; i < plan_.size(); ++i) {
+        const DenseRead& r = plan_[i];
+        if (r.a != q.a || q.lo < r.lo || q.hi > r.hi) continue;
+        planAt_ = i;
+        if (q.hi < r.hi) {
+            next = {q.a, q.hi, std::min(r.hi, q.hi + planWindow_), true};
+            return true;
+        }
+        for (size_t j = i + 1; j < plan_.size(); ++j)
+            if (plan_[j].hi > plan_[j].lo) {
+                next = {plan_[j].a, plan_[j].lo, std::min(plan_[j].hi, plan_[j].lo + planWindow_), true};
+                return true;
+            }
+        return false;
+    }
+    const bool streak = hasLast_ && last_.a == q.a && last_.hi == q.lo;
+    if (!streak || q.hi >= keyEnd_[size_t(q.a)]) return false;
+    next = {q.a, q.hi, std::min(keyEnd_[size_t(q.a)], q.hi + (q.hi - q.lo)), true};
+    return true;
 }
 
 namespace {

@@ -14,7 +14,8 @@
 // serve(). A plain run (no Comm) fetches from its own lists. Reading a dense array window
 // after window overlaps the others' packing with rank 0's write: rank 0 asks for the next
 // window as soon as it has this one's replies. The Exodus writer reads every array so;
-// the others read the three coordinates in turn, which gets no look-ahead.
+// the others read the three coordinates in turn, which gets no look-ahead. With a plan
+// (the Exodus writer's), the look-ahead runs on from one array to the next.
 #pragma once
 
 #include <cstddef>
@@ -77,10 +78,21 @@ public:
     // Rank 0: the items with keys lo, lo+1, ..., hi-1, each exactly once (a dense array:
     // nodes by id, a block's hexes by id), into `items` ((hi - lo) * itemBytes bytes).
     void fetchDense(size_t a, uint64_t lo, uint64_t hi, char* items);
+    // Rank 0: the dense reads to come, in order, each array's key range read in full in
+    // windows of `window` keys (fetchDense). After a read's last window, the next read's
+    // first is asked ahead as a window's successor is, so the others pack it while rank 0
+    // writes. A fetch off the plan is served as before (and drops what was asked ahead).
+    struct DenseRead {
+        size_t a;
+        uint64_t lo, hi;
+    };
+    void plan(std::vector<DenseRead> reads, uint64_t window);
     void finish();  // rank 0: releases the others
     void serve();   // the other ranks: answer until rank 0 finishes
     // The most bytes rank 0 held for one fetch (the replies and the merged window).
     int64_t peakWindowBytes() const { return peak_; }
+    // Rank 0: the fetches whose window had been asked ahead (the others packed it early).
+    int64_t fetchesAskedAhead() const { return askedAhead_; }
 
 private:
     struct Request {
@@ -94,6 +106,8 @@ private:
     void ask(const Request& q);
     void announce(const Request& q);
     void dropAhead();
+    // The request that will follow q (by the plan, or q's next window), if known.
+    bool successor(const Request& q, Request& next);
     Comm* comm_;
     std::vector<SpreadArray> arrays_;
     std::vector<uint64_t> keyEnd_;  // per array: past the largest key on any rank
@@ -104,7 +118,10 @@ private:
     // dense request.
     bool hasAhead_ = false, hasLast_ = false;
     Request ahead_, last_;
-    int64_t peak_ = 0;
+    std::vector<DenseRead> plan_;
+    uint64_t planWindow_ = 0;
+    size_t planAt_ = 0;  // the plan's read that the last planned request was in
+    int64_t peak_ = 0, askedAhead_ = 0;
     // Kept from window to window, so that a window takes no new pages: the other ranks'
     // replies on rank 0 (in rank order; Comm::exchangeInto lets a buffer go once it is
     // twice its message's size, so that rank 0 does not keep one per rank at its largest

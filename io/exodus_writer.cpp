@@ -198,6 +198,9 @@ struct Ints {
 // pieces. Values are Exodus', 1-based.
 struct ExodusArrays {
     std::function<void(int axis, uint64_t b0, uint64_t n, double*)> coords;
+    // Optional: told the chunk size before the arrays are read, in this order: the
+    // coordinates by axis, each block's connectivity, each block's three variables.
+    std::function<void(uint64_t chunk)> plan;
     std::function<void(size_t block, uint64_t b0, uint64_t n, Ints)> conn;  // 8 per hex
     std::function<void(size_t set, uint64_t b0, uint64_t n, Ints)> nodeSet;
     std::function<void(size_t set, uint64_t b0, uint64_t n, Ints elems, Ints sides)> sideSet;
@@ -310,28 +313,6 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
                                      "connectivity of " + b.name, path);
                            }});
     }
-    for (size_t k = 0; k < L.nodeSets.size(); ++k) {
-        const auto& s = L.nodeSets[k];
-        streams.push_back({uint64_t(s.count), [&, k](Buffer& x, uint64_t b0, uint64_t n) { arrays.nodeSet(k, b0, n, x.ints(n, false)); },
-                           [&](Buffer& x, uint64_t b0, uint64_t n) {
-                               check(ex_put_partial_set(exo, EX_NODE_SET, s.id, int64_t(b0 + 1), int64_t(n), x.ptr(false),
-                                                        nullptr),
-                                     "node set " + s.name, path);
-                           }});
-    }
-    for (size_t k = 0; k < L.sideSets.size(); ++k) {
-        const auto& s = L.sideSets[k];
-        streams.push_back({uint64_t(s.count),
-                           [&, k](Buffer& x, uint64_t b0, uint64_t n) {
-                               const Ints e = x.ints(n, false), f = x.ints(n, true);
-                               arrays.sideSet(k, b0, n, e, f);
-                           },
-                           [&](Buffer& x, uint64_t b0, uint64_t n) {
-                               check(ex_put_partial_set(exo, EX_SIDE_SET, s.id, int64_t(b0 + 1), int64_t(n), x.ptr(false),
-                                                        x.ptr(true)),
-                                     "side set " + s.name, path);
-                           }});
-    }
     // The element variables are HDF5-chunked (they run over time steps), a chunk per
     // block and step of up to about 10 MB. With a chunk cache, HDF5 builds each chunk in
     // a new buffer that it first zeroes, from the windows written into it, and writes it
@@ -367,6 +348,30 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
                                          "element variable", path);
                                }});
         }
+    // The sets last: every dense array (coordinates, connectivity, variables) then comes
+    // in one run, which a joined write reads ahead of across arrays (arrays.plan).
+    for (size_t k = 0; k < L.nodeSets.size(); ++k) {
+        const auto& s = L.nodeSets[k];
+        streams.push_back({uint64_t(s.count), [&, k](Buffer& x, uint64_t b0, uint64_t n) { arrays.nodeSet(k, b0, n, x.ints(n, false)); },
+                           [&](Buffer& x, uint64_t b0, uint64_t n) {
+                               check(ex_put_partial_set(exo, EX_NODE_SET, s.id, int64_t(b0 + 1), int64_t(n), x.ptr(false),
+                                                        nullptr),
+                                     "node set " + s.name, path);
+                           }});
+    }
+    for (size_t k = 0; k < L.sideSets.size(); ++k) {
+        const auto& s = L.sideSets[k];
+        streams.push_back({uint64_t(s.count),
+                           [&, k](Buffer& x, uint64_t b0, uint64_t n) {
+                               const Ints e = x.ints(n, false), f = x.ints(n, true);
+                               arrays.sideSet(k, b0, n, e, f);
+                           },
+                           [&](Buffer& x, uint64_t b0, uint64_t n) {
+                               check(ex_put_partial_set(exo, EX_SIDE_SET, s.id, int64_t(b0 + 1), int64_t(n), x.ptr(false),
+                                                        x.ptr(true)),
+                                     "side set " + s.name, path);
+                           }});
+    }
     struct Step {
         const Stream* stream;
         uint64_t begin, n;
@@ -374,6 +379,7 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
     std::vector<Step> steps;
     for (const Stream& st : streams)
         for (uint64_t b0 = 0; b0 < st.count; b0 += chunk) steps.push_back({&st, b0, std::min(chunk, st.count - b0)});
+    if (arrays.plan) arrays.plan(chunk);
     Buffer buf[2];
     buf[0].wideInts = buf[1].wideInts = wide;
     if (!steps.empty()) steps[0].stream->prepare(buf[0], steps[0].begin, steps[0].n);
@@ -454,7 +460,7 @@ int64_t writeExodusJoined(const std::string& path, const dist::FePiece& fe, cons
     const dist::FeShare& sh = fe.share;
     // Past 2^31 nodes or hexes the ids need 64 bits, in the file and through the API.
     const bool wide = sh.globalNodes >= info.wideFrom || sh.globalHexes >= info.wideFrom;
-    dist::JoinedModel j(fe, comm, wide);
+    dist::JoinedModel j(fe, comm, wide, 1);  // Exodus counts nodes from 1
     if (!j.root()) {
         j.serve();
         return 0;
@@ -473,14 +479,18 @@ int64_t writeExodusJoined(const std::string& path, const dist::FePiece& fe, cons
     std::vector<float> floats;
     ExodusArrays arrays;
     arrays.coords = [&](int a, uint64_t b0, uint64_t n, double* out) { j.nodePositions(a, b0, n, out); };
-    // The ids arrive in the buffer's own width (both follow `wide`), made 1-based in place.
+    arrays.plan = [&](uint64_t chunk) {
+        using F = dist::JoinedModel::Field;
+        std::vector<std::pair<F, size_t>> reads;
+        for (size_t a = 0; a < 3; ++a) reads.push_back({F::Position, a});
+        for (size_t k = 0; k < j.blocks.size(); ++k) reads.push_back({F::Connectivity, k});
+        for (size_t k = 0; k < j.blocks.size(); ++k)
+            for (F f : {F::Level, F::Template, F::ScaledJacobian}) reads.push_back({f, k});
+        j.plan(reads, chunk);
+    };
+    // The ids arrive 1-based in the buffer's own width (both follow `wide`).
     arrays.conn = [&](size_t k, uint64_t b0, uint64_t n, Ints out) {
-        auto oneBased = [&](auto* ids) {
-            j.connectivityRaw(k, b0, n, reinterpret_cast<char*>(ids));
-            for (uint64_t i = 0; i < n * 8; ++i) ++ids[i];
-        };
-        if (out.wide) oneBased(out.wide);
-        else oneBased(out.narrow);
+        j.connectivityRaw(k, b0, n, out.wide ? reinterpret_cast<char*>(out.wide) : reinterpret_cast<char*>(out.narrow));
     };
     arrays.var = [&](size_t k, int var, uint64_t b0, uint64_t n, double* out) {
         if (var == 2) {

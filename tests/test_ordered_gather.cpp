@@ -178,3 +178,109 @@ TEST(OrderedGather, ADenseWindowWithAnIdTwiceOrMissingIsAnInternalError) {
         EXPECT_NE(message.find(c.says), std::string::npos) << "got: \"" << message << "\", want: " << c.says;
     }
 }
+
+// With a plan (the Exodus writer's: dense arrays each read in full, window after
+// window, one array after another), every window after the first was asked ahead, the
+// first window of each next array included; a fetch off the plan (another window
+// length, a sparse array, an array read again) still brings the serial items, and the
+// plan's look-ahead resumes after it.
+TEST(OrderedGather, APlanAsksEveryNextWindowAheadAcrossArrays) {
+    for (uint32_t seed = 1; seed <= 30; ++seed) {
+        std::mt19937 rng(seed);
+        const int P = 2 + int(rng() % 3);
+        Whole w = randomWhole(rng, P);
+        // Plus two sparse arrays and at least two non-empty dense ones, so that a plan
+        // crosses arrays and has something off it to read.
+        for (int extra = 0; extra < 4; ++extra) {
+            Whole x = randomWhole(rng, P);
+            for (size_t a = 0; a < x.keys.size(); ++a) {
+                w.keys.push_back(x.keys[a]);
+                w.items.push_back(x.items[a]);
+                w.rankOf.push_back(x.rankOf[a]);
+                w.itemBytes.push_back(x.itemBytes[a]);
+                w.dense.push_back(x.dense[a]);
+            }
+        }
+        const bool offPlan = seed % 2 == 0;
+        std::mutex m;
+        int64_t failures = 0, ahead = 0, planned = 0, firstOfPlan = 0;
+        runRanks(P, [&](Comm& comm) {
+            std::vector<std::vector<char>> items(w.keys.size());
+            std::vector<SpreadArray> arrays;
+            for (size_t a = 0; a < w.keys.size(); ++a) {
+                auto k = std::make_shared<std::vector<uint64_t>>();
+                for (size_t i = 0; i < w.keys[a].size(); ++i)
+                    if (w.rankOf[a][i] == comm.rank()) {
+                        k->push_back(w.keys[a][i]);
+                        items[a].insert(items[a].end(), w.items[a].begin() + std::ptrdiff_t(i * w.itemBytes[a]),
+                                        w.items[a].begin() + std::ptrdiff_t((i + 1) * w.itemBytes[a]));
+                    }
+                const size_t b = w.itemBytes[a];
+                const std::vector<char>* mine = &items[a];
+                arrays.push_back(SpreadArray::held(k, b, [mine, b](size_t i0, size_t i1, char* out) {
+                    if (b) std::memcpy(out, mine->data() + i0 * b, (i1 - i0) * b);
+                }));
+            }
+            OrderedGather g(&comm, std::move(arrays));
+            if (comm.rank() != 0) {
+                g.serve();
+                return;
+            }
+            std::mt19937 r(seed * 7919u);
+            const uint64_t W = 1 + r() % 400;
+            std::vector<OrderedGather::DenseRead> plan;
+            for (size_t a = 0; a < w.keys.size(); ++a)
+                if (w.dense[a] && !w.keys[a].empty() && r() % 4) plan.push_back({a, 0, w.keys[a].back() + 1});
+            std::shuffle(plan.begin(), plan.end(), r);
+            g.plan(plan, W);
+            int64_t bad = 0, n = 0;
+            auto check = [&](size_t a, uint64_t lo, uint64_t hi) {
+                std::vector<uint64_t> gotKeys, wantKeys;
+                std::vector<char> got, want;
+                if (w.dense[a]) {
+                    got.resize((hi - lo) * w.itemBytes[a]);
+                    g.fetchDense(a, lo, hi, got.data());
+                    for (uint64_t k = lo; k < hi; ++k) gotKeys.push_back(k);
+                } else {
+                    g.fetch(a, lo, hi, gotKeys, got);
+                }
+                for (size_t i = 0; i < w.keys[a].size(); ++i)
+                    if (w.keys[a][i] >= lo && w.keys[a][i] < hi) {
+                        wantKeys.push_back(w.keys[a][i]);
+                        want.insert(want.end(), w.items[a].begin() + std::ptrdiff_t(i * w.itemBytes[a]),
+                                    w.items[a].begin() + std::ptrdiff_t((i + 1) * w.itemBytes[a]));
+                    }
+                bad += gotKeys != wantKeys || got != want;
+            };
+            // Off the plan, between two planned reads: a sparse array's keys, then the
+            // first array of the plan again in another window length.
+            int64_t offFetches = 0;
+            for (size_t p = 0; p < plan.size(); ++p) {
+                if (offPlan && p == plan.size() / 2) {
+                    for (size_t a = 0; a < w.keys.size(); ++a)
+                        if (!w.dense[a] && !w.keys[a].empty()) {
+                            check(a, 0, w.keys[a].back() + 1);
+                            ++offFetches;
+                            break;
+                        }
+                    check(plan[0].a, plan[0].lo, std::min(plan[0].hi, plan[0].lo + W / 2 + 1));
+                    ++offFetches;
+                }
+                for (uint64_t lo = plan[p].lo; lo < plan[p].hi; lo += W, ++n) check(plan[p].a, lo, std::min(plan[p].hi, lo + W));
+            }
+            g.finish();
+            std::lock_guard<std::mutex> lock(m);
+            failures += bad;
+            ahead += g.fetchesAskedAhead();
+            planned += n;
+            firstOfPlan = plan.empty() ? 0 : 1;
+            // After the off-plan fetches the next planned window was not asked ahead.
+            planned -= offPlan && offFetches ? 1 : 0;
+        });
+        EXPECT_EQ(failures, 0) << "seed " << seed;
+        // Every planned window but the very first (and the one right after the fetches
+        // off the plan) was asked ahead.
+        EXPECT_EQ(ahead, planned - firstOfPlan) << "seed " << seed;
+        if (::testing::Test::HasFailure()) return;
+    }
+}
