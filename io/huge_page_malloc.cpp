@@ -3,9 +3,11 @@
 #include <unistd.h>
 #if defined(__GLIBC__)
 #include <gnu/libc-version.h>
+#include <malloc.h>
 #endif
 
 #include <algorithm>
+#include <climits>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -84,6 +86,15 @@ void restartWithHugePageMalloc(char** argv) {
     execFailed = true;
     if (old) setenv("GLIBC_TUNABLES", before.c_str(), 1);
     else unsetenv("GLIBC_TUNABLES");
+}
+
+void keepFreedMemory() {
+#if defined(__GLIBC__) && !HEXREFINE_SANITIZER_ALLOCATOR
+    const char* opt = std::getenv("HEXREFINE_KEEP_FREED");
+    if (opt && std::string(opt) == "0") return;
+    mallopt(M_MMAP_THRESHOLD, 32 << 20);  // glibc's largest: bigger blocks are still mapped
+    mallopt(M_TRIM_THRESHOLD, INT_MAX);
+#endif
 }
 
 std::string hugePageMallocState() {

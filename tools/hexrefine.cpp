@@ -157,7 +157,10 @@ int main(int argc, char** argv) {
     // Under mpirun, one rank of a distributed run; otherwise a plain run that never
     // touches MPI (the one-rank case of the same code).
     std::unique_ptr<dist::MpiSession> mpi;
-    if (dist::MpiSession::launched()) mpi = std::make_unique<dist::MpiSession>(&argc, &argv);
+    if (dist::MpiSession::launched()) {
+        io::keepFreedMemory();  // a rank's scratch arrays reuse freed memory (io/huge_page_malloc.h)
+        mpi = std::make_unique<dist::MpiSession>(&argc, &argv);
+    }
     std::vector<std::string> args(argv + 1, argv + argc);
     try {
         return run(args, mpi ? &mpi->world() : nullptr);
