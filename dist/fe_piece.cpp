@@ -279,35 +279,35 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
         std::vector<int64_t> totals;
         std::vector<int64_t> next = orderedScan(part, keys, counts, 1, totals);  // per run
         sh.globalNodes = totals[0];
+        // Each owned node some rank keeps: its id, and its entry in the owned list, in one
+        // walk. A node's key is the model's (model nodes ascend with piece nodes) or,
+        // where no kept hex here uses it, one of the keys kept aside.
         BigVector<int64_t> idOf(nn, -1);
-        for (size_t pn = 0, run = 0; pn < nn; ++pn) {
-            if (isForeign(pn)) continue;
-            if (run + 1 < keys.size() && piece.nodeIds[pn] == keys[run + 1]) ++run;
-            if (keptAnywhere(uint32_t(pn))) idOf[pn] = next[run]++;
-        }
-        const size_t owns = size_t(std::count_if(idOf.begin(), idOf.end(), [](int64_t v) { return v >= 0; }));
+        size_t owns = 0;
+        for (int64_t c : counts) owns += size_t(c);
         sh.owned.ids.reserve(owns);
         sh.owned.at.reserve(owns);
         sh.owned.setBits.reserve(owns);
-        // A node's key is the model's (model nodes ascend with piece nodes) or, where no
-        // kept hex here uses it, one of the keys kept aside.
         size_t mi = 0, ui = 0;
-        for (size_t pn = 0; pn < nn; ++pn)
-            if (idOf[pn] >= 0) {
-                sh.owned.ids.push_back(idOf[pn]);
-                if (usedHere[pn]) {
-                    while (mi < mn && ctx.nodeOrder[mi] < pn) ++mi;
-                    if (mi == mn || ctx.nodeOrder[mi] != pn) throw InternalError("a kept node is not in the model");
-                    sh.owned.at.push_back(uint32_t(mi));
-                } else {
-                    while (ui < unusedOwned.size() && unusedOwned[ui] < pn) ++ui;
-                    if (ui == unusedOwned.size() || unusedOwned[ui] != pn)
-                        throw InternalError("an owned node's key is lost");
-                    sh.owned.at.push_back(uint32_t(mn + sh.owned.extraKeys.size()));
-                    sh.owned.extraKeys.push_back(unusedKeys[ui]);
-                }
-                sh.owned.setBits.push_back(allBits[pn]);
+        for (size_t pn = 0, run = 0; pn < nn; ++pn) {
+            if (isForeign(pn)) continue;
+            if (run + 1 < keys.size() && piece.nodeIds[pn] == keys[run + 1]) ++run;
+            if (!keptAnywhere(uint32_t(pn))) continue;
+            const int64_t id = next[run]++;
+            idOf[pn] = id;
+            sh.owned.ids.push_back(id);
+            if (usedHere[pn]) {
+                while (mi < mn && ctx.nodeOrder[mi] < pn) ++mi;
+                if (mi == mn || ctx.nodeOrder[mi] != pn) throw InternalError("a kept node is not in the model");
+                sh.owned.at.push_back(uint32_t(mi));
+            } else {
+                while (ui < unusedOwned.size() && unusedOwned[ui] < pn) ++ui;
+                if (ui == unusedOwned.size() || unusedOwned[ui] != pn) throw InternalError("an owned node's key is lost");
+                sh.owned.at.push_back(uint32_t(mn + sh.owned.extraKeys.size()));
+                sh.owned.extraKeys.push_back(unusedKeys[ui]);
             }
+            sh.owned.setBits.push_back(allBits[pn]);
+        }
         release(&unusedOwned);
         release(&unusedKeys);
         // Node sets' sizes in the whole model: counted by the owners.
