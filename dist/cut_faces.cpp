@@ -54,17 +54,6 @@ std::vector<Bytes> exchangeWithPeers(Comm& comm, const std::vector<int>& peers, 
     return comm.exchange(sends, peers);
 }
 
-NearCut nearCut(const Partition& part, int u) {
-    const CellBox& box = part.owned();
-    const int64_t near = int64_t(1) << u;
-    NearCut t;
-    for (size_t a = 0; a < 3; ++a) {  // only the faces towards other ranks
-        t.below[a] = box.lo[a] > 0 ? (box.lo[a] << u) + near : INT64_MIN;
-        t.above[a] = box.hi[a] < part.dims[a] ? (box.hi[a] << u) - near : INT64_MAX;
-    }
-    return t;
-}
-
 namespace {
 // Every face of a hex holds corner 0 or corner 6, so a hex with neither near the cut has
 // no face there.
@@ -79,25 +68,61 @@ constexpr bool everyFaceHoldsCorner0Or6() {
 static_assert(everyFaceHoldsCorner0Or6());
 }  // namespace
 
-std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece, const std::function<bool(size_t)>& kept) {
+BigVector<uint8_t> nodeSharing(const Partition& part, const MeshPiece& piece, const std::vector<int64_t>& foreign) {
+    const HexMesh& mesh = piece.mesh;
+    const size_t nn = mesh.nodes.size();
+    BigVector<uint8_t> s(nn, 0);
+    if (!part.distributed()) {
+        if (!foreign.empty()) throw InternalError("a one-rank piece uses another rank's nodes");
+        return s;
+    }
+    // Both lists ascend: one merge pass marks the foreign nodes and sends each to its owner.
+    std::map<int, Bytes> ask;
+    size_t j = 0;
+    for (size_t pn = 0; pn < nn && j < foreign.size(); ++pn) {
+        if (piece.nodeIds[pn] != foreign[j]) continue;
+        s[pn] = kForeignNode;
+        put(ask[ownerOfNode(part, mesh.nodes[pn], mesh.unitShift, foreign[j], piece.orphanBase)], foreign[j]);
+        ++j;
+    }
+    if (j != foreign.size())
+        throw InternalError("rank " + std::to_string(part.rank) + "'s piece lacks the foreign node " +
+                            std::to_string(foreign[j]));
+    const std::vector<int> peers = piecePeers(part);
+    const std::vector<Bytes> in = exchangeWithPeers(*part.comm, peers, ask, "the foreign nodes to their owners");
+    for (size_t i = 0; i < in.size(); ++i) {
+        Reader rd(in[i]);
+        auto at = piece.nodeIds.begin();
+        while (!rd.done()) {  // ascending, as the sender's foreign ids
+            const int64_t g = rd.get<int64_t>();
+            at = std::lower_bound(at, piece.nodeIds.end(), g);
+            if (at == piece.nodeIds.end() || *at != g || s[size_t(at - piece.nodeIds.begin())] & kForeignNode)
+                throw InternalError("rank " + std::to_string(peers[i]) + " takes rank " + std::to_string(part.rank) +
+                                    " for the owner of node " + std::to_string(g) + ", which it does not own");
+            s[size_t(at - piece.nodeIds.begin())] |= kUsedElsewhere;
+        }
+    }
+    return s;
+}
+
+std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece, const BigVector<uint8_t>& sharing,
+                                   const std::function<bool(size_t)>& kept) {
     const HexMesh& mesh = piece.mesh;
     const size_t nh = mesh.hexCount(), nn = mesh.nodes.size();
     const int me = part.rank, u = mesh.unitShift;
     Comm* comm = part.distributed() ? part.comm : nullptr;
     const std::vector<int> peers = piecePeers(part);
-    // A hex lies within one base cell of the final cell that makes it (3-templates merge
-    // nodes across cell faces), so the faces two ranks share are not all on the boxes'
-    // planes: they are the faces with no partner here, off the grid's faces, all of whose
-    // nodes lie within 1 base cell of the box's faces towards other ranks (a node is at
-    // most 1 base cell from every cell that uses it, core/partition.h). Each goes to every
-    // rank whose box meets its nodes' cells grown by 2, which includes the rank of the hex
-    // across and, by the same rule, makes that rank send its copy back.
+    // The faces two ranks share are not all on the boxes' planes (3-templates merge nodes
+    // across cell faces), but each of their nodes is used by hexes of both ranks: the
+    // faces with no partner here, off the grid's faces, whose four nodes are all shared
+    // (cut_faces.h). Each goes to every rank whose box meets its nodes' cells grown by 2,
+    // which includes the rank of the hex across and, by the same rule, makes that rank
+    // send its copy back.
     const CellBox& box = part.owned();
     std::vector<CutFace> cut;
     if (comm && !box.empty()) {
-        BigVector<uint8_t> nearNode(nn);  // written in full below
-        const NearCut near = nearCut(part, u);
-        for (size_t n = 0; n < nn; ++n) nearNode[n] = near(mesh.nodes[n]);
+        if (sharing.size() != nn) throw InternalError("cut faces: the node sharing is not the piece's");
+        const uint8_t* nearNode = sharing.data();  // nonzero: shared with another rank
         struct LocalFace {
             std::array<uint32_t, 4> first;  // local ids, sorted
             std::pair<uint32_t, uint8_t> second;

@@ -3,14 +3,16 @@
 //
 // A hex lies within one base cell of the final cell that makes it (3-templates merge
 // nodes across cell faces), so the faces two ranks share are not all on the boxes'
-// planes. They are the faces with no partner on the rank, off the grid's faces, all of
-// whose nodes lie within 1 base cell of the box's faces towards other ranks (a node is at
-// most 1 base cell from every cell that uses it, core/partition.h). Each goes to every
-// rank whose box meets its nodes' cells grown by 2, which includes the rank of the hex
-// across and, by the same rule, makes that rank send its copy back: one exchange with the
-// ranks nearby, 33 bytes per face. Used by the FE pieces (dist/fe_piece.h: the kept
-// region's surface across a cut, element maps) and by validation (conformity across the
-// cut, dist/validate_parts.h).
+// planes. Every node of such a face is used by hexes of both ranks, so it is another
+// rank's or one that another rank uses (nodeSharing): the faces matched are those with
+// no partner on the rank, off the grid's faces, whose four nodes are all so. (Near the
+// cut, most faces within a base cell of it lie between two hexes of one rank: on the
+// 96^3 shell's 2-rank cut 538,544 of them, against 34,848 with four shared nodes.) Each
+// goes to every rank whose box meets its nodes' cells grown by 2, which includes the
+// rank of the hex across and, by the same rule, makes that rank send its copy back: one
+// exchange with the ranks nearby, 33 bytes per face. Used by the FE pieces
+// (dist/fe_piece.h: the kept region's surface across a cut, element maps) and by
+// validation (conformity across the cut, dist/validate_parts.h).
 #pragma once
 
 #include <array>
@@ -20,6 +22,7 @@
 #include <string>
 #include <vector>
 
+#include "core/big_vector.h"
 #include "core/partition.h"
 #include "dist/piece.h"
 
@@ -42,17 +45,12 @@ std::vector<Bytes> exchangeWithPeers(Comm& comm, const std::vector<int>& peers, 
 int ownerOfCell(const Partition& part, const std::array<int64_t, 3>& c);
 int ownerOfNode(const Partition& part, const Key& k, int unitShift, int64_t id, int64_t orphanBase);
 
-// Whether a node lies within 1 base cell of a face of the rank's box towards another
-// rank: only such a node can be used by another rank's hexes, or be on a shared face.
-// Made once per rank (its bounds in key units), for the loops over every node.
-struct NearCut {
-    std::array<int64_t, 3> below, above;  // near iff k[a] <= below[a] or k[a] >= above[a]
-    bool operator()(const Key& k) const {
-        return k.x <= below[0] || k.x >= above[0] || k.y <= below[1] || k.y >= above[1] || k.z <= below[2] ||
-               k.z >= above[2];
-    }
-};
-NearCut nearCut(const Partition& part, int unitShift);
+// Collective among peers: per piece node, whether it is another rank's (kForeignNode: in
+// `foreign`, the part's foreignIds, ascending) and whether another rank's hexes use it
+// (kUsedElsewhere: another rank lists it in its foreignIds, which each rank sends to the
+// owners). One exchange of 8 bytes per foreign node. All zero for a one-rank partition.
+constexpr uint8_t kForeignNode = 1, kUsedElsewhere = 2;
+BigVector<uint8_t> nodeSharing(const Partition& part, const MeshPiece& piece, const std::vector<int64_t>& foreign);
 
 struct CutFace {
     Quad q;
@@ -64,7 +62,9 @@ struct CutFace {
 };
 
 // Collective: the piece's faces that may be shared with another rank, each with its
-// partner's rank and kept flag. `kept` tells the partner rank about this rank's hex.
-std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece, const std::function<bool(size_t)>& kept);
+// partner's rank and kept flag. `kept` tells the partner rank about this rank's hex;
+// `sharing` is nodeSharing's.
+std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece, const BigVector<uint8_t>& sharing,
+                                   const std::function<bool(size_t)>& kept);
 
 }  // namespace hexrefine::dist

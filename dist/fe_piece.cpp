@@ -120,7 +120,9 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
     }
 
     // --- 1. faces on the cut (dist/cut_faces.h) ------------------------------------------
-    const std::vector<CutFace> cut = matchCutFaces(part, piece, [&](size_t h) { return isKept(h); });
+    // Per piece node: another rank's, or used by another rank's hexes.
+    const BigVector<uint8_t> sharing = nodeSharing(part, piece, foreign);
+    const std::vector<CutFace> cut = matchCutFaces(part, piece, sharing, [&](size_t h) { return isKept(h); });
     FePieceContext ctx;
     ctx.blocks.resize(nBlocks);
     for (size_t b = 0; b < nBlocks; ++b) ctx.blocks[b] = blockTotals[b] > 0;
@@ -159,26 +161,19 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
             }
         }
     }
-    // Which piece nodes are other ranks': both lists ascend, so one merge pass.
-    BigVector<uint8_t> foreignNode(nn, 0);
-    for (size_t pn = 0, j = 0; pn < nn && j < foreign.size(); ++pn) {
-        while (j < foreign.size() && foreign[j] < piece.nodeIds[pn]) ++j;
-        foreignNode[pn] = j < foreign.size() && foreign[j] == piece.nodeIds[pn];
-    }
-    auto isForeign = [&](size_t pn) { return foreignNode[pn] != 0; };
+    auto isForeign = [&](size_t pn) { return (sharing[pn] & kForeignNode) != 0; };
     // The nodes of this rank's kept hexes (the model's nodes), and the keys of the owned
-    // nodes that none of them uses, which the model drops: another rank's kept hexes may
-    // use them. Only a node near the cut can be another rank's (nearCut) or an orphan,
-    // which rank 0 owns wherever it is: few. Freed once the owned nodes have their keys.
+    // nodes that none of them uses, which the model drops but another rank's kept hexes
+    // may use: those that another rank uses at all (few: near the cut, or orphans, which
+    // rank 0 owns wherever they are). Freed once the owned nodes have their keys.
     BigVector<uint8_t> usedHere(nn, 0);
     for (size_t h = 0; h < nh; ++h)
         if (isKept(h))
             for (uint32_t n : mesh.hexes[h]) usedHere[n] = 1;
     std::vector<uint32_t> unusedOwned;  // piece nodes, ascending
     std::vector<Key> unusedKeys;
-    const NearCut near = nearCut(part, u);
     for (size_t pn = 0; pn < nn; ++pn)
-        if (!usedHere[pn] && !isForeign(pn) && (piece.nodeIds[pn] >= piece.orphanBase || near(mesh.nodes[pn]))) {
+        if (!usedHere[pn] && sharing[pn] == kUsedElsewhere) {
             unusedOwned.push_back(uint32_t(pn));
             unusedKeys.push_back(mesh.nodes[pn]);
         }

@@ -13,7 +13,8 @@ ValidationReport validateParts(const Partition& part, const RefineOutput& out, V
     if (!part.distributed()) return validate(out.mesh, options);
     Comm& comm = *part.comm;
     const MeshPiece piece = pieceOf(out);
-    const std::vector<CutFace> cut = matchCutFaces(part, piece, [](size_t) { return true; });
+    const BigVector<uint8_t> sharing = nodeSharing(part, piece, out.foreignIds);
+    const std::vector<CutFace> cut = matchCutFaces(part, piece, sharing, [](size_t) { return true; });
     std::vector<std::pair<uint32_t, uint8_t>> across;
     for (const CutFace& c : cut)
         if (c.across >= 0) across.push_back({c.hex, c.face});
@@ -28,27 +29,8 @@ ValidationReport validateParts(const Partition& part, const RefineOutput& out, V
     std::vector<uint8_t> used(m.nodes.size(), 0);
     for (const auto& hex : m.hexes)
         for (uint32_t n : hex) used[n] = 1;
-    const std::vector<int> peers = piecePeers(part);
-    std::map<int, Bytes> ask;
-    for (int64_t g : out.foreignIds) {
-        const size_t n = size_t(std::lower_bound(piece.nodeIds.begin(), piece.nodeIds.end(), g) - piece.nodeIds.begin());
-        const int o = ownerOfNode(part, m.nodes[n], m.unitShift, g, piece.orphanBase);
-        put(ask[o], g);
-    }
     int64_t usedElsewhere = 0;
-    for (const Bytes& b : exchangeWithPeers(comm, peers, ask, "validation: the used nodes to their owners")) {
-        Reader rd(b);
-        while (!rd.done()) {
-            const int64_t g = rd.get<int64_t>();
-            auto it = std::lower_bound(piece.nodeIds.begin(), piece.nodeIds.end(), g);
-            if (it == piece.nodeIds.end() || *it != g)
-                throw InternalError("validation: rank " + std::to_string(part.rank) + " is asked about node " +
-                                    std::to_string(g) + ", which it does not hold");
-            uint8_t& u = used[size_t(it - piece.nodeIds.begin())];
-            usedElsewhere += u == 0;
-            u = 1;
-        }
-    }
+    for (size_t n = 0; n < used.size(); ++n) usedElsewhere += !used[n] && (sharing[n] & kUsedElsewhere);
 
     // Counts summed; quality and volume exactly; problems gathered by rank.
     std::vector<int64_t> c = {int64_t(m.hexCount()), int64_t(out.mesh.nodes.size()), r.duplicateNodes,

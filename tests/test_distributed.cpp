@@ -374,8 +374,8 @@ TEST(Distributed, DisagreeingNeighboursAreAnInternalError) {
                  InternalError);
 }
 
-// A face near the cut that three hexes of one rank share (rank 0 lists a hex near the
-// cut twice) is an internal error naming the rank, not a face matched across the cut.
+// A face on the cut that three hexes of one rank share (rank 0 lists a hex on the cut
+// three times) is an internal error naming the rank, not a face matched across the cut.
 // Before it, the same pieces match their faces across the cut, every one of them.
 TEST(Distributed, ACutFaceOfThreeHexesIsAnInternalError) {
     GridSpec grid;
@@ -399,13 +399,16 @@ TEST(Distributed, ACutFaceOfThreeHexesIsAnInternalError) {
                     size_t h = 0;
                     for (size_t i = 0; i < piece.mesh.hexCount(); ++i)
                         if (piece.mesh.nodes[piece.mesh.hexes[i][6]].x > piece.mesh.nodes[piece.mesh.hexes[h][6]].x) h = i;
-                    piece.mesh.hexes.push_back(piece.mesh.hexes[h]);
-                    piece.mesh.level.push_back(piece.mesh.level[h]);
-                    piece.mesh.origin.push_back(piece.mesh.origin[h]);
-                    piece.scaledJacobian.push_back(piece.scaledJacobian[h]);
-                    piece.hexIds.push_back(piece.hexIds.back() + 1);
+                    for (int copy = 0; copy < 2; ++copy) {
+                        piece.mesh.hexes.push_back(piece.mesh.hexes[h]);
+                        piece.mesh.level.push_back(piece.mesh.level[h]);
+                        piece.mesh.origin.push_back(piece.mesh.origin[h]);
+                        piece.scaledJacobian.push_back(piece.scaledJacobian[h]);
+                        piece.hexIds.push_back(piece.hexIds.back() + 1);
+                    }
                 }
-                for (const dist::CutFace& c : dist::matchCutFaces(part, piece, [](size_t) { return true; }))
+                const BigVector<uint8_t> sharing = dist::nodeSharing(part, piece, out.foreignIds);
+                for (const dist::CutFace& c : dist::matchCutFaces(part, piece, sharing, [](size_t) { return true; }))
                     ++(c.across >= 0 ? matched : unmatched);
             });
         } catch (const InternalError& e) {
