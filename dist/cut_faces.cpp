@@ -122,30 +122,29 @@ std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece
     std::vector<CutFace> cut;
     if (comm && !box.empty()) {
         if (sharing.size() != nn) throw InternalError("cut faces: the node sharing is not the piece's");
-        const uint8_t* nearNode = sharing.data();  // nonzero: shared with another rank
+        const uint8_t* shared = sharing.data();  // nonzero: shared with another rank
         struct LocalFace {
             std::array<uint32_t, 4> first;  // local ids, sorted
             std::pair<uint32_t, uint8_t> second;
         };
-        // Sized first: grown by doubling, the list would be copied and its pages touched
-        // anew several times over.
-        auto candidate = [&](size_t h) { return nearNode[mesh.hexes[h][0]] || nearNode[mesh.hexes[h][6]]; };
-        size_t candidates = 0;
-        for (size_t h = 0; h < nh; ++h) candidates += candidate(h);
+        // One pass over the hexes finds the few with a shared corner 0 or 6 (every face
+        // holds one of them); their faces are listed from that list.
+        std::vector<uint32_t> candidates;
+        for (size_t h = 0; h < nh; ++h)
+            if (shared[mesh.hexes[h][0]] | shared[mesh.hexes[h][6]]) candidates.push_back(uint32_t(h));
         BigVector<LocalFace> faces;
-        faces.reserve(candidates * 6);
-        for (size_t h = 0; h < nh; ++h) {
-            if (!candidate(h)) continue;
+        faces.reserve(candidates.size() * 6);
+        for (const uint32_t h : candidates) {
             for (int f = 0; f < 6; ++f) {
                 std::array<uint32_t, 4> q;
                 bool all = true;
                 for (int v = 0; v < 4; ++v) {
                     q[size_t(v)] = mesh.hexes[h][size_t(kFace[f][v])];
-                    all = all && nearNode[size_t(q[size_t(v)])];
+                    all = all && shared[size_t(q[size_t(v)])];
                 }
                 if (!all) continue;
                 std::sort(q.begin(), q.end());
-                faces.push_back({q, {uint32_t(h), uint8_t(f)}});
+                faces.push_back({q, {h, uint8_t(f)}});
             }
         }
         // Paired by their sorted nodes in an open-addressing table (a sort of the half a
