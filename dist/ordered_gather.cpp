@@ -16,9 +16,11 @@ namespace hexrefine::dist {
 OrderedGather::OrderedGather(Comm* comm, std::vector<SpreadArray> arrays)
     : comm_(comm && comm->size() > 1 ? comm : nullptr), arrays_(std::move(arrays)) {
     std::vector<int64_t> end;
+    const SpreadArray* checked = nullptr;  // arrays in a row often share their keys (a block's)
     for (const SpreadArray& a : arrays_) {
-        if (!std::is_sorted(a.keys, a.keys + a.count))
+        if (!(checked && checked->keys == a.keys && checked->count == a.count) && !std::is_sorted(a.keys, a.keys + a.count))
             throw InternalError("ordered gather: a rank's keys are not ascending");
+        checked = &a;
         end.push_back(a.count ? int64_t(a.keys[a.count - 1] + 1) : 0);
     }
     if (comm_) comm_->max(end);  // collective: every rank builds the same list of arrays
