@@ -598,7 +598,10 @@ public:
                                  "4 billion nodes or hexes; run on more ranks, or use a coarser cell size");
         }
 
-        // 4. Node keys, written once in parallel; rank 0 holds the orphans.
+        // 4. Node keys, written once in parallel; rank 0 holds the orphans. A rank's array
+        //    has room for the other ranks' nodes its hexes use (step 6): its piece
+        //    (dist/piece.h) merges them in there, in place. Room not used is not touched.
+        if (dist) mesh.nodes.reserve(size_t(localEnd));
         mesh.nodes.resize(size_t(localNodes) + (holdsOrphans ? orphans_.size() : 0));
         if (holdsOrphans) {
             std::copy(orphans_.begin(), orphans_.end(), mesh.nodes.begin() + localNodes);

@@ -50,7 +50,6 @@ MeshPiece makePiece(const RefineOutput& part, RefineOutput* own) {
     // Every node, in increasing global id: the owned ones (in their order) merged with the
     // foreign ones (ascending). pos: owned local index k -> pos[k], foreign j -> pos[own_ + j].
     p.nodeIds.resize(own_ + nf);
-    p.mesh.nodes.resize(own_ + nf);
     BigVector<uint32_t> pos(own_ + nf);
     {
         size_t i = 0, j = 0, r = 0;
@@ -59,19 +58,31 @@ MeshPiece makePiece(const RefineOutput& part, RefineOutput* own) {
             const int64_t mine = i < own_ ? runs[r].global + k : INT64_MAX;
             if (i < own_ && (j == nf || mine < part.foreignIds[j])) {
                 p.nodeIds[o] = mine;
-                p.mesh.nodes[o] = part.mesh.nodes[i];
                 pos[i++] = uint32_t(o);
                 if (++k == runs[r].count) ++r, k = 0;
             } else {
                 p.nodeIds[o] = part.foreignIds[j];
-                p.mesh.nodes[o] = part.foreignKeys[j];
                 pos[own_ + j++] = uint32_t(o);
             }
             if (o > 0 && p.nodeIds[o] <= p.nodeIds[o - 1])
                 throw InternalError("piece: two nodes share a global id, or the foreign ids do not ascend");
         }
     }
-    if (own) release(&own->mesh.nodes);
+    // Their keys in that order. Taken over, the part's own keys move up in place, from the
+    // last (pos[k] >= k, and rises with k), into the room the refiner left for the foreign
+    // ones: no second array of keys, whose pages would be touched anew.
+    if (own && own->mesh.nodes.capacity() >= own_ + nf) {
+        BigVector<Key>& keys = own->mesh.nodes;
+        keys.resize(own_ + nf);
+        for (size_t k = own_; k-- > 0;) keys[pos[k]] = keys[k];
+        for (size_t j = 0; j < nf; ++j) keys[pos[own_ + j]] = part.foreignKeys[j];
+        p.mesh.nodes = std::move(keys);
+    } else {
+        p.mesh.nodes.resize(own_ + nf);
+        for (size_t k = 0; k < own_; ++k) p.mesh.nodes[pos[k]] = part.mesh.nodes[k];
+        for (size_t j = 0; j < nf; ++j) p.mesh.nodes[pos[own_ + j]] = part.foreignKeys[j];
+        if (own) release(&own->mesh.nodes);
+    }
     // The part's hexes index its own nodes, then its foreign ones (core/refiner.h).
     const size_t known = pos.size();
     auto local = [&](size_t h, uint32_t n) {
