@@ -245,6 +245,16 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
             }
         }
         std::sort(remote.begin(), remote.end());
+        // The asked nodes by piece node, with their places in the replies (peer by peer,
+        // in the order asked), so that the numbering below hands each its id.
+        std::vector<std::pair<uint32_t, uint32_t>> askedHere;
+        std::vector<size_t> firstSlot(peers.size() + 1, 0);
+        for (size_t i = 0; i < peers.size(); ++i) {
+            firstSlot[i + 1] = firstSlot[i] + requests[i].size();
+            for (size_t k = 0; k < requests[i].size(); ++k) askedHere.push_back({requests[i][k], uint32_t(firstSlot[i] + k)});
+        }
+        std::sort(askedHere.begin(), askedHere.end());
+        std::vector<int64_t> askedId(askedHere.size(), -1);
         // Every rank that keeps owned node pn, ascending.
         auto usersOf = [&](uint32_t pn) {
             std::vector<int32_t> us;
@@ -274,27 +284,29 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
         std::vector<int64_t> totals;
         std::vector<int64_t> next = orderedScan(part, keys, counts, 1, totals);  // per run
         sh.globalNodes = totals[0];
-        // Each owned node some rank keeps: its id, and its entry in the owned list, in one
-        // walk. A node's key is the model's (model nodes ascend with piece nodes) or,
-        // where no kept hex here uses it, one of the keys kept aside.
-        BigVector<int64_t> idOf(nn, -1);
+        // Each owned node some rank keeps: its id (in the model's ids here, in the replies
+        // to the ranks that asked) and its entry in the owned list, in one walk. A node's
+        // key is the model's (model nodes ascend with piece nodes) or, where no kept hex
+        // here uses it, one of the keys kept aside.
+        sh.nodeIds.resize(mn);  // the other ranks' nodes: from their replies
         size_t owns = 0;
         for (int64_t c : counts) owns += size_t(c);
         sh.owned.ids.reserve(owns);
         sh.owned.at.reserve(owns);
         sh.owned.setBits.reserve(owns);
-        size_t mi = 0, ui = 0;
+        size_t mi = 0, ui = 0, aq = 0;
         for (size_t pn = 0, run = 0; pn < nn; ++pn) {
             if (isForeign(pn)) continue;
             if (run + 1 < keys.size() && piece.nodeIds[pn] == keys[run + 1]) ++run;
             if (!keptAnywhere(uint32_t(pn))) continue;
             const int64_t id = next[run]++;
-            idOf[pn] = id;
             sh.owned.ids.push_back(id);
+            for (; aq < askedHere.size() && askedHere[aq].first == pn; ++aq) askedId[askedHere[aq].second] = id;
             if (usedHere[pn]) {
                 while (mi < mn && ctx.nodeOrder[mi] < pn) ++mi;
                 if (mi == mn || ctx.nodeOrder[mi] != pn) throw InternalError("a kept node is not in the model");
                 sh.owned.at.push_back(uint32_t(mi));
+                sh.nodeIds[mi] = id;
             } else {
                 while (ui < unusedOwned.size() && unusedOwned[ui] < pn) ++ui;
                 if (ui == unusedOwned.size() || unusedOwned[ui] != pn) throw InternalError("an owned node's key is lost");
@@ -303,6 +315,7 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
             }
             sh.owned.setBits.push_back(allBits[pn]);
         }
+        if (aq != askedHere.size()) throw InternalError("a node another rank asked for is not numbered");
         release(&unusedOwned);
         release(&unusedKeys);
         // Node sets' sizes in the whole model: counted by the owners.
@@ -323,16 +336,15 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
         std::map<int, Bytes> rep;
         for (size_t i = 0; i < peers.size(); ++i) {
             Bytes& b = rep[peers[i]];
-            for (uint32_t pn : requests[i]) {
-                const std::vector<int32_t> us = usersOf(pn);
-                put(b, idOf[pn]);
+            for (size_t k = 0; k < requests[i].size(); ++k) {
+                const std::vector<int32_t> us = usersOf(requests[i][k]);
+                put(b, askedId[firstSlot[i] + k]);
                 put(b, uint32_t(us.size()));
                 for (int32_t r : us) put(b, r);
             }
         }
         const std::vector<Bytes> back = exchange(rep, "the owners' replies");
         // Node communication maps: every other rank that keeps the node.
-        sh.nodeIds.resize(mn);
         sh.borderNode.assign(mn, 0);
         std::map<int, std::vector<uint32_t>> shared;
         auto share = [&](uint32_t mnode, int32_t r) {
@@ -340,15 +352,12 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
             shared[r].push_back(mnode);
             sh.borderNode[mnode] = 1;
         };
-        // The other ranks that keep each owned node: model nodes ascend with piece nodes,
-        // and `remote` by piece node, so one walk along both.
-        auto it = remote.begin();
-        for (size_t i = 0; i < mn; ++i) {
-            const uint32_t pn = ctx.nodeOrder[i];
-            if (sh.nodeOwner[i] != me) continue;
-            sh.nodeIds[i] = idOf[pn];
-            while (it != remote.end() && it->first < pn) ++it;
-            for (; it != remote.end() && it->first == pn; ++it) share(uint32_t(i), it->second);
+        // The other ranks that keep each owned model node (`remote`, few): model nodes
+        // ascend with piece nodes, so each is found by a search.
+        for (const auto& [pn, r] : remote) {
+            if (!usedHere[pn]) continue;  // no kept hex here uses it: not in the model
+            const uint32_t* order = ctx.nodeOrder.data();
+            share(uint32_t(std::lower_bound(order, order + mn, pn) - order), r);
         }
         for (size_t i = 0; i < peers.size(); ++i) {
             Reader rd(back[i]);
