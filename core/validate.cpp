@@ -186,6 +186,22 @@ QualityStats QualitySums::stats() const {
     return q;
 }
 
+// llround(ldexp(v, 60)) without the library calls: for 2^-37 <= |v| < 4, v * 2^60 is an
+// integer (a float's 24 bits end at 2^-60 or above) that fits, so the conversion is
+// exact; smaller values, and NaN, take the calls. The same for every value.
+int64_t fixedPoint60(float v) {
+    const float a = std::fabs(v);
+    if (a >= 0x1p-37f && a < 4.0f) return int64_t(double(v) * 0x1p60);
+    return std::llround(std::ldexp(double(v), 60));
+}
+
+// clamp(floor(10 v), 0, 9) without the call: int() is floor on (0, 9); at or below 0, or
+// NaN, the bin is 0, and at or past 9 it is 9.
+int histogramBin(float v) {
+    const double x = double(v) * 10.0;
+    return x >= 9.0 ? 9 : x > 0.0 ? int(x) : 0;
+}
+
 QualitySums qualitySums(const BigVector<float>& sj) {
     constexpr size_t kChunk = size_t(1) << 16;
     const size_t chunks = (sj.size() + kChunk - 1) / kChunk;
@@ -196,10 +212,9 @@ QualitySums qualitySums(const BigVector<float>& sj) {
             const float v = sj[i];
             p.minSJ = std::min(p.minSJ, double(v));
             p.maxSJ = std::max(p.maxSJ, double(v));
-            p.sum += std::llround(std::ldexp(double(v), 60));
+            p.sum += fixedPoint60(v);
             ++p.count;
-            const int b = int(std::floor(double(v) * 10.0));
-            p.histogram[size_t(std::clamp(b, 0, 9))]++;
+            p.histogram[size_t(histogramBin(v))]++;
             if (v < 0.2f) ++p.below02;
             if (v < 0.4f) ++p.below04;
             if (v <= 0.0f) ++p.nonPositive;

@@ -49,6 +49,10 @@ struct QualitySums {
     QualityStats stats() const;
 };
 QualitySums qualitySums(const BigVector<float>& sj);
+// Its per-value terms: v in 2^-60 units, rounded (llround(ldexp(v, 60))), and the
+// histogram's bin, clamp(floor(10 v), 0, 9).
+int64_t fixedPoint60(float v);
+int histogramBin(float v);
 
 // Scaled Jacobian of every hex.
 BigVector<float> scaledJacobians(const HexMesh& mesh);

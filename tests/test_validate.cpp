@@ -4,7 +4,9 @@
 #include <tbb/global_control.h>
 #include <tbb/task_arena.h>
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <cstring>
 #include <functional>
 #include <map>
@@ -388,4 +390,35 @@ TEST(Validate, SameReportForAnyThreadCount) {
             EXPECT_EQ(r.quality.meanSJ, r1.quality.meanSJ);
         }
     }
+}
+
+// The quality sums' per-value terms, made without library calls, are the library's:
+// every float of [-1.5, 1.5] whose bits a random walk over the float's range lands on,
+// the bins' edges and their neighbours, the smallest values and the special ones.
+TEST(Quality, TheSumsTermsAreTheLibrarysRoundingAndFloor) {
+    std::vector<float> vs = {0.0f, -0.0f, 1.0f, -1.0f, 0.9f, 0.1f, 1e-30f, -1e-30f, 0x1p-37f, -0x1p-37f, 0x1p-38f,
+                             std::numeric_limits<float>::denorm_min(), 3.999f, 4.0f, -4.0f, 7.5f};
+    for (int k = -10; k <= 12; ++k) {  // the bins' edges k / 10 and the floats either side
+        const float e = float(k) / 10.0f;
+        vs.push_back(e);
+        vs.push_back(std::nextafter(e, 2.0f));
+        vs.push_back(std::nextafter(e, -2.0f));
+    }
+    std::mt19937 rng(7);
+    for (int i = 0; i < 2000000; ++i) {
+        float v;
+        const uint32_t bits = uint32_t(rng());
+        std::memcpy(&v, &bits, sizeof v);
+        if (std::isfinite(v) && std::fabs(v) <= 1.5f) vs.push_back(v);
+        vs.push_back(std::uniform_real_distribution<float>(-1.0f, 1.0f)(rng));
+    }
+    int64_t wrongSum = 0, wrongBin = 0;
+    for (const float v : vs) {
+        wrongSum += fixedPoint60(v) != std::llround(std::ldexp(double(v), 60));
+        wrongBin += histogramBin(v) != std::clamp(int(std::floor(double(v) * 10.0)), 0, 9);
+    }
+    EXPECT_EQ(wrongSum, 0);
+    EXPECT_EQ(wrongBin, 0);
+    EXPECT_EQ(histogramBin(std::numeric_limits<float>::quiet_NaN()), 0);
+    EXPECT_GT(vs.size(), 2000000u);
 }
