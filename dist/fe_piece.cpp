@@ -139,7 +139,7 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
 
     // --- hex ids in the whole model: block start + kept hexes of that block before it -----
     // Per piece hex, before the model takes the levels over.
-    BigVector<int64_t> hexIdOf(nh, -1);
+    BigVector<int64_t> hexIdOf(nh);  // written in full below (-1: dropped)
     {
         std::vector<int64_t> keys, counts;  // per run of consecutive original ids
         for (size_t h = 0; h < nh; ++h) {
@@ -158,6 +158,8 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
             if (isKept(h)) {
                 const size_t b = blockOf(h);
                 hexIdOf[h] = blockBegin[b] + next[run * nBlocks + b]++;
+            } else {
+                hexIdOf[h] = -1;
             }
         }
     }
@@ -291,30 +293,35 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
         sh.nodeIds.resize(mn);  // the other ranks' nodes: from their replies
         size_t owns = 0;
         for (int64_t c : counts) owns += size_t(c);
-        sh.owned.ids.reserve(owns);
-        sh.owned.at.reserve(owns);
-        sh.owned.setBits.reserve(owns);
-        size_t mi = 0, ui = 0, aq = 0;
+        sh.owned.ids.resize(owns);  // written in full below (the scan counted them)
+        sh.owned.at.resize(owns);
+        sh.owned.setBits.resize(owns);
+        int64_t* const ownedId = sh.owned.ids.data();
+        uint32_t* const ownedAt = sh.owned.at.data();
+        uint8_t* const ownedBits = sh.owned.setBits.data();
+        size_t o = 0, mi = 0, ui = 0, aq = 0;
         for (size_t pn = 0, run = 0; pn < nn; ++pn) {
             if (isForeign(pn)) continue;
             if (run + 1 < keys.size() && piece.nodeIds[pn] == keys[run + 1]) ++run;
             if (!keptAnywhere(uint32_t(pn))) continue;
+            if (o == owns) throw InternalError("more owned nodes kept than the scan counted");
             const int64_t id = next[run]++;
-            sh.owned.ids.push_back(id);
+            ownedId[o] = id;
+            ownedBits[o] = allBits[pn];
             for (; aq < askedHere.size() && askedHere[aq].first == pn; ++aq) askedId[askedHere[aq].second] = id;
             if (usedHere[pn]) {
                 while (mi < mn && ctx.nodeOrder[mi] < pn) ++mi;
                 if (mi == mn || ctx.nodeOrder[mi] != pn) throw InternalError("a kept node is not in the model");
-                sh.owned.at.push_back(uint32_t(mi));
+                ownedAt[o++] = uint32_t(mi);
                 sh.nodeIds[mi] = id;
             } else {
                 while (ui < unusedOwned.size() && unusedOwned[ui] < pn) ++ui;
                 if (ui == unusedOwned.size() || unusedOwned[ui] != pn) throw InternalError("an owned node's key is lost");
-                sh.owned.at.push_back(uint32_t(mn + sh.owned.extraKeys.size()));
+                ownedAt[o++] = uint32_t(mn + sh.owned.extraKeys.size());
                 sh.owned.extraKeys.push_back(unusedKeys[ui]);
             }
-            sh.owned.setBits.push_back(allBits[pn]);
         }
+        if (o != owns) throw InternalError("fewer owned nodes kept than the scan counted");
         if (aq != askedHere.size()) throw InternalError("a node another rank asked for is not numbered");
         release(&unusedOwned);
         release(&unusedKeys);
