@@ -31,8 +31,8 @@ void restartWithHugePageMalloc(char** argv);
 // adaptive threshold anew each time and unmaps it on free, so each reuse faults its
 // pages in again). A rank builds and frees many such arrays (per-node ids, owners and
 // maps of its FE piece, the joined write's windows). Measured on the 96^3 shell at
-// 2 ranks x 1 thread with a joined .exo (median of 5, warm): 1.05 s to 0.98 s, rank
-// peaks 479 and 454 MB to 484 and 481. A plain run gains nothing measurable and peaks
+// 2 ranks x 1 thread with a joined .exo (warm, 4 runs each): 0.99 s to 0.92 s, rank
+// peaks 450 and 430 MB to 456 and 455. A plain run gains nothing measurable and peaks
 // 7% higher, so it keeps glibc's defaults. HEXREFINE_KEEP_FREED=0 turns it off.
 void keepFreedMemory();
 
