@@ -55,8 +55,8 @@ std::vector<Bytes> exchangeWithPeers(Comm& comm, const std::vector<int>& peers, 
 }
 
 namespace {
-// Every face of a hex holds corner 0 or corner 6, so a hex with neither near the cut has
-// no face there.
+// Every face of a hex holds corner 0 or corner 6, so a hex with neither shared with
+// another rank has no face on the cut.
 constexpr bool everyFaceHoldsCorner0Or6() {
     for (const auto& f : kFace) {
         bool has = false;
