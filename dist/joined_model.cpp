@@ -30,15 +30,17 @@ JoinedModel::JoinedModel(const FePiece& piece, Comm* comm, bool wideIds, int idB
 
 void JoinedModel::restartSideSet(size_t set) { pending_[sideSetAt_ + set] = Pending{}; }
 
+// The arrays' order (arrays() below): the three coordinates, then per block its four
+// fields in the enum's order.
+size_t JoinedModel::arrayOf(Field f, size_t k) const {
+    return f == Field::Position ? k : blockAt_ + 4 * k + (size_t(f) - size_t(Field::Connectivity));
+}
+
 void JoinedModel::plan(const std::vector<std::pair<Field, size_t>>& reads, uint64_t window) {
     std::vector<OrderedGather::DenseRead> r;
     for (const auto& [f, k] : reads) {
-        if (f == Field::Position) {
-            r.push_back({k, 0, uint64_t(nodes)});
-            continue;
-        }
-        const size_t a = blockAt_ + 4 * k + (f == Field::Connectivity ? 0 : f == Field::Level ? 1 : f == Field::Template ? 2 : 3);
-        r.push_back({a, blocks[k].begin, blocks[k].begin + blocks[k].count});
+        if (f == Field::Position) r.push_back({arrayOf(f, k), 0, uint64_t(nodes)});
+        else r.push_back({arrayOf(f, k), blocks[k].begin, blocks[k].begin + blocks[k].count});
     }
     gather_.plan(std::move(r), window);
 }
@@ -137,12 +139,12 @@ void JoinedModel::nodePositions(int axis, uint64_t b0, uint64_t n, std::vector<d
 }
 
 void JoinedModel::nodePositions(int axis, uint64_t b0, uint64_t n, double* out) {
-    gather_.fetchDense(size_t(axis), b0, b0 + n, reinterpret_cast<char*>(out));
+    gather_.fetchDense(arrayOf(Field::Position, size_t(axis)), b0, b0 + n, reinterpret_cast<char*>(out));
 }
 
 void JoinedModel::connectivityRaw(size_t block, uint64_t b0, uint64_t n, char* out) {
     const uint64_t at = blocks[block].begin + b0;
-    gather_.fetchDense(blockAt_ + 4 * block, at, at + n, out);
+    gather_.fetchDense(arrayOf(Field::Connectivity, block), at, at + n, out);
 }
 
 void JoinedModel::connectivity(size_t block, uint64_t b0, uint64_t n, std::vector<int64_t>& out) {
@@ -154,15 +156,15 @@ void JoinedModel::connectivity(size_t block, uint64_t b0, uint64_t n, std::vecto
 }
 
 void JoinedModel::levels(size_t block, uint64_t b0, uint64_t n, std::vector<uint8_t>& out) {
-    dense(blockAt_ + 4 * block + 1, blocks[block].begin + b0, n, out);
+    dense(arrayOf(Field::Level, block), blocks[block].begin + b0, n, out);
 }
 
 void JoinedModel::templates(size_t block, uint64_t b0, uint64_t n, std::vector<uint8_t>& out) {
-    dense(blockAt_ + 4 * block + 2, blocks[block].begin + b0, n, out);
+    dense(arrayOf(Field::Template, block), blocks[block].begin + b0, n, out);
 }
 
 void JoinedModel::scaledJacobians(size_t block, uint64_t b0, uint64_t n, std::vector<float>& out) {
-    dense(blockAt_ + 4 * block + 3, blocks[block].begin + b0, n, out);
+    dense(arrayOf(Field::ScaledJacobian, block), blocks[block].begin + b0, n, out);
 }
 
 // A set's entries come by windows of keys until n have come; a window grows while it

@@ -96,6 +96,7 @@ public:
 
 private:
     std::vector<SpreadArray> arrays(const FePiece& p);
+    size_t arrayOf(Field f, size_t k) const;  // the gather's array of field f of axis/block k
     const uint64_t* next(size_t array, int64_t count, uint64_t keyEnd, uint64_t n);
     template <typename T>
     void dense(size_t array, uint64_t b0, uint64_t n, std::vector<T>& out);

@@ -1,7 +1,6 @@
 #include "dist/validate_parts.h"
 
 #include <algorithm>
-#include <map>
 
 #include "core/errors.h"
 #include "dist/cut_faces.h"
