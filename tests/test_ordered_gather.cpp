@@ -54,6 +54,48 @@ Whole randomWhole(std::mt19937& rng, int P) {
     return w;
 }
 
+// Rank `rank`'s part of each array of w, as SpreadArrays over its items (kept in `items`).
+std::vector<SpreadArray> rankArrays(const Whole& w, int rank, std::vector<std::vector<char>>& items) {
+    items.assign(w.keys.size(), {});
+    std::vector<SpreadArray> arrays;
+    for (size_t a = 0; a < w.keys.size(); ++a) {
+        auto k = std::make_shared<std::vector<uint64_t>>();
+        for (size_t i = 0; i < w.keys[a].size(); ++i)
+            if (w.rankOf[a][i] == rank) {
+                k->push_back(w.keys[a][i]);
+                items[a].insert(items[a].end(), w.items[a].begin() + std::ptrdiff_t(i * w.itemBytes[a]),
+                                w.items[a].begin() + std::ptrdiff_t((i + 1) * w.itemBytes[a]));
+            }
+        const size_t b = w.itemBytes[a];
+        const std::vector<char>* mine = &items[a];
+        arrays.push_back(SpreadArray::held(k, b, [mine, b](size_t i0, size_t i1, char* out) {
+            if (b) std::memcpy(out, mine->data() + i0 * b, (i1 - i0) * b);
+        }));
+    }
+    return arrays;
+}
+
+// Rank 0: whether the window [lo, hi) of array a, fetched as its kind is (fetchDense or
+// fetch), holds the serial array's keys and items there.
+bool windowIsSerial(OrderedGather& g, const Whole& w, size_t a, uint64_t lo, uint64_t hi) {
+    std::vector<uint64_t> gotKeys, wantKeys;
+    std::vector<char> got, want;
+    if (w.dense[a]) {
+        got.resize((hi - lo) * w.itemBytes[a]);
+        g.fetchDense(a, lo, hi, got.data());
+        for (uint64_t k = lo; k < hi; ++k) gotKeys.push_back(k);
+    } else {
+        g.fetch(a, lo, hi, gotKeys, got);
+    }
+    for (size_t i = 0; i < w.keys[a].size(); ++i)
+        if (w.keys[a][i] >= lo && w.keys[a][i] < hi) {
+            wantKeys.push_back(w.keys[a][i]);
+            want.insert(want.end(), w.items[a].begin() + std::ptrdiff_t(i * w.itemBytes[a]),
+                        w.items[a].begin() + std::ptrdiff_t((i + 1) * w.itemBytes[a]));
+        }
+    return gotKeys == wantKeys && got == want;
+}
+
 }  // namespace
 
 TEST(OrderedGather, RankZeroGetsTheSerialItemsWhateverItAsksAndInWhatOrder) {
@@ -66,25 +108,8 @@ TEST(OrderedGather, RankZeroGetsTheSerialItemsWhateverItAsksAndInWhatOrder) {
         std::mutex m;
         int64_t failures = 0;
         runRanks(P, [&](Comm& comm) {
-            // This rank's part of each array.
-            std::vector<std::shared_ptr<std::vector<uint64_t>>> keys;
-            std::vector<std::vector<char>> items(w.keys.size());
-            std::vector<SpreadArray> arrays;
-            for (size_t a = 0; a < w.keys.size(); ++a) {
-                auto k = std::make_shared<std::vector<uint64_t>>();
-                for (size_t i = 0; i < w.keys[a].size(); ++i)
-                    if (w.rankOf[a][i] == comm.rank()) {
-                        k->push_back(w.keys[a][i]);
-                        items[a].insert(items[a].end(), w.items[a].begin() + std::ptrdiff_t(i * w.itemBytes[a]),
-                                        w.items[a].begin() + std::ptrdiff_t((i + 1) * w.itemBytes[a]));
-                    }
-                const size_t b = w.itemBytes[a];
-                const std::vector<char>* mine = &items[a];
-                arrays.push_back(SpreadArray::held(k, b, [mine, b](size_t i0, size_t i1, char* out) {
-                    if (b) std::memcpy(out, mine->data() + i0 * b, (i1 - i0) * b);
-                }));
-            }
-            OrderedGather g(&comm, std::move(arrays));
+            std::vector<std::vector<char>> items;  // this rank's part of each array
+            OrderedGather g(&comm, rankArrays(w, comm.rank(), items));
             if (comm.rank() != 0) {
                 g.serve();
                 return;
@@ -107,24 +132,7 @@ TEST(OrderedGather, RankZeroGetsTheSerialItemsWhateverItAsksAndInWhatOrder) {
                 if (w.dense[a] && r() % 4 == 0) lo = end ? r() % end : 0;
                 const uint64_t hi = std::min<uint64_t>(end, lo + (r() % 5 ? len[a] : 1 + r() % 700));
                 if (lo >= hi) continue;
-                std::vector<uint64_t> gotKeys;
-                std::vector<char> got;
-                if (w.dense[a]) {
-                    got.resize((hi - lo) * w.itemBytes[a]);
-                    g.fetchDense(a, lo, hi, got.data());
-                    for (uint64_t k = lo; k < hi; ++k) gotKeys.push_back(k);
-                } else {
-                    g.fetch(a, lo, hi, gotKeys, got);
-                }
-                std::vector<uint64_t> wantKeys;
-                std::vector<char> want;
-                for (size_t i = 0; i < w.keys[a].size(); ++i)
-                    if (w.keys[a][i] >= lo && w.keys[a][i] < hi) {
-                        wantKeys.push_back(w.keys[a][i]);
-                        want.insert(want.end(), w.items[a].begin() + std::ptrdiff_t(i * w.itemBytes[a]),
-                                    w.items[a].begin() + std::ptrdiff_t((i + 1) * w.itemBytes[a]));
-                    }
-                bad += gotKeys != wantKeys || got != want;
+                bad += !windowIsSerial(g, w, a, lo, hi);
                 ++mine;
                 at[a] = hi;
             }
@@ -189,8 +197,8 @@ TEST(OrderedGather, APlanAsksEveryNextWindowAheadAcrossArrays) {
         std::mt19937 rng(seed);
         const int P = 2 + int(rng() % 3);
         Whole w = randomWhole(rng, P);
-        // Plus two sparse arrays and at least two non-empty dense ones, so that a plan
-        // crosses arrays and has something off it to read.
+        // Four more random sets of arrays, so that a plan most often crosses several
+        // arrays and a sparse one is there to read off it.
         for (int extra = 0; extra < 4; ++extra) {
             Whole x = randomWhole(rng, P);
             for (size_t a = 0; a < x.keys.size(); ++a) {
@@ -205,23 +213,8 @@ TEST(OrderedGather, APlanAsksEveryNextWindowAheadAcrossArrays) {
         std::mutex m;
         int64_t failures = 0, ahead = 0, planned = 0, firstOfPlan = 0;
         runRanks(P, [&](Comm& comm) {
-            std::vector<std::vector<char>> items(w.keys.size());
-            std::vector<SpreadArray> arrays;
-            for (size_t a = 0; a < w.keys.size(); ++a) {
-                auto k = std::make_shared<std::vector<uint64_t>>();
-                for (size_t i = 0; i < w.keys[a].size(); ++i)
-                    if (w.rankOf[a][i] == comm.rank()) {
-                        k->push_back(w.keys[a][i]);
-                        items[a].insert(items[a].end(), w.items[a].begin() + std::ptrdiff_t(i * w.itemBytes[a]),
-                                        w.items[a].begin() + std::ptrdiff_t((i + 1) * w.itemBytes[a]));
-                    }
-                const size_t b = w.itemBytes[a];
-                const std::vector<char>* mine = &items[a];
-                arrays.push_back(SpreadArray::held(k, b, [mine, b](size_t i0, size_t i1, char* out) {
-                    if (b) std::memcpy(out, mine->data() + i0 * b, (i1 - i0) * b);
-                }));
-            }
-            OrderedGather g(&comm, std::move(arrays));
+            std::vector<std::vector<char>> items;
+            OrderedGather g(&comm, rankArrays(w, comm.rank(), items));
             if (comm.rank() != 0) {
                 g.serve();
                 return;
@@ -234,24 +227,7 @@ TEST(OrderedGather, APlanAsksEveryNextWindowAheadAcrossArrays) {
             std::shuffle(plan.begin(), plan.end(), r);
             g.plan(plan, W);
             int64_t bad = 0, n = 0;
-            auto check = [&](size_t a, uint64_t lo, uint64_t hi) {
-                std::vector<uint64_t> gotKeys, wantKeys;
-                std::vector<char> got, want;
-                if (w.dense[a]) {
-                    got.resize((hi - lo) * w.itemBytes[a]);
-                    g.fetchDense(a, lo, hi, got.data());
-                    for (uint64_t k = lo; k < hi; ++k) gotKeys.push_back(k);
-                } else {
-                    g.fetch(a, lo, hi, gotKeys, got);
-                }
-                for (size_t i = 0; i < w.keys[a].size(); ++i)
-                    if (w.keys[a][i] >= lo && w.keys[a][i] < hi) {
-                        wantKeys.push_back(w.keys[a][i]);
-                        want.insert(want.end(), w.items[a].begin() + std::ptrdiff_t(i * w.itemBytes[a]),
-                                    w.items[a].begin() + std::ptrdiff_t((i + 1) * w.itemBytes[a]));
-                    }
-                bad += gotKeys != wantKeys || got != want;
-            };
+            auto check = [&](size_t a, uint64_t lo, uint64_t hi) { bad += !windowIsSerial(g, w, a, lo, hi); };
             // Off the plan, between two planned reads: a sparse array's keys, then the
             // first array of the plan again in another window length.
             int64_t offFetches = 0;
