@@ -40,14 +40,21 @@ std::string tunableValue(bool& found) {
     return "";
 }
 
-bool kernelHasHugePages() {
+// The checks below go unused in a sanitizer build or with another libc (obstacle()).
+// Whether the environment variable says 0.
+[[maybe_unused]] bool turnedOff(const char* name) {
+    const char* v = std::getenv(name);
+    return v && std::string(v) == "0";
+}
+
+[[maybe_unused]] bool kernelHasHugePages() {
     std::ifstream f("/sys/kernel/mm/transparent_hugepage/enabled");
     std::string mode;
     std::getline(f, mode);
     return mode.find("[always]") != std::string::npos || mode.find("[madvise]") != std::string::npos;
 }
 
-bool underValgrind() {
+[[maybe_unused]] bool underValgrind() {
     const char* p = std::getenv("LD_PRELOAD");
     return p && std::string(p).find("vgpreload") != std::string::npos;
 }
@@ -62,8 +69,7 @@ std::string obstacle() {
     int major = 0, minor = 0;
     if (std::sscanf(gnu_get_libc_version(), "%d.%d", &major, &minor) != 2 || major < 2 || (major == 2 && minor < 35))
         return std::string("glibc ") + gnu_get_libc_version() + " has no " + kTunable;
-    const char* opt = std::getenv("HEXREFINE_HUGE_PAGES");
-    if (opt && std::string(opt) == "0") return "HEXREFINE_HUGE_PAGES=0";
+    if (turnedOff("HEXREFINE_HUGE_PAGES")) return "HEXREFINE_HUGE_PAGES=0";
     if (!kernelHasHugePages()) return "the kernel's transparent huge pages are off";
     if (underValgrind()) return "under valgrind";
     if (execFailed) return "the restart with GLIBC_TUNABLES failed";
@@ -90,8 +96,7 @@ void restartWithHugePageMalloc(char** argv) {
 
 void keepFreedMemory() {
 #if defined(__GLIBC__) && !HEXREFINE_SANITIZER_ALLOCATOR
-    const char* opt = std::getenv("HEXREFINE_KEEP_FREED");
-    if (opt && std::string(opt) == "0") return;
+    if (turnedOff("HEXREFINE_KEEP_FREED")) return;
     mallopt(M_MMAP_THRESHOLD, 32 << 20);  // glibc's largest: bigger blocks are still mapped
     mallopt(M_TRIM_THRESHOLD, INT_MAX);
 #endif
