@@ -36,7 +36,8 @@ TEST(Vtu, RoundTripKeepsExactKeysFieldsAndTargets) {
     auto tree = targetsFromDense(t.grid, t.level);
     RefineOutput out = refine(t.grid, *tree, {});
     const std::vector<io::SplitCell> rec = splitRecords(targetsFromBaseLevels(*tree));
-    const std::string path = "/tmp/hexrefine_test_roundtrip.vtu";
+    const hexrefine::testing::TempDir dir("io");
+    const std::string path = dir / "roundtrip.vtu";
     io::writeVtu(path, out.mesh, out.scaledJacobian, rec);
     io::VtuContents c = io::readVtu(path);
     std::remove(path.c_str());
@@ -56,7 +57,8 @@ TEST(Vtu, RoundTripKeepsExactKeysFieldsAndTargets) {
 
 TEST(Vtu, ReadsAsciiFilesFromOtherTools) {
     // Two unit cubes side by side, written the way VTK's ascii writer does.
-    const std::string path = "/tmp/hexrefine_test_ascii.vtu";
+    const hexrefine::testing::TempDir dir("io");
+    const std::string path = dir / "ascii.vtu";
     std::ofstream(path) << R"(<?xml version="1.0"?>
 <VTKFile type="UnstructuredGrid" version="0.1" byte_order="LittleEndian">
   <UnstructuredGrid>

@@ -10,7 +10,6 @@
 #include <cstring>
 #include <fstream>
 #include <map>
-#include <unistd.h>
 
 #include "core/errors.h"
 #include "core/level_set.h"
@@ -61,10 +60,11 @@ TriangleMesh icosphere(int subdivisions, double r = 1.0, double cx = 0.0) {
     return out;
 }
 
-// Per test (ctest runs them in parallel), per process.
+// Per test, in a directory of this process's own (ctest runs tests in parallel) that
+// goes away with it.
 std::string tmp(const std::string& name) {
-    return "/tmp/hexrefine_test_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_" +
-           std::to_string(getpid()) + "_" + name;
+    static const hexrefine::testing::TempDir dir("surface");
+    return dir / (std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_" + name);
 }
 
 void writeAll(const TriangleMesh& m) {
