@@ -159,10 +159,14 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
     // is conformal, so a face of a kept hex bounds the kept region iff it lies on the
     // domain box or its partner hex was dropped. Only the thin frontier between kept and
     // dropped hexes needs looking at.
-    Flags used = zeroFlags(nn);
-    tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
-        for (uint32_t n : in.hexes[hexAt(i)]) used[n].store(1, std::memory_order_relaxed);
-    });
+    const BigVector<uint8_t>* given = piece ? piece->used : nullptr;
+    if (given && given->size() != nn) throw InternalError("a rank's used nodes are not its mesh's");
+    Flags used = zeroFlags(given ? 0 : nn);
+    if (!given)
+        tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
+            for (uint32_t n : in.hexes[hexAt(i)]) used[n].store(1, std::memory_order_relaxed);
+        });
+    auto isUsed = [&](size_t n) { return given ? (*given)[n] != 0 : used[n].load(std::memory_order_relaxed) != 0; };
     const char* faceNames[6] = {"xmin", "xmax", "ymin", "ymax", "zmin", "zmax"};
     std::vector<SideSet> sides(8);
     for (int i = 0; i < 6; ++i) sides[size_t(i)].name = faceNames[i];
@@ -182,7 +186,7 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
         });
         BigVector<uint8_t> flag(nn);
         tbb::parallel_for(size_t(0), nn, [&](size_t n) {
-            uint8_t f = (used[n].load(std::memory_order_relaxed) ? kKept : 0) |
+            uint8_t f = (isUsed(n) ? kKept : 0) |
                         (anyDropped && dropped[n].load(std::memory_order_relaxed) ? kDropped : 0);
             for (int a = 0; a < 3; ++a) f |= (in.nodes[n][a] == 0 || in.nodes[n][a] == extent[size_t(a)]) ? kBox : 0;
             flag[n] = f;
@@ -296,7 +300,7 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
         release(r.ownSj);
     }
     BigVector<uint32_t> keptNodes;
-    stableGroups(nn, 1, [&](size_t n) { return used[n].load(std::memory_order_relaxed) ? 0 : -1; }, keptNodes);
+    stableGroups(nn, 1, [&](size_t n) { return isUsed(n) ? 0 : -1; }, keptNodes);
     release(&used);
     const bool allNodes = keptNodes.size() == nn;  // then node i of the model is node i
     BigVector<uint32_t> renumber(allNodes ? 0 : nn);  // written for kept nodes, read only for them

@@ -65,6 +65,9 @@ FeModel buildFeModel(HexMesh&& mesh, BigVector<float>&& sj, const std::vector<ui
 struct FePieceContext {
     std::vector<uint8_t> blocks;                            // per block (id - 1): 1 if the whole model has it
     std::vector<std::pair<uint32_t, uint8_t>> cutSurface;  // (mesh hex, local face)
+    // Optional, per mesh node: nonzero where a kept hex uses it (the caller has it made;
+    // a pass over every hex's corners not made twice).
+    const BigVector<uint8_t>* used = nullptr;
     // Out: model hex/node i is mesh hex/node [i]; with sameHexes, model hex i is mesh hex
     // i (every hex kept, in block order) and hexOrder is left empty: no copy of the identity.
     BigVector<uint32_t> hexOrder, nodeOrder;

@@ -180,6 +180,7 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
             unusedKeys.push_back(mesh.nodes[pn]);
         }
 
+    ctx.used = &usedHere;
     FePiece out;
     FeModel& m = out.model;
     if (own) m = buildFeModelPiece(std::move(own->mesh), std::move(own->scaledJacobian), inside, keep, mode, ctx);
