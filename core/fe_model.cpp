@@ -176,14 +176,46 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
         std::array<int64_t, 3> extent;
         for (int a = 0; a < 3; ++a) extent[size_t(a)] = in.grid.dims[size_t(a)] << in.unitShift;
         enum : uint8_t { kDropped = 1, kKept = 2, kBox = 4 };
-        BigVector<uint32_t> droppedHexes;
-        stableGroups(nh, 1, [&](size_t h) { return blockOf(h) < 0 ? 0 : -1; }, droppedHexes);
-        // With no hex dropped there is no frontier: no dropped flags, no node -> hexes map.
-        const bool anyDropped = !droppedHexes.empty();
+        // With no hex dropped there is no frontier: no dropped flags, no dropped faces.
+        const bool anyDropped = kept < nh;
+        // One pass over the dropped hexes marks their nodes and lists, by their sorted
+        // nodes, their faces whose four nodes kept hexes use too (few: the frontier). A
+        // kept hex's face bounds the kept region iff its partner is dropped, that is (the
+        // mesh is conformal) iff a dropped hex has a face of the same four nodes. (A map
+        // from each frontier node to its dropped hexes took three arrays the size of the
+        // nodes, 36 MB of new pages for the bunny, and a rank a third of its model's time.)
+        using Quad4 = std::array<uint32_t, 4>;
+        auto sortedQuad = [&](const std::array<uint32_t, 8>& c, int f) {
+            Quad4 q;
+            for (int k = 0; k < 4; ++k) q[size_t(k)] = c[size_t(kFace[f][k])];
+            std::sort(q.begin(), q.end());
+            return q;
+        };
         Flags dropped = zeroFlags(anyDropped ? nn : 0);
-        tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
-            for (uint32_t n : in.hexes[droppedHexes[i]]) dropped[n].store(1, std::memory_order_relaxed);
-        });
+        std::vector<Quad4> droppedFaces;
+        if (anyDropped) {
+            tbb::enumerable_thread_specific<std::vector<Quad4>> local;
+            tbb::parallel_for(tbb::blocked_range<size_t>(0, nh, 4096), [&](const auto& rg) {
+                auto& out = local.local();
+                for (size_t h = rg.begin(); h != rg.end(); ++h) {
+                    if (blockOf(h) >= 0) continue;
+                    const auto& c = in.hexes[h];
+                    bool near = false;
+                    for (uint32_t n : c) {
+                        dropped[n].store(1, std::memory_order_relaxed);
+                        near = near || isUsed(n);
+                    }
+                    if (!near) continue;
+                    for (int f = 0; f < 6; ++f) {
+                        bool all = true;
+                        for (int k = 0; k < 4 && all; ++k) all = isUsed(c[size_t(kFace[f][k])]);
+                        if (all) out.push_back(sortedQuad(c, f));
+                    }
+                }
+            });
+            for (const auto& v : local) droppedFaces.insert(droppedFaces.end(), v.begin(), v.end());
+            tbb::parallel_sort(droppedFaces.begin(), droppedFaces.end());
+        }
         BigVector<uint8_t> flag(nn);
         tbb::parallel_for(size_t(0), nn, [&](size_t n) {
             uint8_t f = (isUsed(n) ? kKept : 0) |
@@ -192,25 +224,6 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
             flag[n] = f;
         });
         release(&dropped);
-        // node -> dropped hexes, for nodes where kept and dropped hexes meet (CSR).
-        auto frontierNode = [&](uint32_t n) { return (flag[n] & (kKept | kDropped)) == (kKept | kDropped); };
-        BigVector<uint64_t> first;  // read only at frontier nodes
-        BigVector<uint32_t> around;
-        if (anyDropped) {
-            AtomicArray<uint32_t> degree = atomicsFilled<uint32_t>(nn, 0);
-            tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
-                for (uint32_t n : in.hexes[droppedHexes[i]])
-                    if (frontierNode(n)) degree[n].fetch_add(1, std::memory_order_relaxed);
-            });
-            first = prefixSums(nn, [&](size_t n) { return uint64_t(degree[n].load(std::memory_order_relaxed)); });
-            around.resize(first[nn]);
-            tbb::parallel_for(size_t(0), droppedHexes.size(), [&](size_t i) {
-                const uint32_t h = droppedHexes[i];
-                for (uint32_t n : in.hexes[h])
-                    if (frontierNode(n)) around[first[n] + degree[n].fetch_sub(1, std::memory_order_relaxed) - 1] = h;
-            });
-        }
-        release(&droppedHexes);
         tbb::enumerable_thread_specific<std::array<std::vector<std::pair<uint32_t, uint8_t>>, 7>> found;
         tbb::parallel_for(tbb::blocked_range<size_t>(0, size_t(kept), 4096), [&](const auto& rg) {
             auto& out = found.local();
@@ -242,15 +255,8 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
                         }
                     }
                     if (!(all & kDropped)) continue;
-                    const uint32_t mn = *std::min_element(q, q + 4);
-                    bool cut = false;
-                    for (uint64_t j = first[mn]; j < first[mn + 1] && !cut; ++j) {
-                        int hits = 0;
-                        for (int k = 0; k < 4; ++k)
-                            for (uint32_t n : in.hexes[around[j]]) hits += n == q[k];
-                        cut = hits == 4;
-                    }
-                    if (cut) out[6].push_back({uint32_t(i), uint8_t(f)});
+                    if (std::binary_search(droppedFaces.begin(), droppedFaces.end(), sortedQuad(c, f)))
+                        out[6].push_back({uint32_t(i), uint8_t(f)});
                 }
             }
         });
