@@ -145,9 +145,40 @@ void setCap(Leaf& cap, uint64_t exterior, int at, const Axes& x) {
             if (exterior >> (8 * u + v) & 1) d[faceOffset(at, u, v, x)] = -1.0f;
 }
 
+// The exterior that the changed leaves' negative voxels add to a tree that a trace has
+// already closed, by the flood of OpenVDB's traceExteriorBoundaries started from them
+// alone. The trace's outcome is the least set of voxels closed under that flood (a
+// voxel above 0.75 next to a negative one, within a leaf or across a face to the next
+// leaf of its row, turns negative) that holds its sweeps' seeds, the faces at the row
+// ends; a sweep turns only voxels that the flood reaches from those. So from a closed
+// tree, flooding from the leaves whose voxels changed reaches what a whole new trace
+// would, without its sweeps of every row.
+void extendExterior(FloatTree& tree, std::vector<const Leaf*> changed) {
+    m2v::LeafNodeConnectivityTable<FloatTree> table(tree);
+    const size_t n = table.size();
+    std::sort(changed.begin(), changed.end());
+    std::unique_ptr<bool[]> now(new bool[n]), next(new bool[n]), voxels(new bool[n * Leaf::SIZE]);
+    bool any = false;
+    for (size_t i = 0; i < n; ++i) {
+        now[i] = std::binary_search(changed.begin(), changed.end(), table.nodes()[i]);
+        any = any || now[i];
+        next[i] = false;
+    }
+    std::fill(voxels.get(), voxels.get() + n * Leaf::SIZE, false);
+    const tbb::blocked_range<size_t> all(0, n);
+    while (any) {
+        tbb::parallel_for(all, m2v::SeedFillExteriorSign<FloatTree>(table.nodes(), now.get()));
+        tbb::parallel_for(all, m2v::SeedPoints<FloatTree>(table, now.get(), next.get(), voxels.get()));
+        std::swap(now, next);
+        any = std::find(now.get(), now.get() + n, true) != now.get() + n;
+        if (any) tbb::parallel_for(all, m2v::SyncVoxelMask<FloatTree>(table.nodes(), now.get(), voxels.get()));
+    }
+}
+
 // OpenVDB's traceExteriorBoundaries over the slabs (see the file comment). Seeds are the
 // faces at the ends of the whole rows; flooding fills what they reach, so the outcome is
-// a fixed point that the caps make each rank's sweep reach too.
+// a fixed point that the caps make each rank's sweep reach too. The first round traces
+// the rank's leaves; each later one floods from the caps that changed (extendExterior).
 void exteriorOverSlabs(FloatTree& dist, const SurfaceSlabs& s) {
     Comm& comm = *s.comm;
     const int me = comm.rank(), P = comm.size();
@@ -166,6 +197,7 @@ void exteriorOverSlabs(FloatTree& dist, const SurfaceSlabs& s) {
         int32_t first = 0, last = 0;
         Leaf *lo = nullptr, *hi = nullptr, *capLo = nullptr, *capHi = nullptr;
         uint64_t sentFirst = 0, sentLast = 0, before = 0, after = 0;
+        uint64_t capBefore = 0, capAfter = 0;  // what the caps hold
         bool hasBefore = false, hasAfter = false;
     };
     std::map<uint64_t, Row> rows;
@@ -179,6 +211,7 @@ void exteriorOverSlabs(FloatTree& dist, const SurfaceSlabs& s) {
     std::vector<int> from;
     for (int q = 0; q < P; ++q)
         if (q != me) from.push_back(q);
+    bool traced = false;
     for (;;) {
         Bytes msg;
         msg.reserve(rows.size() * 24);
@@ -208,23 +241,30 @@ void exteriorOverSlabs(FloatTree& dist, const SurfaceSlabs& s) {
             if (from[i] < me) take(i);
         for (size_t i = from.size(); i-- > 0;)
             if (from[i] > me) take(i);
+        std::vector<const Leaf*> changedCaps;
         for (auto& [k, w] : rows) {
-            if (w.hasBefore) {
+            if (w.hasBefore && (!w.capLo || w.before != w.capBefore)) {
                 if (!w.capLo) {
                     w.capLo = new Leaf(rowLeaf(k, own.min()[x.a] - 8, x), 0.0f, true);
                     mine.addLeaf(w.capLo);
                 }
                 setCap(*w.capLo, w.before, 7, x);
+                w.capBefore = w.before;
+                changedCaps.push_back(w.capLo);
             }
-            if (w.hasAfter) {
+            if (w.hasAfter && (!w.capHi || w.after != w.capAfter)) {
                 if (!w.capHi) {
                     w.capHi = new Leaf(rowLeaf(k, own.max()[x.a] + 1, x), 0.0f, true);
                     mine.addLeaf(w.capHi);
                 }
                 setCap(*w.capHi, w.after, 0, x);
+                w.capAfter = w.after;
+                changedCaps.push_back(w.capHi);
             }
         }
-        openvdb::tools::traceExteriorBoundaries(mine);
+        if (!traced) openvdb::tools::traceExteriorBoundaries(mine);
+        else if (!changedCaps.empty()) extendExterior(mine, std::move(changedCaps));
+        traced = true;
         int64_t changed = 0;
         for (auto& [k, w] : rows) {
             const uint64_t f = exteriorFace(*w.lo, 0, x), l = exteriorFace(*w.hi, 7, x);
