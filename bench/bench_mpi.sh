@@ -41,16 +41,21 @@ run() {  # name ranks threads args...  (PER_RANK=1: a --per-rank set, no join)
 
 shell=(refine --dims 96,96,96 --target-levels "$out/shell.vdb")
 bunny=(refine "$src/examples/data/bunny.obj" --levels 3 --cells 48 --keep inside)
+# The configurations take turns, repetition by repetition: the machine's speed drifts
+# over minutes (and runs leave its free memory in pieces), which three runs of one
+# configuration in a row would count against it alone.
 for c in shell bunny; do
   declare -n args=$c
-  for cfg in "1 1" "1 2" "2 1"; do
-    set -- $cfg
-    for rep in 1 2 3; do run "${c}_${1}x${2}_$rep" "$1" "$2" "${args[@]}"; done
-  done
-  # The same with only per-rank files: nothing is joined on rank 0.
-  for cfg in "1 2" "2 1"; do
-    set -- $cfg
-    for rep in 1 2 3; do PER_RANK=1 run "${c}_${1}x${2}_pr_$rep" "$1" "$2" "${args[@]}"; done
+  for rep in 1 2 3; do
+    for cfg in "1 1" "1 2" "2 1"; do
+      set -- $cfg
+      run "${c}_${1}x${2}_$rep" "$1" "$2" "${args[@]}"
+    done
+    # The same with only per-rank files: nothing is joined on rank 0.
+    for cfg in "1 2" "2 1"; do
+      set -- $cfg
+      PER_RANK=1 run "${c}_${1}x${2}_pr_$rep" "$1" "$2" "${args[@]}"
+    done
   done
 done
 # Weak scaling: 32 x 32 x 32 base cells per rank, a rod at level 2 through every box.
