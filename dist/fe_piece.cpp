@@ -415,66 +415,80 @@ NonManifoldAll nonManifoldEdges(const Partition& part, const FePiece& p) {
     const SideSet* boundary = nullptr;
     for (const SideSet& s : m.sideSets)
         if (s.name == "boundary") boundary = &s;
-    // Each boundary face's four edges (by global ids, lower first) go to the owner of the
-    // lower node, which so sees every copy. Nearly all are this rank's own: those carry
-    // their model nodes (24 bytes), the few sent here their keys, for the warning's
-    // position (`la` UINT32_MAX, `lb` the index in `keys`).
-    struct Edge {
-        int64_t a, b;
-        uint32_t la, lb;
-    };
+    // The model's nodes keep the whole model's order (their ids ascend), so an edge is a
+    // pair of model nodes, lower first, in 64 bits that sort in the whole model's order.
+    if (!std::is_sorted(sh.nodeIds.begin(), sh.nodeIds.end()))
+        throw InternalError("a rank's model nodes are not in the whole model's order");
+    auto local = [](uint32_t a, uint32_t b) { return uint64_t(a) << 32 | b; };
+    // Each boundary face's four edges go to the owner of the lower node, which so sees every
+    // copy. Nearly all are this rank's own; the few sent to another go by their ids, with
+    // their keys for the warning's position.
     struct Sent {
         int64_t a, b;
         Key ka, kb;
     };
-    std::vector<Edge> mine;
+    std::vector<uint64_t> mine;
     std::map<int, std::vector<Sent>> theirs;
     if (boundary) {
         mine.reserve(boundary->sides.size() * 4);
         for (const auto& [h, f] : boundary->sides)
             for (int k = 0; k < 4; ++k) {
                 uint32_t la = m.mesh.hexes[h][size_t(kFace[f][k])], lb = m.mesh.hexes[h][size_t(kFace[f][(k + 1) % 4])];
-                if (sh.nodeIds[la] > sh.nodeIds[lb]) std::swap(la, lb);
-                if (sh.nodeOwner[la] == part.rank) mine.push_back({sh.nodeIds[la], sh.nodeIds[lb], la, lb});
+                if (la > lb) std::swap(la, lb);
+                if (sh.nodeOwner[la] == part.rank) mine.push_back(local(la, lb));
                 else theirs[sh.nodeOwner[la]].push_back({sh.nodeIds[la], sh.nodeIds[lb], m.mesh.nodes[la], m.mesh.nodes[lb]});
             }
     }
-    std::vector<std::pair<Key, Key>> keys;  // of the edges sent here
+    // An edge sent here joins this rank's own where both its nodes are in the model here;
+    // the others no boundary face here has, and are counted apart.
+    std::vector<Sent> apart;
     if (part.distributed()) {
         std::map<int, Bytes> out;
         for (const auto& [r, edges] : theirs)
             for (const Sent& e : edges) put(out[r], e);
         theirs.clear();
+        auto modelNode = [&](int64_t id) {
+            auto it = std::lower_bound(sh.nodeIds.begin(), sh.nodeIds.end(), id);
+            return it != sh.nodeIds.end() && *it == id ? int64_t(it - sh.nodeIds.begin()) : int64_t(-1);
+        };
         for (const Bytes& b : exchangeWithPeers(*part.comm, piecePeers(part), out, "the boundary edges to their owners")) {
             Reader rd(b);
             while (!rd.done()) {
                 const Sent e = rd.get<Sent>();
-                mine.push_back({e.a, e.b, UINT32_MAX, uint32_t(keys.size())});
-                keys.push_back({e.ka, e.kb});
+                const int64_t la = modelNode(e.a), lb = modelNode(e.b);
+                if (la >= 0 && lb >= 0) mine.push_back(local(uint32_t(la), uint32_t(lb)));
+                else apart.push_back(e);
             }
         }
     } else if (!theirs.empty()) {
         throw InternalError("a one-rank piece has edges another rank owns");
     }
-    tbb::parallel_sort(mine.begin(), mine.end(),
-                       [](const Edge& x, const Edge& y) { return x.a != y.a ? x.a < y.a : x.b < y.b; });
-    // A manifold edge is seen twice, one where kept hexes touch along it only four times.
-    int64_t count = 0;
-    const Edge* first = nullptr;
+    tbb::parallel_sort(mine.begin(), mine.end());
+    std::sort(apart.begin(), apart.end(), [](const Sent& x, const Sent& y) { return x.a != y.a ? x.a < y.a : x.b < y.b; });
+    // A manifold edge is seen twice, one where kept hexes touch along it only four times;
+    // the first in the whole model's order is the first of either sorted list's.
+    NonManifoldAll out;
+    auto consider = [&](int64_t a, int64_t b, const Key& ka, const Key& kb) {
+        if (out.count++ && std::make_pair(a, b) >= std::make_pair(out.where[0], out.where[1])) return;
+        out.where[0] = a;
+        out.where[1] = b;
+        out.at[0] = m.mesh.positionOf(ka);
+        out.at[1] = m.mesh.positionOf(kb);
+    };
     for (size_t i = 0; i < mine.size();) {
         size_t j = i;
-        while (j < mine.size() && mine[j].a == mine[i].a && mine[j].b == mine[i].b) ++j;
-        if (j - i > 2 && count++ == 0) first = &mine[i];
+        while (j < mine.size() && mine[j] == mine[i]) ++j;
+        if (j - i > 2) {
+            const uint32_t la = uint32_t(mine[i] >> 32), lb = uint32_t(mine[i]);
+            consider(sh.nodeIds[la], sh.nodeIds[lb], m.mesh.nodes[la], m.mesh.nodes[lb]);
+        }
         i = j;
     }
-    NonManifoldAll out;
-    out.count = count;
-    if (first) {
-        out.where[0] = first->a;
-        out.where[1] = first->b;
-        const bool here = first->la != UINT32_MAX;
-        out.at[0] = m.mesh.positionOf(here ? m.mesh.nodes[first->la] : keys[first->lb].first);
-        out.at[1] = m.mesh.positionOf(here ? m.mesh.nodes[first->lb] : keys[first->lb].second);
+    for (size_t i = 0; i < apart.size();) {
+        size_t j = i;
+        while (j < apart.size() && apart[j].a == apart[i].a && apart[j].b == apart[i].b) ++j;
+        if (j - i > 2) consider(apart[i].a, apart[i].b, apart[i].ka, apart[i].kb);
+        i = j;
     }
     if (!part.distributed()) return out;
     Bytes b;
