@@ -187,6 +187,7 @@ void OrderedGather::fetch(size_t a, uint64_t lo, uint64_t hi, std::vector<uint64
         const char* item;
     };
     std::vector<From> all;
+    std::vector<size_t> runEnd;  // where each reply's items end in `all`
     int64_t held = 0;
     std::vector<const Bytes*> got{&mine_};
     for (const Bytes& b : recv_) got.push_back(&b);
@@ -199,9 +200,18 @@ void OrderedGather::fetch(size_t a, uint64_t lo, uint64_t hi, std::vector<uint64
                 throw InternalError("ordered gather: a rank's keys are out of range or order");
             all.push_back({r.head[i], r.items + i * w});
         }
+        if (r.count) runEnd.push_back(all.size());
     }
-    // Each reply is in key order: sorting by key merges them.
-    std::sort(all.begin(), all.end(), [](const From& x, const From& y) { return x.key < y.key; });
+    // Each reply is in key order: merged pairwise, log2(ranks) passes (a sort of a large
+    // set's windows took the bunny's joined write 0.05 s).
+    auto byKey = [](const From& x, const From& y) { return x.key < y.key; };
+    for (size_t width = 1; width < runEnd.size(); width *= 2)
+        for (size_t i = 0; i + width < runEnd.size(); i += 2 * width) {
+            const size_t begin = i ? runEnd[i - 1] : 0, mid = runEnd[i + width - 1];
+            const size_t end = runEnd[std::min(i + 2 * width, runEnd.size()) - 1];
+            std::inplace_merge(all.begin() + std::ptrdiff_t(begin), all.begin() + std::ptrdiff_t(mid),
+                               all.begin() + std::ptrdiff_t(end), byKey);
+        }
     keys.resize(all.size());
     items.resize(all.size() * w);
     for (size_t i = 0; i < all.size(); ++i) {
