@@ -106,7 +106,7 @@ BigVector<uint8_t> nodeSharing(const Partition& part, const MeshPiece& piece, co
 }
 
 std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece, const BigVector<uint8_t>& sharing,
-                                   const std::function<bool(size_t)>& kept) {
+                                   const std::function<bool(size_t)>& kept, const std::vector<uint32_t>* nearCut) {
     const HexMesh& mesh = piece.mesh;
     const size_t nh = mesh.hexCount(), nn = mesh.nodes.size();
     const int me = part.rank, u = mesh.unitShift;
@@ -129,9 +129,11 @@ std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece
         };
         // One pass over the hexes finds the few with a shared corner 0 or 6 (every face
         // holds one of them); their faces are listed from that list.
-        std::vector<uint32_t> candidates;
-        for (size_t h = 0; h < nh; ++h)
-            if (shared[mesh.hexes[h][0]] | shared[mesh.hexes[h][6]]) candidates.push_back(uint32_t(h));
+        std::vector<uint32_t> found;
+        if (!nearCut)
+            for (size_t h = 0; h < nh; ++h)
+                if (shared[mesh.hexes[h][0]] | shared[mesh.hexes[h][6]]) found.push_back(uint32_t(h));
+        const std::vector<uint32_t>& candidates = nearCut ? *nearCut : found;
         BigVector<LocalFace> faces;
         faces.reserve(candidates.size() * 6);
         for (const uint32_t h : candidates) {

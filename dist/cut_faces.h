@@ -63,8 +63,10 @@ struct CutFace {
 
 // Collective: the piece's faces that may be shared with another rank, each with its
 // partner's rank and kept flag. `kept` tells the partner rank about this rank's hex;
-// `sharing` is nodeSharing's.
+// `sharing` is nodeSharing's. `nearCut`, when the caller has them: the hexes with corner
+// 0 or 6 shared (sharing nonzero), ascending; otherwise found here.
 std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece, const BigVector<uint8_t>& sharing,
-                                   const std::function<bool(size_t)>& kept);
+                                   const std::function<bool(size_t)>& kept,
+                                   const std::vector<uint32_t>* nearCut = nullptr);
 
 }  // namespace hexrefine::dist

@@ -99,16 +99,28 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
         return comm ? exchangeWithPeers(*comm, peers, out, what) : std::vector<Bytes>{};
     };
 
-    // --- the whole model's blocks ---------------------------------------------------------
+    // --- the whole model's blocks, and where each run of hexes starts in them -----------
     int64_t maxLevel = 0;
     for (uint8_t L : mesh.level) maxLevel = std::max<int64_t>(maxLevel, L);
     if (comm) maxLevel = comm->max(maxLevel);
     const size_t nBlocks = mode == BlockMode::Level ? size_t(maxLevel) + 1 : 2;
     auto blockOf = [&](size_t h) { return mode == BlockMode::Level ? size_t(mesh.level[h]) : (inside[h] ? 0 : 1); };
-    std::vector<int64_t> blockTotals(nBlocks, 0);
-    for (size_t h = 0; h < nh; ++h)
-        if (isKept(h)) ++blockTotals[blockOf(h)];
-    if (comm) comm->sum(blockTotals);
+    // A hex's id in the whole model is its block's start plus the kept hexes of its block
+    // before it: per run of consecutive original ids, the kept hexes of each block, and an
+    // ordered scan of the runs gives each run's first id per block and the blocks' sizes.
+    std::vector<int64_t> runKeys, runCounts;
+    std::vector<size_t> runStart;  // the piece hex each run starts at
+    for (size_t h = 0; h < nh; ++h) {
+        if (h == 0 || piece.hexIds[h] != piece.hexIds[h - 1] + 1) {
+            runKeys.push_back(piece.hexIds[h]);
+            runStart.push_back(h);
+            runCounts.resize(runCounts.size() + nBlocks, 0);
+        }
+        if (isKept(h)) ++runCounts[(runKeys.size() - 1) * nBlocks + blockOf(h)];
+    }
+    std::vector<int64_t> blockTotals;
+    std::vector<int64_t> runNext = orderedScan(part, runKeys, runCounts, nBlocks, blockTotals);  // per run and block
+    release(&runCounts);
     int64_t keptTotal = 0;
     for (int64_t c : blockTotals) keptTotal += c;
     if (keptTotal == 0) {
@@ -122,7 +134,19 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
     // --- 1. faces on the cut (dist/cut_faces.h) ------------------------------------------
     // Per piece node: another rank's, or used by another rank's hexes.
     const BigVector<uint8_t> sharing = nodeSharing(part, piece, foreign);
-    const std::vector<CutFace> cut = matchCutFaces(part, piece, sharing, [&](size_t h) { return isKept(h); });
+    // One pass over the hexes: the nodes of this rank's kept hexes (the model's nodes,
+    // which the model takes from here: ctx.used), and the hexes with a shared corner 0 or
+    // 6, whose faces may lie on the cut.
+    BigVector<uint8_t> usedHere(nn, 0);
+    std::vector<uint32_t> nearCut;
+    for (size_t h = 0; h < nh; ++h) {
+        const auto& c = mesh.hexes[h];
+        if (isKept(h))
+            for (uint32_t n : c) usedHere[n] = 1;
+        if (sharing[c[0]] | sharing[c[6]]) nearCut.push_back(uint32_t(h));
+    }
+    const std::vector<CutFace> cut = matchCutFaces(part, piece, sharing, [&](size_t h) { return isKept(h); }, &nearCut);
+    release(&nearCut);
     FePieceContext ctx;
     ctx.blocks.resize(nBlocks);
     for (size_t b = 0; b < nBlocks; ++b) ctx.blocks[b] = blockTotals[b] > 0;
@@ -136,42 +160,11 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
         else ctx.cutSurface.push_back({c.hex, c.face});
     }
     std::sort(ctx.cutSurface.begin(), ctx.cutSurface.end());
-
-    // --- hex ids in the whole model: block start + kept hexes of that block before it -----
-    // Per piece hex, before the model takes the levels over.
-    BigVector<int64_t> hexIdOf(nh);  // written in full below (-1: dropped)
-    {
-        std::vector<int64_t> keys, counts;  // per run of consecutive original ids
-        for (size_t h = 0; h < nh; ++h) {
-            if (h == 0 || piece.hexIds[h] != piece.hexIds[h - 1] + 1) {
-                keys.push_back(piece.hexIds[h]);
-                counts.resize(counts.size() + nBlocks, 0);
-            }
-            if (isKept(h)) ++counts[(keys.size() - 1) * nBlocks + blockOf(h)];
-        }
-        std::vector<int64_t> totals;
-        std::vector<int64_t> next = orderedScan(part, keys, counts, nBlocks, totals);  // per run and block
-        std::vector<int64_t> blockBegin(nBlocks, 0);
-        for (size_t b = 1; b < nBlocks; ++b) blockBegin[b] = blockBegin[b - 1] + totals[b - 1];
-        for (size_t h = 0, run = 0; h < nh; ++h) {
-            if (run + 1 < keys.size() && piece.hexIds[h] == keys[run + 1]) ++run;
-            if (isKept(h)) {
-                const size_t b = blockOf(h);
-                hexIdOf[h] = blockBegin[b] + next[run * nBlocks + b]++;
-            } else {
-                hexIdOf[h] = -1;
-            }
-        }
-    }
     auto isForeign = [&](size_t pn) { return (sharing[pn] & kForeignNode) != 0; };
-    // The nodes of this rank's kept hexes (the model's nodes), and the keys of the owned
-    // nodes that none of them uses, which the model drops but another rank's kept hexes
-    // may use: those that another rank uses at all (few: near the cut, or orphans, which
-    // rank 0 owns wherever they are). Freed once the owned nodes have their keys.
-    BigVector<uint8_t> usedHere(nn, 0);
-    for (size_t h = 0; h < nh; ++h)
-        if (isKept(h))
-            for (uint32_t n : mesh.hexes[h]) usedHere[n] = 1;
+    // The keys of the owned nodes that no kept hex here uses, which the model drops but
+    // another rank's kept hexes may use: those that another rank uses at all (few: near
+    // the cut, or orphans, which rank 0 owns wherever they are). Freed once the owned
+    // nodes have their keys.
     std::vector<uint32_t> unusedOwned;  // piece nodes, ascending
     std::vector<Key> unusedKeys;
     for (size_t pn = 0; pn < nn; ++pn)
@@ -189,16 +182,28 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
     sh.rank = me;
     sh.ranks = int(part.boxes.size());
     const size_t mn = m.mesh.nodes.size(), mh = m.mesh.hexCount();
-    // Model hex i is piece hex i (sameHexes) or piece hex hexOrder[i].
+    // Model hex i is piece hex i (sameHexes) or piece hex hexOrder[i]. A block's model hexes
+    // follow the piece's order, so their runs come in order too: the hex ids in one pass.
     const bool sameHexes = ctx.sameHexes;
     if (sameHexes && mh != nh) throw InternalError("a rank's model drops hexes but keeps their order");
-    if (sameHexes) {
-        sh.hexIds = std::move(hexIdOf);
-    } else {
-        sh.hexIds.resize(mh);
-        for (size_t i = 0; i < mh; ++i) sh.hexIds[i] = hexIdOf[ctx.hexOrder[i]];
+    {
+        std::vector<int64_t> blockBegin(nBlocks, 0);
+        for (size_t b = 1; b < nBlocks; ++b) blockBegin[b] = blockBegin[b - 1] + blockTotals[b - 1];
+        sh.hexIds.resize(mh);  // written in full: the blocks cover the model
+        uint64_t covered = 0;
+        for (const ElementBlock& eb : m.blocks) {
+            const size_t b = size_t(eb.id - 1);
+            size_t run = 0;
+            for (uint64_t i = eb.begin; i < eb.begin + eb.count; ++i) {
+                const size_t h = sameHexes ? size_t(i) : size_t(ctx.hexOrder[i]);
+                while (run + 1 < runStart.size() && runStart[run + 1] <= h) ++run;
+                sh.hexIds[i] = blockBegin[b] + runNext[run * nBlocks + b]++;
+            }
+            covered += eb.count;
+        }
+        if (covered != mh) throw InternalError("a rank's model blocks do not cover its hexes");
     }
-    release(&hexIdOf);
+    release(&runNext);
     sh.globalHexes = keptTotal;
     for (const ElementBlock& b : m.blocks) sh.blockCounts.push_back(blockTotals[size_t(b.id - 1)]);
 
