@@ -216,10 +216,11 @@ void readVolume(const JobSpec& s, const JobPlan& plan, JobInput& in, JobLog& log
             in.levelSetShare.read = chosen->read[me];
             in.levelSetClipped = true;
             in.levelSetSlabs = chosen;
-            const ZeroCrossing z = dist::zeroCrossingOverRanks(
-                comm, zeroCrossingOwned(*levelSet, in.levelSetShare.owned), levelSet->voxelSize()[0]);
-            empty = dist::defectsOverRanks(comm, levelSetDefects(*levelSet, &in.levelSetShare.owned)).activeVoxels == 0 ||
-                    z.bounds.empty();
+            // A crossing needs an active voxel, so the crossings over the ranks tell both
+            // (a scan of every voxel for the active count took each rank 0.02 s).
+            empty = dist::zeroCrossingOverRanks(comm, zeroCrossingOwned(*levelSet, in.levelSetShare.owned),
+                                                levelSet->voxelSize()[0])
+                        .bounds.empty();
             comm->inLockstep = false;
         } else {
             empty = levelSet->activeVoxelCount() == 0 || zeroCrossing(*levelSet).bounds.empty();

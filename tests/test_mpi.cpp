@@ -454,3 +454,18 @@ TEST_F(Mpi, PerRankKeepOfNothingIsOneClearRefusal) {
     EXPECT_EQ(occurrences(r.err, "MPI_ABORT"), 0) << r.err;
     EXPECT_EQ(leftovers({}), std::vector<std::string>{});
 }
+
+// A surface whose level set comes out empty (its voxels are larger than it): the ranks
+// build their slabs, find no crossing on any of them, and stop with one message.
+TEST_F(Mpi, AnEmptyLevelSetInSlabsIsOneClearRefusal) {
+    const std::string bunny = std::string(HEXREFINE_SOURCE_DIR) + "/examples/data/bunny.obj";
+    for (int np : {2, 3}) {
+        SCOPED_TRACE("np " + std::to_string(np));
+        const Result r = runUnder("cd " + dir_ + " && exec timeout 120 " + mpirun(np),
+                                  "refine " + bunny + " --levels 1 --cell-size 1e9 -o m.exo -o m.vtu -q");
+        EXPECT_EQ(r.status, 2) << r.err;
+        EXPECT_EQ(occurrences(r.err, "is empty: the surface is"), 1) << r.err;
+        EXPECT_EQ(occurrences(r.err, "MPI_ABORT"), 0) << r.err;
+        EXPECT_EQ(leftovers({}), std::vector<std::string>{});
+    }
+}
