@@ -18,8 +18,9 @@
 //     of its slab standing for the nearest leaf of that row on the ranks before and after
 //     (the cap's face carries that leaf's exterior voxels, the rest blocks), then sends
 //     its rows' end faces to every rank; the rounds stop when no rank's end faces changed
-//     (a reduction). After the first, a round floods from the caps that changed only. Then the owners send their leaves' exterior voxels to the ranks that
-//     hold those leaves in their margins.
+//     (a reduction); after the first, a round floods from the caps that changed only.
+//     Then the owners send their leaves' exterior voxels to the ranks that hold those
+//     leaves in their margins.
 //   tile signs: every rank sends its leaves' origins and first and last signs (13 bytes a
 //     leaf) to all; each redoes the flood fill of every internal node and the root from
 //     them and sets its own tiles so.

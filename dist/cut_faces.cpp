@@ -55,8 +55,7 @@ std::vector<Bytes> exchangeWithPeers(Comm& comm, const std::vector<int>& peers, 
 }
 
 namespace {
-// Every face of a hex holds corner 0 or corner 6, so a hex with neither shared with
-// another rank has no face on the cut.
+// Every face of a hex holds corner 0 or corner 6: mayFaceTheCut (cut_faces.h) rests on it.
 constexpr bool everyFaceHoldsCorner0Or6() {
     for (const auto& f : kFace) {
         bool has = false;
@@ -132,7 +131,7 @@ std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece
         std::vector<uint32_t> found;
         if (!nearCut)
             for (size_t h = 0; h < nh; ++h)
-                if (shared[mesh.hexes[h][0]] | shared[mesh.hexes[h][6]]) found.push_back(uint32_t(h));
+                if (mayFaceTheCut(mesh.hexes[h], shared)) found.push_back(uint32_t(h));
         const std::vector<uint32_t>& candidates = nearCut ? *nearCut : found;
         BigVector<LocalFace> faces;
         faces.reserve(candidates.size() * 6);

@@ -61,10 +61,16 @@ struct CutFace {
     uint8_t keptThere = 0;   // that rank's kept(partner)
 };
 
+// Whether a hex may have a face on the cut: every face holds corner 0 or corner 6, and a
+// face on the cut has all its nodes shared (`sharing` is nodeSharing's, per piece node).
+inline bool mayFaceTheCut(const std::array<uint32_t, 8>& hex, const uint8_t* sharing) {
+    return (sharing[hex[0]] | sharing[hex[6]]) != 0;
+}
+
 // Collective: the piece's faces that may be shared with another rank, each with its
 // partner's rank and kept flag. `kept` tells the partner rank about this rank's hex;
-// `sharing` is nodeSharing's. `nearCut`, when the caller has them: the hexes with corner
-// 0 or 6 shared (sharing nonzero), ascending; otherwise found here.
+// `sharing` is nodeSharing's. `nearCut`, when the caller has them: the hexes that
+// mayFaceTheCut, ascending; otherwise found here.
 std::vector<CutFace> matchCutFaces(const Partition& part, const MeshPiece& piece, const BigVector<uint8_t>& sharing,
                                    const std::function<bool(size_t)>& kept,
                                    const std::vector<uint32_t>* nearCut = nullptr);

@@ -143,7 +143,7 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
         const auto& c = mesh.hexes[h];
         if (isKept(h))
             for (uint32_t n : c) usedHere[n] = 1;
-        if (sharing[c[0]] | sharing[c[6]]) nearCut.push_back(uint32_t(h));
+        if (mayFaceTheCut(c, sharing.data())) nearCut.push_back(uint32_t(h));
     }
     const std::vector<CutFace> cut = matchCutFaces(part, piece, sharing, [&](size_t h) { return isKept(h); }, &nearCut);
     release(&nearCut);
