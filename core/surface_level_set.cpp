@@ -69,13 +69,13 @@ constexpr int32_t kFar = 1 << 29;
 
 // What rank q builds: its owned and read boxes along the axis grown by the margin,
 // unbounded across it; empty for a rank with no part.
-CoordBBox builtBox(const SurfaceSlabs& s, int q) {
+CoordBBox builtBox(const SurfaceSlabs& s, int q, int margin) {
     const CoordBBox& own = s.owned[size_t(q)];
     const CoordBBox& rd = s.read[size_t(q)];
     if (own.empty()) return CoordBBox();
     const int a = s.axis;
-    const int64_t lo = std::min<int64_t>(own.min()[a], rd.min()[a]) - kSlabMargin;
-    const int64_t hi = std::max<int64_t>(own.max()[a], rd.max()[a]) + kSlabMargin;
+    const int64_t lo = std::min<int64_t>(own.min()[a], rd.min()[a]) - margin;
+    const int64_t hi = std::max<int64_t>(own.max()[a], rd.max()[a]) + margin;
     // "Unbounded" is 2^29 either way: OpenVDB's clip overflows on a box of 2^31 voxels; a level
     // set spans at most 2^28 (core/level_set.cpp).
     CoordBBox b(Coord(-kFar), Coord(kFar));
@@ -179,7 +179,7 @@ void extendExterior(FloatTree& tree, std::vector<const Leaf*> changed) {
 // faces at the ends of the whole rows; flooding fills what they reach, so the outcome is
 // a fixed point that the caps make each rank's sweep reach too. The first round traces
 // the rank's leaves; each later one floods from the caps that changed (extendExterior).
-void exteriorOverSlabs(FloatTree& dist, const SurfaceSlabs& s) {
+void exteriorOverSlabs(FloatTree& dist, const SurfaceSlabs& s, int margin) {
     Comm& comm = *s.comm;
     const int me = comm.rank(), P = comm.size();
     const Axes x = axesOf(s.axis);
@@ -287,7 +287,7 @@ void exteriorOverSlabs(FloatTree& dist, const SurfaceSlabs& s) {
     std::vector<std::pair<int, Bytes>> sends;
     for (int q : from) {
         Bytes b;
-        const CoordBBox theirs = builtBox(s, q);
+        const CoordBBox theirs = builtBox(s, q, margin);
         for (auto it = dist.cbeginLeaf(); it; ++it) {
             const Coord o = it->origin();
             if (!ownsAlong(own, x.a, o[x.a]) || !meetsAlong(theirs, x.a, o, 8)) continue;
@@ -534,6 +534,21 @@ int64_t ownedActiveVoxels(const FloatTree& dist, const SurfaceSlabs& s) {
 
 }  // namespace
 
+unsigned bandGrowthRounds(float exterior, float interior, float voxel) {
+    // OpenVDB's estimate, in its floats (tools::meshToVolume); none for bands of 2 or less.
+    const float minBand = voxel * 2.0f;
+    if (!(interior > minBand || exterior > minBand)) return 0;
+    const double estimated = 2.0 * std::ceil((std::max(interior, exterior) - minBand) / voxel);
+    return estimated < double(std::numeric_limits<unsigned>::max()) ? unsigned(estimated)
+                                                                     : std::numeric_limits<unsigned>::max();
+}
+
+int slabMargin(unsigned bandRounds) {
+    // Beyond 2^28 voxels the built box is unbounded anyway (builtBox).
+    const int64_t reach = std::min<int64_t>(8 + 6 * int64_t(bandRounds) + 1, int64_t(1) << 28);
+    return int((reach + 7) & ~int64_t(7));
+}
+
 CoordBBox readBoxesOfParts(const SurfaceSlabs& s) {
     CoordBBox all;
     for (size_t q = 0; q < s.owned.size(); ++q)
@@ -563,7 +578,9 @@ openvdb::FloatGrid::Ptr surfaceLevelSet(const std::vector<openvdb::Vec3s>& point
     FloatTree& dist = grid->tree();
     IndexTree index{Int32(openvdb::util::INVALID_IDX)};
     const int me = split ? slabs->comm->rank() : 0;
-    const CoordBBox built = split ? builtBox(*slabs, me) : CoordBBox::inf();
+    const unsigned bandRounds = bandGrowthRounds(outside, inside, voxel);
+    const int margin = slabMargin(bandRounds);
+    const CoordBBox built = split ? builtBox(*slabs, me, margin) : CoordBBox::inf();
     std::vector<uint8_t> use;
     if (split) {
         // The triangles whose voxels (within 3 of them: OpenVDB floods the voxels within
@@ -595,7 +612,7 @@ openvdb::FloatGrid::Ptr surfaceLevelSet(const std::vector<openvdb::Vec3s>& point
     if (split) {
         dropLeavesOutside(dist, built, slabs->axis);
         dropLeavesOutside(index, built, slabs->axis);
-        exteriorOverSlabs(dist, *slabs);
+        exteriorOverSlabs(dist, *slabs, margin);
     } else {
         openvdb::tools::traceExteriorBoundaries(dist);
     }
@@ -628,16 +645,12 @@ openvdb::FloatGrid::Ptr surfaceLevelSet(const std::vector<openvdb::Vec3s>& point
     openvdb::tools::signedFloodFillWithValues(dist, outside, -inside);
     if (split) floodTilesOverSlabs(dist, index, *slabs, outside, -inside, built);
     // The band grows to its widths, a voxel a round.
-    const float minBand = voxel * 2.0f;
-    if (inside > minBand || outside > minBand) {
+    if (bandRounds > 0) {
         MaskTree mask(false);
         if (!leaves().empty()) {
             m2v::ConstructVoxelMask<FloatTree> op(mask, dist, nodes);
             tbb::parallel_reduce(tbb::blocked_range<size_t>(0, nodes.size()), op);
         }
-        unsigned rounds = std::numeric_limits<unsigned>::max();
-        const double estimated = 2.0 * std::ceil((std::max(inside, outside) - minBand) / voxel);
-        if (estimated < double(rounds)) rounds = unsigned(estimated);
         std::vector<MaskTree::LeafNodeType*> maskNodes;
         for (unsigned count = 0;;) {
             if (mask.leafCount() == 0) break;  // (this rank's: no voxel here would grow later)
@@ -647,7 +660,7 @@ openvdb::FloatGrid::Ptr surfaceLevelSet(const std::vector<openvdb::Vec3s>& point
             tbb::parallel_for(tbb::blocked_range<size_t>(0, maskNodes.size()),
                               m2v::DiffLeafNodeMask<FloatTree>(dist, maskNodes));
             m2v::expandNarrowband(dist, index, mask, maskNodes, mesh, outside, inside, voxel);
-            if (++count >= rounds) break;
+            if (++count >= bandRounds) break;
         }
     }
     index.clear();

@@ -11,8 +11,8 @@
 //     the child before it in the node's table, and pruning replaces a node with no active
 //     voxel by its first voxel's sign.
 // With slabs (cut along one axis at leaf boundaries, ranked in order), a rank voxelises
-// the triangles near its slab, keeps the leaves of its read box grown by kSlabMargin, and
-// runs the local stages there (kSlabMargin says how far their stencils carry an error
+// the triangles near its slab, keeps the leaves of its read box grown by slabMargin, and
+// runs the local stages there (slabMargin says how far their stencils carry an error
 // from the margin's faces). The global stages are exchanged:
 //   exterior sign, in rounds: a rank sweeps its own leaves with a "cap" leaf at each end
 //     of its slab standing for the nearest leaf of that row on the ranks before and after
@@ -40,12 +40,15 @@
 
 namespace hexrefine {
 
-// Voxels beyond a rank's read box that it builds too (a multiple of the leaf size): the
-// error at the built box's faces spreads 3 voxels through the surface voxels' sign stages,
-// a leaf through the leaves' flood fill, up to 6 a round through the band's growth (its
-// new voxels measure the triangles of neighbours up to 6 away; OpenVDB runs at most 4
-// rounds for bands of 3), and 1 through the renormalisation: 3 + 8 + 24 + 1 < 40.
-constexpr int kSlabMargin = 40;
+// Voxels beyond a rank's read box that it builds too: a multiple of the leaf size, 8 + 6
+// per round of the band's growth + 1, rounded up. An error at the built box's faces (a leaf
+// boundary) stays in the first leaf beside them through the surface voxels' sign stages
+// (3 voxels) and the leaves' flood fill (within each leaf); the band's growth carries it
+// up to 6 voxels a round (its new voxels measure the triangles of neighbours up to 6
+// away), and the renormalisation 1 more. OpenVDB grows bands of 3 voxels in 2 rounds, so
+// 24 (float rounding can make it 4 rounds: 40).
+unsigned bandGrowthRounds(float exterior, float interior, float voxel);
+int slabMargin(unsigned bandRounds);
 
 // Every rank's slab: owned (unbounded across the axis; the first and last unbounded
 // along it too) and read boxes, in the level set's index space, leaf-aligned along `axis`.
