@@ -205,6 +205,11 @@ struct ExodusArrays {
     std::function<void(size_t set, uint64_t b0, uint64_t n, Ints)> nodeSet;
     std::function<void(size_t set, uint64_t b0, uint64_t n, Ints elems, Ints sides)> sideSet;
     std::function<void(size_t block, int var, uint64_t b0, uint64_t n, double*)> var;
+    // The next chunk is made while HDF5 writes this one: for chunks from other ranks,
+    // whose time is mostly waiting. From memory, both stream memory, and overlapped they
+    // took longer than one after the other (the 96^3 shell's write on 2 threads: 0.12 s
+    // against 0.09 s; the conversion, on one thread beside HDF5's, 2.4 times as long).
+    bool overlap = false;
 };
 
 void writeExodusFile(const std::string& path, const ExodusLayout& L, const ExodusArrays& arrays, const FeWriteInfo& info,
@@ -262,11 +267,12 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
     if (nemesis) nemesis(exo);
     if (wide) check(ex_set_int64_status(exo, EX_ALL_INT64_API), "the 64-bit API", path);
 
-    // The arrays go out in chunks through Exodus' partial writes, as a pipeline: while
-    // HDF5 writes one chunk (on this thread), the next is prepared on the others into the
-    // other of two small buffers (converted in parallel, or fetched from the ranks).
-    // Small buffers are reused while they are in cache, and the write needs no memory the
-    // size of the mesh. The chunks are the same whichever the source: so are the bytes.
+    // The arrays go out in chunks through Exodus' partial writes: each chunk is prepared
+    // (converted on every thread, or fetched from the ranks) into one of two small
+    // buffers, then written by HDF5 (on this thread); with arrays.overlap, the next chunk
+    // is prepared on the others while HDF5 writes this one. Small buffers are reused while
+    // they are in cache, and the write needs no memory the size of the mesh. The chunks
+    // are the same whichever the source: so are the bytes.
     const uint64_t chunk = std::max<uint64_t>(1, info.writeChunk);
     struct Buffer {
         std::vector<double> real;
@@ -384,6 +390,11 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
     buf[0].wideInts = buf[1].wideInts = wide;
     if (!steps.empty()) steps[0].stream->prepare(buf[0], steps[0].begin, steps[0].n);
     for (size_t k = 0; k < steps.size(); ++k) {
+        if (!arrays.overlap) {
+            steps[k].stream->put(buf[k & 1], steps[k].begin, steps[k].n);
+            if (k + 1 < steps.size()) steps[k + 1].stream->prepare(buf[(k + 1) & 1], steps[k + 1].begin, steps[k + 1].n);
+            continue;
+        }
         tbb::task_group next;
         if (k + 1 < steps.size())
             next.run([&] { steps[k + 1].stream->prepare(buf[(k + 1) & 1], steps[k + 1].begin, steps[k + 1].n); });
@@ -478,6 +489,7 @@ int64_t writeExodusJoined(const std::string& path, const dist::FePiece& fe, cons
     std::vector<uint8_t> bytes;
     std::vector<float> floats;
     ExodusArrays arrays;
+    arrays.overlap = comm != nullptr;
     arrays.coords = [&](int a, uint64_t b0, uint64_t n, double* out) { j.nodePositions(a, b0, n, out); };
     arrays.plan = [&](uint64_t chunk) {
         using F = dist::JoinedModel::Field;
