@@ -309,14 +309,29 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
     stableGroups(nn, 1, [&](size_t n) { return isUsed(n) ? 0 : -1; }, keptNodes);
     release(&used);
     const bool allNodes = keptNodes.size() == nn;  // then node i of the model is node i
-    BigVector<uint32_t> renumber(allNodes ? 0 : nn);  // written for kept nodes, read only for them
-    tbb::parallel_for(size_t(0), allNodes ? 0 : keptNodes.size(), [&](size_t i) { renumber[keptNodes[i]] = uint32_t(i); });
+    // Nodes before the first dropped one keep their numbers (keptNodes ascends): only
+    // those after it are renumbered. A rank's piece drops few, mostly orphans, which come
+    // last (core/refiner.h), so its hexes are read through but hardly written.
+    size_t first = 0;
+    {
+        size_t lo = 0, hi = keptNodes.size();  // the first i with keptNodes[i] != i
+        while (lo < hi) {
+            const size_t mid = lo + (hi - lo) / 2;
+            if (keptNodes[mid] == mid) lo = mid + 1;
+            else hi = mid;
+        }
+        first = lo;
+    }
+    BigVector<uint32_t> renumber(allNodes ? 0 : nn - first);  // node first + j -> renumber[j], for kept ones
+    tbb::parallel_for(first, allNodes ? first : keptNodes.size(),
+                      [&](size_t i) { renumber[keptNodes[i] - first] = uint32_t(i); });
+    auto newIndex = [&](uint32_t n) { return n < first ? n : renumber[n - first]; };
     if (takeOver) {
         // Kept nodes moved down in place (keptNodes ascends, so node keptNodes[i] >= i is
         // read before anything is written over it; in order, hence one thread).
         BigVector<Key>& nodes = r.own->nodes;
         if (!allNodes)
-            for (size_t i = 0; i < keptNodes.size(); ++i) nodes[i] = nodes[keptNodes[i]];
+            for (size_t i = first; i < keptNodes.size(); ++i) nodes[i] = nodes[keptNodes[i]];
         nodes.resize(keptNodes.size());
         m.mesh.nodes = std::move(nodes);
     } else {
@@ -330,7 +345,8 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
         BigVector<std::array<uint32_t, 8>>& hexes = r.own->hexes;
         if (!allNodes)
             tbb::parallel_for(size_t(0), size_t(kept), [&](size_t h) {
-                for (uint32_t& n : hexes[h]) n = renumber[n];
+                for (uint32_t& n : hexes[h])
+                    if (n >= first) n = renumber[n - first];
             });
         m.mesh.hexes = std::move(hexes);
     } else {
@@ -338,7 +354,7 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
         tbb::parallel_for(size_t(0), size_t(kept), [&](size_t i) {
             const uint32_t h = hexAt(i);
             for (int v = 0; v < 8; ++v)
-                m.mesh.hexes[i][size_t(v)] = allNodes ? in.hexes[h][size_t(v)] : renumber[in.hexes[h][size_t(v)]];
+                m.mesh.hexes[i][size_t(v)] = allNodes ? in.hexes[h][size_t(v)] : newIndex(in.hexes[h][size_t(v)]);
         });
         if (r.own) release(&r.own->hexes);
     }
