@@ -7,6 +7,7 @@
 #include <tbb/parallel_sort.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cmath>
 #include <limits>
@@ -202,23 +203,65 @@ int histogramBin(float v) {
     return x >= 9.0 ? 9 : x > 0.0 ? int(x) : 0;
 }
 
+namespace {
+
+// The bins' lower edges as floats: histogramBin(v) >= k iff v >= kBinEdge[k] (for k of 1
+// to 9; 10 v is exact in double, so the edge is the least float of 10 v >= k).
+std::array<float, 10> binEdges() {
+    std::array<float, 10> e{};
+    for (int k = 1; k < 10; ++k) {
+        float v = float(k) / 10.0f;
+        while (double(std::nextafter(v, -1.0f)) * 10.0 >= double(k)) v = std::nextafter(v, -1.0f);
+        while (double(v) * 10.0 < double(k)) v = std::nextafter(v, 2.0f);
+        e[size_t(k)] = v;
+    }
+    return e;
+}
+const std::array<float, 10> kBinEdge = binEdges();
+
+}  // namespace
+
 QualitySums qualitySums(const BigVector<float>& sj) {
     constexpr size_t kChunk = size_t(1) << 16;
     const size_t chunks = (sj.size() + kChunk - 1) / kChunk;
     std::vector<QualitySums> part(chunks);
     tbb::parallel_for(size_t(0), chunks, [&](size_t c) {
-        QualitySums& p = part[c];
-        for (size_t i = c * kChunk; i < std::min(sj.size(), (c + 1) * kChunk); ++i) {
-            const float v = sj[i];
-            p.minSJ = std::min(p.minSJ, double(v));
-            p.maxSJ = std::max(p.maxSJ, double(v));
-            p.sum += fixedPoint60(v);
-            ++p.count;
-            p.histogram[size_t(histogramBin(v))]++;
-            if (v < 0.2f) ++p.below02;
-            if (v < 0.4f) ++p.below04;
-            if (v <= 0.0f) ++p.nonPositive;
+        const float* v = sj.data() + c * kChunk;
+        const size_t n = std::min(sj.size(), (c + 1) * kChunk) - c * kChunk;
+        // The counts by comparisons alone, which the compiler runs on several values at
+        // once (a bin incremented value by value waits on the last increment of the same
+        // bin, and the extremes keep a loop from being vectorised): at or above each bin's
+        // edge, below 0.2 and 0.4, not above 0. Half the time of one loop for all.
+        const std::array<float, 10> edge = kBinEdge;
+        int32_t atLeast[10] = {}, b02 = 0, b04 = 0, np = 0;
+        for (size_t i = 0; i < n; ++i) {
+            const float x = v[i];
+            for (int k = 1; k < 10; ++k) atLeast[k] += x >= edge[size_t(k)];
+            b02 += x < 0.2f;
+            b04 += x < 0.4f;
+            np += x <= 0.0f;
         }
+        // The extremes of v + 0 (-0 and 0 are one value, whatever order they come in),
+        // then the exact sum (in one loop, the extremes waited on the stack across the
+        // sum's rare library call).
+        float lo = 2.0f, hi = -2.0f;
+        for (size_t i = 0; i < n; ++i) {
+            const float x = v[i] + 0.0f;
+            lo = x < lo ? x : lo;
+            hi = x > hi ? x : hi;
+        }
+        __int128 sum = 0;
+        for (size_t i = 0; i < n; ++i) sum += fixedPoint60(v[i]);
+        QualitySums& p = part[c];
+        p.minSJ = double(lo);
+        p.maxSJ = double(hi);
+        atLeast[0] = int32_t(n);  // NaN and values at or below 0 are in bin 0
+        for (int k = 0; k < 10; ++k) p.histogram[size_t(k)] = atLeast[k] - (k < 9 ? atLeast[k + 1] : 0);
+        p.below02 = b02;
+        p.below04 = b04;
+        p.nonPositive = np;
+        p.count = int64_t(n);
+        p.sum = sum;
     });
     QualitySums q;
     for (const QualitySums& p : part) q.add(p);

@@ -395,7 +395,7 @@ TEST(Validate, SameReportForAnyThreadCount) {
 // The quality sums' per-value terms, made without library calls, are the library's:
 // every float of [-1.5, 1.5] whose bits a random walk over the float's range lands on,
 // the bins' edges and their neighbours, the smallest values and the special ones.
-TEST(Quality, TheSumsTermsAreTheLibrarysRoundingAndFloor) {
+std::vector<float> trickyFloats() {
     std::vector<float> vs = {0.0f, -0.0f, 1.0f, -1.0f, 0.9f, 0.1f, 1e-30f, -1e-30f, 0x1p-37f, -0x1p-37f, 0x1p-38f,
                              std::numeric_limits<float>::denorm_min(), 3.999f, 4.0f, -4.0f, 7.5f};
     for (int k = -10; k <= 12; ++k) {  // the bins' edges k / 10 and the floats either side
@@ -412,6 +412,11 @@ TEST(Quality, TheSumsTermsAreTheLibrarysRoundingAndFloor) {
         if (std::isfinite(v) && std::fabs(v) <= 1.5f) vs.push_back(v);
         vs.push_back(std::uniform_real_distribution<float>(-1.0f, 1.0f)(rng));
     }
+    return vs;
+}
+
+TEST(Quality, TheSumsTermsAreTheLibrarysRoundingAndFloor) {
+    const std::vector<float> vs = trickyFloats();
     int64_t wrongSum = 0, wrongBin = 0;
     for (const float v : vs) {
         wrongSum += fixedPoint60(v) != std::llround(std::ldexp(double(v), 60));
@@ -421,4 +426,41 @@ TEST(Quality, TheSumsTermsAreTheLibrarysRoundingAndFloor) {
     EXPECT_EQ(wrongBin, 0);
     EXPECT_EQ(histogramBin(std::numeric_limits<float>::quiet_NaN()), 0);
     EXPECT_GT(vs.size(), 2000000u);
+}
+
+// qualitySums, which counts by comparisons with the bins' edges in chunks, is the sum of
+// every value's terms one by one: on the tricky floats with NaN among them, shuffled (the
+// edges and the special values land in many chunks), whole and in prefixes that end
+// inside a chunk; a -0 and a 0 give one extreme.
+TEST(Quality, TheSumsAreEachValuesTermsAddedUp) {
+    std::vector<float> vs = trickyFloats();
+    for (int i = 0; i < 50; ++i) vs.push_back(std::numeric_limits<float>::quiet_NaN());
+    std::shuffle(vs.begin(), vs.end(), std::mt19937(11));
+    for (const size_t n : {size_t(0), size_t(1), size_t(70001), vs.size()}) {
+        SCOPED_TRACE(n);
+        BigVector<float> sj(vs.begin(), vs.begin() + std::ptrdiff_t(n));
+        QualitySums ref;
+        for (const float v : sj) {
+            if (v < ref.minSJ) ref.minSJ = v;  // NaN compares false: left out, as intended
+            if (v > ref.maxSJ) ref.maxSJ = v;
+            ref.histogram[size_t(histogramBin(v))]++;
+            ref.below02 += v < 0.2f;
+            ref.below04 += v < 0.4f;
+            ref.nonPositive += v <= 0.0f;
+            ++ref.count;
+            ref.sum += fixedPoint60(v);
+        }
+        const QualitySums q = qualitySums(sj);
+        EXPECT_EQ(q.minSJ, ref.minSJ);
+        EXPECT_EQ(q.maxSJ, ref.maxSJ);
+        EXPECT_EQ(q.histogram, ref.histogram);
+        EXPECT_EQ(q.below02, ref.below02);
+        EXPECT_EQ(q.below04, ref.below04);
+        EXPECT_EQ(q.nonPositive, ref.nonPositive);
+        EXPECT_EQ(q.count, ref.count);
+        EXPECT_TRUE(q.sum == ref.sum);
+    }
+    BigVector<float> zeros = {0.0f, -0.0f, -0.0f};
+    EXPECT_FALSE(std::signbit(qualitySums(zeros).minSJ));
+    EXPECT_FALSE(std::signbit(qualitySums(zeros).maxSJ));
 }
