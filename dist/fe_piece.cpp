@@ -277,6 +277,7 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
 
         // Owned nodes some rank keeps, numbered by runs of consecutive original ids.
         std::vector<int64_t> keys, counts;
+        std::vector<size_t> runOwned;  // the owned nodes of each run, kept or not
         {
             int64_t last = -2;
             for (size_t pn = 0; pn < nn; ++pn) {
@@ -284,8 +285,10 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
                 if (piece.nodeIds[pn] != last + 1) {
                     keys.push_back(piece.nodeIds[pn]);
                     counts.push_back(0);
+                    runOwned.push_back(0);
                 }
                 last = piece.nodeIds[pn];
+                ++runOwned.back();
                 if (keptAnywhere(uint32_t(pn))) ++counts.back();
             }
         }
@@ -306,12 +309,20 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
         uint32_t* const ownedAt = sh.owned.at.data();
         uint8_t* const ownedBits = sh.owned.setBits.data();
         size_t o = 0, mi = 0, ui = 0, aq = 0;
+        // The run's next id and owned nodes left, kept out of memory.
+        int64_t nextId = next.empty() ? 0 : next[0];
+        size_t left = runOwned.empty() ? 0 : runOwned[0];
         for (size_t pn = 0, run = 0; pn < nn; ++pn) {
             if (isForeign(pn)) continue;
-            if (run + 1 < keys.size() && piece.nodeIds[pn] == keys[run + 1]) ++run;
+            if (left == 0) {
+                if (++run == runOwned.size()) throw InternalError("more owned nodes than their runs hold");
+                nextId = next[run];
+                left = runOwned[run];
+            }
+            --left;
             if (!keptAnywhere(uint32_t(pn))) continue;
             if (o == owns) throw InternalError("more owned nodes kept than the scan counted");
-            const int64_t id = next[run]++;
+            const int64_t id = nextId++;
             ownedId[o] = id;
             ownedBits[o] = allBits[pn];
             for (; aq < askedHere.size() && askedHere[aq].first == pn; ++aq) askedId[askedHere[aq].second] = id;
