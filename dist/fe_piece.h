@@ -64,11 +64,18 @@ struct FePiece {
     FeShare share;
 };
 
-// The key of owned node i (FeShare::Owned).
-inline const Key& ownedKey(const FePiece& p, size_t i) {
-    const uint32_t k = p.share.owned.at[i];
-    const size_t n = p.model.mesh.nodes.size();
-    return k < n ? p.model.mesh.nodes[k] : p.share.owned.extraKeys[k - n];
+// The keys of the owned nodes (FeShare::Owned): keys[i] is owned node i's. The arrays'
+// pointers are held here, so that a loop writing through char* need not load them again
+// for every node.
+struct OwnedKeys {
+    const uint32_t* at;
+    const Key *nodes, *extra;
+    size_t n;
+    const Key& operator[](size_t i) const { return at[i] < n ? nodes[at[i]] : extra[at[i] - n]; }
+};
+inline OwnedKeys ownedKeys(const FePiece& p) {
+    return {p.share.owned.at.data(), p.model.mesh.nodes.data(), p.share.owned.extraKeys.data(),
+            p.model.mesh.nodes.size()};
 }
 
 // Collective: the kept region's non-manifold boundary edges over all ranks

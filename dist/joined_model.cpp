@@ -69,12 +69,17 @@ std::vector<SpreadArray> JoinedModel::arrays(const FePiece& p) {
     // Positions are made where the nodes are, as HexMesh::positionOf makes them (the same
     // double on any rank): rank 0 only places them.
     const double s = grid_.cellSize / double(int64_t(1) << unitShift_);
+    // (The packs read their arrays through local pointers: a store through char* may
+    // alias anything, so members would be loaded again for every item.)
     for (int a = 0; a < 3; ++a)
         out.push_back(SpreadArray::borrowed(sh.owned.ids.data(), sh.owned.ids.size(), sizeof(double),
-                                            packEach(sizeof(double), [&p, a, s, o0 = grid_.origin[size_t(a)]](size_t i, char* o) {
-                                                const double v = o0 + double(ownedKey(p, i)[a]) * s;
-                                                std::memcpy(o, &v, sizeof v);
-                                            })));
+                                            [&p, a, s, o0 = grid_.origin[size_t(a)]](size_t i0, size_t i1, char* o) {
+                                                const OwnedKeys keys = ownedKeys(p);
+                                                for (size_t i = i0; i < i1; ++i, o += sizeof(double)) {
+                                                    const double v = o0 + double(keys[i][a]) * s;
+                                                    std::memcpy(o, &v, sizeof v);
+                                                }
+                                            }));
     blockAt_ = out.size();
     const size_t idBytes = nodeIdBytes(wide_);
     const bool wide = wide_;
@@ -85,11 +90,15 @@ std::vector<SpreadArray> JoinedModel::arrays(const FePiece& p) {
         const uint64_t first = m.blocks[k].begin, count = m.blocks[k].count;
         const int64_t* ids = sh.hexIds.data() + first;
         out.push_back(SpreadArray::borrowed(ids, count, 8 * idBytes,
-                                            packEach(8 * idBytes, [&mesh, &sh, first, idBytes, wide, base](size_t i, char* o) {
-                                                const auto& hex = mesh.hexes[size_t(first + i)];
-                                                for (int v = 0; v < 8; ++v)
-                                                    putNodeId(o + size_t(v) * idBytes, sh.nodeIds[hex[size_t(v)]] + base, wide);
-                                            })));
+                                            [&mesh, &sh, first, idBytes, wide, base](size_t i0, size_t i1, char* o) {
+                                                const std::array<uint32_t, 8>* hexes = mesh.hexes.data() + first;
+                                                const int64_t* nodeIds = sh.nodeIds.data();
+                                                for (size_t i = i0; i < i1; ++i)
+                                                    for (const uint32_t n : hexes[i]) {
+                                                        putNodeId(o, nodeIds[n] + base, wide);
+                                                        o += idBytes;
+                                                    }
+                                            }));
         out.push_back(SpreadArray::borrowed(ids, count, 1, [&mesh, first](size_t i0, size_t i1, char* o) {
             for (size_t i = i0; i < i1; ++i) *o++ = char(mesh.level[size_t(first + i)]);
         }));
