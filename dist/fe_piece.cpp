@@ -93,7 +93,9 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
         throw InputError(std::string("--keep ") + keepName(keep) + " needs a level set to tell inside from outside");
     if (mode == BlockMode::Region && inside.size() != nh)
         throw InputError("--blocks region needs a level set to tell inside from outside");
-    auto isKept = [&](size_t h) { return keep == Keep::All || (keep == Keep::Inside) == (inside[h] != 0); };
+    // The pointer by value, for the pass over the hexes below.
+    const uint8_t* const insideAt = inside.data();
+    auto isKept = [keep, insideAt](size_t h) { return keep == Keep::All || (keep == Keep::Inside) == (insideAt[h] != 0); };
     const std::vector<int> peers = piecePeers(part);
     auto exchange = [&](std::map<int, Bytes>& out, const char* what) {
         return comm ? exchangeWithPeers(*comm, peers, out, what) : std::vector<Bytes>{};
@@ -139,11 +141,18 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
     // 6, whose faces may lie on the cut.
     BigVector<uint8_t> usedHere(nn, 0);
     std::vector<uint32_t> nearCut;
-    for (size_t h = 0; h < nh; ++h) {
-        const auto& c = mesh.hexes[h];
-        if (isKept(h))
-            for (uint32_t n : c) usedHere[n] = 1;
-        if (mayFaceTheCut(c, sharing.data())) nearCut.push_back(uint32_t(h));
+    {
+        // Through local pointers and a copy of the hex: a byte stored may alias anything,
+        // so the vectors' pointers and the hex would be loaded again after each one.
+        uint8_t* const used = usedHere.data();
+        const std::array<uint32_t, 8>* const hexes = mesh.hexes.data();
+        const uint8_t* const shared = sharing.data();
+        for (size_t h = 0; h < nh; ++h) {
+            const std::array<uint32_t, 8> c = hexes[h];
+            if (isKept(h))
+                for (uint32_t n : c) used[n] = 1;
+            if (mayFaceTheCut(c, shared)) nearCut.push_back(uint32_t(h));
+        }
     }
     const std::vector<CutFace> cut = matchCutFaces(part, piece, sharing, [&](size_t h) { return isKept(h); }, &nearCut);
     release(&nearCut);
