@@ -389,15 +389,17 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
     Buffer buf[2];
     buf[0].wideInts = buf[1].wideInts = wide;
     if (!steps.empty()) steps[0].stream->prepare(buf[0], steps[0].begin, steps[0].n);
+    auto prepareAfter = [&](size_t k) {
+        if (k + 1 < steps.size()) steps[k + 1].stream->prepare(buf[(k + 1) & 1], steps[k + 1].begin, steps[k + 1].n);
+    };
     for (size_t k = 0; k < steps.size(); ++k) {
         if (!arrays.overlap) {
             steps[k].stream->put(buf[k & 1], steps[k].begin, steps[k].n);
-            if (k + 1 < steps.size()) steps[k + 1].stream->prepare(buf[(k + 1) & 1], steps[k + 1].begin, steps[k + 1].n);
+            prepareAfter(k);
             continue;
         }
         tbb::task_group next;
-        if (k + 1 < steps.size())
-            next.run([&] { steps[k + 1].stream->prepare(buf[(k + 1) & 1], steps[k + 1].begin, steps[k + 1].n); });
+        next.run([&] { prepareAfter(k); });
         try {
             steps[k].stream->put(buf[k & 1], steps[k].begin, steps[k].n);
         } catch (...) {
