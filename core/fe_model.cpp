@@ -346,7 +346,7 @@ FeModel build(Refined r, const std::vector<uint8_t>& inside, Keep keep, BlockMod
         if (!allNodes)
             tbb::parallel_for(size_t(0), size_t(kept), [&](size_t h) {
                 for (uint32_t& n : hexes[h])
-                    if (n >= first) n = renumber[n - first];
+                    if (n >= first) n = newIndex(n);  // written only where it changes
             });
         m.mesh.hexes = std::move(hexes);
     } else {
