@@ -36,14 +36,33 @@ size_t JoinedModel::arrayOf(Field f, size_t k) const {
     return f == Field::Position ? k : blockAt_ + 4 * k + (size_t(f) - size_t(Field::Connectivity));
 }
 
-void JoinedModel::plan(const std::vector<std::pair<Field, size_t>>& reads, uint64_t window) {
+void JoinedModel::plan(const std::vector<Read>& reads) {
     std::vector<OrderedGather::DenseRead> r;
-    for (const auto& [f, k] : reads) {
-        if (f == Field::Position) r.push_back({arrayOf(f, k), 0, uint64_t(nodes)});
-        else r.push_back({arrayOf(f, k), blocks[k].begin, blocks[k].begin + blocks[k].count});
+    uint64_t window = 1;  // each read is one window
+    for (const Read& q : reads) {
+        const uint64_t lo = q.field == Field::Position ? q.b0 : blocks[q.index].begin + q.b0;
+        r.push_back({arrayOf(q.field, q.index), lo, lo + q.n});
+        window = std::max(window, q.n);
     }
     gather_.plan(std::move(r), window);
 }
+
+namespace {
+
+// Hexes [i0, i1)'s node ids (+ base), 8 per hex in the width T: each hex's built in a
+// local array and stored at once. Stored id by id through char*, each store may alias
+// the arrays, and the pack of the 96^3 shell's rank 0 took 1.6 times as long.
+template <typename T>
+void packHexes(const std::array<uint32_t, 8>* hexes, const int64_t* nodeIds, int64_t base, size_t i0, size_t i1, char* o) {
+    for (size_t i = i0; i < i1; ++i, o += 8 * sizeof(T)) {
+        const std::array<uint32_t, 8> c = hexes[i];
+        T v[8];
+        for (size_t k = 0; k < 8; ++k) v[k] = T(nodeIds[c[k]] + base);
+        std::memcpy(o, v, sizeof v);
+    }
+}
+
+}  // namespace
 
 // The piece's items, array by array in the same order on every rank: the three
 // coordinates, per block its connectivity, levels, templates and scaled Jacobians, then
@@ -90,14 +109,11 @@ std::vector<SpreadArray> JoinedModel::arrays(const FePiece& p) {
         const uint64_t first = m.blocks[k].begin, count = m.blocks[k].count;
         const int64_t* ids = sh.hexIds.data() + first;
         out.push_back(SpreadArray::borrowed(ids, count, 8 * idBytes,
-                                            [&mesh, &sh, first, idBytes, wide, base](size_t i0, size_t i1, char* o) {
+                                            [&mesh, &sh, first, wide, base](size_t i0, size_t i1, char* o) {
                                                 const std::array<uint32_t, 8>* hexes = mesh.hexes.data() + first;
                                                 const int64_t* nodeIds = sh.nodeIds.data();
-                                                for (size_t i = i0; i < i1; ++i)
-                                                    for (const uint32_t n : hexes[i]) {
-                                                        putNodeId(o, nodeIds[n] + base, wide);
-                                                        o += idBytes;
-                                                    }
+                                                if (wide) packHexes<int64_t>(hexes, nodeIds, base, i0, i1, o);
+                                                else packHexes<int32_t>(hexes, nodeIds, base, i0, i1, o);
                                             }));
         out.push_back(SpreadArray::borrowed(ids, count, 1, [&mesh, first](size_t i0, size_t i1, char* o) {
             for (size_t i = i0; i < i1; ++i) *o++ = char(mesh.level[size_t(first + i)]);

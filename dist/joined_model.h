@@ -61,6 +61,9 @@ public:
     void serve() { gather_.serve(); }
     void finish() { gather_.finish(); }
     int64_t peakWindowBytes() const { return gather_.peakWindowBytes(); }
+    // Rank 0 of a distributed run: every dense read but the first was asked ahead (the
+    // reads followed the plan).
+    bool readAsPlanned() const { return gather_.fetchesAskedAhead() + 1 >= gather_.denseFetches(); }
 
     // The whole model's sizes, blocks (begin and count in the whole) and set sizes, on
     // every rank.
@@ -88,11 +91,16 @@ public:
     const uint64_t* sideSet(size_t set, uint64_t n);
     void restartSideSet(size_t set);  // read it again from its first entry
 
-    // Rank 0: the dense reads to come, in order, each in full by windows of `window`
-    // items, so that the others pack each next window, across arrays, while rank 0
-    // writes (OrderedGather::plan). The index is the axis or the block.
+    // Rank 0: the dense reads to come, in order, so that the others pack each next one,
+    // across arrays, while rank 0 writes (OrderedGather::plan). The index is the axis or
+    // the block; b0 a node, or a hex of the block, as the calls above take them.
     enum class Field { Position, Connectivity, Level, Template, ScaledJacobian };
-    void plan(const std::vector<std::pair<Field, size_t>>& reads, uint64_t window);
+    struct Read {
+        Field field;
+        size_t index;
+        uint64_t b0, n;
+    };
+    void plan(const std::vector<Read>& reads);
 
 private:
     std::vector<SpreadArray> arrays(const FePiece& p);

@@ -225,6 +225,7 @@ void OrderedGather::fetch(size_t a, uint64_t lo, uint64_t hi, std::vector<uint64
 }
 
 void OrderedGather::fetchDense(size_t a, uint64_t lo, uint64_t hi, char* items) {
+    ++denseFetches_;
     ask({a, lo, hi, true});
     const SpreadArray& s = arrays_[a];
     const size_t w = s.itemBytes;

@@ -93,6 +93,7 @@ public:
     int64_t peakWindowBytes() const { return peak_; }
     // Rank 0: the fetches whose window had been asked ahead (the others packed it early).
     int64_t fetchesAskedAhead() const { return askedAhead_; }
+    int64_t denseFetches() const { return denseFetches_; }  // rank 0: fetchDense calls
 
 private:
     struct Request {
@@ -121,7 +122,7 @@ private:
     std::vector<DenseRead> plan_;
     uint64_t planWindow_ = 0;
     size_t planAt_ = 0;  // the plan's read that the last planned request was in
-    int64_t peak_ = 0, askedAhead_ = 0;
+    int64_t peak_ = 0, askedAhead_ = 0, denseFetches_ = 0;
     // Kept from window to window, so that a window takes no new pages: the other ranks'
     // replies on rank 0 (in rank order; Comm::exchangeInto lets a buffer go once it is
     // twice its message's size, so that rank 0 does not keep one per rank at its largest

@@ -194,13 +194,21 @@ struct Ints {
     }
 };
 
+// A chunk of an array with an item for every node or every hex of a block.
+struct DenseChunk {
+    enum Kind { Coordinate, Connectivity, Variable } kind;
+    size_t index;  // the axis, or the block
+    int var;       // Variable: which
+    uint64_t b0, n;
+};
+
 // Where item [b0, b0 + n) of each array comes from: the model in memory, or the ranks'
 // pieces. Values are Exodus', 1-based.
 struct ExodusArrays {
     std::function<void(int axis, uint64_t b0, uint64_t n, double*)> coords;
-    // Optional: told the chunk size before the arrays are read, in this order: the
-    // coordinates by axis, each block's connectivity, each block's three variables.
-    std::function<void(uint64_t chunk)> plan;
+    // Optional: told, before any array is read, the chunks of the coordinates,
+    // connectivity and variables in the order they will be read.
+    std::function<void(const std::vector<DenseChunk>&)> plan;
     std::function<void(size_t block, uint64_t b0, uint64_t n, Ints)> conn;  // 8 per hex
     std::function<void(size_t set, uint64_t b0, uint64_t n, Ints)> nodeSet;
     std::function<void(size_t set, uint64_t b0, uint64_t n, Ints elems, Ints sides)> sideSet;
@@ -297,6 +305,8 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
     struct Stream {
         uint64_t count;
         std::function<void(Buffer&, uint64_t, uint64_t)> prepare, put;  // items [begin, begin + n)
+        bool dense = false;  // an item per node or per hex of a block: `chunk` says which
+        DenseChunk chunk{};  // its kind, index and variable
     };
     std::vector<Stream> streams;
     for (int a = 0; a < 3; ++a)
@@ -310,14 +320,18 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
                                check(ex_put_partial_coord(exo, int64_t(b0 + 1), int64_t(n), a == 0 ? v : nullptr,
                                                           a == 1 ? v : nullptr, a == 2 ? v : nullptr),
                                      "coordinates", path);
-                           }});
+                           },
+                           true,
+                           {DenseChunk::Coordinate, size_t(a), 0, 0, 0}});
     for (size_t k = 0; k < L.blocks.size(); ++k) {
         const ElementBlock& b = L.blocks[k];
         streams.push_back({b.count, [&, k](Buffer& x, uint64_t b0, uint64_t n) { arrays.conn(k, b0, n, x.ints(n * 8, false)); },
                            [&](Buffer& x, uint64_t b0, uint64_t n) {
                                check(ex_put_partial_elem_conn(exo, b.id, int64_t(b0 + 1), int64_t(n), x.ptr(false)),
                                      "connectivity of " + b.name, path);
-                           }});
+                           },
+                           true,
+                           {DenseChunk::Connectivity, k, 0, 0, 0}});
     }
     // The element variables are HDF5-chunked (they run over time steps), a chunk per
     // block and step of up to about 10 MB. With a chunk cache, HDF5 builds each chunk in
@@ -352,7 +366,9 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
                                    check(ex_put_partial_var(exo, 1, EX_ELEM_BLOCK, var + 1, b.id, int64_t(b0 + 1),
                                                             int64_t(n), x.real.data()),
                                          "element variable", path);
-                               }});
+                               },
+                               true,
+                               {DenseChunk::Variable, k, var, 0, 0}});
         }
     // The sets last: every dense array (coordinates, connectivity, variables) then comes
     // in one run, which a joined write reads ahead of across arrays (arrays.plan).
@@ -383,9 +399,25 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
         uint64_t begin, n;
     };
     std::vector<Step> steps;
-    for (const Stream& st : streams)
-        for (uint64_t b0 = 0; b0 < st.count; b0 += chunk) steps.push_back({&st, b0, std::min(chunk, st.count - b0)});
-    if (arrays.plan) arrays.plan(chunk);
+    auto addStep = [&](const Stream& st, uint64_t b0) { steps.push_back({&st, b0, std::min(chunk, st.count - b0)}); };
+    // The coordinates chunk by chunk, x, y and z of a chunk in turn: all three are made
+    // from the same node keys (24 bytes a node), which y and z so find in cache. Axis
+    // after axis, each read them all from memory again.
+    for (uint64_t b0 = 0; b0 < uint64_t(L.nodes); b0 += chunk)
+        for (size_t a = 0; a < 3; ++a) addStep(streams[a], b0);
+    for (size_t k = 3; k < streams.size(); ++k)
+        for (uint64_t b0 = 0; b0 < streams[k].count; b0 += chunk) addStep(streams[k], b0);
+    if (arrays.plan) {
+        std::vector<DenseChunk> dense;
+        for (const Step& st : steps)
+            if (st.stream->dense) {
+                DenseChunk c = st.stream->chunk;
+                c.b0 = st.begin;
+                c.n = st.n;
+                dense.push_back(c);
+            }
+        arrays.plan(dense);
+    }
     Buffer buf[2];
     buf[0].wideInts = buf[1].wideInts = wide;
     if (!steps.empty()) steps[0].stream->prepare(buf[0], steps[0].begin, steps[0].n);
@@ -493,14 +525,17 @@ int64_t writeExodusJoined(const std::string& path, const dist::FePiece& fe, cons
     ExodusArrays arrays;
     arrays.overlap = comm != nullptr;
     arrays.coords = [&](int a, uint64_t b0, uint64_t n, double* out) { j.nodePositions(a, b0, n, out); };
-    arrays.plan = [&](uint64_t chunk) {
+    arrays.plan = [&](const std::vector<DenseChunk>& chunks) {
         using F = dist::JoinedModel::Field;
-        std::vector<std::pair<F, size_t>> reads;
-        for (size_t a = 0; a < 3; ++a) reads.push_back({F::Position, a});
-        for (size_t k = 0; k < j.blocks.size(); ++k) reads.push_back({F::Connectivity, k});
-        for (size_t k = 0; k < j.blocks.size(); ++k)
-            for (F f : {F::Level, F::Template, F::ScaledJacobian}) reads.push_back({f, k});
-        j.plan(reads, chunk);
+        const F vars[3] = {F::Level, F::Template, F::ScaledJacobian};
+        std::vector<dist::JoinedModel::Read> reads;
+        for (const DenseChunk& c : chunks) {
+            const F f = c.kind == DenseChunk::Coordinate ? F::Position
+                        : c.kind == DenseChunk::Connectivity ? F::Connectivity
+                                                             : vars[c.var];
+            reads.push_back({f, c.index, c.b0, c.n});
+        }
+        j.plan(reads);
     };
     // The ids arrive 1-based in the buffer's own width (both follow `wide`).
     arrays.conn = [&](size_t k, uint64_t b0, uint64_t n, Ints out) {
@@ -529,6 +564,9 @@ int64_t writeExodusJoined(const std::string& path, const dist::FePiece& fe, cons
     };
     writeExodusFile(path, L, arrays, info, nullptr);
     j.finish();
+    // Off the plan the file is the same, but every window waits for the others' packing.
+    if (comm && comm->size() > 1 && !j.readAsPlanned())
+        throw InternalError("Exodus: the joined write read its arrays in another order than it planned");
     return j.peakWindowBytes();
 }
 
