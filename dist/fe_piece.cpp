@@ -112,13 +112,24 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
     // ordered scan of the runs gives each run's first id per block and the blocks' sizes.
     std::vector<int64_t> runKeys, runCounts;
     std::vector<size_t> runStart;  // the piece hex each run starts at
-    for (size_t h = 0; h < nh; ++h) {
-        if (h == 0 || piece.hexIds[h] != piece.hexIds[h - 1] + 1) {
-            runKeys.push_back(piece.hexIds[h]);
-            runStart.push_back(h);
-            runCounts.resize(runCounts.size() + nBlocks, 0);
+    {
+        // Each run's tallies are kept in a local array, added to runCounts when it ends:
+        // incremented in memory, each hex's count waits on the previous hex's store.
+        std::vector<int64_t> tally(nBlocks, 0);
+        auto flush = [&] {
+            runCounts.insert(runCounts.end(), tally.begin(), tally.end());
+            std::fill(tally.begin(), tally.end(), 0);
+        };
+        const int64_t* const ids = piece.hexIds.data();
+        for (size_t h = 0; h < nh; ++h) {
+            if (h == 0 || ids[h] != ids[h - 1] + 1) {
+                if (h > 0) flush();
+                runKeys.push_back(ids[h]);
+                runStart.push_back(h);
+            }
+            if (isKept(h)) ++tally[blockOf(h)];
         }
-        if (isKept(h)) ++runCounts[(runKeys.size() - 1) * nBlocks + blockOf(h)];
+        if (nh > 0) flush();
     }
     std::vector<int64_t> blockTotals;
     std::vector<int64_t> runNext = orderedScan(part, runKeys, runCounts, nBlocks, blockTotals);  // per run and block
@@ -202,11 +213,17 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
         uint64_t covered = 0;
         for (const ElementBlock& eb : m.blocks) {
             const size_t b = size_t(eb.id - 1);
+            // The run's next id in a register: a block meets each run once, in order.
             size_t run = 0;
+            int64_t next = runNext.empty() ? 0 : runNext[b];
+            int64_t* const ids = sh.hexIds.data();
             for (uint64_t i = eb.begin; i < eb.begin + eb.count; ++i) {
                 const size_t h = sameHexes ? size_t(i) : size_t(ctx.hexOrder[i]);
-                while (run + 1 < runStart.size() && runStart[run + 1] <= h) ++run;
-                sh.hexIds[i] = blockBegin[b] + runNext[run * nBlocks + b]++;
+                if (run + 1 < runStart.size() && runStart[run + 1] <= h) {
+                    while (run + 1 < runStart.size() && runStart[run + 1] <= h) ++run;
+                    next = runNext[run * nBlocks + b];
+                }
+                ids[i] = blockBegin[b] + next++;
             }
             covered += eb.count;
         }
