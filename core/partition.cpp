@@ -37,6 +37,12 @@ Partition Partition::whole(const std::array<int64_t, 3>& dims) {
     return p;
 }
 
+int64_t Partition::ghostCellsAt(int L) const {
+    if (L <= 0) return ghostCells;
+    const int64_t reach = L >= 2 ? 1 : 2;  // 3 cells of level L, in base cells rounded up
+    return std::min(ghostCells, 1 + reach);
+}
+
 std::vector<int> Partition::ranksMeeting(const CellBox& box) const {
     std::vector<int> out;
     for (size_t r = 0; r < boxes.size(); ++r)
@@ -148,13 +154,13 @@ void unpackVoxels(const Bytes& b, const CoordBBox& allowed, MaskTree& into, int 
 
 MarkSync::MarkSync(const Partition& part, int L) : part_(part) {
     ownedNodes_ = ownedNodesAt(part.owned(), L, part.dims);
-    const CellBox ghost = part.ghost();
+    const CellBox ghost = part.ghost(L);
     // Ranks whose ghost holds nodes this rank owns, or whose owned nodes are in this
     // rank's ghost: with boxes grown alike, the same set.
     peers_ = part.ranksMeeting(grown(ghost, 1, part.dims));
     for (int r : peers_) {
         const CellBox& b = part.boxes[size_t(r)];
-        peerGhost_.push_back(allNodesAt(part.ghostOf(r), L));
+        peerGhost_.push_back(allNodesAt(part.ghostOf(r, L), L));
         peerOwned_.push_back(ownedNodesAt(b, L, part.dims));
     }
 }

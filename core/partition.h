@@ -25,8 +25,9 @@
 //              of their final cells within 1 base cell of a neighbour's box, and a rank
 //              needs the patterns of those ghost cells.
 // So the owned cells and the ghost cells within 1 base cell of them are exact with a
-// ghost of 1 + 3 = 4 base cells at level 0 (at level L > 0, 1 + 3 / 2^L rounded up), the
-// regions' targets reaching 3 more. The tests' cases needed a ghost of 1, and with the
+// ghost of 1 + 3 = 4 base cells at level 0 and, at level L > 0, 1 + 3 / 2^L rounded up
+// (3, then 2: Partition::ghostCellsAt, each level's cells, regions and marks clipped to
+// it), the regions' targets reaching 3 more. The tests' cases needed a ghost of 1, and with the
 // regions' targets reaching 2 beyond it some broke
 // (Distributed.AGhostThinnerThanItsStagesNeedBreaksTheMesh): the regions' 3 are tight,
 // the stages' 4 a bound for chains of stencils that random targets rarely line up.
@@ -91,6 +92,12 @@ struct Partition {
     const CellBox& owned() const { return boxes[size_t(rank)]; }
     CellBox ghostOf(int r) const { return grown(boxes[size_t(r)], ghostCells, dims); }
     CellBox ghost() const { return ghostOf(rank); }
+    // The ghost a level's stages work over (see the top): ghostCells at level 0, and at a
+    // finer level L no more than 1 + 3 / 2^L base cells rounded up (3, then 2), which
+    // leaves out of the marking and synthesis the sheet that only level 0 needs.
+    int64_t ghostCellsAt(int L) const;
+    CellBox ghostOf(int r, int L) const { return grown(boxes[size_t(r)], ghostCellsAt(L), dims); }
+    CellBox ghost(int L) const { return ghostOf(rank, L); }
     // Ranks other than this one whose owned box meets `box` (base cells).
     std::vector<int> ranksMeeting(const CellBox& box) const;
 };

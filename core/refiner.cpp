@@ -816,7 +816,7 @@ RefineOutput refineImpl(const GridSpec& grid, const RefinementTargets& targetsIn
     LevelRegions regions = computeRegions(grid, dist ? clipped : targetsIn, opt.paddingFineLayers);
     if (dist)
         for (int L = 0; L < regions.levels; ++L) {
-            const CoordBBox ghost = cellBoxAt(part.ghost(), L);
+            const CoordBBox ghost = cellBoxAt(part.ghost(L), L);
             regions.split[size_t(L)] = clippedTo(*regions.split[size_t(L)], ghost);
             regions.required[size_t(L)] = clippedTo(*regions.required[size_t(L)], ghost);
         }
@@ -892,7 +892,11 @@ RefineOutput refineImpl(const GridSpec& grid, const RefinementTargets& targetsIn
                 }
             });
         }
-        if (L < N) domainCells = upsample(*regions.split[size_t(L)]);
+        if (L < N) {
+            domainCells = upsample(*regions.split[size_t(L)]);
+            if (dist && part.ghostCellsAt(L + 1) < part.ghostCellsAt(L))  // the finer level's thinner ghost
+                domainCells = clippedTo(*domainCells, cellBoxAt(part.ghost(L + 1), L + 1));
+        }
         clock.lap("assembly: cells");
     }
 
