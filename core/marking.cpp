@@ -29,10 +29,19 @@ MaskTree::Ptr mergeLocals(tbb::enumerable_thread_specific<MaskTree>& locals) {
 
 class Pass {
 public:
-    Pass(const LevelDomain& dom, int d, const RefineOptions& opt) : dom_(dom), d_(d), opt_(opt) {
+    // `near`, on a rank: the nodes whose marks it computes (its own, and those within one
+    // node, whose faces reach them). The others' marks are received (core/partition.h).
+    Pass(const LevelDomain& dom, int d, const RefineOptions& opt, const CoordBBox* near)
+        : dom_(dom), d_(d), opt_(opt), near_(near) {
         b_ = (d + 1) % 3;
         c_ = (d + 2) % 3;
     }
+
+    // Whether a leaf or a voxel holds work for this rank (a region cell c marks the nodes
+    // of its face, c to c + 1; a candidate node n the corners of the faces around it,
+    // n - 1 to n + 1).
+    bool near(const CoordBBox& leafBox) const { return !near_ || near_->hasOverlap(leafBox); }
+    bool near(const Coord& c) const { return !near_ || near_->isInside(c); }
 
     bool cellInDomain(const Coord& c, Acc* parent) const {
         for (int a = 0; a < 3; ++a)
@@ -104,14 +113,17 @@ public:
         tbb::enumerable_thread_specific<MaskTree> locals(false);
         tbb::parallel_for(lm.leafRange(), [&](const auto& range) {
             WAcc acc(locals.local());
-            for (auto leaf = range.begin(); leaf; ++leaf)
+            for (auto leaf = range.begin(); leaf; ++leaf) {
+                if (!near(leaf->getNodeBoundingBox())) continue;
                 for (auto it = leaf->cbeginValueOn(); it; ++it) {
                     const Coord c = it.getCoord();
+                    if (!near(c)) continue;
                     const int64_t p = c[d_] | 1;
                     if (p == dom_.cells[d_] && !opt_.oneSidedBoundaryPlane) continue;
                     for (int db = 0; db < 2; ++db)
                         for (int dc = 0; dc < 2; ++dc) acc.setValueOn(make(d_, p, c[b_] + db, c[c_] + dc));
                 }
+            }
         });
         return mergeLocals(locals);
     }
@@ -125,14 +137,16 @@ public:
             std::unique_ptr<Acc> parent;
             if (dom_.parentSplit) parent = std::make_unique<Acc>(*dom_.parentSplit);
             WAcc add(locals.local());
-            for (auto leaf = range.begin(); leaf; ++leaf)
+            for (auto leaf = range.begin(); leaf; ++leaf) {
+                if (!near(leaf->getNodeBoundingBox())) continue;
                 for (auto it = leaf->cbeginValueOn(); it; ++it) {
                     const Coord n = it.getCoord();
-                    if (!(n[d_] & 1)) continue;
+                    if (!(n[d_] & 1) || !near(n)) continue;
                     for (int db = -1; db <= 0; ++db)
                         for (int dc = -1; dc <= 0; ++dc)
                             fixFace(n[d_], n[b_] + db, n[c_] + dc, acc, parent.get(), add);
                 }
+            }
         });
         auto out = mergeLocals(locals);
         out->topologyDifference(nodes);
@@ -194,6 +208,7 @@ private:
     const LevelDomain& dom_;
     int d_, b_, c_;
     const RefineOptions& opt_;
+    const CoordBBox* near_;
 };
 
 }  // namespace
@@ -208,8 +223,10 @@ LevelMarks markLevel(const LevelDomain& domain, const MaskTree& split, const Ref
     auto owned = [&](const MaskTree& nodes) {
         return dist ? countIn(nodes, ownedNodes) : int64_t(nodes.activeVoxelCount());
     };
+    CoordBBox near = ownedNodes;
+    near.expand(1);
     for (int d = 0; d < 3; ++d) {
-        Pass pass(domain, d, options);
+        Pass pass(domain, d, options, dist ? &near : nullptr);
         MaskTree::Ptr nodes = pass.initialMarks(*out.region[d]);
         std::unique_ptr<MarkSync> sync;
         if (dist) {
