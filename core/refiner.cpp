@@ -157,6 +157,16 @@ Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks
     const uint32_t cube = table.cube(L == 0);
     syn.pattern.assign(syn.cells.size(), cube);
 
+    // On a rank, pass d is made only where it is read: the assembly reads the final
+    // patterns 1 base cell around the owned cells, and a pass reads the previous one's
+    // patterns 1 cell around (the propagation), so pass d out to 1 base cell + 2 - d
+    // cells. The ghost beyond is there for the marks and regions those cells read.
+    CoordBBox upTo[3];
+    for (int d = 0; d < 3 && ownedCells; ++d) {
+        upTo[d] = *ownedCells;
+        if (!upTo[d].empty()) upTo[d].expand((1 << L) + 2 - d);
+    }
+    auto made = [&](int d, const Coord& c) { return !ownedCells || upTo[d].isInside(c); };
     tbb::combinable<int64_t> threes([] { return int64_t(0); }), gathered([] { return int64_t(0); });
     tbb::enumerable_thread_specific<LocalTransitions> transitions([&] { return LocalTransitions(table); });
     for (int d = 0; d < 3; ++d) {
@@ -196,7 +206,7 @@ Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks
             LocalTransitions& local = transitions.local();
             for (size_t i = r.begin(); i != r.end(); ++i) {
                 const Coord c = syn.cells[i];
-                if (!regNext.isValueOn(c)) continue;  // not touched yet in this level
+                if (!made(d, c) || !regNext.isValueOn(c)) continue;  // not read, or not touched yet in this level
                 const bool counted = !ownedCells || ownedCells->isInside(c);  // each cell by one rank
                 const int side = sideOf(c, d);
                 const int sheet = sheetIndex(d, side);
@@ -291,7 +301,7 @@ Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks
         [&](const auto& r, size_t first) {
             MAcc inSplit(split);
             for (size_t i = r.begin(); i != r.end() && i < first; ++i)
-                if (!eight[syn.pattern[i]] && inSplit.isValueOn(syn.cells[i])) return i;
+                if (!eight[syn.pattern[i]] && made(2, syn.cells[i]) && inSplit.isValueOn(syn.cells[i])) return i;
             return first;
         },
         [](size_t a, size_t b) { return std::min(a, b); });
