@@ -84,7 +84,7 @@ std::vector<int64_t> orderedScan(const Partition& part, const std::vector<int64_
 // With `own` (the piece itself), the model takes the piece's mesh arrays over: nothing
 // below the model's build reads them.
 FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, const std::vector<int64_t>& foreign,
-              const std::vector<uint8_t>& inside, Keep keep, BlockMode mode) {
+              const std::vector<uint8_t>& inside, Keep keep, BlockMode mode, bool maps) {
     const HexMesh& mesh = piece.mesh;
     const size_t nh = mesh.hexCount(), nn = mesh.nodes.size();
     const int me = part.rank, u = mesh.unitShift;
@@ -152,6 +152,9 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
     // 6, whose faces may lie on the cut.
     BigVector<uint8_t> usedHere(nn, 0);
     std::vector<uint32_t> nearCut;
+    // With every hex kept no face across the cut bounds the kept region, and without
+    // communication maps the faces across are not listed: none are matched.
+    const bool matchCut = maps || keep != Keep::All;
     {
         // Through local pointers and a copy of the hex: a byte stored may alias anything,
         // so the vectors' pointers and the hex would be loaded again after each one.
@@ -162,10 +165,11 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
             const std::array<uint32_t, 8> c = hexes[h];
             if (isKept(h))
                 for (uint32_t n : c) used[n] = 1;
-            if (mayFaceTheCut(c, shared)) nearCut.push_back(uint32_t(h));
+            if (matchCut && mayFaceTheCut(c, shared)) nearCut.push_back(uint32_t(h));
         }
     }
-    const std::vector<CutFace> cut = matchCutFaces(part, piece, sharing, [&](size_t h) { return isKept(h); }, &nearCut);
+    const std::vector<CutFace> cut =
+        matchCut ? matchCutFaces(part, piece, sharing, [&](size_t h) { return isKept(h); }, &nearCut) : std::vector<CutFace>{};
     release(&nearCut);
     FePieceContext ctx;
     ctx.blocks.resize(nBlocks);
@@ -176,7 +180,9 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
             throw InternalError("the mesh is not conformal at rank " + std::to_string(me) + "'s cut: a face of hex " +
                                 std::to_string(piece.hexIds[c.hex]) + " has no partner on any rank");
         if (!isKept(c.hex)) continue;
-        if (c.keptThere) keptAcross.push_back(&c);
+        if (c.keptThere) {
+            if (maps) keptAcross.push_back(&c);
+        }
         else ctx.cutSurface.push_back({c.hex, c.face});
     }
     std::sort(ctx.cutSurface.begin(), ctx.cutSurface.end());
@@ -442,13 +448,13 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
 }  // namespace
 
 FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::vector<int64_t>& foreign,
-                     const std::vector<uint8_t>& inside, Keep keep, BlockMode blocks) {
-    return build(part, piece, nullptr, foreign, inside, keep, blocks);
+                     const std::vector<uint8_t>& inside, Keep keep, BlockMode blocks, bool maps) {
+    return build(part, piece, nullptr, foreign, inside, keep, blocks, maps);
 }
 
 FePiece buildFePiece(const Partition& part, MeshPiece&& piece, const std::vector<int64_t>& foreign,
-                     const std::vector<uint8_t>& inside, Keep keep, BlockMode blocks) {
-    return build(part, piece, &piece, foreign, inside, keep, blocks);  // the model frees the piece's mesh
+                     const std::vector<uint8_t>& inside, Keep keep, BlockMode blocks, bool maps) {
+    return build(part, piece, &piece, foreign, inside, keep, blocks, maps);  // the model frees the piece's mesh
 }
 
 NonManifoldAll nonManifoldEdges(const Partition& part, const FePiece& p) {

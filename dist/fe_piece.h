@@ -90,12 +90,14 @@ struct NonManifoldAll {
 NonManifoldAll nonManifoldEdges(const Partition& part, const FePiece& piece);
 
 // `piece` is dist::pieceOf a rank's part, `inside` per piece hex as for buildFeModel;
-// `foreign` are the part's foreignIds.
+// `foreign` are the part's foreignIds. Without `maps` (no per-rank file to write), the
+// element communication maps are left empty, and with every hex kept the faces on the
+// cut are not matched at all (exchange 1): none of them bounds the kept region.
 FePiece buildFePiece(const Partition& part, const MeshPiece& piece, const std::vector<int64_t>& foreign,
-                     const std::vector<uint8_t>& inside, Keep keep, BlockMode blocks);
+                     const std::vector<uint8_t>& inside, Keep keep, BlockMode blocks, bool maps = true);
 // The same, the model taking the piece's mesh and scaled Jacobians over (freed as they
 // are copied: the rank's peak holds one copy of its mesh, not two); its ids stay.
 FePiece buildFePiece(const Partition& part, MeshPiece&& piece, const std::vector<int64_t>& foreign,
-                     const std::vector<uint8_t>& inside, Keep keep, BlockMode blocks);
+                     const std::vector<uint8_t>& inside, Keep keep, BlockMode blocks, bool maps = true);
 
 }  // namespace hexrefine::dist

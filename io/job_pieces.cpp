@@ -162,8 +162,10 @@ std::optional<dist::FePiece> writeRankFiles(const JobSpec& s, const JobInput& in
     if (!sets.empty() || wantFe) {  // collective
         t0 = Clock::now();
         // The .pvtu pieces below read the piece; otherwise the model takes its mesh over.
-        fe = pvtus.empty() ? dist::buildFePiece(part, std::move(piece), out.foreignIds, inside, s.keep, s.blocks)
-                           : dist::buildFePiece(part, piece, out.foreignIds, inside, s.keep, s.blocks);
+        // Communication maps for the per-rank Exodus files only.
+        const bool maps = !sets.empty();
+        fe = pvtus.empty() ? dist::buildFePiece(part, std::move(piece), out.foreignIds, inside, s.keep, s.blocks, maps)
+                           : dist::buildFePiece(part, piece, out.foreignIds, inside, s.keep, s.blocks, maps);
         log.phase("rank's FE piece", t0);
         const FeWriteInfo info = feWriteInfo(s, sum, in.grid);
         for (const std::string& o : sets) {

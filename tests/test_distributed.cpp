@@ -629,10 +629,21 @@ TEST(Distributed, FePiecesMakeTheSerialFeModel) {
             }
             const std::vector<uint8_t> in = insideSphere(piece.mesh, centre8, r8);
             pieces[size_t(comm.rank())] = dist::buildFePiece(part, piece, out.foreignIds, in, keep, mode);
-            {  // the FE piece that takes the piece's mesh over is the same
+            {  // the FE piece that takes the piece's mesh over is the same; made without the
+               // communication maps (a joined file's), it lacks only the element maps
                 dist::MeshPiece copy = piece;
-                const dist::FePiece moved = dist::buildFePiece(part, std::move(copy), out.foreignIds, in, keep, mode);
+                const dist::FePiece moved =
+                    dist::buildFePiece(part, std::move(copy), out.foreignIds, in, keep, mode, false);
                 const dist::FePiece& p = pieces[size_t(comm.rank())];
+                bool sameSets = moved.model.sideSets.size() == p.model.sideSets.size() &&
+                                moved.model.nodeSets.size() == p.model.nodeSets.size();
+                for (size_t k = 0; sameSets && k < p.model.sideSets.size(); ++k)
+                    sameSets = moved.model.sideSets[k].sides == p.model.sideSets[k].sides;
+                for (size_t k = 0; sameSets && k < p.model.nodeSets.size(); ++k)
+                    sameSets = moved.model.nodeSets[k].nodes == p.model.nodeSets[k].nodes;
+                EXPECT_TRUE(sameSets && moved.share.faceMaps.empty() && moved.share.sideSetCounts == p.share.sideSetCounts &&
+                            moved.share.nodeMaps.size() == p.share.nodeMaps.size())
+                    << what << " rank " << comm.rank() << ": the FE piece without maps";
                 EXPECT_TRUE(moved.model.mesh.nodes == p.model.mesh.nodes && moved.model.mesh.hexes == p.model.mesh.hexes &&
                             moved.model.mesh.level == p.model.mesh.level &&
                             moved.model.mesh.origin == p.model.mesh.origin &&
