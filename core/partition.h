@@ -27,8 +27,8 @@
 // So the owned cells and the ghost cells within 1 base cell of them are exact with a
 // ghost of 1 + 3 = 4 base cells at level 0 and, at level L > 0, 1 + 3 / 2^L rounded up
 // (3, then 2: Partition::ghostCellsAt, each level's cells, regions and marks clipped to
-// it), the regions' targets reaching 3 more. The tests' cases needed a ghost of 1, and with the
-// regions' targets reaching 2 beyond it some broke
+// it), the regions' targets reaching 3 more. The tests' cases needed a ghost of 1, and
+// with the regions' targets reaching 2 beyond it some broke
 // (Distributed.AGhostThinnerThanItsStagesNeedBreaksTheMesh): the regions' 3 are tight,
 // the stages' 4 a bound for chains of stencils that random targets rarely line up.
 //

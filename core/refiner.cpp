@@ -206,7 +206,8 @@ Synthesis synthesizeLevel(int L, const LevelDomain& dom, const LevelMarks& marks
             LocalTransitions& local = transitions.local();
             for (size_t i = r.begin(); i != r.end(); ++i) {
                 const Coord c = syn.cells[i];
-                if (!made(d, c) || !regNext.isValueOn(c)) continue;  // not read, or not touched yet in this level
+                // Not read by anyone, or not touched yet in this level.
+                if (!made(d, c) || !regNext.isValueOn(c)) continue;
                 const bool counted = !ownedCells || ownedCells->isInside(c);  // each cell by one rank
                 const int side = sideOf(c, d);
                 const int sheet = sheetIndex(d, side);

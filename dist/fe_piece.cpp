@@ -148,8 +148,8 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
     // Per piece node: another rank's, or used by another rank's hexes.
     const BigVector<uint8_t> sharing = nodeSharing(part, piece, foreign);
     // One pass over the hexes: the nodes of this rank's kept hexes (the model's nodes,
-    // which the model takes from here: ctx.used), and the hexes with a shared corner 0 or
-    // 6, whose faces may lie on the cut.
+    // which the model takes from here: ctx.used), and (when the cut's faces are matched)
+    // the hexes with a shared corner 0 or 6, whose faces may lie on the cut.
     BigVector<uint8_t> usedHere(nn, 0);
     std::vector<uint32_t> nearCut;
     // With every hex kept no face across the cut bounds the kept region, and without
@@ -180,10 +180,8 @@ FePiece build(const Partition& part, const MeshPiece& piece, MeshPiece* own, con
             throw InternalError("the mesh is not conformal at rank " + std::to_string(me) + "'s cut: a face of hex " +
                                 std::to_string(piece.hexIds[c.hex]) + " has no partner on any rank");
         if (!isKept(c.hex)) continue;
-        if (c.keptThere) {
-            if (maps) keptAcross.push_back(&c);
-        }
-        else ctx.cutSurface.push_back({c.hex, c.face});
+        if (!c.keptThere) ctx.cutSurface.push_back({c.hex, c.face});
+        else if (maps) keptAcross.push_back(&c);
     }
     std::sort(ctx.cutSurface.begin(), ctx.cutSurface.end());
     auto isForeign = [&](size_t pn) { return (sharing[pn] & kForeignNode) != 0; };
