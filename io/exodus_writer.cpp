@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <functional>
 #include <memory>
+#include <optional>
 
 #include <cstdlib>
 #include <cstring>
@@ -194,13 +195,12 @@ struct Ints {
     }
 };
 
-// A chunk of an array with an item for every node or every hex of a block.
-struct DenseChunk {
-    enum Kind { Coordinate, Connectivity, Variable } kind;
-    size_t index;  // the axis, or the block
-    int var;       // Variable: which
-    uint64_t b0, n;
-};
+// A chunk of an array with an item for every node or every hex of a block: which field
+// of which axis or block, and its items [b0, b0 + n) (the joined model's read).
+using DenseChunk = dist::JoinedModel::Read;
+using Field = dist::JoinedModel::Field;
+// The element variables' fields, in the file's order (level, template, scaled_jacobian).
+constexpr Field kVarField[3] = {Field::Level, Field::Template, Field::ScaledJacobian};
 
 // Where item [b0, b0 + n) of each array comes from: the model in memory, or the ranks'
 // pieces. Values are Exodus', 1-based.
@@ -305,8 +305,8 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
     struct Stream {
         uint64_t count;
         std::function<void(Buffer&, uint64_t, uint64_t)> prepare, put;  // items [begin, begin + n)
-        bool dense = false;  // an item per node or per hex of a block: `chunk` says which
-        DenseChunk chunk{};  // its kind, index and variable
+        // An item per node or per hex of a block: which field of which axis or block.
+        std::optional<DenseChunk> chunk{};  // none: a set
     };
     std::vector<Stream> streams;
     for (int a = 0; a < 3; ++a)
@@ -321,8 +321,7 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
                                                           a == 1 ? v : nullptr, a == 2 ? v : nullptr),
                                      "coordinates", path);
                            },
-                           true,
-                           {DenseChunk::Coordinate, size_t(a), 0, 0, 0}});
+                           DenseChunk{Field::Position, size_t(a), 0, 0}});
     for (size_t k = 0; k < L.blocks.size(); ++k) {
         const ElementBlock& b = L.blocks[k];
         streams.push_back({b.count, [&, k](Buffer& x, uint64_t b0, uint64_t n) { arrays.conn(k, b0, n, x.ints(n * 8, false)); },
@@ -330,8 +329,7 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
                                check(ex_put_partial_elem_conn(exo, b.id, int64_t(b0 + 1), int64_t(n), x.ptr(false)),
                                      "connectivity of " + b.name, path);
                            },
-                           true,
-                           {DenseChunk::Connectivity, k, 0, 0, 0}});
+                           DenseChunk{Field::Connectivity, k, 0, 0}});
     }
     // The element variables are HDF5-chunked (they run over time steps), a chunk per
     // block and step of up to about 10 MB. With a chunk cache, HDF5 builds each chunk in
@@ -367,8 +365,7 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
                                                             int64_t(n), x.real.data()),
                                          "element variable", path);
                                },
-                               true,
-                               {DenseChunk::Variable, k, var, 0, 0}});
+                               DenseChunk{kVarField[var], k, 0, 0}});
         }
     // The sets last: every dense array (coordinates, connectivity, variables) then comes
     // in one run, which a joined write reads ahead of across arrays (arrays.plan).
@@ -410,8 +407,8 @@ void writeExodusFile(const std::string& path, const ExodusLayout& L, const Exodu
     if (arrays.plan) {
         std::vector<DenseChunk> dense;
         for (const Step& st : steps)
-            if (st.stream->dense) {
-                DenseChunk c = st.stream->chunk;
+            if (st.stream->chunk) {
+                DenseChunk c = *st.stream->chunk;
                 c.b0 = st.begin;
                 c.n = st.n;
                 dense.push_back(c);
@@ -525,18 +522,7 @@ int64_t writeExodusJoined(const std::string& path, const dist::FePiece& fe, cons
     ExodusArrays arrays;
     arrays.overlap = comm != nullptr;
     arrays.coords = [&](int a, uint64_t b0, uint64_t n, double* out) { j.nodePositions(a, b0, n, out); };
-    arrays.plan = [&](const std::vector<DenseChunk>& chunks) {
-        using F = dist::JoinedModel::Field;
-        const F vars[3] = {F::Level, F::Template, F::ScaledJacobian};
-        std::vector<dist::JoinedModel::Read> reads;
-        for (const DenseChunk& c : chunks) {
-            const F f = c.kind == DenseChunk::Coordinate ? F::Position
-                        : c.kind == DenseChunk::Connectivity ? F::Connectivity
-                                                             : vars[c.var];
-            reads.push_back({f, c.index, c.b0, c.n});
-        }
-        j.plan(reads);
-    };
+    arrays.plan = [&](const std::vector<DenseChunk>& chunks) { j.plan(chunks); };
     // The ids arrive 1-based in the buffer's own width (both follow `wide`).
     arrays.conn = [&](size_t k, uint64_t b0, uint64_t n, Ints out) {
         j.connectivityRaw(k, b0, n, out.wide ? reinterpret_cast<char*>(out.wide) : reinterpret_cast<char*>(out.narrow));
