@@ -90,14 +90,15 @@ struct Partition {
     static Partition whole(const std::array<int64_t, 3>& dims);
     bool distributed() const { return comm != nullptr && boxes.size() > 1; }
     const CellBox& owned() const { return boxes[size_t(rank)]; }
-    CellBox ghostOf(int r) const { return grown(boxes[size_t(r)], ghostCells, dims); }
-    CellBox ghost() const { return ghostOf(rank); }
     // The ghost a level's stages work over (see the top): ghostCells at level 0, and at a
     // finer level L no more than 1 + 3 / 2^L base cells rounded up (3, then 2), which
     // leaves out of the marking and synthesis the sheet that only level 0 needs.
     int64_t ghostCellsAt(int L) const;
     CellBox ghostOf(int r, int L) const { return grown(boxes[size_t(r)], ghostCellsAt(L), dims); }
     CellBox ghost(int L) const { return ghostOf(rank, L); }
+    // The widest, level 0's.
+    CellBox ghostOf(int r) const { return ghostOf(r, 0); }
+    CellBox ghost() const { return ghost(0); }
     // Ranks other than this one whose owned box meets `box` (base cells).
     std::vector<int> ranksMeeting(const CellBox& box) const;
 };
